@@ -1,0 +1,1 @@
+"""Methods scored by the suite: the reference VDN and the Hough baseline."""

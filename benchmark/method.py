@@ -1,0 +1,89 @@
+"""The method interface (DESIGN §8): a method turns an image and its meter boxes into pointers.
+
+Two shapes are supported. An `ImageMethod` sees the whole BGR image and the meter boxes. A
+`PatchMethod` sees batches of square meter patches made by the suite's patch protocol
+(`benchmark.geometry`), and answers in patch pixels; the runner maps the answers back to the
+original image. Neither ever receives ground-truth pointers.
+"""
+
+from __future__ import annotations
+
+import importlib
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+Point = tuple[float, float]
+Box = tuple[float, float, float, float]
+
+BUILTIN_METHODS = {
+    "vdn": "baselines.vdn.method:VDNMethod",
+    "hough": "baselines.hough.method:HoughMethod",
+}
+
+
+@dataclass(frozen=True)
+class MeterBox:
+    """A meter to read: its id and dial-plate box [x, y, w, h] in image pixels."""
+
+    id: int
+    bbox: Box
+
+
+@dataclass(frozen=True)
+class PointerEstimate:
+    """A detected pointer: tip, tail → tip direction (any non-zero length), confidence."""
+
+    tip: Point
+    direction: Point
+    score: float
+    meter_id: int | None = None
+
+
+class ImageMethod(ABC):
+    """A method that reads whole images."""
+
+    name: str = "image-method"
+
+    @abstractmethod
+    def predict(self, image_bgr: np.ndarray, meters: Sequence[MeterBox]) -> list[PointerEstimate]:
+        """Pointers of all `meters` of one image, in original image pixels."""
+
+
+class PatchMethod(ABC):
+    """A method that reads meter patches of `input_size`² pixels (BGR uint8), in batches."""
+
+    name: str = "patch-method"
+    input_size: int = 256
+
+    @abstractmethod
+    def predict_patches(self, patches: np.ndarray) -> list[list[PointerEstimate]]:
+        """For an N × S × S × 3 batch, one list of pointers per patch, in patch pixels."""
+
+    def model_size_mb(self) -> float | None:
+        """Size of the method's parameters in MB (Table II), or None where it has none."""
+        return None
+
+
+def load_method(spec: str, **options) -> ImageMethod | PatchMethod:
+    """Instantiate a built-in method (`vdn`, `hough`) or a plugin given as `package.module:ClassName`.
+
+    `options` (e.g. checkpoint, device, batch_size) are passed to the constructor where it accepts them.
+    """
+    target = BUILTIN_METHODS.get(spec, spec)
+    module_name, sep, class_name = target.partition(":")
+    if not sep or not module_name or not class_name:
+        raise ValueError(f"method {spec!r}: expected one of {', '.join(BUILTIN_METHODS)} or package.module:ClassName")
+    try:
+        cls = getattr(importlib.import_module(module_name), class_name)
+    except (ImportError, AttributeError) as e:
+        raise ValueError(f"method {spec!r}: cannot load {target}: {e}") from None
+    if not (isinstance(cls, type) and issubclass(cls, (ImageMethod, PatchMethod))):
+        raise ValueError(f"method {spec!r}: {target} is not an ImageMethod or PatchMethod subclass")
+    import inspect
+    params = inspect.signature(cls).parameters
+    accepts_any = any(p.kind is p.VAR_KEYWORD for p in params.values())
+    kwargs = {k: v for k, v in options.items() if v is not None and (accepts_any or k in params)}
+    return cls(**kwargs)

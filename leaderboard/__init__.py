@@ -1,0 +1,1 @@
+"""Accepted results, one file per entry, and the built leaderboard."""
