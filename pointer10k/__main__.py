@@ -1,0 +1,5 @@
+"""`python -m pointer10k SUBCOMMAND`."""
+
+from .cli import main
+
+raise SystemExit(main())
