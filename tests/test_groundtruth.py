@@ -1,0 +1,56 @@
+"""The ground-truth reader accepts suite files and the public Pointer-10K files without extension keys."""
+
+import json
+
+import pytest
+
+from pointer10k.groundtruth import DatasetError, load_coco, read_json
+from pointer10k.protocol import canonical_split
+
+
+def _ann(ann_id, image_id, tip, tail, bbox, **extra):
+    mid = [(tip[0] + tail[0]) / 2, (tip[1] + tail[1]) / 2]
+    return {"id": ann_id, "image_id": image_id, "category_id": 1, "bbox": bbox, "area": bbox[2] * bbox[3],
+            "iscrowd": 0, "num_keypoints": 3, "keypoints": [*tip, 2, *mid, 2, *tail, 2], **extra}
+
+
+def test_public_style_file_groups_meters_by_distinct_box():
+    coco = {"images": [{"id": 1, "file_name": "a.jpg", "width": 100, "height": 80}],
+            "annotations": [_ann(1, 1, [10, 10], [20, 20], [0, 0, 50, 50]),
+                            _ann(2, 1, [12, 30], [20, 20], [0, 0, 50, 50]),
+                            _ann(3, 1, [70, 40], [60, 50], [55, 30, 40, 40])]}
+    (image,) = load_coco(coco)
+    assert [len(m.pointers) for m in image.meters] == [2, 1]
+    assert image.meters[0].pointers[0].direction == (-10.0, -10.0)
+    assert image.meter_type is None and image.hard is False
+
+
+def test_meters_without_pointers_are_kept():
+    coco = {"images": [{"id": 5, "file_name": "b.jpg", "width": 10, "height": 10, "hard": True,
+                        "meter_type": "t1"}],
+            "annotations": [], "meters": [{"id": 9, "image_id": 5, "bbox": [1, 1, 5, 5]}]}
+    (image,) = load_coco(coco)
+    assert image.meters[0].id == 9 and image.meters[0].pointers == () and image.hard
+
+
+def test_errors_name_the_record(tmp_path):
+    coco = {"images": [{"id": 1, "file_name": "a.jpg", "width": 9, "height": 9}],
+            "annotations": [_ann(4, 2, [1, 1], [2, 2], [0, 0, 5, 5])]}
+    with pytest.raises(DatasetError, match="annotation #0 .*image_id 2"):
+        load_coco(coco)
+    bad = tmp_path / "bad.json"
+    bad.write_text("{not json")
+    with pytest.raises(DatasetError, match="bad.json: malformed JSON"):
+        read_json(bad)
+
+
+def test_bom_is_tolerated(tmp_path):
+    path = tmp_path / "bom.json"
+    path.write_bytes(b"\xef\xbb\xbf" + json.dumps({"images": [], "annotations": []}).encode())
+    assert load_coco(path) == []
+
+
+def test_split_aliases():
+    assert canonical_split("test") == "test_pointer"
+    with pytest.raises(ValueError, match="unknown split"):
+        canonical_split("dev")
