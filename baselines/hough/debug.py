@@ -1,0 +1,73 @@
+"""`--debug-dir` output: for the first few patches, the binarised image, the skeleton and the lines."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from .pipeline import PatchReading
+
+SHIFT = 4  # cv2 drawing with 4 fractional bits, so sub-pixel positions are drawn where they are
+
+
+def _cv_point(x: float, y: float) -> tuple[int, int]:
+    """Continuous patch coordinates → OpenCV fixed-point pixel-centre coordinates."""
+    return int(round((x - 0.5) * (1 << SHIFT))), int(round((y - 0.5) * (1 << SHIFT)))
+
+
+def draw_reading(patch_bgr: np.ndarray, reading: PatchReading) -> np.ndarray:
+    """The patch with all Hough segments (yellow), the dial circle and centre (cyan), the pointers (red, tip green)."""
+    canvas = patch_bgr.copy()
+    for stage in reading.stages:
+        for x0, y0, x1, y1 in stage.segments:
+            cv2.line(canvas, _cv_point(x0, y0), _cv_point(x1, y1), (0, 220, 255), 1, cv2.LINE_AA, SHIFT)
+    c = reading.centre
+    if c.from_circle:
+        cv2.circle(canvas, _cv_point(c.x, c.y), int(round(c.radius * (1 << SHIFT))), (255, 255, 0), 1,
+                   cv2.LINE_AA, SHIFT)
+    cv2.drawMarker(canvas, (int(c.x), int(c.y)), (255, 255, 0), cv2.MARKER_CROSS, 9, 1)
+    for p in reading.pointers:
+        cv2.line(canvas, _cv_point(*p.tail), _cv_point(*p.tip), (0, 0, 255), 2, cv2.LINE_AA, SHIFT)
+        cv2.circle(canvas, _cv_point(*p.tip), 3 << SHIFT, (0, 200, 0), -1, cv2.LINE_AA, SHIFT)
+        cv2.putText(canvas, f"{p.score:.2f}", (int(p.tip[0]) + 4, int(p.tip[1]) - 4),
+                    cv2.FONT_HERSHEY_SIMPLEX, 0.35, (0, 0, 255), 1, cv2.LINE_AA)
+    return canvas
+
+
+def _write_png(path: Path, image: np.ndarray) -> None:
+    """Write a PNG atomically (temporary file in the same folder, then rename)."""
+    ok, data = cv2.imencode(".png", image)
+    if not ok:
+        raise OSError(f"cannot encode {path}")
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_bytes(data.tobytes())
+    os.replace(tmp, path)
+
+
+class DebugWriter:
+    """Writes `<index>_binary_<polarity>.png`, `<index>_skeleton_<polarity>.png` and `<index>_lines.png`
+    for the first `limit` patches into `folder`, which must be new or empty (outputs are never overwritten)."""
+
+    def __init__(self, folder: str | os.PathLike, limit: int = 8):
+        self.folder = Path(folder)
+        if self.folder.exists() and (not self.folder.is_dir() or any(self.folder.iterdir())):
+            raise FileExistsError(f"debug folder {self.folder} exists and is not empty; choose a new one")
+        if limit < 0:
+            raise ValueError(f"debug_limit must be non-negative, got {limit}")
+        self.limit = limit
+        self.written = 0
+
+    def write(self, patch_bgr: np.ndarray, reading: PatchReading) -> None:
+        """Write the images of one patch, unless `limit` patches have been written already."""
+        if self.written >= self.limit:
+            return
+        self.folder.mkdir(parents=True, exist_ok=True)
+        stem = f"{self.written:05d}"
+        for stage in reading.stages:
+            _write_png(self.folder / f"{stem}_binary_{stage.polarity}.png", stage.binary)
+            _write_png(self.folder / f"{stem}_skeleton_{stage.polarity}.png", stage.skeleton)
+        _write_png(self.folder / f"{stem}_lines.png", draw_reading(patch_bgr, reading))
+        self.written += 1

@@ -1,0 +1,151 @@
+"""Steps 4–5: probabilistic Hough lines on the skeleton, refined and oriented from the rotation centre.
+
+A Hough segment is directionless; it becomes a pointer when it passes within `centre_radius_frac`
+of the rotation centre: its endpoint farther from the centre is the tip and the direction runs from
+the nearer endpoint to the tip. Its score is length × alignment with the centre × skeleton support.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from .centre import RotationCentre
+from .params import HoughParams
+
+Point = tuple[float, float]
+
+
+@dataclass(frozen=True)
+class PointerLine:
+    """A pointer read from one line, in continuous patch pixels; `direction` is a unit vector."""
+
+    tip: Point
+    tail: Point
+    direction: Point
+    score: float
+    polarity: str
+
+
+def hough_segments(skeleton: np.ndarray, params: HoughParams) -> np.ndarray:
+    """K × 4 segments (x0, y0, x1, y1) of the skeleton in continuous patch pixels."""
+    size = skeleton.shape[0]
+    found = cv2.HoughLinesP(
+        skeleton, rho=1, theta=np.pi / 360, threshold=max(2, int(round(params.hough_votes_frac * size))),
+        minLineLength=params.min_line_frac * size, maxLineGap=params.max_gap_frac * size)
+    if found is None:
+        return np.zeros((0, 4))
+    # OpenCV's integer coordinates are pixel centres; ours put the centre of pixel i at i + 0.5.
+    return found.reshape(-1, 4).astype(np.float64) + 0.5
+
+
+def _segment_distance(point: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
+    ab = b - a
+    t = np.clip(np.dot(point - a, ab) / max(np.dot(ab, ab), 1e-12), 0.0, 1.0)
+    return float(np.linalg.norm(point - (a + t * ab)))
+
+
+def refine_segment(a: np.ndarray, b: np.ndarray, points: np.ndarray, tol: float, gap: float,
+                   iterations: int = 2) -> tuple[np.ndarray, np.ndarray, float] | None:
+    """Least-squares fit of the skeleton pixels along segment a–b, grown along the line across gaps ≤ `gap`.
+
+    Returns the refined endpoints and the share of the refined length covered by skeleton pixels.
+    """
+    support = 0.0
+    for _ in range(iterations):
+        length = float(np.linalg.norm(b - a))
+        if length < 1e-9:
+            return None
+        u = (b - a) / length
+        n = np.array([-u[1], u[0]])
+        rel = points - a
+        near = np.abs(rel @ n) <= tol
+        t = np.sort(rel[near] @ u)
+        if t.size < 2:
+            return None
+        # Runs of pixels without gaps longer than `gap`; keep those overlapping the segment.
+        breaks = np.flatnonzero(np.diff(t) > gap)
+        starts = np.concatenate([[0], breaks + 1])
+        ends = np.concatenate([breaks, [t.size - 1]])
+        overlapping = (t[ends] >= -gap) & (t[starts] <= length + gap)
+        if not overlapping.any():
+            return None
+        lo, hi = t[starts[overlapping][0]], t[ends[overlapping][-1]]
+        chosen = points[near][(rel[near] @ u >= lo) & (rel[near] @ u <= hi)]
+        if chosen.shape[0] < 2:
+            return None
+        mean = chosen.mean(axis=0)
+        _, vectors = np.linalg.eigh(np.cov((chosen - mean).T))
+        axis = vectors[:, -1] * (1.0 if vectors[:, -1] @ u >= 0 else -1.0)
+        s = (chosen - mean) @ axis
+        a, b = mean + s.min() * axis, mean + s.max() * axis
+        covered = np.unique(np.floor(s - s.min()).astype(int)).size
+        support = min(1.0, covered / max(s.max() - s.min(), 1.0))
+    return a, b, support
+
+
+def _extend_tip(tip: np.ndarray, direction: np.ndarray, binary: np.ndarray, limit: float) -> np.ndarray:
+    """Walk from the skeleton's end along `direction` while the binarised pointer continues (≤ `limit`)."""
+    size = binary.shape[0]
+    best = tip
+    for step in np.arange(0.5, limit + 1e-9, 0.5):
+        p = tip + step * direction
+        col, row = int(np.floor(p[0])), int(np.floor(p[1]))
+        if not (0 <= col < size and 0 <= row < size) or binary[row, col] == 0:
+            break
+        best = p
+    return best
+
+
+def pointer_candidates(skeleton: np.ndarray, binary: np.ndarray, centre: RotationCentre,
+                       params: HoughParams, polarity: str,
+                       segments: np.ndarray | None = None) -> list[PointerLine]:
+    """Every Hough segment that passes near the rotation centre, as an oriented, scored pointer."""
+    size = skeleton.shape[0]
+    segments = hough_segments(skeleton, params) if segments is None else segments
+    rows, cols = np.nonzero(skeleton)
+    points = np.column_stack([cols, rows]).astype(np.float64) + 0.5
+    c = np.array([centre.x, centre.y])
+    radius = params.centre_radius_frac * size
+    tol = max(1.0, params.inlier_frac * size)
+    gap = params.max_gap_frac * size
+    out = []
+    for x0, y0, x1, y1 in segments:
+        a, b = np.array([x0, y0]), np.array([x1, y1])
+        if _segment_distance(c, a, b) > 2.0 * radius:
+            continue
+        refined = refine_segment(a, b, points, tol, gap)
+        if refined is None:
+            continue
+        a, b, support = refined
+        if _segment_distance(c, a, b) > radius:
+            continue
+        near, far = (a, b) if np.linalg.norm(a - c) <= np.linalg.norm(b - c) else (b, a)
+        length = float(np.linalg.norm(far - near))
+        direction = (far - near) / length
+        if np.linalg.norm(far - c) < params.min_reach_frac * size:
+            continue
+        tip = _extend_tip(far, direction, binary, params.tip_extension_frac * size)
+        offset = abs(float((c - near) @ np.array([-direction[1], direction[0]])))
+        alignment = max(0.0, 1.0 - offset / radius)
+        length_term = min(1.0, length / (params.full_length_frac * size))
+        score = length_term * alignment * support
+        out.append(PointerLine((float(tip[0]), float(tip[1])), (float(near[0]), float(near[1])),
+                               (float(direction[0]), float(direction[1])), score, polarity))
+    return out
+
+
+def select_pointers(candidates: list[PointerLine], params: HoughParams) -> list[PointerLine]:
+    """The strongest non-duplicate candidates: one per direction (a collinear tail joins its tip)."""
+    cos_dup = np.cos(np.radians(params.duplicate_angle_deg))
+    chosen: list[PointerLine] = []
+    for cand in sorted(candidates, key=lambda p: -p.score):
+        if cand.score < params.min_score or len(chosen) >= params.max_pointers:
+            break
+        d = np.array(cand.direction)
+        if any(abs(float(d @ np.array(p.direction))) >= cos_dup for p in chosen):
+            continue
+        chosen.append(cand)
+    return chosen

@@ -1,0 +1,75 @@
+"""The one global parameter set of the Hough baseline: the same values for every meter.
+
+The paper's point (Sec. II) is that the conventional pipeline needs per-meter tuning; this
+baseline deliberately gets none. Lengths are fractions of the patch side S, so the same
+parameters hold at any input size; under the patch protocol the meter box spans the central
+80% of the patch, so the dial's inscribed circle has radius 0.4·S.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+
+POLARITIES = ("auto", "dark", "light", "both")
+
+
+@dataclass(frozen=True)
+class HoughParams:
+    """Parameters of binarise → thin → Hough; lengths as fractions of the patch side S."""
+
+    # Local contrast normalisation (CLAHE) before thresholding.
+    clahe_clip: float = 2.0
+    clahe_tiles: int = 8
+    # Which pointers to look for: "dark" on light faces, "light" on dark faces, "auto" picks the
+    # minority side of the dial's Otsu split (the face is the majority), "both" runs both.
+    polarity: str = "auto"
+    # Adaptive mean threshold: window side and the offset (grey levels) a pixel must differ by.
+    block_frac: float = 0.12
+    threshold_offset: float = 10.0
+    # Only the disc of this radius about the patch centre is analysed (drops background clutter).
+    roi_frac: float = 0.42
+    # Clean-up: connected components smaller than this share of S² are noise.
+    min_component_frac: float = 0.0005
+    # Probabilistic Hough transform on the skeleton: votes, shortest segment, largest gap.
+    hough_votes_frac: float = 0.05
+    min_line_frac: float = 0.12
+    max_gap_frac: float = 0.02
+    # Dial circle (rotation centre): radius range, how far its centre may sit from the patch
+    # centre, and the HOUGH_GRADIENT_ALT circle "perfectness" (0–1).
+    circle_min_frac: float = 0.25
+    circle_max_frac: float = 0.5
+    circle_centre_tol_frac: float = 0.1
+    circle_quality: float = 0.8
+    # A pointer's segment must pass within this radius of the rotation centre and reach this far.
+    centre_radius_frac: float = 0.1
+    min_reach_frac: float = 0.15
+    # Skeleton pixels within this distance of a line support it; the tip may grow along the
+    # binarised pointer by at most this much past the skeleton's end (thinning shortens ends).
+    inlier_frac: float = 0.008
+    tip_extension_frac: float = 0.03
+    # Length at which the length term of the score saturates.
+    full_length_frac: float = 0.35
+    # Lines closer than this in angle (or this close to anti-parallel: a pointer's tail) are one pointer.
+    duplicate_angle_deg: float = 10.0
+    max_pointers: int = 3
+    min_score: float = 0.05
+
+    def __post_init__(self):
+        if self.polarity not in POLARITIES:
+            raise ValueError(f"HoughParams.polarity: {self.polarity!r} is not one of {', '.join(POLARITIES)}")
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if f.name == "polarity":
+                continue
+            if not isinstance(value, (int, float)) or isinstance(value, bool):
+                raise ValueError(f"HoughParams.{f.name}: expected a number, got {value!r}")
+            if f.name == "threshold_offset":
+                continue
+            if f.name == "min_score" and value >= 0:
+                continue
+            if not value > 0:
+                raise ValueError(f"HoughParams.{f.name}: must be positive, got {value!r}")
+        if self.circle_min_frac >= self.circle_max_frac:
+            raise ValueError("HoughParams: circle_min_frac must be smaller than circle_max_frac")
+        if not 0 < self.circle_quality <= 1:
+            raise ValueError(f"HoughParams.circle_quality: must lie in (0, 1], got {self.circle_quality}")
