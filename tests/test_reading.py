@@ -1,0 +1,200 @@
+"""The reading pipeline of Sec. III-A: Eq. 2, ray/scale crossings, box assignment, homography recovery."""
+
+import numpy as np
+import pytest
+import cv2
+
+from benchmark.reading import (
+    DEGENERATE_HOMOGRAPHY, FEW_KEYPOINTS, HomographyMatcher, Scale, assign_boxes, eq2_value,
+    nearest_dial, plausible_homography, project_points, scale_crossing,
+)
+
+
+def _arc_scale(values, start_deg=225.0, sweep_deg=270.0, centre=(100.0, 100.0), radius=80.0, name=""):
+    """Scale points evenly spaced clockwise on screen (y down) from `start_deg`, as dial makers lay them."""
+    values = np.asarray(values, dtype=np.float64)
+    angles = np.deg2rad(start_deg - sweep_deg * np.linspace(0.0, 1.0, len(values)))
+    pts = np.stack([centre[0] + radius * np.cos(angles), centre[1] - radius * np.sin(angles)], axis=1)
+    return Scale(pts, values, name)
+
+
+# --- Eq. 2 -----------------------------------------------------------------------------------------
+
+def test_eq2_on_a_linear_straight_scale():
+    scale = Scale([(0.0, 0.0), (50.0, 0.0), (100.0, 0.0)], [0.0, 5.0, 10.0])
+    c = scale_crossing(scale, tip=(30.0, -1.0), direction=(0.0, -1.0), tail=(30.0, 40.0))
+    assert c.segment == 0 and c.value == pytest.approx(3.0)
+    c = scale_crossing(scale, tip=(77.0, -1.0), direction=(0.0, -1.0), tail=(77.0, 40.0))
+    assert c.segment == 1 and c.value == pytest.approx(7.7)
+
+
+def test_eq2_on_a_non_uniform_scale_interpolates_within_the_crossed_segment():
+    # A square-law flow scale: equal spacing on the dial, values 0, 1, 4, 9, 16.
+    scale = Scale([(0.0, 0.0), (10.0, 0.0), (20.0, 0.0), (30.0, 0.0), (40.0, 0.0)], [0.0, 1.0, 4.0, 9.0, 16.0])
+    assert eq2_value(scale, 2, (25.0, 0.0)) == pytest.approx(6.5)
+    c = scale_crossing(scale, tip=(32.5, -2.0), direction=(0.0, -1.0), tail=(32.5, 30.0))
+    assert c.segment == 3 and c.value == pytest.approx(9.0 + 0.25 * 7.0)
+    # Decreasing values (a vacuum gauge) read the same way.
+    falling = Scale(scale.points, -scale.values)
+    assert scale_crossing(falling, (32.5, -2.0), (0.0, -1.0), (32.5, 30.0)).value == pytest.approx(-10.75)
+
+
+def test_eq2_on_an_arc_scale_read_from_the_pivot_matches_the_angle_at_the_scale_points():
+    scale = _arc_scale(np.arange(0, 11) * 10.0)
+    for k, point in enumerate(scale.points):
+        tail = np.array([100.0, 100.0])
+        c = scale_crossing(scale, tip=tail + 0.9 * (point - tail), direction=point - tail, tail=tail)
+        assert c.value == pytest.approx(10.0 * k, abs=1e-9)
+
+
+def test_scale_rejects_non_monotonic_or_short_scales_and_orders_unordered_labels():
+    with pytest.raises(ValueError, match="monotonic"):
+        Scale([(0, 0), (1, 0), (2, 0)], [0, 2, 1])
+    with pytest.raises(ValueError, match="≥ 2 points"):
+        Scale([(0, 0)], [0])
+    s = Scale.from_unordered([(20.0, 0.0), (0.0, 0.0), (10.0, 0.0)], [2.0, 0.0, 1.0])
+    np.testing.assert_array_equal(s.points[:, 0], [0.0, 10.0, 20.0])
+    assert s.span == 2.0
+
+
+# --- ray / scale crossing edge cases -----------------------------------------------------------------
+
+def test_ray_through_a_scale_point_reads_that_point_exactly():
+    scale = Scale([(0.0, 0.0), (10.0, 0.0), (20.0, 10.0)], [0.0, 1.0, 2.0])
+    c = scale_crossing(scale, tip=(10.0, -1.0), direction=(0.0, -1.0), tail=(10.0, 20.0))
+    assert c is not None and c.value == pytest.approx(1.0)
+    assert c.point == pytest.approx((10.0, 0.0))
+
+
+def test_ray_parallel_to_a_segment_does_not_cross_it():
+    straight = Scale([(0.0, 0.0), (10.0, 0.0)], [0.0, 1.0])
+    assert scale_crossing(straight, tip=(5.0, 3.0), direction=(1.0, 0.0), tail=(-5.0, 3.0)) is None
+    assert scale_crossing(straight, tip=(5.0, 0.0), direction=(1.0, 0.0), tail=(-5.0, 0.0)) is None  # collinear
+    # Parallel to the first segment, but it crosses the second one.
+    bent = Scale([(0.0, 0.0), (10.0, 0.0), (10.0, 10.0)], [0.0, 1.0, 2.0])
+    c = scale_crossing(bent, tip=(12.0, 5.0), direction=(1.0, 0.0), tail=(0.0, 5.0))
+    assert c.segment == 1 and c.value == pytest.approx(1.5)
+
+
+def test_ray_outside_the_scale_is_out_of_range():
+    scale = _arc_scale([0, 25, 50, 75, 100])
+    pivot = np.array([100.0, 100.0])
+    # Straight down, into the 90° gap of a 270° scale: no crossing, even though the line behind the
+    # pointer meets the top of the scale.
+    assert scale_crossing(scale, tip=pivot + (0.0, 70.0), direction=(0.0, 1.0), tail=pivot) is None
+    assert scale_crossing(scale, tip=pivot + (0.0, 70.0), direction=(0.0, 1.0)) is None
+    # A pointer off the dial entirely, pointing away from it.
+    assert scale_crossing(scale, tip=(400.0, 400.0), direction=(1.0, 1.0)) is None
+
+
+def test_ray_without_tail_reads_a_tip_that_overshoots_the_scale():
+    scale = _arc_scale(np.linspace(0, 100, 11))
+    pivot, target = np.array([100.0, 100.0]), scale.points[4]
+    tip = pivot + 1.1 * (target - pivot)  # needle drawn past the scale points
+    assert scale_crossing(scale, tip=tip, direction=target - pivot).value == pytest.approx(40.0)
+    short = pivot + 0.5 * (target - pivot)  # needle that stops well inside the scale
+    assert scale_crossing(scale, tip=short, direction=target - pivot).value == pytest.approx(40.0)
+
+
+def test_pointer_on_several_dials_is_read_on_the_nearest():
+    upper = _arc_scale([0, 1, 2, 3], centre=(100.0, 60.0), radius=40.0)
+    lower = _arc_scale([0, 10, 20, 30], centre=(100.0, 200.0), radius=40.0)
+    assert nearest_dial([upper, lower], (100.0, 170.0)) == 1
+    assert nearest_dial([upper, lower], (80.0, 30.0)) == 0
+    with pytest.raises(ValueError):
+        nearest_dial([], (0.0, 0.0))
+
+
+# --- Eq. 1 and box assignment ------------------------------------------------------------------------
+
+def test_projected_scale_is_eq1_and_reading_is_invariant_to_the_homography():
+    scale = _arc_scale(np.linspace(0, 100, 11))
+    h = np.array([[0.9, 0.15, 30.0], [-0.1, 1.1, 12.0], [4e-4, -2e-4, 1.0]])
+    projected = scale.project(h)
+    np.testing.assert_allclose(projected.points, project_points(h, scale.points))
+    pivot, tip = project_points(h, [(100.0, 100.0), scale.points[7]])
+    assert scale_crossing(projected, tip, tip - pivot, pivot).value == pytest.approx(70.0, abs=1e-9)
+
+
+def test_hungarian_assignment_recovers_shuffled_boxes():
+    rng = np.random.default_rng(4)
+    template = [(float(x), float(y), 60.0, 50.0) for x, y in rng.uniform(0, 900, size=(7, 2))]
+    order = rng.permutation(7)
+    shifted = [(template[j][0] + dx, template[j][1] + dy, 58.0, 53.0)
+               for j, (dx, dy) in zip(order, rng.normal(0, 6, size=(7, 2)))]
+    assert assign_boxes(shifted, template) == [(i, int(j)) for i, j in enumerate(order)]
+    # Fewer image boxes than template boxes: each still finds its own.
+    assert assign_boxes(shifted[:3], template) == [(i, int(order[i])) for i in range(3)]
+    # A far-away detection is left unpaired under a distance gate.
+    far = shifted[:2] + [(5000.0, 5000.0, 60.0, 50.0)]
+    assert assign_boxes(far, template, max_distance=100.0) == [(0, int(order[0])), (1, int(order[1]))]
+    assert assign_boxes([], template) == []
+
+
+# --- homography by keypoint matching -----------------------------------------------------------------
+
+def _dial_template(size=400, seed=0):
+    """A frontal dial with numerals, ticks and a logo: enough texture for SIFT, no symmetry."""
+    rng = np.random.default_rng(seed)
+    img = np.full((size, size, 3), 235, np.uint8)
+    c = size // 2
+    cv2.circle(img, (c, c), int(0.45 * size), (40, 40, 40), 6, cv2.LINE_AA)
+    for k in range(11):
+        a = np.deg2rad(225 - 27 * k)
+        p0 = (int(c + 0.36 * size * np.cos(a)), int(c - 0.36 * size * np.sin(a)))
+        p1 = (int(c + 0.42 * size * np.cos(a)), int(c - 0.42 * size * np.sin(a)))
+        cv2.line(img, p0, p1, (20, 20, 20), 3, cv2.LINE_AA)
+        q = (int(c + 0.28 * size * np.cos(a)) - 12, int(c - 0.28 * size * np.sin(a)) + 8)
+        cv2.putText(img, str(10 * k), q, cv2.FONT_HERSHEY_SIMPLEX, 0.6, (10, 10, 10), 2, cv2.LINE_AA)
+    cv2.putText(img, "MPa", (c - 25, c + 70), cv2.FONT_HERSHEY_DUPLEX, 0.8, (30, 30, 160), 2, cv2.LINE_AA)
+    cv2.putText(img, "ACME 1.6", (c - 60, c - 60), cv2.FONT_HERSHEY_COMPLEX, 0.7, (60, 60, 60), 1, cv2.LINE_AA)
+    for _ in range(25):
+        x, y = rng.integers(int(0.25 * size), int(0.75 * size), 2)
+        cv2.circle(img, (int(x), int(y)), int(rng.integers(2, 6)), tuple(int(v) for v in rng.integers(0, 200, 3)), -1)
+    return img
+
+
+def _to_opencv_h(h):
+    """The same homography in OpenCV's pixel-centre convention."""
+    shift = np.array([[1.0, 0.0, 0.5], [0.0, 1.0, 0.5], [0.0, 0.0, 1.0]])
+    return np.linalg.inv(shift) @ h @ shift
+
+
+def test_homography_is_recovered_from_a_known_synthetic_warp():
+    template = _dial_template()
+    t_box = (20.0, 20.0, 360.0, 360.0)
+    truth = np.array([[0.55, 0.12, 300.0], [-0.08, 0.6, 180.0], [2.5e-4, 1.5e-4, 1.0]])
+    rng = np.random.default_rng(1)
+    scene = rng.integers(0, 255, size=(720, 1000, 3), dtype=np.uint8)
+    scene = cv2.GaussianBlur(scene, (0, 0), 3)  # textured clutter around the meter
+    warped = cv2.warpPerspective(template, _to_opencv_h(truth), (1000, 720), flags=cv2.INTER_LINEAR,
+                                 borderMode=cv2.BORDER_TRANSPARENT, dst=scene)
+    corners = project_points(truth, [(20, 20), (380, 20), (380, 380), (20, 380)])
+    x0, y0 = corners.min(axis=0)
+    x1, y1 = corners.max(axis=0)
+    result = HomographyMatcher().match(template, t_box, warped, (x0, y0, x1 - x0, y1 - y0))
+    assert result.ok, result.reason
+    scale_points = _arc_scale(np.arange(11), centre=(200.0, 200.0), radius=150.0).points
+    error = np.hypot(*(project_points(result.homography, scale_points) - project_points(truth, scale_points)).T)
+    assert error.max() < 1.0, error
+    assert result.n_inliers >= 20
+
+
+def test_homography_failures_are_reported_not_replaced():
+    template = _dial_template()
+    blank = np.full((500, 500, 3), 128, np.uint8)
+    result = HomographyMatcher().match(template, (20.0, 20.0, 360.0, 360.0), blank, (50.0, 50.0, 300.0, 300.0))
+    assert not result.ok and result.reason == FEW_KEYPOINTS and result.homography is None
+    # An unrelated textured image gives matches, but no consistent model.
+    noise = cv2.GaussianBlur(np.random.default_rng(3).integers(0, 255, (500, 500, 3), dtype=np.uint8), (0, 0), 1.5)
+    result = HomographyMatcher().match(template, (20.0, 20.0, 360.0, 360.0), noise, (50.0, 50.0, 300.0, 300.0))
+    assert not result.ok and result.reason in {"few_matches", "no_homography", DEGENERATE_HOMOGRAPHY}
+
+
+def test_folded_mirrored_or_collapsed_homographies_are_implausible():
+    box = (0.0, 0.0, 100.0, 100.0)
+    assert plausible_homography(np.eye(3), box, box)
+    assert not plausible_homography(np.diag([-1.0, 1.0, 1.0]) @ np.array([[1, 0, -100], [0, 1, 0], [0, 0, 1.0]]),
+                                    box, box)  # mirrored
+    assert not plausible_homography(np.diag([0.05, 0.05, 1.0]), box, box)  # collapsed to a speck
+    assert not plausible_homography(np.array([[1, 0, 0], [0, 1, 0], [-0.02, 0, 1.0]]), box, box)  # past the horizon
