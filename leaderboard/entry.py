@@ -1,0 +1,178 @@
+"""Leaderboard entries: one JSON file per accepted result, checked on write and on read.
+
+An entry is data only. Nothing in a submission is executed, and its name becomes a file name
+only through `slugify`, which refuses path separators and keeps `[a-z0-9-]`.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+import unicodedata
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Mapping
+
+import jsonschema
+
+from pointer10k.groundtruth import DatasetError, read_json
+from pointer10k.protocol import SPLITS, STAT_KEYS
+
+ENTRY_FORMAT = "pointer10k-leaderboard-entry"
+ENTRY_VERSION = 1
+ENTRIES_DIR = Path(__file__).resolve().parent / "entries"
+MAX_NAME_LENGTH = 80
+MAX_NOTES_LENGTH = 2000
+METRIC_FAMILIES = ("oks", "vds", "vector")
+ERROR_KEYS = ("tip_px_median", "tip_rel_median", "angle_deg_median", "angle_within_5deg",
+              "angle_within_10deg", "recall_oks50")
+
+_number = {"type": "number"}
+_stats = {"type": "object", "required": list(STAT_KEYS),
+          "properties": {k: _number for k in STAT_KEYS}}
+_scalar = {"type": ["number", "string", "boolean", "null"]}
+
+ENTRY_SCHEMA: dict[str, Any] = {
+    "type": "object",
+    "required": ["format", "version", "name", "slug", "method", "split", "dataset", "protocol",
+                 "metrics", "timing", "curves", "date", "url", "notes"],
+    "additionalProperties": False,
+    "properties": {
+        "format": {"const": ENTRY_FORMAT},
+        "version": {"const": ENTRY_VERSION},
+        "name": {"type": "string", "minLength": 1, "maxLength": MAX_NAME_LENGTH},
+        "slug": {"type": "string", "pattern": "^[a-z0-9]+(-[a-z0-9]+)*$"},
+        "method": {"type": "string", "maxLength": 200},
+        "split": {"enum": list(SPLITS)},
+        "dataset": {
+            "type": "object", "required": ["name", "content_hash"], "additionalProperties": False,
+            "properties": {"name": {"type": "string", "minLength": 1},
+                           "source": {"type": ["string", "null"]},
+                           "content_hash": {"type": "string", "minLength": 8}},
+        },
+        "protocol": {"type": "string"},
+        "metrics": {
+            "type": "object", "required": [*METRIC_FAMILIES, "errors", "n_images", "n_pointers", "n_predictions"],
+            "properties": {
+                **{f: _stats for f in METRIC_FAMILIES},
+                "errors": {"type": "object", "additionalProperties": {"type": ["number", "null"]}},
+                "n_images": {"type": "integer", "minimum": 0},
+                "n_pointers": {"type": "integer", "minimum": 0},
+                "n_predictions": {"type": "integer", "minimum": 0},
+            },
+        },
+        "timing": {"type": ["object", "null"], "additionalProperties": _scalar},
+        "curves": {
+            "type": ["array", "null"],
+            "items": {"type": "object", "required": ["kind", "value"],
+                      "properties": {"kind": {"type": "string"}, "value": _number},
+                      "additionalProperties": _scalar},
+        },
+        "date": {"type": "string", "pattern": r"^\d{4}-\d{2}-\d{2}$"},
+        "url": {"type": ["string", "null"], "pattern": r"^https?://[^\s<>\"']+$"},
+        "notes": {"type": ["string", "null"], "maxLength": MAX_NOTES_LENGTH},
+        "predictions_sha256": {"type": "string", "pattern": "^[0-9a-f]{64}$"},
+    },
+}
+
+
+class EntryError(ValueError):
+    """A submission or entry that cannot be accepted; the message names the file and field."""
+
+
+@dataclass(frozen=True)
+class DatasetIdentity:
+    """Which dataset a score belongs to: its name, where it came from, and its content hash."""
+
+    name: str
+    source: str | None
+    content_hash: str
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"name": self.name, "source": self.source, "content_hash": self.content_hash}
+
+
+def slugify(name: str) -> str:
+    """File-safe slug of an entry name (`"VDN R18 / 256"` is refused; `"VDN R18 256"` → `vdn-r18-256`).
+
+    Path separators are refused outright rather than folded away, so a name never looks like a path.
+    """
+    if not isinstance(name, str) or not name.strip():
+        raise EntryError("entry name: must be a non-empty string")
+    if len(name) > MAX_NAME_LENGTH:
+        raise EntryError(f"entry name {name!r}: longer than {MAX_NAME_LENGTH} characters")
+    if "/" in name or "\\" in name or any(unicodedata.category(c) == "Cc" for c in name):
+        raise EntryError(f"entry name {name!r}: path separators and control characters are not allowed")
+    ascii_name = unicodedata.normalize("NFKD", name).encode("ascii", "ignore").decode("ascii")
+    slug = re.sub(r"[^a-z0-9]+", "-", ascii_name.lower()).strip("-")
+    if not slug:
+        raise EntryError(f"entry name {name!r}: needs at least one letter or digit")
+    return slug
+
+
+def dataset_identity(root: str | Path) -> DatasetIdentity:
+    """Name, source and content hash of the dataset at `root`, read from its `meta.json`."""
+    path = Path(root) / "meta.json"
+    if not path.is_file():
+        raise EntryError(f"{path}: not found; the leaderboard records the dataset's content hash from meta.json")
+    try:
+        meta = read_json(path)
+    except DatasetError as e:
+        raise EntryError(str(e)) from None
+    if not isinstance(meta, Mapping):
+        raise EntryError(f"{path}: expected a JSON object")
+    content_hash = meta.get("content_hash")
+    if not isinstance(content_hash, str) or len(content_hash) < 8:
+        raise EntryError(f"{path}: field 'content_hash' is missing or not a hash string")
+    name = meta.get("name") or meta.get("dataset") or Path(root).resolve().name
+    source = meta.get("source")
+    if not isinstance(source, str):
+        source = None
+    return DatasetIdentity(name=str(name), source=source, content_hash=content_hash)
+
+
+def validate_entry(entry: Any, where: str = "<entry>") -> dict[str, Any]:
+    """Check an entry against ENTRY_SCHEMA and the finite-number rule; return it unchanged."""
+    try:
+        jsonschema.validate(entry, ENTRY_SCHEMA)
+    except jsonschema.ValidationError as e:
+        field = "/".join(str(p) for p in e.absolute_path) or "(top level)"
+        raise EntryError(f"{where}: field {field}: {e.message}") from None
+    for field, value in _numbers(entry):
+        if not math.isfinite(value):
+            raise EntryError(f"{where}: field {field}: {value} is not a finite number")
+    if entry["slug"] != slugify(entry["name"]):
+        raise EntryError(f"{where}: field slug: {entry['slug']!r} is not the slug of name {entry['name']!r}")
+    return entry
+
+
+def entry_path(slug: str, entries_dir: str | Path = ENTRIES_DIR) -> Path:
+    return Path(entries_dir) / f"{slug}.json"
+
+
+def load_entries(entries_dir: str | Path = ENTRIES_DIR) -> list[dict[str, Any]]:
+    """All entries of `entries_dir`, validated, in file-name order; each file must be named after its slug."""
+    entries = []
+    for path in sorted(Path(entries_dir).glob("*.json")):
+        try:
+            entry = json.loads(path.read_text(encoding="utf-8-sig"))
+        except (json.JSONDecodeError, UnicodeDecodeError) as e:
+            raise EntryError(f"{path}: malformed JSON: {e}") from None
+        validate_entry(entry, str(path))
+        if path.stem != entry["slug"]:
+            raise EntryError(f"{path}: file name does not match the entry's slug {entry['slug']!r}")
+        entries.append(entry)
+    return entries
+
+
+def _numbers(obj: Any, prefix: str = ""):
+    """(field path, value) of every float in a JSON object, for the NaN/inf check schemas cannot make."""
+    if isinstance(obj, float):
+        yield prefix, obj
+    elif isinstance(obj, Mapping):
+        for k, v in obj.items():
+            yield from _numbers(v, f"{prefix}/{k}" if prefix else str(k))
+    elif isinstance(obj, list):
+        for i, v in enumerate(obj):
+            yield from _numbers(v, f"{prefix}/{i}")

@@ -1,0 +1,239 @@
+"""`python -m leaderboard.submit`: validate and score a prediction JSON, and record it as a leaderboard entry.
+
+The suite's own scorer computes every number; the submission only supplies predictions (and,
+optionally, the runner's `timing.json` and `curves.csv`). The dataset is identified by the content
+hash in its `meta.json`, and all entries of one dataset name must share that hash.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as dt
+import hashlib
+import json
+import logging
+import math
+import sys
+from pathlib import Path
+from typing import Any, Mapping
+
+import pandas as pd
+
+from pointer10k.fileio import atomic_write_json
+from pointer10k.groundtruth import DatasetError, load_split
+from pointer10k.protocol import PROTOCOL_VERSION, canonical_split
+
+from .entry import (
+    ENTRIES_DIR, ENTRY_FORMAT, ENTRY_VERSION, MAX_NOTES_LENGTH, DatasetIdentity, EntryError,
+    dataset_identity, entry_path, load_entries, slugify, validate_entry,
+)
+
+log = logging.getLogger(__name__)
+
+CURVE_KEY_COLUMNS = ("kind", "value")
+
+
+def submit(predictions: str | Path | Any, name: str, data_root: str | Path | None = None,
+           split: str = "test", *, url: str | None = None, notes: str | None = None,
+           timing: str | Path | Mapping | None = None, curves: str | Path | pd.DataFrame | None = None,
+           expected_hash: str | None = None, replace: bool = False,
+           entries_dir: str | Path = ENTRIES_DIR, date: dt.date | None = None) -> Path:
+    """Score `predictions` (a path or loaded JSON) on `split` of `data_root` and write the entry; return its path.
+
+    Raises EntryError (bad name, url, timing, curves, dataset hash, existing entry) or the scorer's
+    PredictionError (a malformed prediction, named by record).
+    """
+    from benchmark.metrics import evaluate
+    from benchmark.predictions import load_predictions
+
+    slug = slugify(name)
+    out = entry_path(slug, entries_dir)
+    if out.exists() and not replace:
+        raise EntryError(f"{out}: an entry named {name!r} already exists; pass --replace to overwrite it")
+    split = canonical_split(split)
+    root = Path(data_root) if data_root is not None else _default_root()
+    dataset = dataset_identity(root)
+    if expected_hash is not None and expected_hash != dataset.content_hash:
+        raise EntryError(f"{root / 'meta.json'}: dataset content hash {dataset.content_hash} does not match "
+                         f"the expected {expected_hash}")
+    _check_same_dataset(dataset, entries_dir, slug)
+
+    try:
+        images, _ = load_split(root, split)
+    except DatasetError as e:
+        raise EntryError(str(e)) from None
+    raw = None
+    if isinstance(predictions, (str, Path)):
+        if not Path(predictions).is_file():
+            raise EntryError(f"{predictions}: prediction file not found")
+        raw = Path(predictions).read_bytes()
+    loaded = load_predictions(predictions, image_ids={im.id for im in images})
+    if loaded.split and canonical_split(loaded.split) != split:
+        raise EntryError(f"{predictions}: field split: predictions are for {loaded.split!r}, not {split!r}")
+    metrics = evaluate(images, loaded.predictions)
+
+    entry = {
+        "format": ENTRY_FORMAT, "version": ENTRY_VERSION,
+        "name": name, "slug": slug, "method": str(loaded.method or ""), "split": split,
+        "dataset": dataset.as_dict(), "protocol": PROTOCOL_VERSION, "metrics": metrics,
+        "timing": read_timing(timing) if timing is not None else None,
+        "curves": read_curves(curves) if curves is not None else None,
+        "date": (date or dt.datetime.now(dt.timezone.utc).date()).isoformat(),
+        "url": _check_url(url), "notes": _check_notes(notes),
+    }
+    if raw is not None:
+        entry["predictions_sha256"] = hashlib.sha256(raw).hexdigest()
+    validate_entry(entry, str(out))
+    atomic_write_json(out, entry, force=replace, indent=1)
+    log.info("wrote %s", out)
+    return out
+
+
+def submit_run(run_dir: str | Path, name: str, data_root: str | Path | None = None, split: str = "test",
+               **options) -> Path:
+    """Submit a runner output folder: its `predictions.json`, plus `timing.json` and `curves.csv` if present."""
+    run_dir = Path(run_dir)
+    timing, curves = run_dir / "timing.json", run_dir / "curves.csv"
+    options.setdefault("timing", timing if timing.is_file() else None)
+    options.setdefault("curves", curves if curves.is_file() else None)
+    return submit(run_dir / "predictions.json", name, data_root, split, **options)
+
+
+def read_timing(source: str | Path | Mapping) -> dict[str, Any]:
+    """The runner's `timing.json` as a flat object of scalars (nested keys joined by dots)."""
+    where = str(source) if not isinstance(source, Mapping) else "<timing>"
+    if isinstance(source, Mapping):
+        timing = source
+    else:
+        try:
+            timing = json.loads(Path(source).read_text(encoding="utf-8-sig"))
+        except FileNotFoundError:
+            raise EntryError(f"{where}: file not found") from None
+        except (json.JSONDecodeError, UnicodeDecodeError) as e:
+            raise EntryError(f"{where}: malformed JSON: {e}") from None
+    if not isinstance(timing, Mapping):
+        raise EntryError(f"{where}: expected a JSON object")
+    flat: dict[str, Any] = {}
+    _flatten(timing, "", flat, where)
+    unit = flat.get("unit")
+    if unit is not None:
+        rate = flat.get(f"{unit}_per_s")
+        if rate is not None and not (isinstance(rate, (int, float)) and rate > 0):
+            raise EntryError(f"{where}: field {unit}_per_s: must be a positive number, got {rate!r}")
+    return flat
+
+
+def read_curves(source: str | Path | pd.DataFrame) -> list[dict[str, Any]]:
+    """Rows of the runner's `curves.csv` (one per perturbation: kind, value, metrics) as JSON-ready dicts."""
+    where = str(source) if not isinstance(source, pd.DataFrame) else "<curves>"
+    if isinstance(source, pd.DataFrame):
+        df = source
+    else:
+        try:
+            df = pd.read_csv(source)
+        except FileNotFoundError:
+            raise EntryError(f"{where}: file not found") from None
+        except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as e:
+            raise EntryError(f"{where}: not a CSV table: {e}") from None
+    missing = [c for c in CURVE_KEY_COLUMNS if c not in df.columns]
+    if missing:
+        raise EntryError(f"{where}: missing column(s) {', '.join(missing)}")
+    rows = []
+    for i, record in enumerate(df.to_dict(orient="records")):
+        row: dict[str, Any] = {}
+        for key, value in record.items():
+            if isinstance(value, float) and math.isnan(value):
+                value = None
+            elif hasattr(value, "item"):
+                value = value.item()  # numpy scalar → Python
+            if isinstance(value, float) and not math.isfinite(value):
+                raise EntryError(f"{where}: row {i}, column {key}: {value} is not a finite number")
+            row[str(key)] = value
+        if not isinstance(row["kind"], str) or not isinstance(row["value"], (int, float)):
+            raise EntryError(f"{where}: row {i}: 'kind' must be text and 'value' a number")
+        rows.append(row)
+    return rows
+
+
+def _flatten(obj: Mapping, prefix: str, out: dict[str, Any], where: str) -> None:
+    for key, value in obj.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, Mapping):
+            _flatten(value, f"{name}.", out, where)
+        elif value is None or isinstance(value, (str, bool, int, float)):
+            if isinstance(value, float) and not math.isfinite(value):
+                raise EntryError(f"{where}: field {name}: {value} is not a finite number")
+            out[name] = value
+        else:
+            raise EntryError(f"{where}: field {name}: expected a number, text or an object")
+
+
+def _check_same_dataset(dataset: DatasetIdentity, entries_dir: str | Path, slug: str) -> None:
+    """Refuse a dataset whose hash differs from the one the board's entries of that dataset name were scored on."""
+    if not Path(entries_dir).is_dir():
+        return
+    for other in load_entries(entries_dir):
+        if other["slug"] == slug or other["dataset"]["name"] != dataset.name:
+            continue
+        if other["dataset"]["content_hash"] != dataset.content_hash:
+            raise EntryError(
+                f"dataset {dataset.name!r}: content hash {dataset.content_hash} does not match "
+                f"{other['dataset']['content_hash']}, the hash entry {other['name']!r} was scored on; "
+                "scores on different data cannot share a table (rebuild the dataset with the same seed)")
+
+
+def _check_url(url: str | None) -> str | None:
+    if url is None:
+        return None
+    if not (url.startswith("https://") or url.startswith("http://")) or any(c in url for c in " <>\"'"):
+        raise EntryError(f"--url {url!r}: must be an http(s) address without spaces or quotes")
+    return url
+
+
+def _check_notes(notes: str | None) -> str | None:
+    if notes is not None and len(notes) > MAX_NOTES_LENGTH:
+        raise EntryError(f"--notes: longer than {MAX_NOTES_LENGTH} characters")
+    return notes
+
+
+def _default_root() -> Path:
+    from benchmark.defaults import default_dataset_root
+
+    return default_dataset_root()
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m leaderboard.submit", description=__doc__.splitlines()[0])
+    p.add_argument("--pred", required=True, type=Path, help="prediction JSON (DESIGN §5)")
+    p.add_argument("--name", required=True, help="entry name shown on the board (no path separators)")
+    p.add_argument("--data", type=Path, help="dataset root (default: the embedded Pointer-Synth dataset)")
+    p.add_argument("--split", default="test", help="split to score on (default: test)")
+    p.add_argument("--url", help="http(s) link to the method's paper or code")
+    p.add_argument("--notes", help="one line of notes shown with the entry")
+    p.add_argument("--timing", type=Path, help="the runner's timing.json (fps and model size)")
+    p.add_argument("--curves", type=Path, help="the runner's curves.csv (perturbation curves)")
+    p.add_argument("--dataset-hash", help="refuse unless the dataset's meta.json content hash equals this")
+    p.add_argument("--entries", type=Path, default=ENTRIES_DIR, help="entries folder (default: %(default)s)")
+    p.add_argument("--replace", action="store_true", help="overwrite an existing entry of the same name")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    logging.basicConfig(level=logging.INFO, format="%(message)s")
+    args = build_parser().parse_args(argv)
+    try:
+        out = submit(args.pred, args.name, args.data, args.split, url=args.url, notes=args.notes,
+                     timing=args.timing, curves=args.curves, expected_hash=args.dataset_hash,
+                     replace=args.replace, entries_dir=args.entries)
+    except (ValueError, FileExistsError) as e:  # EntryError, the scorer's PredictionError, a bad split
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    entry = json.loads(out.read_text(encoding="utf-8"))
+    m = entry["metrics"]
+    print(f"{out}: AP^vec {m['vector']['AP']:.3f}  AP^kp {m['oks']['AP']:.3f}  AP^vd {m['vds']['AP']:.3f}")
+    print("rebuild the board with: python -m leaderboard.build")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
