@@ -110,3 +110,89 @@ def test_uniform_patch_has_no_pointers(value):
 def test_blank_dial_has_no_pointers():
     image, _ = render_dial(560, 440, BBOX, [])
     assert read_in_image(HoughMethod(), image, BBOX) == []
+
+
+def test_two_needles_at_other_input_size():
+    image, pointers = render_dial(560, 440, BBOX, [(-130, 0.8), (-10, 0.65)])
+    found = read_in_image(HoughMethod(input_size=384), image, BBOX)
+    for tip, tail in pointers:
+        assert_found(found, tip, tail, math.sqrt(BBOX[2] * BBOX[3]))
+
+
+def test_light_needle_not_taken_from_flanks_when_both_polarities_run():
+    image, [(tip, tail)] = render_dial(560, 440, BBOX, [(60, 0.8)], light_face=False)
+    found = read_in_image(HoughMethod(params=HoughParams(polarity="both")), image, BBOX)
+    assert_found(found[:1], tip, tail, math.sqrt(BBOX[2] * BBOX[3]))
+
+
+def test_builtin_name_loads_and_predictions_are_plain_floats():
+    method = load_method("hough", input_size=128, checkpoint="ignored")
+    assert isinstance(method, HoughMethod) and method.input_size == 128 and method.model_size_mb() is None
+    image, _ = render_dial(560, 440, BBOX, [(45, 0.8)])
+    patch = warp_patch(image, patch_affine(BBOX, 128), 128)
+    [[p, *_]] = method.predict_patches(patch[None])
+    assert all(isinstance(v, float) for v in (*p.tip, *p.direction, p.score))
+    assert 0.0 < p.score <= 1.0 and math.isclose(math.hypot(*p.direction), 1.0)
+
+
+def test_deterministic():
+    image, _ = render_dial(560, 440, BBOX, [(-20, 0.8), (110, 0.6)])
+    patch = warp_patch(image, patch_affine(BBOX, SIZE), SIZE)
+    batch = np.stack([patch, patch])
+    first, second = HoughMethod().predict_patches(batch)
+    assert first == second == HoughMethod().predict_patches(patch[None])[0]
+
+
+def test_debug_dir_writes_images_for_the_first_patches(tmp_path):
+    image, _ = render_dial(560, 440, BBOX, [(30, 0.8)])
+    patch = warp_patch(image, patch_affine(BBOX, SIZE), SIZE)
+    folder = tmp_path / "debug"
+    method = HoughMethod(debug_dir=str(folder), debug_limit=2)
+    method.predict_patches(np.stack([patch] * 3))
+    names = sorted(p.name for p in folder.iterdir())
+    assert names == ["00000_binary_dark.png", "00000_lines.png", "00000_skeleton_dark.png",
+                     "00001_binary_dark.png", "00001_lines.png", "00001_skeleton_dark.png"]
+    skeleton = cv2.imread(str(folder / "00000_skeleton_dark.png"), cv2.IMREAD_GRAYSCALE)
+    binary = cv2.imread(str(folder / "00000_binary_dark.png"), cv2.IMREAD_GRAYSCALE)
+    assert skeleton.shape == (SIZE, SIZE) and 0 < np.count_nonzero(skeleton) < np.count_nonzero(binary)
+    lines = cv2.imread(str(folder / "00000_lines.png"))
+    assert lines.shape == patch.shape and not np.array_equal(lines, patch)
+
+
+def test_debug_dir_must_be_new_or_empty(tmp_path):
+    (tmp_path / "old.png").write_bytes(b"x")
+    with pytest.raises(FileExistsError, match="not empty"):
+        HoughMethod(debug_dir=str(tmp_path))
+
+
+@pytest.mark.parametrize("shape, dtype", [((2, 64, 64), np.uint8), ((1, 64, 48, 3), np.uint8),
+                                          ((1, 64, 64, 3), np.float32)])
+def test_bad_batches_are_rejected(shape, dtype):
+    with pytest.raises(ValueError, match="patches must be"):
+        HoughMethod(input_size=64).predict_patches(np.zeros(shape, dtype))
+
+
+@pytest.mark.parametrize("kwargs", [{"polarity": "red"}, {"block_frac": 0.0}, {"circle_quality": 1.5},
+                                    {"circle_min_frac": 0.6}, {"max_pointers": True}])
+def test_invalid_params_are_rejected(kwargs):
+    with pytest.raises(ValueError, match="HoughParams"):
+        HoughParams(**kwargs)
+
+
+def test_refine_segment_fits_a_subpixel_line_across_a_gap():
+    # Pixels of a line y = 0.1 x + 20.5 from x = 10 to 90 with a 4 px hole; the Hough guess is short and tilted.
+    xs = np.array([x for x in range(10, 91) if not 50 <= x < 54], float) + 0.5
+    points = np.column_stack([xs, np.floor(0.1 * xs + 20.5) + 0.5])
+    a, b, support = refine_segment(np.array([30.5, 22.5]), np.array([45.5, 25.5]), points, tol=2.0, gap=5.0)
+    assert a[0] == pytest.approx(10.5, abs=0.6) and b[0] == pytest.approx(90.5, abs=0.6)
+    assert math.degrees(math.atan2(b[1] - a[1], b[0] - a[0])) == pytest.approx(math.degrees(math.atan(0.1)), abs=0.5)
+    assert 0.9 < support <= 1.0
+
+
+def test_select_pointers_drops_duplicates_and_tails():
+    def line(angle, score):
+        u = (math.cos(math.radians(angle)), math.sin(math.radians(angle)))
+        return PointerLine((u[0] * 50, u[1] * 50), (0.0, 0.0), u, score, "dark")
+    chosen = select_pointers([line(0, 0.9), line(5, 0.8), line(178, 0.7), line(90, 0.6), line(200, 0.01)],
+                             HoughParams(max_pointers=3))
+    assert [p.score for p in chosen] == [0.9, 0.6]

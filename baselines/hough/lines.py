@@ -47,6 +47,11 @@ def _segment_distance(point: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
     return float(np.linalg.norm(point - (a + t * ab)))
 
 
+def _line_distance(point: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
+    ab = b - a
+    return float(abs(ab[0] * (point[1] - a[1]) - ab[1] * (point[0] - a[0])) / max(np.linalg.norm(ab), 1e-12))
+
+
 def refine_segment(a: np.ndarray, b: np.ndarray, points: np.ndarray, tol: float, gap: float,
                    iterations: int = 2) -> tuple[np.ndarray, np.ndarray, float] | None:
     """Least-squares fit of the skeleton pixels along segment a–b, grown along the line across gaps ≤ `gap`.
@@ -114,7 +119,8 @@ def pointer_candidates(skeleton: np.ndarray, binary: np.ndarray, centre: Rotatio
     out = []
     for x0, y0, x1, y1 in segments:
         a, b = np.array([x0, y0]), np.array([x1, y1])
-        if _segment_distance(c, a, b) > 2.0 * radius:
+        # A fragment of a pointer lies on a line through the centre; the refinement then grows it.
+        if _line_distance(c, a, b) > 1.5 * radius:
             continue
         refined = refine_segment(a, b, points, tol, gap)
         if refined is None:

@@ -31,8 +31,8 @@ class HoughParams:
     # Clean-up: connected components smaller than this share of S² are noise.
     min_component_frac: float = 0.0005
     # Probabilistic Hough transform on the skeleton: votes, shortest segment, largest gap.
-    hough_votes_frac: float = 0.05
-    min_line_frac: float = 0.12
+    hough_votes_frac: float = 0.08
+    min_line_frac: float = 0.08
     max_gap_frac: float = 0.02
     # Dial circle (rotation centre): radius range, how far its centre may sit from the patch
     # centre, and the HOUGH_GRADIENT_ALT circle "perfectness" (0–1).
