@@ -93,6 +93,20 @@ def mask_square(patch: np.ndarray, centre, side: float) -> np.ndarray:
     return out
 
 
+def zero_outside_content(patch: np.ndarray, scale: float) -> np.ndarray:
+    """Under scale s < 1, zero the border around the shrunk patch content: the paper pads with zeros.
+
+    The content is the centred square of side s·size; pixels whose centres fall outside it are zeroed.
+    """
+    if scale >= 1.0:
+        return patch
+    size = patch.shape[0]
+    outside = mask_square(np.ones(patch.shape[:2], bool), (size / 2.0, size / 2.0), scale * size)
+    out = patch.copy()
+    out[outside] = 0
+    return out
+
+
 @dataclass(frozen=True)
 class Perturbation:
     """One of the paper's input perturbations (Figs. 5–6): none, scale=s, mask_tip=γ or mask_tail=γ."""

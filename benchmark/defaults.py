@@ -1,0 +1,57 @@
+"""The embedded default dataset: Pointer-Synth v1, generated once (seed 0) into a cache folder and reused.
+
+`default_dataset_root()` names the folder (`$POINTER10K_CACHE/pointer-synth-v1`, default
+`~/.cache/pointer10k/pointer-synth-v1`); `ensure_default_dataset()` builds it when missing. Two
+processes asking at once are serialised by a lock file, and the generator writes into a temporary
+folder that is renamed at the end, so nobody ever sees half a dataset.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import logging
+import os
+from pathlib import Path
+
+log = logging.getLogger(__name__)
+
+DEFAULT_DATASET_NAME = "pointer-synth-v1"
+DEFAULT_N_IMAGES = 5440
+DEFAULT_SEED = 0
+CACHE_ENV = "POINTER10K_CACHE"
+
+
+def cache_dir() -> Path:
+    """The suite's cache folder: `$POINTER10K_CACHE`, else `~/.cache/pointer10k`."""
+    env = os.environ.get(CACHE_ENV)
+    return Path(env).expanduser() if env else Path.home() / ".cache" / "pointer10k"
+
+
+def default_dataset_root() -> Path:
+    return cache_dir() / DEFAULT_DATASET_NAME
+
+
+def is_complete(root: Path) -> bool:
+    """A built dataset has its `meta.json` (written last by the builder) and the test annotations."""
+    return (root / "meta.json").is_file() and (root / "annotations" / "ann_test_pointer.json").is_file()
+
+
+def ensure_default_dataset(workers: int | None = None) -> Path:
+    """Return the default dataset's root, generating it first (with a progress bar) if it is missing."""
+    root = default_dataset_root()
+    if is_complete(root):
+        return root
+    root.parent.mkdir(parents=True, exist_ok=True)
+    with open(root.parent / f".{root.name}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)  # a second run waits here, then finds the finished dataset
+        try:
+            if not is_complete(root):
+                from pointer10k.synth import make_synthetic
+
+                log.info("building the default Pointer-Synth dataset (%d images, seed %d) into %s",
+                         DEFAULT_N_IMAGES, DEFAULT_SEED, root)
+                make_synthetic(root, n_images=DEFAULT_N_IMAGES, seed=DEFAULT_SEED, workers=workers,
+                               force=root.exists())
+        finally:
+            fcntl.flock(lock, fcntl.LOCK_UN)
+    return root

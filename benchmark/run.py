@@ -1,0 +1,63 @@
+"""`python -m benchmark.run --method vdn`: score a method on a split and print Table I and Table II lines."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+from pathlib import Path
+from typing import Sequence
+
+from pointer10k.groundtruth import DatasetError
+
+from .runner import DEFAULT_BATCH_SIZE, run, table_two_line
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="python -m benchmark.run",
+        description="Run a pointer detection method on a split, score it (OKS, VDS, vector AP) and write "
+                    "predictions.json, metrics.json, timing.json, table.md and table.csv to a run folder.")
+    parser.add_argument("--method", default="vdn",
+                        help="vdn, hough, or a plugin as package.module:ClassName (default vdn)")
+    parser.add_argument("--data", type=Path,
+                        help="dataset root (DESIGN §2 layout); default: the embedded Pointer-Synth set, built on first use")
+    parser.add_argument("--split", default="test", help="train, val or test (default test)")
+    parser.add_argument("--checkpoint", type=Path, help="model weights for methods that take them (vdn)")
+    parser.add_argument("--perturb", metavar="KIND=V", help="scale=0.5, mask_tip=5 or mask_tail=11 (DESIGN §7)")
+    parser.add_argument("--limit", type=int, help="only the first N images of the split")
+    parser.add_argument("--batch-size", type=int, default=DEFAULT_BATCH_SIZE,
+                        help=f"patches per method call (default {DEFAULT_BATCH_SIZE})")
+    parser.add_argument("--device", help="cpu or cuda (methods that use torch)")
+    parser.add_argument("--out", type=Path,
+                        help="run folder (default results/<method>-<split>[-<perturbation>])")
+    parser.add_argument("--visualize", type=int, default=0, metavar="K",
+                        help="also write visualize.png: K patches with ground truth and detections, failures in red")
+    parser.add_argument("--force", action="store_true", help="replace an existing run folder")
+    parser.add_argument("--quiet", action="store_true", help="no progress bars or log lines, only the tables")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(level=logging.WARNING if args.quiet else logging.INFO, format="%(message)s")
+    try:
+        result = run(args.method, args.data, args.split, checkpoint=args.checkpoint, perturb=args.perturb,
+                     limit=args.limit, batch_size=args.batch_size, device=args.device, out=args.out,
+                     visualize=args.visualize, force=args.force, progress=not args.quiet)
+    except (DatasetError, ValueError, FileExistsError, FileNotFoundError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    from .tables import table_text
+
+    print(f"data: {result.timing['data']} ({result.timing['split']})")
+    print(f"Table I  {result.timing['method']} on {result.timing['split']} ({result.timing['perturbation']})")
+    print(table_text(result.table))
+    print(table_two_line(result.metrics, result.timing))
+    if result.out_dir is not None:
+        print(f"results: {result.out_dir}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,1 @@
+"""Example plugin methods for `python -m benchmark.run --method package.module:ClassName`."""
