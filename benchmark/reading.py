@@ -13,13 +13,15 @@ Points are continuous image coordinates (pixel (i, j) covers [i, i+1) × [j, j+1
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Sequence
+from pathlib import Path
+from typing import Any, Iterable, Mapping, Sequence
 
 import cv2
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from benchmark.geometry import apply_affine, patch_affine, warp_patch
+from pointer10k.groundtruth import DatasetError, read_json
 
 Point = tuple[float, float]
 Box = tuple[float, float, float, float]
@@ -37,6 +39,8 @@ DEGENERATE_HOMOGRAPHY = "degenerate_homography"  # the model folds, flips or col
 # the tail is unknown: a tip drawn just beyond the scale still crosses it, while the far side of a
 # wide (> 180°) scale stays out of reach.
 RAY_BACKOFF = 0.25
+# A scale whose ends lie closer than this fraction of its extent is a full circle.
+CLOSED_TOLERANCE = 0.02
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -77,6 +81,11 @@ class Scale:
     def span(self) -> float:
         """|last value − first value|: the unit of the reading error (% of span)."""
         return float(abs(self.values[-1] - self.values[0]))
+
+    @property
+    def closed(self) -> bool:
+        """A full-circle scale (water meters): its last point is its first, and readings wrap around."""
+        return bool(np.hypot(*(self.points[-1] - self.points[0])) <= CLOSED_TOLERANCE * self.extent)
 
     @property
     def extent(self) -> float:
@@ -171,6 +180,14 @@ def scale_crossing(scale: Scale, tip, direction, tail=None, backoff: float | Non
     point = a[q] + fraction * ab[q]
     return Crossing(point=(float(point[0]), float(point[1])), segment=q, fraction=fraction,
                     value=eq2_value(scale, q, point))
+
+
+def reading_error(scale: Scale, predicted: float, true: float) -> float:
+    """Signed reading error as % of the scale's span; on a full-circle scale it wraps (9.9 vs 0.1 of 10 is 2 %)."""
+    error = predicted - true
+    if scale.closed:
+        error = (error + scale.span / 2.0) % scale.span - scale.span / 2.0
+    return 100.0 * error / scale.span
 
 
 def nearest_dial(scales: Sequence[Scale], tip) -> int:
@@ -322,3 +339,171 @@ def plausible_homography(homography: np.ndarray, template_box: Box, image_box: B
     area = 0.5 * abs(np.dot(quad[:, 0], np.roll(quad[:, 1], -1)) - np.dot(quad[:, 1], np.roll(quad[:, 0], -1)))
     target = float(image_box[2] * image_box[3])
     return target > 0 and 1.0 / max_area_ratio <= area / target <= max_area_ratio
+
+
+# ---------------------------------------------------------------------------------------------------
+# Templates (VIA projects of frontal images with scale points)
+
+VALUE_ATTRIBUTE = "value"      # region attribute of a scale point: its scale value
+DIAL_ATTRIBUTE = "dial"        # optional region attribute grouping the scale points of one dial
+TYPE_ATTRIBUTE = "meter_type"  # file attribute naming the template (else the image's file stem)
+_VIA3_SHAPES = {1: "point", 2: "rect"}
+
+
+@dataclass(frozen=True)
+class TemplateMeter:
+    """One labelled meter of a template: its box and the scale of each of its dials."""
+
+    bbox: Box
+    dials: tuple[Scale, ...]
+
+
+@dataclass(frozen=True)
+class Template:
+    """A frontal template image (of a meter type or a checkpoint) with its labelled meters."""
+
+    name: str
+    image_path: Path
+    meters: tuple[TemplateMeter, ...]
+
+    def image(self) -> np.ndarray:
+        image = cv2.imread(str(self.image_path), cv2.IMREAD_COLOR)
+        if image is None:
+            raise DatasetError(f"{self.image_path}: template '{self.name}': image missing or unreadable")
+        return image
+
+
+def load_templates(source: str | Path) -> dict[str, Template]:
+    """Templates by name from a VIA project (or a folder of them) labelled with the convention below.
+
+    Per image: `rect` regions are meters; `point` regions carrying a numeric `value` region attribute
+    are scale points, each belonging to the smallest box that contains it and grouped into dials by
+    an optional `dial` region attribute; the file attribute `meter_type` names the template (else the
+    image's file stem). Image paths are relative to the project file's folder.
+    """
+    source = Path(source)
+    files = sorted(source.glob("*.json")) if source.is_dir() else [source]
+    if not files:
+        raise DatasetError(f"{source}: no VIA project (*.json) found")
+    templates: dict[str, Template] = {}
+    for path in files:
+        for template in _templates_of(path):
+            if template.name in templates:
+                raise DatasetError(f"{path}: template '{template.name}' is defined twice "
+                                   f"(also by {templates[template.name].image_path})")
+            templates[template.name] = template
+    return templates
+
+
+def _templates_of(path: Path) -> list[Template]:
+    """Templates of one VIA 2 project / VIA 2 export / VIA 3 project file."""
+    data = read_json(path)
+    if isinstance(data, dict) and "_via_img_metadata" in data:
+        entries = _via2_entries(path, data["_via_img_metadata"])
+    elif isinstance(data, dict) and {"file", "view", "metadata"} <= data.keys():
+        entries = _via3_entries(path, data)
+    elif isinstance(data, dict) and data and all(isinstance(v, dict) and "filename" in v for v in data.values()):
+        entries = _via2_entries(path, data)
+    else:
+        raise DatasetError(f"{path}: not a VIA 2 or VIA 3 project")
+    return [_template(path, *entry) for entry in entries]
+
+
+def _via2_entries(path: Path, metadata: Any) -> Iterable[tuple[str, dict, list]]:
+    if not isinstance(metadata, dict):
+        raise DatasetError(f"{path}: '_via_img_metadata' must be an object keyed by filename+size")
+    for key, entry in metadata.items():
+        if not isinstance(entry, dict) or not isinstance(entry.get("filename"), str):
+            raise DatasetError(f"{path}: entry {key!r}: field 'filename' is missing")
+        image = entry["filename"]
+        regions = []
+        for k, r in enumerate(entry.get("regions") or []):
+            shape = (r.get("shape_attributes") or {}) if isinstance(r, dict) else {}
+            where = f"image '{image}': region #{k} ({shape.get('name', '?')})"
+            if shape.get("name") == "rect":
+                coords = [shape.get(f) for f in ("x", "y", "width", "height")]
+            elif shape.get("name") == "point":
+                coords = [shape.get("cx"), shape.get("cy")]
+            else:
+                continue  # pointers or other shapes in a template project are not part of the template
+            regions.append((where, shape["name"], coords, r.get("region_attributes") or {}))
+        yield image, entry.get("file_attributes") or {}, regions
+
+
+def _via3_entries(path: Path, data: dict) -> Iterable[tuple[str, dict, list]]:
+    names = {str(k): str(a.get("aname", k)) for k, a in (data.get("attribute") or {}).items()}
+    files = {str(k): f for k, f in data["file"].items()}
+    view_image = {str(v): files[str(view["fid_list"][0])]["fname"] for v, view in data["view"].items()}
+    entries: dict[str, tuple[dict, list]] = {v: ({}, []) for v in view_image}
+    for mid, m in data["metadata"].items():
+        vid = str(m.get("vid"))
+        if vid not in entries:
+            raise DatasetError(f"{path}: metadata {mid!r}: view {vid!r} is not in 'view'")
+        attributes = {names.get(str(k), str(k)): v for k, v in (m.get("av") or {}).items()}
+        xy = m.get("xy") or []
+        if not xy:
+            entries[vid][0].update(attributes)
+        elif xy[0] in _VIA3_SHAPES:
+            shape = _VIA3_SHAPES[xy[0]]
+            entries[vid][1].append((f"image '{view_image[vid]}': metadata {mid!r} ({shape})", shape, list(xy[1:]),
+                                    attributes))
+    for vid, image in view_image.items():
+        yield image, *entries[vid]
+
+
+def _number(value: Any, ctx: str, field: str) -> float:
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        number = float("nan")
+    if not np.isfinite(number):
+        raise DatasetError(f"{ctx}: field '{field}' must be a finite number, got {value!r}")
+    return number
+
+
+def _template(path: Path, image: str, file_attributes: Mapping, regions: list) -> Template:
+    """Assemble one template: give each scale point to the smallest box containing it, group by dial."""
+    boxes: list[Box] = []
+    points: list[tuple[str, Point, float, str]] = []
+    for where, shape, coords, attributes in regions:
+        ctx = f"{path}: {where}"
+        if shape == "rect":
+            if len(coords) != 4:
+                raise DatasetError(f"{ctx}: a meter box needs x, y, width, height")
+            x, y, w, h = (_number(c, ctx, f) for c, f in zip(coords, ("x", "y", "width", "height")))
+            if w <= 0 or h <= 0:
+                raise DatasetError(f"{ctx}: meter box has zero or negative size ({w} x {h})")
+            boxes.append((x, y, w, h))
+        else:
+            if len(coords) != 2:
+                raise DatasetError(f"{ctx}: a scale point needs cx, cy")
+            if VALUE_ATTRIBUTE not in attributes:
+                raise DatasetError(f"{ctx}: a scale point needs region attribute '{VALUE_ATTRIBUTE}'")
+            xy = (_number(coords[0], ctx, "cx"), _number(coords[1], ctx, "cy"))
+            points.append((ctx, xy, _number(attributes[VALUE_ATTRIBUTE], ctx, VALUE_ATTRIBUTE),
+                           str(attributes.get(DIAL_ATTRIBUTE, "")).strip()))
+    name = str(file_attributes.get(TYPE_ATTRIBUTE, "")).strip() or Path(image).stem
+    if not boxes:
+        raise DatasetError(f"{path}: image '{image}': template '{name}' has no meter box (rect region)")
+    dials: list[dict[str, list[tuple[Point, float]]]] = [{} for _ in boxes]
+    for ctx, xy, value, dial in points:
+        inside = [i for i, (x, y, w, h) in enumerate(boxes) if x <= xy[0] <= x + w and y <= xy[1] <= y + h]
+        if not inside:
+            raise DatasetError(f"{ctx}: scale point ({xy[0]:g}, {xy[1]:g}) lies in no meter box")
+        owner = min(inside, key=lambda i: boxes[i][2] * boxes[i][3])
+        dials[owner].setdefault(dial, []).append((xy, value))
+    meters = []
+    for k, (box, by_dial) in enumerate(zip(boxes, dials)):
+        if not by_dial:
+            raise DatasetError(f"{path}: image '{image}': meter box #{k} of template '{name}' has no scale points")
+        scales = []
+        for dial, labelled in sorted(by_dial.items()):
+            try:
+                scales.append(Scale.from_unordered([p for p, _ in labelled], [v for _, v in labelled], dial))
+            except ValueError as e:
+                raise DatasetError(f"{path}: image '{image}': meter box #{k}, dial {dial!r}: {e}") from None
+        meters.append(TemplateMeter(box, tuple(scales)))
+    image_path = (path.parent / image).resolve()
+    if path.parent.resolve() not in image_path.parents:
+        raise DatasetError(f"{path}: image '{image}' escapes the template folder")
+    return Template(name=name, image_path=image_path, meters=tuple(meters))

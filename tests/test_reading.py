@@ -1,12 +1,15 @@
 """The reading pipeline of Sec. III-A: Eq. 2, ray/scale crossings, box assignment, homography recovery."""
 
+import json
+
+import cv2
 import numpy as np
 import pytest
-import cv2
 
+from pointer10k.groundtruth import DatasetError
 from benchmark.reading import (
     DEGENERATE_HOMOGRAPHY, FEW_KEYPOINTS, HomographyMatcher, Scale, assign_boxes, eq2_value,
-    nearest_dial, plausible_homography, project_points, scale_crossing,
+    load_templates, nearest_dial, plausible_homography, project_points, reading_error, scale_crossing,
 )
 
 
@@ -198,3 +201,71 @@ def test_folded_mirrored_or_collapsed_homographies_are_implausible():
                                     box, box)  # mirrored
     assert not plausible_homography(np.diag([0.05, 0.05, 1.0]), box, box)  # collapsed to a speck
     assert not plausible_homography(np.array([[1, 0, 0], [0, 1, 0], [-0.02, 0, 1.0]]), box, box)  # past the horizon
+
+
+def test_full_circle_scales_wrap_the_error():
+    closed = _arc_scale(np.arange(11.0), start_deg=90.0, sweep_deg=360.0)
+    assert closed.closed and closed.span == 10.0
+    assert reading_error(closed, 9.9, 0.1) == pytest.approx(-2.0)
+    assert reading_error(closed, 0.1, 9.9) == pytest.approx(2.0)
+    open_scale = _arc_scale(np.arange(11.0))
+    assert not open_scale.closed and reading_error(open_scale, 9.9, 0.1) == pytest.approx(98.0)
+
+
+# --- templates from VIA ------------------------------------------------------------------------------
+
+def _point(x, y, value, **extra):
+    return {"shape_attributes": {"name": "point", "cx": x, "cy": y}, "region_attributes": {"value": str(value), **extra}}
+
+
+def _rect(x, y, w, h):
+    return {"shape_attributes": {"name": "rect", "x": x, "y": y, "width": w, "height": h}, "region_attributes": {}}
+
+
+def _via2(tmp_path, regions, name="dual.png", meter_type="synth-dual-007"):
+    cv2.imwrite(str(tmp_path / name), _dial_template(200))
+    project = {"_via_settings": {}, "_via_attributes": {}, "_via_data_format_version": "2.0.10",
+               "_via_img_metadata": {f"{name}1234": {"filename": name, "size": 1234, "regions": regions,
+                                                    "file_attributes": {"meter_type": meter_type}}}}
+    (tmp_path / "templates.json").write_text(json.dumps(project))
+    return tmp_path / "templates.json"
+
+
+def test_via2_template_groups_scale_points_by_box_and_dial(tmp_path):
+    regions = [_rect(0, 0, 200, 100), _rect(10, 10, 80, 80),
+               _point(30, 50, 2, dial="a"), _point(20, 60, 0, dial="a"), _point(40, 40, 4, dial="a"),
+               _point(50, 60, 10, dial="b"), _point(60, 50, 20, dial="b"),
+               _point(150, 50, 0.5), _point(170, 50, 1.5)]
+    (template,) = load_templates(_via2(tmp_path, regions)).values()
+    assert template.name == "synth-dual-007" and template.image().shape == (200, 200, 3)
+    outer, inner = template.meters
+    assert [d.name for d in inner.dials] == ["a", "b"] and len(outer.dials) == 1
+    np.testing.assert_array_equal(inner.dials[0].values, [0.0, 2.0, 4.0])
+    np.testing.assert_array_equal(inner.dials[0].points[0], [20.0, 60.0])
+    assert outer.dials[0].span == 1.0
+
+
+def test_via3_template_is_read_too(tmp_path):
+    cv2.imwrite(str(tmp_path / "t.jpg"), _dial_template(100))
+    project = {"project": {"data_format_version": "3.1.1"}, "config": {},
+               "attribute": {"1": {"aname": "value", "anchor_id": "FILE1_Z0_XY1"}},
+               "file": {"1": {"fid": "1", "fname": "t.jpg"}}, "view": {"1": {"fid_list": ["1"]}},
+               "metadata": {"1_a": {"vid": "1", "xy": [2, 5, 5, 90, 90], "av": {}},
+                            "1_b": {"vid": "1", "xy": [1, 20, 70], "av": {"1": "0"}},
+                            "1_c": {"vid": "1", "xy": [1, 80, 70], "av": {"1": "100"}}}}
+    (tmp_path / "v3.json").write_text(json.dumps(project))
+    (template,) = load_templates(tmp_path / "v3.json").values()
+    assert template.name == "t" and template.meters[0].dials[0].span == 100.0
+
+
+@pytest.mark.parametrize("regions, message", [
+    ([_rect(0, 0, 50, 50), {"shape_attributes": {"name": "point", "cx": 5, "cy": 5}, "region_attributes": {}}],
+     "region #1 \\(point\\): a scale point needs region attribute 'value'"),
+    ([_rect(0, 0, 50, 50), _point(5, 5, 0), _point(80, 5, 1)], "region #2 .*lies in no meter box"),
+    ([_rect(0, 0, 50, 50), _point(5, 5, 0), _point(10, 5, 0)], "monotonic"),
+    ([_rect(0, 0, 50, 50), _point(5, 5, "high"), _point(10, 5, 0)], "field 'value' must be a finite number"),
+    ([_point(5, 5, 0)], "no meter box"),
+])
+def test_template_errors_name_file_image_and_region(tmp_path, regions, message):
+    with pytest.raises(DatasetError, match=message):
+        load_templates(_via2(tmp_path, regions))
