@@ -1,0 +1,61 @@
+"""Peak extraction and the mapping of tips back to original image coordinates."""
+
+import numpy as np
+import pytest
+import torch
+
+from baselines.vdn.inference import Peak, extract_peaks, peaks_to_image
+from baselines.vdn.targets import make_targets
+from benchmark.geometry import apply_affine, apply_linear, patch_affine
+
+
+def maps(tips, directions, size=64):
+    h, v = make_targets(tips, directions, size)
+    return torch.from_numpy(h)[None, None], torch.from_numpy(v)[None]
+
+
+def test_subpixel_peak_is_exact_for_a_gaussian():
+    heatmap, scalar = maps([(10.3, 20.7)], [(0.0, -1.0)])
+    [[peak]] = extract_peaks(heatmap, scalar)
+    assert (peak.x, peak.y) == pytest.approx((10.3, 20.7), abs=1e-4)
+    assert peak.score == pytest.approx(np.exp(-(0.2 ** 2 + 0.2 ** 2) / 18), abs=1e-5)
+    assert (peak.alpha, peak.beta) == pytest.approx((0.0, -1.0))
+
+
+def test_tip_maps_back_to_the_original_image_exactly():
+    bbox = (130.0, 47.0, 210.0, 180.0)
+    tip, tail = np.array([251.37, 118.62]), np.array([228.0, 160.5])
+    affine = patch_affine(bbox, 256)
+    tip_patch = apply_affine(affine, tip)
+    direction_patch = apply_linear(affine, tip - tail)
+    heatmap, scalar = maps([tip_patch / 4], [direction_patch])
+    [peaks] = extract_peaks(heatmap, scalar)
+    [(got_tip, got_direction, score)] = peaks_to_image(peaks, 4, affine)
+    assert got_tip == pytest.approx(tuple(tip), abs=1e-3)
+    d = np.asarray(got_direction) / np.hypot(*got_direction)
+    assert d == pytest.approx((tip - tail) / np.hypot(*(tip - tail)), abs=1e-5)
+    assert 0.9 < score <= 1
+
+
+def test_nms_keeps_peaks_three_pixels_apart_and_drops_weak_ones():
+    h = torch.zeros(1, 1, 32, 32)
+    v = torch.zeros(1, 2, 32, 32)
+    v[:, 0] = 1.0
+    h[0, 0, 10, 10], h[0, 0, 10, 12] = 0.9, 0.8  # 2 px apart: one survives
+    h[0, 0, 20, 10], h[0, 0, 20, 14] = 0.7, 0.6  # 4 px apart: both survive
+    h[0, 0, 5, 25] = 0.05  # below threshold
+    [peaks] = extract_peaks(h, v, threshold=0.1, min_distance=3)
+    assert [(int(p.x), int(p.y)) for p in peaks] == [(10, 10), (10, 20), (14, 20)]
+    assert [p.score for p in peaks] == pytest.approx([0.9, 0.7, 0.6])
+
+
+def test_peaks_are_per_patch_in_a_batch():
+    h1, v1 = maps([(8.5, 8.5), (40.5, 30.5)], [(1.0, 0.0), (0.0, 1.0)])
+    h2, v2 = maps([(20.5, 50.5)], [(-1.0, 0.0)])
+    result = extract_peaks(torch.cat([h1, h2]), torch.cat([v1, v2]))
+    assert [len(r) for r in result] == [2, 1]
+    assert (result[1][0].x, result[1][0].y, result[1][0].alpha) == pytest.approx((20.5, 50.5, -1.0))
+
+
+def test_peak_without_direction_is_dropped():
+    assert peaks_to_image([Peak(1.0, 1.0, 0.9, 0.0, 0.0)], 4, patch_affine((0, 0, 10, 10), 16)) == []
