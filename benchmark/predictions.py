@@ -1,10 +1,36 @@
-"""The prediction format of DESIGN §5: load, validate, save."""
+"""The prediction format of DESIGN §5: load, validate, save.
+
+Validation runs in two steps: the shipped JSON Schema (`prediction_schema.json`) checks the
+shape, then the semantic checks JSON Schema cannot express (finite numbers, a non-zero
+direction, a known image id). Every problem is reported with the record index, the field and
+the image id, and nothing is returned from a file that fails.
+"""
 
 from __future__ import annotations
 
+import json
+import logging
+import math
+from collections import Counter
 from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+from typing import Any, Collection, Iterable
+
+import jsonschema
+
+from pointer10k.fileio import atomic_write_json
+from pointer10k.protocol import MAX_DETS, PREDICTION_FORMAT, PREDICTION_VERSION, SPLIT_ALIASES
+
+log = logging.getLogger(__name__)
 
 Point = tuple[float, float]
+SCHEMA_PATH = Path(__file__).with_name("prediction_schema.json")
+_MAX_LISTED_ERRORS = 5
+
+
+class PredictionError(ValueError):
+    """A prediction file or record that does not follow DESIGN §5; the message names the record."""
 
 
 @dataclass(frozen=True)
@@ -16,3 +42,186 @@ class Prediction:
     direction: Point
     score: float
     meter_id: int | None = None
+
+
+@dataclass(frozen=True)
+class PredictionFile:
+    """A validated prediction file: the method and split it names (None for a bare list) and its records."""
+
+    method: str | None
+    split: str | None
+    predictions: list[Prediction]
+
+
+@lru_cache(maxsize=1)
+def prediction_schema() -> dict[str, Any]:
+    """The shipped JSON Schema of the prediction format (both the wrapped object and the bare list)."""
+    with open(SCHEMA_PATH, encoding="utf-8") as f:
+        return json.load(f)
+
+
+@lru_cache(maxsize=2)
+def _validator(form: str) -> jsonschema.Draft202012Validator:
+    """A validator for one form ('wrapped' or 'bare') of the schema, so error paths stay plain."""
+    schema = prediction_schema()
+    return jsonschema.Draft202012Validator({"$ref": f"#/$defs/{form}", "$defs": schema["$defs"]})
+
+
+def load_predictions(source: str | Path | Any, image_ids: Collection[int] | None = None) -> PredictionFile:
+    """Load and validate predictions from a path or an already-parsed JSON object.
+
+    `image_ids`, when given, is the set of ground-truth image ids; a record naming another id is
+    an error. Raises PredictionError naming the file, record index, field and image id.
+    """
+    if isinstance(source, (str, Path)):
+        name, doc = str(source), _read(Path(source))
+    else:
+        name, doc = "<predictions>", source
+
+    if isinstance(doc, list):
+        form, records = "bare", doc
+    elif isinstance(doc, dict):
+        form, records = "wrapped", doc.get("predictions")
+    else:
+        raise PredictionError(f"{name}: expected a JSON object with 'predictions' or a list of records, "
+                              f"got {type(doc).__name__}")
+
+    problems = [_describe(err, doc, form) for err in sorted(_validator(form).iter_errors(doc), key=_error_key)]
+    if not problems:
+        problems = _semantic_problems(records, image_ids)
+    if problems:
+        raise PredictionError(_summary(name, problems))
+
+    predictions = [_prediction(r) for r in records]
+    _warn_over_max_dets(name, predictions)
+    method = doc.get("method") if form == "wrapped" else None
+    split = doc.get("split") if form == "wrapped" else None
+    return PredictionFile(method=method, split=SPLIT_ALIASES.get(split, split), predictions=predictions)
+
+
+def save_predictions(path: str | Path, predictions: Iterable[Prediction], method: str, split: str,
+                     force: bool = False) -> Path:
+    """Validate `predictions` and write them atomically as the wrapped object of DESIGN §5."""
+    doc = {
+        "format": PREDICTION_FORMAT,
+        "version": PREDICTION_VERSION,
+        "method": method,
+        "split": SPLIT_ALIASES.get(split, split),
+        "predictions": [_record(p) for p in predictions],
+    }
+    load_predictions(doc)
+    return atomic_write_json(path, doc, force=force)
+
+
+def _read(path: Path) -> Any:
+    try:
+        with open(path, encoding="utf-8-sig") as f:
+            return json.load(f)
+    except FileNotFoundError:
+        raise PredictionError(f"{path}: file not found") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise PredictionError(f"{path}: malformed JSON: {e}") from None
+
+
+def _record(p: Prediction) -> dict[str, Any]:
+    record = {"image_id": int(p.image_id), "tip": [float(p.tip[0]), float(p.tip[1])],
+              "direction": [float(p.direction[0]), float(p.direction[1])], "score": float(p.score)}
+    if p.meter_id is not None:
+        record["meter_id"] = int(p.meter_id)
+    return record
+
+
+def _prediction(r: dict[str, Any]) -> Prediction:
+    tip = (float(r["tip"][0]), float(r["tip"][1]))
+    if "direction" in r:
+        direction = (float(r["direction"][0]), float(r["direction"][1]))
+    else:
+        direction = (tip[0] - float(r["tail"][0]), tip[1] - float(r["tail"][1]))
+    meter_id = r.get("meter_id")
+    return Prediction(image_id=int(r["image_id"]), tip=tip, direction=direction, score=float(r["score"]),
+                      meter_id=None if meter_id is None else int(meter_id))
+
+
+def _error_key(err: jsonschema.ValidationError) -> tuple:
+    return tuple((0, p) if isinstance(p, int) else (1, str(p)) for p in err.absolute_path)
+
+
+def _describe(err: jsonschema.ValidationError, doc: Any, form: str) -> str:
+    """A schema error in words: where (record, image id, field) and what is wrong."""
+    path = list(err.absolute_path)
+    if form == "wrapped":
+        if not path or path[0] != "predictions" or len(path) == 1:
+            if err.validator == "required":
+                return f"missing field {_missing(err)!r}"
+            return f"field {path[0]!r}: {err.message}" if path else err.message
+        path = path[1:]
+    if not path:
+        return f"'predictions': {err.message}"
+    index, rest = path[0], path[1:]
+    record = err.instance if not rest else _at(doc, form, index)
+    where = _where(index, record)
+    if not rest:
+        if err.validator == "required":
+            return f"{where}: missing field {_missing(err)!r}"
+        if err.validator == "oneOf" and isinstance(record, dict):
+            if "direction" in record and "tail" in record:
+                return f"{where}: fields 'direction' and 'tail' both given; give one of them"
+            return f"{where}: missing field 'direction' (or 'tail')"
+        return f"{where}: {err.message}"
+    element = f" element {rest[1]}" if len(rest) > 1 else ""
+    return f"{where}: field {rest[0]!r}{element}: {err.message}"
+
+
+def _at(doc: Any, form: str, index: int) -> Any:
+    records = doc if form == "bare" else doc["predictions"]
+    return records[index]
+
+
+def _where(index: int, record: Any) -> str:
+    image_id = record.get("image_id") if isinstance(record, dict) else None
+    return f"record #{index} (image_id {image_id})"
+
+
+def _missing(err: jsonschema.ValidationError) -> str:
+    present = err.instance if isinstance(err.instance, dict) else {}
+    return next((f for f in err.validator_value if f not in present), str(err.validator_value))
+
+
+def _semantic_problems(records: list[dict[str, Any]], image_ids: Collection[int] | None) -> list[str]:
+    """What the schema cannot check: unknown image ids, NaN/inf, a zero direction."""
+    known = None if image_ids is None else set(image_ids)
+    problems = []
+    for k, r in enumerate(records):
+        where = _where(k, r)
+        if known is not None and r["image_id"] not in known:
+            problems.append(f"{where}: field 'image_id': {r['image_id']} is not an image of the ground truth")
+        finite = True
+        for field in ("tip", "direction", "tail", "score"):
+            value = r.get(field)
+            numbers = value if isinstance(value, list) else [] if value is None else [value]
+            if not all(math.isfinite(v) for v in numbers):
+                problems.append(f"{where}: field {field!r}: {value} is not finite (NaN or inf)")
+                finite = False
+        if not finite:
+            continue
+        if "direction" in r and r["direction"][0] == 0 and r["direction"][1] == 0:
+            problems.append(f"{where}: field 'direction': zero vector has no direction")
+        if "tail" in r and r["tail"][0] == r["tip"][0] and r["tail"][1] == r["tip"][1]:
+            problems.append(f"{where}: field 'tail': equals the tip, so the pointer has no direction")
+    return problems
+
+
+def _summary(name: str, problems: list[str]) -> str:
+    listed = "\n  ".join(problems[:_MAX_LISTED_ERRORS])
+    more = len(problems) - _MAX_LISTED_ERRORS
+    tail = f"\n  … and {more} more" if more > 0 else ""
+    return f"{name}: {len(problems)} invalid prediction field(s); nothing was scored:\n  {listed}{tail}"
+
+
+def _warn_over_max_dets(name: str, predictions: list[Prediction]) -> None:
+    counts = Counter(p.image_id for p in predictions)
+    over = sorted(i for i, n in counts.items() if n > MAX_DETS)
+    if over:
+        log.warning("%s: %d image(s) have more than %d predictions (e.g. image_id %d with %d); only the top %d "
+                    "by score count (COCO maxDets)", name, len(over), MAX_DETS, over[0], counts[over[0]],
+                    MAX_DETS)

@@ -1,0 +1,68 @@
+"""`python -m benchmark.score`: score a prediction file against a split, print Table I, write metrics.json.
+
+Exit status 0 on success, 2 on invalid input (the message names the file, record, field and image
+id), 1 when the output exists and --force was not given.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+from pathlib import Path
+from typing import Sequence
+
+from pointer10k.fileio import OutputExistsError
+from pointer10k.groundtruth import DatasetError, load_coco, split_paths
+
+from .metrics import evaluate, save_metrics
+from .predictions import PredictionError, load_predictions
+from .tables import metrics_table, table_csv, table_markdown, table_text
+
+log = logging.getLogger("benchmark.score")
+FORMATS = {"text": table_text, "markdown": table_markdown, "csv": table_csv}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="python -m benchmark.score",
+        description="Score pointer predictions (DESIGN §5 format) with OKS, VDS and the joint vector metric.")
+    parser.add_argument("--pred", required=True, type=Path, help="prediction file (wrapped object or bare list)")
+    truth = parser.add_mutually_exclusive_group(required=True)
+    truth.add_argument("--data", type=Path, help="dataset root in the COCO layout (use with --split)")
+    truth.add_argument("--gt", type=Path, help="a COCO annotation file instead of --data/--split")
+    parser.add_argument("--split", default="test", help="split under --data: train, val or test (default test)")
+    parser.add_argument("--out", type=Path, help="write metrics.json here")
+    parser.add_argument("--force", action="store_true", help="replace an existing --out file")
+    parser.add_argument("--format", choices=sorted(FORMATS), default="text", help="table style printed (default text)")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    try:
+        gt_path = args.gt if args.gt is not None else split_paths(args.data, args.split)[0]
+        images = load_coco(gt_path)
+        predictions = load_predictions(args.pred, image_ids={im.id for im in images})
+        if args.out is not None and args.out.exists() and not args.force:
+            raise OutputExistsError(f"{args.out}: output already exists (use --force to replace it)")
+        metrics = evaluate(images, predictions.predictions)
+    except (PredictionError, DatasetError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    except ValueError as e:  # an unknown split name
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    except OutputExistsError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 1
+    sys.stdout.write(FORMATS[args.format](metrics_table(metrics)))
+    if args.out is not None:
+        save_metrics(args.out, metrics, force=args.force)
+        log.info("wrote %s", args.out)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
