@@ -178,6 +178,7 @@ def run(method: str | ImageMethod | PatchMethod = "vdn", data: str | Path | None
         visualize: int = 0, force: bool = False, progress: bool = True, seed: int = 0,
         write: bool = True) -> RunResult:
     """Score `method` on `split` of `data` (default: the embedded Pointer-Synth) and write the run folder."""
+    from .metrics import save_metrics
     from .tables import metrics_table, table_csv, table_markdown
 
     perturbation = perturb if isinstance(perturb, Perturbation) else Perturbation.parse(perturb)
@@ -221,8 +222,8 @@ def run(method: str | ImageMethod | PatchMethod = "vdn", data: str | Path | None
             if visualize:
                 from .visualize import draw_grid
 
-                draw_grid(records, inference, exported, tmp / "visualize.png")
-            fileio.atomic_write_json(tmp / "metrics.json", metrics)  # last: its presence means a complete run
+                draw_grid(records, inference, tmp / "visualize.png")
+            save_metrics(tmp / "metrics.json", metrics)  # last: its presence means a complete run
         log.info("wrote %s", out_dir)
     return RunResult(out_dir, metrics, timing, table, inference.predictions)
 

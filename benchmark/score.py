@@ -16,6 +16,7 @@ from pointer10k.fileio import OutputExistsError
 from pointer10k.groundtruth import DatasetError, load_coco, split_paths
 
 from .metrics import evaluate, save_metrics
+from .perturb import load_export, to_source
 from .predictions import PredictionError, load_predictions
 from .tables import metrics_table, table_csv, table_markdown, table_text
 
@@ -47,7 +48,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         predictions = load_predictions(args.pred, image_ids={im.id for im in images})
         if args.out is not None and args.out.exists() and not args.force:
             raise OutputExistsError(f"{args.out}: output already exists (use --force to replace it)")
-        metrics = evaluate(images, predictions.predictions)
+        scored = predictions.predictions
+        exported = load_export(gt_path)
+        if exported is not None:  # an exported perturbed patch set: score in the source's original pixels
+            images, scored = to_source(scored, exported, image_ids=[im.id for im in images])
+        metrics = evaluate(images, scored)
     except (PredictionError, DatasetError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

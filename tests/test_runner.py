@@ -1,0 +1,234 @@
+"""The one-command runner end to end on a tiny generated set: built-in methods, plugins, run folders
+written atomically, the embedded default dataset."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+import types
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from benchmark import defaults, run as run_cli
+from benchmark.geometry import Perturbation
+from benchmark.method import ImageMethod, MeterBox, PatchMethod, PointerEstimate
+from benchmark.predictions import load_predictions
+from benchmark.runner import default_out_dir, run
+from pointer10k.groundtruth import load_split
+from runner_tiny import DarkestPixelMethod, make_dataset
+
+REPO = Path(__file__).resolve().parents[1]
+RUN_FILES = {"predictions.json", "metrics.json", "timing.json", "table.md", "table.csv"}
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    return make_dataset(tmp_path_factory.mktemp("tiny") / "data", n_images=6)
+
+
+def test_hough_end_to_end_writes_a_complete_run_folder(tiny, tmp_path):
+    from benchmark.metrics import evaluate
+
+    out = tmp_path / "hough"
+    result = run("hough", tiny, "test", out=out, visualize=4, progress=False)
+    assert {p.name for p in out.iterdir()} == RUN_FILES | {"visualize.png"}
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics == result.metrics and metrics["n_images"] == 6
+    records, _ = load_split(tiny, "test")
+    assert metrics["n_pointers"] == sum(len(r.pointers) for r in records)
+    loaded = load_predictions(out / "predictions.json", image_ids={r.id for r in records})
+    assert loaded.split == "test_pointer" and len(loaded.predictions) == metrics["n_predictions"]
+    assert evaluate(records, loaded.predictions) == metrics
+    # The Hough baseline reads these clean dials: most tips land within OKS 0.5.
+    assert metrics["oks"]["AP50"] > 0.5
+    timing = json.loads((out / "timing.json").read_text())
+    assert timing["unit"] == "patches" and timing["patches_per_s"] > 0
+    assert timing["timed_items"] + timing["warmup_items"] >= sum(len(r.meters) for r in records)
+    assert {"numpy", "torch", "python"} <= set(timing["libraries"]) and timing["threads"]["torch"] >= 1
+    table_md = (out / "table.md").read_text()
+    assert all(row in table_md for row in ("OKS", "VDS", "Vector")) and f"{metrics['oks']['AP']:.3f}" in table_md
+    assert (out / "table.csv").read_text().count("\n") >= 4
+    assert (out / "visualize.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_vdn_end_to_end_with_a_tiny_checkpoint(tiny, tmp_path):
+    vdn = pytest.importorskip("baselines.vdn.method")
+    checkpoint = _tiny_vdn_checkpoint(tmp_path)
+    out = tmp_path / "vdn"
+    result = run("vdn", tiny, "test", checkpoint=checkpoint, out=out, batch_size=4, progress=False)
+    assert {p.name for p in out.iterdir()} == RUN_FILES
+    timing = json.loads((out / "timing.json").read_text())
+    assert timing["model_size_mb"] > 0 and timing["batch_size"] == 4 and timing["device"].startswith("cpu")
+    assert result.metrics["n_pointers"] > 0
+    assert isinstance(result.metrics["oks"]["AP"], float)
+    assert vdn.VDNMethod is not None
+
+
+def _tiny_vdn_checkpoint(tmp_path: Path) -> Path:
+    """A randomly initialised small VDN saved in the shipped checkpoint format."""
+    from baselines.vdn import checkpoint as ckpt, configs, model as vdn_model
+
+    import torch
+
+    config = configs.get_config("vdn_r18_256") if hasattr(configs, "get_config") else configs.CONFIGS["vdn_r18_256"]
+    torch.manual_seed(0)
+    net = vdn_model.build_model(config) if hasattr(vdn_model, "build_model") else vdn_model.VDN(config)
+    path = tmp_path / "tiny_vdn.pt"
+    ckpt.save_checkpoint(path, config, net)
+    return path
+
+
+class RecordingImageMethod(ImageMethod):
+    """A whole-image plugin that records what it is given and answers the meter centre, pointing right."""
+
+    name = "recording-image"
+
+    def __init__(self):
+        self.calls = []
+
+    def predict(self, image_bgr, meters):
+        self.calls.append((type(image_bgr), image_bgr.dtype, image_bgr.shape, list(meters)))
+        return [PointerEstimate(tip=(m.bbox[0] + m.bbox[2] / 2, m.bbox[1] + m.bbox[3] / 2), direction=(1.0, 0.0),
+                                score=0.5, meter_id=m.id) for m in meters]
+
+
+def test_methods_receive_pixels_and_boxes_only(tiny, tmp_path):
+    image_method = RecordingImageMethod()
+    result = run(image_method, tiny, "test", out=tmp_path / "img", progress=False)
+    records, _ = load_split(tiny, "test")
+    assert len(image_method.calls) == len(records)
+    for kind, dtype, shape, meters in image_method.calls:
+        assert kind is np.ndarray and dtype == np.uint8 and shape[2] == 3
+        assert all(type(m) is MeterBox and set(vars(m)) == {"id", "bbox"} for m in meters)
+    assert result.timing["unit"] == "images"
+    patch_method = DarkestPixelMethod(96)
+    run(patch_method, tiny, "test", perturb="mask_tip=5", out=tmp_path / "patch", batch_size=3, progress=False)
+    assert all(len(s) == 4 and s[1:] == (96, 96, 3) and s[0] <= 3 for s in patch_method.seen_shapes)
+
+
+def test_image_method_under_a_perturbation_reads_the_perturbed_patch(tiny, tmp_path):
+    image_method = RecordingImageMethod()
+    result = run(image_method, tiny, "test", perturb="scale=0.75", out=tmp_path / "img", progress=False)
+    assert result.timing["unit"] == "patches"
+    assert all(shape == (384, 384, 3) and len(meters) == 1 for _, _, shape, meters in image_method.calls)
+
+
+def test_plugin_from_examples_through_the_cli(tiny, tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(REPO)
+    out = tmp_path / "plugin"
+    code = run_cli.main(["--method", "examples.radial_ray:RadialRayMethod", "--data", str(tiny), "--split", "test",
+                         "--out", str(out), "--quiet"])
+    printed = capsys.readouterr().out
+    assert code == 0
+    assert "Table I" in printed and "Table II" in printed and "OKS" in printed and "VDS" in printed
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["n_predictions"] > 0
+    # The radial-ray example reads single needles on clean dials well.
+    assert metrics["vds"]["AP50"] > 0.5
+
+
+def test_existing_run_folder_needs_force(tiny, tmp_path, capsys):
+    out = tmp_path / "again"
+    args = ["--method", "hough", "--data", str(tiny), "--out", str(out), "--limit", "2", "--quiet"]
+    assert run_cli.main(args) == 0
+    stamp = (out / "metrics.json").stat().st_mtime_ns
+    assert run_cli.main(args) == 2
+    assert "--force" in capsys.readouterr().err
+    assert (out / "metrics.json").stat().st_mtime_ns == stamp
+    assert run_cli.main(args + ["--force"]) == 0
+
+
+def test_bad_inputs_exit_2_with_a_message(tiny, tmp_path, capsys):
+    assert run_cli.main(["--method", "hough", "--data", str(tmp_path / "missing"), "--quiet"]) == 2
+    assert "ann_test_pointer.json" in capsys.readouterr().err
+    assert run_cli.main(["--method", "nope.module:Thing", "--data", str(tiny), "--quiet"]) == 2
+    assert "nope.module" in capsys.readouterr().err
+    assert run_cli.main(["--method", "hough", "--data", str(tiny), "--perturb", "blur=3", "--quiet"]) == 2
+    assert "blur" in capsys.readouterr().err
+
+
+class FailingMethod(PatchMethod):
+    name = "failing"
+    input_size = 64
+
+    def __init__(self):
+        self.calls = 0
+
+    def predict_patches(self, patches):
+        self.calls += 1
+        if self.calls == 2:
+            raise RuntimeError("died in the middle of the run")
+        return [[] for _ in patches]
+
+
+def test_a_failed_run_leaves_nothing_behind(tiny, tmp_path):
+    out = tmp_path / "runs" / "failed"
+    with pytest.raises(RuntimeError):
+        run(FailingMethod(), tiny, "test", out=out, batch_size=1, progress=False)
+    assert not out.exists()
+    assert not out.parent.exists() or not list(out.parent.iterdir()), "no temporary folder may remain"
+
+
+SLOW_PLUGIN = textwrap.dedent('''
+    import os, time
+    from benchmark.method import PatchMethod
+
+    class SlowMethod(PatchMethod):
+        name = "slow"
+        input_size = 64
+
+        def predict_patches(self, patches):
+            open(os.environ["SLOW_MARKER"], "w").close()
+            time.sleep(120)
+            return [[] for _ in patches]
+''')
+
+
+def test_a_killed_run_leaves_no_metrics_json(tiny, tmp_path):
+    (tmp_path / "slow_plugin.py").write_text(SLOW_PLUGIN)
+    marker, out = tmp_path / "started", tmp_path / "killed"
+    env = {**os.environ, "PYTHONPATH": f"{tmp_path}{os.pathsep}{REPO}", "SLOW_MARKER": str(marker)}
+    proc = subprocess.Popen([sys.executable, "-m", "benchmark.run", "--method", "slow_plugin:SlowMethod",
+                             "--data", str(tiny), "--out", str(out), "--quiet"], cwd=REPO, env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 60
+        while not marker.exists() and time.monotonic() < deadline and proc.poll() is None:
+            time.sleep(0.05)
+        assert marker.exists(), "the slow plugin never started"
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+    assert not (out / "metrics.json").exists()
+    assert not out.exists()
+
+
+def test_default_out_dir_names_method_split_and_perturbation():
+    assert default_out_dir("vdn", "test_pointer", Perturbation()) == Path("results/vdn-test")
+    assert default_out_dir("hough", "val_pointer", Perturbation("scale", 0.5)) == Path("results/hough-val-scale_0.5")
+    assert default_out_dir("vdn", "test_pointer", Perturbation("mask_tail", 11)) == Path("results/vdn-test-mask_tail_11")
+
+
+def test_default_dataset_is_built_once_into_the_cache(tiny, tmp_path, monkeypatch):
+    import shutil
+
+    calls = []
+
+    def fake_make_synthetic(out_root, n_images=5440, seed=0, workers=None, force=False):
+        calls.append((Path(out_root), n_images, seed))
+        shutil.copytree(tiny, out_root)
+        return Path(out_root)
+
+    monkeypatch.setenv(defaults.CACHE_ENV, str(tmp_path / "cache"))
+    monkeypatch.setitem(sys.modules, "pointer10k.synth", types.SimpleNamespace(make_synthetic=fake_make_synthetic))
+    root = defaults.ensure_default_dataset()
+    assert root == tmp_path / "cache" / "pointer-synth-v1" and defaults.is_complete(root)
+    assert calls == [(root, 5440, 0)]
+    assert defaults.ensure_default_dataset() == root and len(calls) == 1
+    result = run(DarkestPixelMethod(64), None, "test", write=False, progress=False)
+    assert result.timing["data"] == str(root) and len(calls) == 1
