@@ -1,0 +1,138 @@
+"""VIA 2 project, VIA 2 export and VIA 3 project reading (DESIGN §3)."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from tooling_helpers import VIA2_EXPORT, VIA2_NESTED, VIA2_PROJECT, VIA3_PROJECT, via2_project, write_json
+
+from pointer10k import via
+
+
+def _content(images):
+    """Labels without provenance, in file-name order, for comparing readers."""
+    return [(im.file_name, im.meter_type, im.hard, im.source,
+             [(m.bbox, [(p.tip, p.tail) for p in m.pointers]) for m in im.meters])
+            for im in sorted(images, key=lambda im: im.file_name)]
+
+
+def test_via2_project_two_meters_and_a_two_pointer_meter():
+    images = {im.file_name: im for im in via.load(VIA2_PROJECT)}
+    assert sorted(images) == ["a.jpg", "b.png", "wide.jpg"]
+    a = images["a.jpg"]
+    assert [m.bbox for m in a.meters] == [(40, 50, 240, 220), (360, 100, 200, 200)]
+    first, second = a.meters
+    # first point is the tip, last point the tail, also for a three-point polyline
+    assert [(p.tip, p.tail) for p in first.pointers] == [((100.5, 80.25), (160, 170)), ((250, 200), (160, 160))]
+    assert [(p.tip, p.tail) for p in second.pointers] == [((400, 150), (460, 200))]
+    assert (a.meter_type, a.hard, a.source) == ("manometer", False, "real")
+    assert images["b.png"].hard is True
+
+
+def test_point_pairs_use_keypoint_and_pointer_attributes_and_option_ids():
+    b = next(im for im in via.load(VIA2_PROJECT) if im.file_name == "b.png")
+    (meter,) = b.meters
+    # the project stores radio option ids "1"/"2"; _via_attributes maps them to tip/tail
+    assert sorted((p.tip, p.tail) for p in meter.pointers) == [((150, 150), (300, 250)), ((450, 350), (300, 250))]
+
+
+def test_export_and_via3_read_the_same_labels_as_the_project():
+    reference = _content(via.load(VIA2_PROJECT))
+    assert _content(via.load(VIA2_EXPORT)) == reference
+    assert _content(via.load(VIA3_PROJECT)) == reference
+
+
+def test_nested_boxes_smallest_wins_and_closed_polygon_keeps_its_last_distinct_point():
+    (image,) = via.load(VIA2_NESTED)
+    outer, inner = image.meters
+    assert [(p.tip, p.tail) for p in outer.pointers] == [((100, 100), (400, 250))]
+    assert [(p.tip, p.tail) for p in inner.pointers] == [((350, 200), (400, 250)), ((480, 330), (410, 270))]
+    assert image.meter_type is None and image.hard is False and image.source is None
+
+
+def test_utf8_bom_is_read(tmp_path):
+    path = tmp_path / "bom.json"
+    path.write_bytes(b"\xef\xbb\xbf" + VIA2_PROJECT.read_bytes())
+    assert _content(via.load(path)) == _content(via.load(VIA2_PROJECT))
+
+
+def test_via1_style_regions_keyed_by_index(tmp_path):
+    project = via2_project()
+    entry = project["_via_img_metadata"]["wide.jpg91011"]
+    entry["regions"] = {str(i): r for i, r in enumerate(entry["regions"])}
+    images = via.load(write_json(tmp_path / "v1.json", project))
+    wide = next(im for im in images if im.file_name == "wide.jpg")
+    assert [(p.tip, p.tail) for p in wide.pointers] == [((1200.5, 400.5), (1400, 700))]
+
+
+def test_an_image_labelled_twice_is_an_error():
+    with pytest.raises(via.ViaError, match="labelled twice"):
+        via.load_many([VIA2_PROJECT, VIA2_EXPORT])
+
+
+@pytest.mark.parametrize("data, message", [
+    ({"_via_img_metadata": {}, "_via_data_format_version": "1.0.6"}, "unknown VIA version"),
+    ({"project": {"data_format_version": "4.0.0"}, "file": {}, "view": {}, "metadata": {}}, "unknown VIA version"),
+    ({"images": [], "annotations": []}, "unknown VIA format"),
+    ([1, 2, 3], "unknown VIA format"),
+])
+def test_unknown_formats_and_versions(tmp_path, data, message):
+    path = write_json(tmp_path / "x.json", data)
+    with pytest.raises(via.ViaError, match=message) as err:
+        via.load(path)
+    assert str(path) in str(err.value)
+
+
+def test_malformed_json_names_the_file(tmp_path):
+    path = tmp_path / "broken.json"
+    path.write_text('{"_via_img_metadata": {')
+    with pytest.raises(via.DatasetError, match="malformed JSON") as err:
+        via.load(path)
+    assert "broken.json" in str(err.value)
+
+
+def _with_regions(regions, filename="a.jpg"):
+    return {"_via_img_metadata": {f"{filename}1": {"filename": filename, "size": 1, "regions": regions,
+                                                 "file_attributes": {}}}}
+
+
+RECT = {"shape_attributes": {"name": "rect", "x": 0, "y": 0, "width": 100, "height": 100}, "region_attributes": {}}
+
+
+def _line(xs, ys):
+    return {"shape_attributes": {"name": "polyline", "all_points_x": xs, "all_points_y": ys}, "region_attributes": {}}
+
+
+def _point(x, y, **attrs):
+    return {"shape_attributes": {"name": "point", "cx": x, "cy": y}, "region_attributes": attrs}
+
+
+@pytest.mark.parametrize("regions, filename, message", [
+    ([RECT, _line([150, 50], [50, 50])], "a.jpg", r"region #1 \(polyline\): tip at \(150, 50\) lies in no meter box"),
+    ([_line([10, 50], [10, 50])], "a.jpg", "pointer.* but no meter box"),
+    ([RECT, _line([10], [10])], "a.jpg", r"region #1 \(polyline\): a pointer needs at least 2 points"),
+    ([RECT, _line([10, 10], [20, 20])], "a.jpg", r"region #1 \(polyline\): zero-length pointer"),
+    ([RECT], "../outside.jpg", "escapes the image folder"),
+    ([RECT], "/etc/passwd", "escapes the image folder"),
+    ([RECT, _point(10, 10, keypoint="tip", pointer="1")], "a.jpg", "pointer '1'.*exactly one tip and one tail"),
+    ([RECT, _point(10, 10, pointer="1")], "a.jpg", r"region #1 \(point\): a point region needs region attribute 'keypoint'"),
+    ([RECT, _point(10, 10, keypoint="tip")], "a.jpg", "needs region attribute 'pointer'"),
+    ([RECT, {"shape_attributes": {"name": "circle", "cx": 5, "cy": 5, "r": 3}, "region_attributes": {}}],
+     "a.jpg", "unsupported shape 'circle'"),
+    ([{"shape_attributes": {"name": "rect", "x": 0, "y": 0, "width": 0, "height": 10}, "region_attributes": {}}],
+     "a.jpg", "zero or negative size"),
+    ([RECT, _line([10, "x"], [10, 20])], "a.jpg", "must be a number"),
+])
+def test_bad_regions_name_file_image_and_region(tmp_path, regions, filename, message):
+    path = write_json(tmp_path / "bad.json", _with_regions(regions, filename))
+    with pytest.raises(via.ViaError, match=message) as err:
+        via.load(path)
+    assert str(path) in str(err.value) and filename in str(err.value)
+
+
+def test_via3_bad_region_names_the_metadata_id(tmp_path):
+    project = json.loads(VIA3_PROJECT.read_text())
+    project["metadata"]["1_p2"]["xy"] = [5, 400, 150, 400, 150]
+    with pytest.raises(via.ViaError, match=r"image 'a.jpg': metadata '1_p2' \(line\): zero-length pointer"):
+        via.load(write_json(tmp_path / "v3.json", project))
