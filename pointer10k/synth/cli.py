@@ -1,0 +1,51 @@
+"""`python -m pointer10k synth` and `make-synthetic`: thin argparse layers over `synthesize` and `make_synthetic`."""
+
+from __future__ import annotations
+
+import time
+
+from .generate import DEFAULT_IMAGES, make_synthetic, synthesize
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "synth", help="render Pointer-Synth images with VIA labels, extras.json and templates/",
+        description="Render procedural analog-meter photographs with exact labels: DIR/images/*.jpg, "
+                    "DIR/via_project.json (meter rects, pointer polylines tip → tail), DIR/extras.json (pivots, "
+                    "scale points, readings, true tails, template → image homographies), DIR/templates/.")
+    _common(p, "DIR", "output folder to create")
+    p.add_argument("--images", type=int, required=True, metavar="N", help="number of images")
+    p.set_defaults(func=_run_synth)
+    q = subparsers.add_parser(
+        "make-synthetic", help="synthesize and build the embedded default dataset (DESIGN §2 layout)",
+        description="Synthesize Pointer-Synth images, then build them like real data (VIA → COCO, 7:2:1 split "
+                    "with held-out hard types, ≤1280 px) into ROOT, with extras.json and templates/ alongside.")
+    _common(q, "ROOT", "dataset folder to create")
+    q.add_argument("--images", type=int, default=DEFAULT_IMAGES, metavar="N",
+                   help=f"number of images (default {DEFAULT_IMAGES}, like Pointer-10K)")
+    q.set_defaults(func=_run_make)
+
+
+def _common(p, metavar: str, help_out: str) -> None:
+    p.add_argument("--out", required=True, metavar=metavar, help=help_out)
+    p.add_argument("--seed", type=int, default=0, help="seed (default 0); same seed and arguments, same bytes")
+    p.add_argument("--types", default=None, metavar="T,...",
+                   help="meter families (round, square, window, dual, water), type ids or names (default: all)")
+    p.add_argument("--workers", type=int, default=None, help="worker processes (default: CPU count)")
+    p.add_argument("--force", action="store_true", help="replace an existing non-empty output folder")
+
+
+def _run_synth(args) -> int:
+    start = time.perf_counter()
+    out = synthesize(args.out, args.images, args.seed, types=args.types, workers=args.workers, force=args.force,
+                     progress=not args.quiet)
+    dt = time.perf_counter() - start
+    print(f"synthesized {args.images} images into {out} in {dt:.1f} s ({args.images / dt:.1f} images/s)")
+    return 0
+
+
+def _run_make(args) -> int:
+    out = make_synthetic(args.out, args.images, args.seed, workers=args.workers, force=args.force, types=args.types,
+                         progress=not args.quiet)
+    print(f"built Pointer-Synth dataset at {out}")
+    return 0

@@ -1,0 +1,187 @@
+"""`synthesize` (images + VIA + extras + templates) and `make_synthetic` (synthesize, then build the COCO dataset)."""
+
+from __future__ import annotations
+
+import json
+import logging
+import multiprocessing
+import os
+import shutil
+import tempfile
+from concurrent.futures import ProcessPoolExecutor
+from functools import lru_cache
+from pathlib import Path
+from typing import Sequence
+
+import cv2
+import numpy as np
+from tqdm import tqdm
+
+from .. import fileio
+from ..protocol import SPLITS
+from .export import EXTRAS_FORMAT, EXTRAS_VERSION, extras_entry, via_entry, via_project, write_templates
+from .render import choose_type, render_image
+from .types import FAMILIES, N_TYPES, TEMPLATE_SIZE, MeterType, meter_types
+
+log = logging.getLogger(__name__)
+
+DEFAULT_IMAGES = 5440  # as many as Pointer-10K
+VIA_FILE = "via_project.json"
+EXTRAS_FILE = "extras.json"
+TEMPLATES_DIR = "templates"
+_CHUNK = 8
+
+
+def image_name(index: int) -> str:
+    return f"synth_{index:06d}.jpg"
+
+
+def select_types(spec: str | Sequence[str | int] | None) -> list[MeterType]:
+    """Meter types by family name, type name (`synth-round-007`) or id; None: all default types."""
+    all_types = meter_types()
+    if spec is None:
+        return all_types
+    items = [s.strip() for s in spec.split(",")] if isinstance(spec, str) else list(spec)
+    chosen: dict[int, MeterType] = {}
+    for item in items:
+        if item == "":
+            continue
+        key = str(item)
+        if key in FAMILIES:
+            matched = [t for t in all_types if t.family == key]
+        elif key.isdigit():
+            matched = [all_types[int(key)]] if int(key) < N_TYPES else []
+        else:
+            matched = [t for t in all_types if t.name == key]
+        if not matched:
+            raise ValueError(f"unknown meter type {key!r}: expected a family ({', '.join(FAMILIES)}), a type id "
+                             f"0–{N_TYPES - 1} or a name like synth-round-007")
+        chosen.update({t.type_id: t for t in matched})
+    return [chosen[k] for k in sorted(chosen)]
+
+
+@lru_cache(maxsize=4)
+def _types_by_ids(ids: tuple[int, ...]) -> list[MeterType]:
+    by_id = {t.type_id: t for t in meter_types()}
+    return [by_id[i] for i in ids]
+
+
+def _render_chunk(args: tuple[int, tuple[int, ...], list[int]]) -> list[tuple[int, bytes, dict, dict]]:
+    """Worker: render and JPEG-encode a chunk of images; return (index, jpeg, via entry, extras entry)."""
+    seed, type_ids, indices = args
+    types = _types_by_ids(type_ids)
+    out = []
+    for i in indices:
+        image, label = render_image(seed, i, types)
+        ok, buf = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, label.jpeg_quality])
+        if not ok:
+            raise RuntimeError(f"JPEG encoding failed for image {i}")
+        data = buf.tobytes()
+        name = image_name(i)
+        out.append((i, data, via_entry(name, len(data), label), extras_entry(name, label)))
+    return out
+
+
+def _chunks(seed: int, n_images: int, types: list[MeterType]) -> list[list[int]]:
+    """Image indices grouped by meter type, so each worker's per-type face cache is hit (output is order-free)."""
+    order = sorted(range(n_images), key=lambda i: (choose_type(seed, i, types).type_id, i))
+    return [order[k:k + _CHUNK] for k in range(0, len(order), _CHUNK)]
+
+
+def synthesize(out_dir: str | Path, n_images: int, seed: int, types: str | Sequence[str | int] | None = None,
+               workers: int | None = None, force: bool = False, progress: bool = True) -> Path:
+    """Render `n_images` into `out_dir`: images/*.jpg, via_project.json, extras.json, templates/ (atomically)."""
+    if n_images < 1:
+        raise ValueError(f"--images must be ≥ 1, got {n_images}")
+    chosen = select_types(types)
+    type_ids = tuple(t.type_id for t in chosen)
+    workers = max(1, workers or os.cpu_count() or 1)
+    out_dir = Path(out_dir)
+    vias: dict[int, dict] = {}
+    extras: dict[int, dict] = {}
+    with fileio.atomic_output_dir(out_dir, force=force) as tmp:
+        images = tmp / "images"
+        images.mkdir()
+        jobs = [(seed, type_ids, c) for c in _chunks(seed, n_images, chosen)]
+        bar = tqdm(total=n_images, desc="rendering", unit="img", disable=not progress)
+
+        def take(results):
+            for i, data, via, extra in results:
+                (images / image_name(i)).write_bytes(data)
+                vias[i], extras[i] = via, extra
+            bar.update(len(results))
+
+        if workers == 1:
+            for job in jobs:
+                take(_render_chunk(job))
+        else:
+            ctx = multiprocessing.get_context("fork" if "fork" in multiprocessing.get_all_start_methods() else None)
+            with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+                for results in pool.map(_render_chunk, jobs):
+                    take(results)
+        bar.close()
+        order = sorted(vias)
+        fileio.atomic_write_json(tmp / VIA_FILE, via_project([vias[i] for i in order], "pointer-synth"))
+        fileio.atomic_write_json(tmp / EXTRAS_FILE, {
+            "format": EXTRAS_FORMAT, "version": EXTRAS_VERSION, "seed": seed, "n_images": n_images,
+            "template_size": TEMPLATE_SIZE, "coordinates": "continuous image pixels; pixel (i, j) covers [i, i+1)",
+            "homography": "template → image, applied to continuous template coordinates (x, y, 1)",
+            "images": [extras[i] for i in order]})
+        write_templates(tmp / TEMPLATES_DIR, chosen)
+    log.info("synthesized %d images into %s", n_images, out_dir)
+    return out_dir
+
+
+def make_synthetic(out_root: str | Path, n_images: int = DEFAULT_IMAGES, seed: int = 0, workers: int | None = None,
+                   force: bool = False, types: str | Sequence[str | int] | None = None,
+                   progress: bool = True) -> Path:
+    """Synthesize into a temporary folder, build the DESIGN §2 dataset at `out_root`, add extras.json and templates/."""
+    from ..build import build
+
+    out_root = Path(out_root)
+    if out_root.exists() and any(out_root.iterdir()) and not force:
+        raise fileio.OutputExistsError(f"{out_root} exists and is not empty; pass --force to replace it")
+    out_root.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(dir=out_root.parent, prefix=f".{out_root.name}.synth.") as tmp:
+        src = synthesize(Path(tmp) / "raw", n_images, seed, types=types, workers=workers, progress=progress)
+        build([src / VIA_FILE], src / "images", out_root, seed=seed, force=force, name="pointer-synth",
+              workers=workers, progress=progress)
+        # Added after the build (whose content hash covers annotations and images only); joined by file_name.
+        extras = join_extras(json.loads((src / EXTRAS_FILE).read_text()), out_root)
+        fileio.atomic_write_json(out_root / EXTRAS_FILE, extras)
+        shutil.copytree(src / TEMPLATES_DIR, out_root / TEMPLATES_DIR)
+    return out_root
+
+
+def join_extras(extras: dict, out_root: Path) -> dict:
+    """Give each extras image its built `image_id`, `split` and built file name; rescale images the build resized."""
+    meta = json.loads((out_root / "meta.json").read_text())
+    id_of = {name: int(i) for i, name in meta["source_files"].items()}
+    built: dict[int, tuple[str, dict]] = {}
+    for split in SPLITS:
+        data = json.loads((out_root / "annotations" / f"ann_{split}.json").read_text())
+        for im in data["images"]:
+            built[int(im["id"])] = (split, im)
+    for entry in extras["images"]:
+        image_id = id_of[entry["file_name"]]
+        split, im = built[image_id]
+        s = im["width"] / entry["width"]
+        entry.update(image_id=image_id, split=split, built_file_name=im["file_name"])
+        if s != 1.0:
+            _scale_entry(entry, s)
+            entry["width"], entry["height"] = im["width"], im["height"]
+    return extras
+
+
+def _scale_entry(entry: dict, s: float) -> None:
+    """Scale every image-space quantity of an extras entry by `s` (the build's ≤1280 px resize)."""
+    xy = lambda p: None if p is None else [round(p[0] * s, 4), round(p[1] * s, 4)]  # noqa: E731
+    for m in entry["meters"]:
+        m["bbox"] = [round(v * s, 4) for v in m["bbox"]]
+        m["homography"] = (np.diag([s, s, 1.0]) @ np.asarray(m["homography"])).tolist()
+        for d in m["dials"]:
+            d["pivot"] = xy(d["pivot"])
+            for p in d["scale_points"]:
+                p["xy"] = xy(p["xy"])
+            for p in d["pointers"]:
+                p["tip"], p["tail"], p["tail_true"] = xy(p["tip"]), xy(p["tail"]), xy(p["tail_true"])

@@ -1,0 +1,169 @@
+"""One synthetic image: meter poses and readings, per-meter rendering in the dial frame, warping, degradation, labels."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from . import pointers as ptr
+from .degrade import camera_pipeline, glass, vignette
+from .dial import fill_circle, fill_poly, render_layers, rounded_rect
+from .scene import IMAGE_SIZE_WEIGHTS, IMAGE_SIZES, background, camera_homography, composite, project
+from .types import TEMPLATE_SIZE, DialSpec, MeterType
+
+MIN_POINTER_GAP = 7.0  # degrees between pointers of one dial, so that one never hides the other's tip
+
+
+@dataclass
+class MeterLabel:
+    """Everything known about one rendered meter, in image coordinates unless named `_template`."""
+
+    meter_type: MeterType
+    homography: np.ndarray  # template → image (continuous coordinates)
+    bbox: tuple[float, float, float, float]  # dial plate, x y w h
+    pointers: list[ptr.PlacedPointer] = field(default_factory=list)
+
+
+@dataclass
+class ImageLabel:
+    width: int
+    height: int
+    meters: list[MeterLabel]
+    jpeg_quality: int
+
+
+def choose_type(seed: int, index: int, types: list[MeterType]) -> MeterType:
+    """The meter type of image `index`: the first draw of its RNG (so schedulers can group by type cheaply)."""
+    rng = np.random.default_rng([seed, index])
+    return types[int(rng.integers(len(types)))]
+
+
+def _readings(rng, m: MeterType, dial: DialSpec) -> list[tuple[float, float]]:
+    """(reading, angle) per pointer: anywhere in the range, sometimes beyond it; pointers kept apart."""
+    lo, hi = dial.values[0], dial.values[-1]
+    span = hi - lo
+    out: list[tuple[float, float]] = []
+    for spec in dial.pointers:
+        for _ in range(50):
+            if dial.sweep >= 360:
+                f = rng.uniform(0, 1)
+            elif rng.random() < 0.07:
+                f = rng.choice([rng.uniform(-0.06, 0.0), rng.uniform(1.0, 1.06)])
+            else:
+                f = rng.uniform(0, 1)
+            if dial.exponent != 1.0:
+                f = float(np.sign(f) * abs(f) ** dial.exponent)  # f was an angle fraction; make it a value fraction
+            reading = lo + f * span
+            angle = dial.angle(reading)
+            _, tip, _ = ptr.place(dial, 0, spec, reading)
+            if not ptr.visible(m, dial, tip):
+                continue
+            if all(abs((angle - a + 180) % 360 - 180) >= MIN_POINTER_GAP for _, a in out):
+                break
+        out.append((float(reading), float(angle)))
+    return out
+
+
+def _render_meter(rng, m: MeterType) -> tuple[np.ndarray, np.ndarray, list[ptr.PlacedPointer]]:
+    """The meter in the template frame with its pointers placed and its glass degraded."""
+    face, over, sil = render_layers(m.type_id, m)
+    img = face.copy()
+    placed: list[ptr.PlacedPointer] = []
+    shadow = np.zeros(img.shape[:2], np.uint8)
+    off = rng.normal(0, 2.5, 2)
+    draws = []
+    for di, dial in enumerate(m.dials):
+        for spec, (reading, angle) in zip(dial.pointers, _readings(rng, m, dial)):
+            _, tip, tail = ptr.place(dial, di, spec, reading)
+            vis = ptr.visible_tail(m, dial, tail, tip)
+            placed.append(ptr.PlacedPointer(spec, di, reading, angle, tip, tail, vis))
+            draws.append((spec, tip, np.asarray(dial.pivot, float), tail))
+    # Main pointers on top of drag/max pointers; every pointer casts a soft shadow on the dial.
+    draws.sort(key=lambda d: d[0].role == "main")
+    for spec, tip, pivot, tail in draws:
+        ptr.draw(shadow, spec, tip + off, pivot + off, tail + off, colour=255)
+    if draws:
+        k = cv2.GaussianBlur(shadow, (0, 0), 2.0).astype(np.float32)[..., None] / 255.0
+        img = (img.astype(np.float32) * (1 - 0.45 * k)).astype(np.uint8)
+    for spec, tip, pivot, tail in draws:
+        colour = tuple(int(np.clip(c * rng.uniform(0.85, 1.1), 0, 255)) for c in spec.colour)
+        ptr.draw(img, spec, tip, pivot, tail, colour)
+    a = over[..., 3:4].astype(np.float32) / 255.0
+    img = (img.astype(np.float32) * (1 - a) + over[..., :3].astype(np.float32) * a).astype(np.uint8)
+    plate = np.zeros(img.shape[:2], np.uint8)
+    if m.plate == "circle":
+        fill_circle(plate, m.plate_centre, m.plate_size[0], 255)
+    else:
+        fill_poly(plate, rounded_rect(m.plate_centre, m.plate_size, m.corner), 255)
+    img = glass(rng, img, plate, m.plate_centre, float(max(m.plate_size)))
+    return img, sil, placed
+
+
+def _poses(rng, m: MeterType, w: int, h: int) -> list[np.ndarray]:
+    """1–3 non-overlapping meter poses (template → image homographies) inside the frame."""
+    n = int(rng.choice([1, 2, 3], p=(0.78, 0.14, 0.08)))
+    boxes: list[np.ndarray] = []
+    poses = []
+    for i in range(n):
+        for _ in range(30):
+            lo = 60.0
+            hi = min(w, h) * (0.95 if n == 1 else 0.5)
+            size = float(np.exp(rng.uniform(np.log(lo), np.log(max(hi, lo + 1)))))
+            if n == 1 and rng.random() < 0.5:
+                size = float(rng.uniform(0.4, 0.95) * min(w, h))
+            centre = rng.uniform([size / 2, size / 2], [max(w - size / 2, size / 2 + 1), max(h - size / 2, size / 2 + 1)])
+            hm = camera_homography(rng, m, centre, size, image_width=w)
+            outer = project(hm, m.outer_outline(48))
+            box = np.r_[outer.min(axis=0), outer.max(axis=0)]
+            plate = project(hm, m.plate_outline(48))
+            if plate.min() < 1 or plate[:, 0].max() > w - 1 or plate[:, 1].max() > h - 1:
+                continue
+            if any(not (box[2] < b[0] or b[2] < box[0] or box[3] < b[1] or b[3] < box[1]) for b in boxes):
+                continue
+            boxes.append(box)
+            poses.append(hm)
+            break
+        if not poses:  # always one meter: a frontal, centred fallback
+            hm = camera_homography(rng, m, (w / 2, h / 2), 0.6 * min(w, h), tilt_max=0.0, roll_max=0.0,
+                                   image_width=w)
+            boxes.append(np.r_[project(hm, m.outer_outline(48)).min(axis=0), 0, 0])
+            poses.append(hm)
+    return poses
+
+
+_PIPELINE = None
+
+
+def render_image(seed: int, index: int, types: list[MeterType]) -> tuple[np.ndarray, ImageLabel]:
+    """Render image `index` of a run with `seed` (BGR uint8) and its exact labels."""
+    global _PIPELINE
+    rng = np.random.default_rng([seed, index])
+    m = types[int(rng.integers(len(types)))]
+    w, h = IMAGE_SIZES[int(rng.choice(len(IMAGE_SIZES), p=IMAGE_SIZE_WEIGHTS))]
+    if rng.random() < 0.5 and w > h and rng.random() < 0.2:
+        w, h = h, w
+    image = background(rng, w, h)
+    labels = []
+    for hm in _poses(rng, m, w, h):
+        rgb, sil, placed = _render_meter(rng, m)
+        composite(image, rgb, sil, hm, rng)
+        plate = project(hm, m.plate_outline())
+        x0, y0 = plate.min(axis=0)
+        x1, y1 = plate.max(axis=0)
+        image_ptrs = [ptr.PlacedPointer(p.spec, p.dial_index, p.reading, p.angle, project(hm, p.tip)[0],
+                                        project(hm, p.tail_true)[0],
+                                        None if p.tail_visible is None else project(hm, p.tail_visible)[0])
+                      for p in placed]
+        labels.append(MeterLabel(m, hm, (float(x0), float(y0), float(x1 - x0), float(y1 - y0)), image_ptrs))
+    image = vignette(rng, image)
+    if _PIPELINE is None:
+        _PIPELINE = camera_pipeline()
+    _PIPELINE.set_random_seed(int(rng.integers(2**31 - 1)))
+    image = _PIPELINE(image=image)["image"]
+    quality = int(rng.choice([int(rng.integers(30, 60)), int(rng.integers(60, 96))], p=(0.25, 0.75)))
+    return image, ImageLabel(w, h, labels, quality)
+
+
+TEMPLATE = TEMPLATE_SIZE

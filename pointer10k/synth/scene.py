@@ -1,0 +1,184 @@
+"""Scenes: procedural industrial backgrounds and clutter, camera poses (template → image homographies), compositing."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from .types import TEMPLATE_SIZE, MeterType
+
+IMAGE_SIZES = ((640, 480), (800, 600), (1024, 768), (1280, 720), (1280, 960), (720, 960), (1600, 1200))
+IMAGE_SIZE_WEIGHTS = (0.22, 0.16, 0.18, 0.2, 0.1, 0.08, 0.06)
+BACKGROUNDS = ("gradient", "concrete", "painted", "cabinet", "pipes", "sky", "foliage")
+
+
+def noise(rng, h: int, w: int, cell: int, octaves: int = 3) -> np.ndarray:
+    """Smooth value noise in [0, 1]: random grids upsampled bicubically, summed over octaves."""
+    out = np.zeros((h, w), np.float32)
+    amp, total = 1.0, 0.0
+    for _ in range(octaves):
+        g = rng.random((max(2, h // cell + 2), max(2, w // cell + 2)), dtype=np.float32)
+        out += amp * cv2.resize(g, (w, h), interpolation=cv2.INTER_CUBIC)
+        total += amp
+        amp *= 0.5
+        cell = max(2, cell // 2)
+    return np.clip(out / total, 0, 1)
+
+
+def _colour(rng, lo=30, hi=220) -> np.ndarray:
+    return rng.integers(lo, hi, 3).astype(np.float32)
+
+
+def background(rng, w: int, h: int) -> np.ndarray:
+    """A procedural background of `w`×`h` (BGR uint8), rendered at half resolution and upsampled."""
+    hw, hh = (w + 1) // 2, (h + 1) // 2
+    kind = BACKGROUNDS[int(rng.integers(len(BACKGROUNDS)))]
+    yy = np.linspace(0, 1, hh, dtype=np.float32)[:, None, None]
+    xx = np.linspace(0, 1, hw, dtype=np.float32)[None, :, None]
+    if kind == "gradient":
+        a, b = _colour(rng), _colour(rng)
+        t = np.clip(xx * rng.uniform(-1, 1) + yy * rng.uniform(-1, 1) + 0.5, 0, 1)
+        img = a * (1 - t) + b * t + 25 * (noise(rng, hh, hw, 64)[..., None] - 0.5)
+    elif kind == "concrete":
+        base = rng.uniform(90, 190)
+        n = noise(rng, hh, hw, 48, 5)[..., None]
+        grain = rng.random((hh, hw, 1), dtype=np.float32)
+        img = base * (0.75 + 0.5 * n) + 18 * (grain - 0.5) + np.array([0, 3, 6], np.float32) * rng.uniform(-2, 2)
+    elif kind == "painted":
+        c = _colour(rng)
+        streak = cv2.blur(rng.random((hh, hw), dtype=np.float32), (1, 41))[..., None]
+        img = c * (0.85 + 0.3 * noise(rng, hh, hw, 96)[..., None]) + 30 * (streak - 0.5)
+    elif kind == "cabinet":
+        c = _colour(rng, 60, 220)
+        img = np.ascontiguousarray(np.broadcast_to(c, (hh, hw, 3)) * (0.9 + 0.2 * xx), np.float32)
+        for _ in range(int(rng.integers(2, 6))):
+            x0, y0 = int(rng.integers(0, hw)), int(rng.integers(0, hh))
+            x1, y1 = x0 + int(rng.integers(20, hw // 2 + 21)), y0 + int(rng.integers(20, hh // 2 + 21))
+            cv2.rectangle(img, (x0, y0), (x1, y1), (c * rng.uniform(0.4, 0.8)).tolist(), int(rng.integers(1, 4)))
+            if rng.random() < 0.4:
+                for k in range(y0 + 6, min(y1, hh) - 4, 7):  # vent slots
+                    cv2.line(img, (x0 + 8, k), (min(x1, hw) - 8, k), (c * 0.35).tolist(), 2)
+    elif kind == "pipes":
+        img = _colour(rng, 80, 200) * (0.8 + 0.4 * noise(rng, hh, hw, 80)[..., None])
+        for _ in range(int(rng.integers(1, 4))):
+            horiz = rng.random() < 0.5
+            length = hh if horiz else hw
+            centre, radius = rng.uniform(0, length), rng.uniform(10, length / 4)
+            axis = (yy[:, :, 0] * hh) if horiz else (xx[:, :, 0] * hw)
+            t = (axis - centre) / radius
+            inside = np.abs(t) < 1
+            shade = np.sqrt(np.clip(1 - t * t, 0, 1)) * (0.7 + 0.3 * np.clip(-t + 0.3, -1, 1))
+            pc = _colour(rng)
+            pipe = pc * (0.25 + 0.85 * shade[..., None])
+            img = np.where(inside[..., None], pipe, img).astype(np.float32)
+    elif kind == "sky":
+        top, bottom = np.array([200, 140, 90], np.float32), np.array([235, 215, 200], np.float32)
+        img = top * (1 - yy) + bottom * yy
+        clouds = np.clip(noise(rng, hh, hw, 120, 4) * 1.6 - 0.6, 0, 1)[..., None]
+        img = img * (1 - clouds) + 245 * clouds
+        img = np.ascontiguousarray(img, np.float32)
+        if rng.random() < 0.5:  # structures against the sky: a steel frame
+            for _ in range(int(rng.integers(1, 4))):
+                x = int(rng.integers(0, hw))
+                cv2.line(img, (x, 0), (x + int(rng.integers(-80, 80)), hh), (60, 60, 60), int(rng.integers(3, 12)))
+    else:  # foliage
+        n1, n2 = noise(rng, hh, hw, 24, 4)[..., None], noise(rng, hh, hw, 8, 2)[..., None]
+        leaf = np.clip((n1 + n2) - 0.8, 0, 1)
+        img = np.array([40, 90, 50], np.float32) * (0.4 + leaf * 1.5) + np.array([10, 20, 30]) * n2 * 2
+    img = _clutter(rng, np.ascontiguousarray(img, np.float32), hw, hh)
+    return cv2.resize(np.clip(img, 0, 255).astype(np.uint8), (w, h), interpolation=cv2.INTER_LINEAR)
+
+
+def _clutter(rng, img: np.ndarray, w: int, h: int) -> np.ndarray:
+    """Blurred random objects (boxes, discs, cables, labels) in front of the background."""
+    layer = img.copy()
+    for _ in range(int(rng.integers(0, 9))):
+        c = _colour(rng, 0, 255).tolist()
+        k = rng.random()
+        x, y = int(rng.integers(0, w)), int(rng.integers(0, h))
+        s = int(rng.integers(5, max(6, min(w, h) // 3)))
+        if k < 0.35:
+            cv2.rectangle(layer, (x, y), (x + s, y + int(s * rng.uniform(0.3, 2))), c, -1)
+        elif k < 0.6:
+            cv2.circle(layer, (x, y), s // 2, c, -1, cv2.LINE_AA)
+        elif k < 0.85:  # cables
+            pts = np.cumsum(rng.normal(0, s / 3, (6, 2)), axis=0) + [x, y]
+            cv2.polylines(layer, [pts.astype(np.int32)], False, c, int(rng.integers(2, 8)), cv2.LINE_AA)
+        else:
+            lw, lh = s, max(6, s // 3)  # a printed label: light card with dark lines of text
+            cv2.rectangle(layer, (x, y), (x + lw, y + lh), (225, 225, 220), -1)
+            for k in range(y + 3, y + lh - 2, 5):
+                cv2.line(layer, (x + 3, k), (x + 3 + int(rng.integers(lw // 3, lw)) - 6, k), (40, 40, 40), 1)
+    sigma = float(rng.choice([0.0, 0.0, 1.0, 3.0]))
+    return cv2.GaussianBlur(layer, (0, 0), sigma) if sigma > 0 else layer
+
+
+def camera_homography(rng, meter: MeterType, centre, size: float, tilt_max: float = 45.0,
+                      roll_max: float = 20.0, image_width: int = 1280) -> np.ndarray:
+    """Template → image homography of a plane seen by a pinhole camera (tilt, in-plane roll, perspective)."""
+    outline = meter.outer_outline()
+    extent = float(np.max(np.ptp(outline, axis=0)))
+    s = size / extent
+    tilt = np.deg2rad(tilt_max * min(1.0, abs(rng.normal(0, 0.45))))
+    axis = rng.uniform(0, np.pi)
+    roll = np.deg2rad(rng.uniform(-roll_max, roll_max))
+    ax = np.array([np.cos(axis), np.sin(axis), 0.0])
+    k = np.array([[0, -ax[2], ax[1]], [ax[2], 0, -ax[0]], [-ax[1], ax[0], 0]])
+    r_tilt = np.eye(3) + np.sin(tilt) * k + (1 - np.cos(tilt)) * k @ k
+    r_roll = np.array([[np.cos(roll), -np.sin(roll), 0], [np.sin(roll), np.cos(roll), 0], [0, 0, 1]])
+    rot = r_roll @ r_tilt
+    f = image_width * rng.uniform(0.7, 2.5)
+    oc = np.asarray(meter.plate_centre, float)
+    corners = np.array([[0, 0], [TEMPLATE_SIZE, 0], [TEMPLATE_SIZE, TEMPLATE_SIZE], [0, TEMPLATE_SIZE]], float)
+    world = np.c_[(corners - oc) * s, np.zeros(4)]
+    cam = world @ rot.T + [0, 0, f]
+    proj = f * cam[:, :2] / cam[:, 2:3] + np.asarray(centre, float)
+    return cv2.getPerspectiveTransform(corners.astype(np.float32), proj.astype(np.float32)).astype(np.float64)
+
+
+def project(h: np.ndarray, points) -> np.ndarray:
+    """Continuous coordinates through homography `h` (N × 2)."""
+    p = np.asarray(points, float).reshape(-1, 2)
+    q = np.c_[p, np.ones(len(p))] @ h.T
+    return q[:, :2] / q[:, 2:3]
+
+
+def to_opencv_h(h: np.ndarray) -> np.ndarray:
+    """The same homography in OpenCV's pixel-centre convention."""
+    shift = np.array([[1, 0, -0.5], [0, 1, -0.5], [0, 0, 1]])
+    unshift = np.array([[1, 0, 0.5], [0, 1, 0.5], [0, 0, 1]])
+    return shift @ h @ unshift
+
+
+def composite(image: np.ndarray, rgb: np.ndarray, alpha: np.ndarray, h: np.ndarray, rng) -> None:
+    """Warp the rendered meter (template frame) into `image` in place, with a soft cast shadow behind it."""
+    H, W = image.shape[:2]
+    outline = project(h, [[0, 0], [rgb.shape[1], 0], [rgb.shape[1], rgb.shape[0]], [0, rgb.shape[0]]])
+    pad = 24
+    x0, y0 = np.floor(outline.min(axis=0)).astype(int) - pad
+    x1, y1 = np.ceil(outline.max(axis=0)).astype(int) + pad
+    x0, y0, x1, y1 = max(0, x0), max(0, y0), min(W, x1), min(H, y1)
+    if x1 <= x0 or y1 <= y0:
+        return
+    # Anti-aliasing: shrink the template to roughly the output scale before the perspective warp.
+    jac = np.sqrt(cv2.contourArea(outline.astype(np.float32)) / float(rgb.shape[0] * rgb.shape[1]))
+    scale = 1.0
+    if jac < 0.6:
+        scale = max(jac * 1.4, 8.0 / rgb.shape[0])
+        size = (max(8, int(round(rgb.shape[1] * scale))), max(8, int(round(rgb.shape[0] * scale))))
+        scale = size[0] / rgb.shape[1]
+        rgb = cv2.resize(rgb, size, interpolation=cv2.INTER_AREA)
+        alpha = cv2.resize(alpha, size, interpolation=cv2.INTER_AREA)
+    hs = h @ np.diag([1 / scale, 1 / scale, 1.0])
+    roi_h = np.array([[1, 0, -x0], [0, 1, -y0], [0, 0, 1]], float) @ hs
+    m = to_opencv_h(roi_h)
+    size = (x1 - x0, y1 - y0)
+    warped = cv2.warpPerspective(rgb, m, size, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
+    a = cv2.warpPerspective(alpha, m, size, flags=cv2.INTER_LINEAR).astype(np.float32)[..., None] / 255.0
+    roi = image[y0:y1, x0:x1].astype(np.float32)
+    sh_off = rng.normal(0, 0.04, 2) * max(size)
+    sh = cv2.warpAffine(a[..., 0], np.float32([[1, 0, sh_off[0]], [0, 1, sh_off[1]]]), size)
+    sh = cv2.GaussianBlur(sh, (0, 0), max(1.0, 0.03 * max(size)))[..., None]
+    roi *= 1 - rng.uniform(0.2, 0.6) * sh
+    roi = roi * (1 - a) + warped.astype(np.float32) * a
+    image[y0:y1, x0:x1] = np.clip(roi, 0, 255).astype(np.uint8)
