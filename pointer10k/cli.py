@@ -11,6 +11,7 @@ from .build import register as register_build
 from .coco import register as register_convert
 from .fileio import OutputExistsError
 from .split import register as register_split
+from .synth.cli import register as register_synth
 
 log = logging.getLogger("pointer10k")
 
@@ -18,6 +19,7 @@ REGISTRARS = [
     register_convert,
     register_split,
     register_build,
+    register_synth,
 ]
 
 
