@@ -70,16 +70,17 @@ def test_vdn_end_to_end_with_a_tiny_checkpoint(tiny, tmp_path):
 
 
 def _tiny_vdn_checkpoint(tmp_path: Path) -> Path:
-    """A randomly initialised small VDN saved in the shipped checkpoint format."""
-    from baselines.vdn import checkpoint as ckpt, configs, model as vdn_model
-
+    """A randomly initialised VDN (ResNet-18, 128 px input, 64 deconv filters) in the shipped checkpoint format."""
     import torch
 
-    config = configs.get_config("vdn_r18_256") if hasattr(configs, "get_config") else configs.CONFIGS["vdn_r18_256"]
+    from baselines.vdn.checkpoint import make_checkpoint, save_checkpoint
+    from baselines.vdn.configs import get_config
+    from baselines.vdn.model import VDN
+
+    config = get_config("vdn_r18_256").with_overrides(name="vdn_test_tiny", input_size=128, deconv_filters=64)
     torch.manual_seed(0)
-    net = vdn_model.build_model(config) if hasattr(vdn_model, "build_model") else vdn_model.VDN(config)
     path = tmp_path / "tiny_vdn.pt"
-    ckpt.save_checkpoint(path, config, net)
+    save_checkpoint(make_checkpoint(config, VDN.from_config(config), {"note": "random init for tests"}), path)
     return path
 
 
