@@ -84,16 +84,23 @@ def write(coco: Mapping[str, Any], path: str | Path, force: bool = False) -> Pat
     return fileio.atomic_write_json(path, coco, force=force)
 
 
-def probe_images(images_dir: str | Path, names: Iterable[str], workers: int | None = None,
+def probe_images(images_dir: str | Path, origins: Mapping[str, str], workers: int | None = None,
                  progress: bool = True) -> dict[str, resize.ImageInfo]:
-    """Header-read every named image under `images_dir` (in a thread pool, with a progress bar)."""
+    """Header-read every image (file name → the VIA file naming it) under `images_dir`, in a thread pool."""
     images_dir = Path(images_dir)
     if not images_dir.is_dir():
         raise DatasetError(f"{images_dir}: image folder not found")
-    names = sorted(set(names))
+    names = sorted(origins)
+
+    def probe(name: str) -> resize.ImageInfo:
+        try:
+            return resize.probe(images_dir / name)
+        except DatasetError as e:
+            raise DatasetError(f"{origins[name]}: image '{name}': {e}") from None
+
     with ThreadPoolExecutor(max_workers=workers or 4) as pool:
-        infos = list(tqdm(pool.map(lambda n: resize.probe(images_dir / n), names), total=len(names),
-                          desc="reading image headers", unit="img", disable=not progress, leave=False))
+        infos = list(tqdm(pool.map(probe, names), total=len(names), desc="reading image headers", unit="img",
+                          disable=not progress, leave=False))
     return dict(zip(names, infos))
 
 
@@ -105,7 +112,7 @@ def convert(via_files: Sequence[str | Path], images_dir: str | Path, workers: in
     labelled = via.load_many(via_files)
     if not labelled:
         raise DatasetError(f"{', '.join(map(str, via_files))}: no images in the VIA file(s)")
-    infos = probe_images(images_dir, (im.file_name for im in labelled), workers, progress)
+    infos = probe_images(images_dir, {im.file_name: im.origin for im in labelled}, workers, progress)
     records = to_records(labelled, {name: (i.width, i.height) for name, i in infos.items()})
     log.info("converted %d images, %d meters, %d pointers", len(records),
              sum(len(r.meters) for r in records), sum(len(r.pointers) for r in records))
