@@ -96,8 +96,10 @@ def joint_evaluate(images: Sequence[ImageRecord], predictions: Sequence[Predicti
         slot_k[k_img[in_chunk] - lo, k_rank[in_chunk]] = np.arange(in_chunk.start, in_chunk.stop)
         has_gt = np.arange(G)[None, :] < truth.count[rows, None]
         g_index = np.where(has_gt, truth.start[rows, None] + np.arange(G)[None, :], -1)
-        g_area = np.where(has_gt, truth.area[np.maximum(g_index, 0)], np.nan)
-        d_slot_area = np.where(slot_k >= 0, d_area[kept[np.maximum(slot_k, 0)]], np.nan)
+        g_area = _take(truth.area, g_index, np.nan)
+        d_slot_area = _take(d_area[kept], slot_k, np.nan)
+        dt_ids = _take(kept + 1, slot_k, 0)
+        scores = _take(d_score[kept], slot_k, np.nan)
         pairs = slice(pair_first[lo], pair_first[hi - 1] + n_det[hi - 1] * truth.count[hi - 1])
         pk, pg = pair_k[pairs], pair_g[pairs]
         p_row, p_rank, p_pos = k_img[pk] - lo, k_rank[pk], pg - truth.start[k_img[pk]]
@@ -110,18 +112,19 @@ def joint_evaluate(images: Sequence[ImageRecord], predictions: Sequence[Predicti
                 perm = np.argsort(np.where(has_gt, ignore.astype(int), 2), axis=1, kind="stable")
                 ig_sorted = np.take_along_axis(ignore, perm, 1)
                 g_sorted = np.take_along_axis(g_index, perm, 1)
-                match = _greedy_match(np.take_along_axis(sim, perm[:, None, :], 2), ig_sorted, thresholds)
+                match = _greedy_match(np.take_along_axis(sim, perm[:, None, :], 2), ig_sorted, thresholds,
+                                      n_det[lo:hi])
                 hit = match >= 0
                 safe = np.maximum(match, 0)
                 gt_of = np.take_along_axis(np.broadcast_to(g_sorted[:, None, :], (*match.shape[:2], G)), safe, 2)
                 dt_ignore = np.where(hit, np.take_along_axis(
                     np.broadcast_to(ig_sorted[:, None, :], (*match.shape[:2], G)), safe, 2),
                     ~((d_slot_area >= a_lo) & (d_slot_area <= a_hi))[:, None, :])
-                dt_ids = np.where(slot_k >= 0, kept[np.maximum(slot_k, 0)] + 1, 0)
                 gt_matches = np.zeros((hi - lo, len(thresholds), G))
                 r_i, t_i, d_i = np.nonzero(hit)
                 gt_matches[r_i, t_i, match[r_i, t_i, d_i]] = dt_ids[r_i, d_i]
                 dt_matches = np.where(hit, gt_of + 1, 0).astype(float)
+                gt_ignore = ig_sorted.astype(int)
                 for row in range(hi - lo):
                     i = lo + row
                     nd, ng = int(n_det[i]), int(truth.count[i])
@@ -129,11 +132,10 @@ def joint_evaluate(images: Sequence[ImageRecord], predictions: Sequence[Predicti
                         continue
                     evals[name][a][i] = {
                         "image_id": images[i].id, "category_id": CATEGORY_ID, "aRng": [a_lo, a_hi],
-                        "maxDet": MAX_DETS, "dtIds": dt_ids[row, :nd].tolist(),
-                        "gtIds": (g_sorted[row, :ng] + 1).tolist(),
+                        "maxDet": MAX_DETS, "dtIds": dt_ids[row, :nd], "gtIds": g_sorted[row, :ng] + 1,
                         "dtMatches": dt_matches[row, :, :nd], "gtMatches": gt_matches[row, :, :ng],
-                        "dtScores": d_score[kept[slot_k[row, :nd]]].tolist(),
-                        "gtIgnore": ig_sorted[row, :ng].astype(int), "dtIgnore": dt_ignore[row, :, :nd],
+                        "dtScores": scores[row, :nd],
+                        "gtIgnore": gt_ignore[row, :ng], "dtIgnore": dt_ignore[row, :, :nd],
                     }
                 if name == "oks" and a == 0:
                     r_i, d_i = np.nonzero(hit[:, 0, :])
@@ -151,6 +153,13 @@ def joint_evaluate(images: Sequence[ImageRecord], predictions: Sequence[Predicti
     pairs = (np.concatenate(matched_dt) if matched_dt else np.zeros(0, int),
              np.concatenate(matched_gt) if matched_gt else np.zeros(0, int))
     return JointResult(stats=stats, oks50_pairs=pairs)
+
+
+def _take(values: np.ndarray, index: np.ndarray, fill: float) -> np.ndarray:
+    """`values[index]`, with `fill` where `index` is -1 (padding)."""
+    out = np.full(index.shape, fill, dtype=np.result_type(values, type(fill)))
+    out[index >= 0] = values[index[index >= 0]]
+    return out
 
 
 def _truth(images: list[ImageRecord]) -> _Truth:
@@ -178,29 +187,37 @@ def _chunks(n_det: np.ndarray, n_gt: np.ndarray, n_thresholds: int) -> list[tupl
     return chunks
 
 
-def _greedy_match(sim: np.ndarray, ignore: np.ndarray, thresholds: np.ndarray) -> np.ndarray:
+def _greedy_match(sim: np.ndarray, ignore: np.ndarray, thresholds: np.ndarray, n_det: np.ndarray) -> np.ndarray:
     """COCO's greedy matching for a batch of images, all thresholds at once.
 
     `sim` is (images, detections by score, pointers with the ignored ones last), -inf where padded;
-    `ignore` (images, pointers). Returns the matched pointer position per (image, threshold,
-    detection), -1 where unmatched. As in `COCOeval.evaluateImg`, a detection takes the free
-    pointer of highest similarity ≥ the threshold (the last one on ties), an ignored pointer only
-    when no regular one qualifies.
+    `ignore` (images, pointers); `n_det` detections per image. Returns the matched pointer position
+    per (image, threshold, detection), -1 where unmatched. As in `COCOeval.evaluateImg`, a detection
+    takes the free pointer of highest similarity ≥ the threshold (the last one on ties), an ignored
+    pointer only when no regular one qualifies.
     """
-    n_img, n_det, n_gt = sim.shape
+    n_img, n_det_max, n_gt = sim.shape
+    by_count = np.argsort(-n_det, kind="stable")  # rows still holding a detection of rank r form a prefix
+    sim, ignore, counts = sim[by_count], ignore[by_count], n_det[by_count]
     taken = np.zeros((n_img, len(thresholds), n_gt), dtype=bool)
-    match = np.full((n_img, len(thresholds), n_det), -1)
+    match = np.full((n_img, len(thresholds), n_det_max), -1)
     regular_gt = ~ignore[:, None, :]
-    for r in range(n_det):
-        s = sim[:, r, None, :]
-        candidate = ~taken & (s >= thresholds[None, :, None])
-        regular = candidate & regular_gt
-        pool = np.where(regular.any(-1, keepdims=True), regular, candidate)
+    any_ignored = bool(ignore.any())
+    thresholds = thresholds[None, :, None]
+    for r in range(n_det_max):
+        rows = int(np.count_nonzero(counts > r))
+        s = sim[:rows, r, None, :]
+        pool = ~taken[:rows] & (s >= thresholds)
+        if any_ignored:
+            regular = pool & regular_gt[:rows]
+            pool = np.where(regular.any(-1, keepdims=True), regular, pool)
         value = np.where(pool, s, -np.inf)
-        best = pool & (value == value.max(-1, keepdims=True))
-        last = n_gt - 1 - np.argmax(best[..., ::-1], axis=-1)
-        hit = pool.any(-1)
-        match[:, :, r] = np.where(hit, last, -1)
+        top = value.max(-1, keepdims=True)
+        last = n_gt - 1 - np.argmax((value == top)[..., ::-1], axis=-1)
+        hit = top[..., 0] > -np.inf
+        match[:rows, :, r] = np.where(hit, last, -1)
         i_img, i_thr = np.nonzero(hit)
         taken[i_img, i_thr, last[i_img, i_thr]] = True
-    return match
+    unsorted = np.empty_like(match)
+    unsorted[by_count] = match
+    return unsorted
