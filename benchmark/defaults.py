@@ -2,8 +2,8 @@
 
 `default_dataset_root()` names the folder (`$POINTER10K_CACHE/pointer-synth-v1`, default
 `~/.cache/pointer10k/pointer-synth-v1`); `ensure_default_dataset()` builds it when missing. Two
-processes asking at once are serialised by a lock file, and the generator writes into a temporary
-folder that is renamed at the end, so nobody ever sees half a dataset.
+processes asking at once are serialised by a lock file, and the dataset is generated into a
+temporary folder that is renamed at the end, so nobody ever sees half a dataset.
 """
 
 from __future__ import annotations
@@ -12,6 +12,8 @@ import fcntl
 import logging
 import os
 from pathlib import Path
+
+from pointer10k import fileio
 
 log = logging.getLogger(__name__)
 
@@ -50,8 +52,9 @@ def ensure_default_dataset(workers: int | None = None) -> Path:
 
                 log.info("building the default Pointer-Synth dataset (%d images, seed %d) into %s",
                          DEFAULT_N_IMAGES, DEFAULT_SEED, root)
-                make_synthetic(root, n_images=DEFAULT_N_IMAGES, seed=DEFAULT_SEED, workers=workers,
-                               force=root.exists())
+                # Generated into a temporary sibling and renamed whole, extras and templates included.
+                with fileio.atomic_output_dir(root, force=root.exists()) as tmp:
+                    make_synthetic(tmp, n_images=DEFAULT_N_IMAGES, seed=DEFAULT_SEED, workers=workers)
         finally:
             fcntl.flock(lock, fcntl.LOCK_UN)
     return root
