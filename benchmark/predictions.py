@@ -215,7 +215,7 @@ def _summary(name: str, problems: list[str]) -> str:
     listed = "\n  ".join(problems[:_MAX_LISTED_ERRORS])
     more = len(problems) - _MAX_LISTED_ERRORS
     tail = f"\n  … and {more} more" if more > 0 else ""
-    return f"{name}: {len(problems)} invalid prediction field(s); nothing was scored:\n  {listed}{tail}"
+    return f"{name}: {len(problems)} problem(s) in the predictions; nothing was scored:\n  {listed}{tail}"
 
 
 def _warn_over_max_dets(name: str, predictions: list[Prediction]) -> None:

@@ -1,0 +1,135 @@
+"""The prediction format (DESIGN §5): both forms load, every invalid record is refused by name, saving is atomic."""
+
+import json
+import logging
+
+import pytest
+
+from benchmark.predictions import (Prediction, PredictionError, load_predictions, prediction_schema,
+                                   save_predictions)
+
+GOOD = {"image_id": 17, "tip": [412.5, 230.0], "direction": [-0.62, 0.78], "score": 0.93}
+
+
+def wrapped(*records):
+    return {"format": "pointer10k-predictions", "version": 1, "method": "m", "split": "test_pointer",
+            "predictions": list(records)}
+
+
+def test_wrapped_and_bare_forms_load_alike():
+    a = load_predictions(wrapped(GOOD), image_ids={17})
+    b = load_predictions([GOOD], image_ids={17})
+    assert a.predictions == b.predictions == [Prediction(17, (412.5, 230.0), (-0.62, 0.78), 0.93)]
+    assert (a.method, a.split) == ("m", "test_pointer") and (b.method, b.split) == (None, None)
+
+
+def test_tail_stands_for_direction_and_meter_id_is_kept():
+    record = {"image_id": 3, "tip": [10, 20], "tail": [4, 28], "score": 1, "meter_id": 5}
+    (p,) = load_predictions([record]).predictions
+    assert p.direction == (6.0, -8.0) and p.meter_id == 5 and isinstance(p.tip[0], float)
+
+
+def test_split_aliases_are_canonical():
+    assert load_predictions({**wrapped(GOOD), "split": "test"}).split == "test_pointer"
+
+
+def test_schema_is_shipped_and_describes_both_forms():
+    schema = prediction_schema()
+    assert {"record", "bare", "wrapped"} <= set(schema["$defs"])
+    assert schema["$defs"]["wrapped"]["properties"]["format"]["const"] == "pointer10k-predictions"
+
+
+@pytest.mark.parametrize("change, field", [
+    ({"image_id": 99}, "image_id"),
+    ({"tip": [float("nan"), 1.0]}, "tip"),
+    ({"direction": [float("inf"), 0.0]}, "direction"),
+    ({"score": float("nan")}, "score"),
+    ({"direction": [0.0, 0.0]}, "direction"),
+    ({"direction": [1.0, "x"]}, "direction"),
+    ({"tip": [1.0, 2.0, 3.0]}, "tip"),
+    ({"tip": [1.0]}, "tip"),
+    ({"score": "high"}, "score"),
+    ({"image_id": "17"}, "image_id"),
+    ({"score": None}, "score"),
+])
+def test_invalid_field_is_named_with_record_and_image(change, field):
+    records = [GOOD, GOOD, {**GOOD, **change}]
+    with pytest.raises(PredictionError) as err:
+        load_predictions(wrapped(*records), image_ids={17})
+    message = str(err.value)
+    assert "record #2" in message and f"'{field}'" in message
+    assert f"image_id {change.get('image_id', 17)}" in message
+    assert "record #0" not in message and "record #1" not in message
+
+
+@pytest.mark.parametrize("record, words", [
+    ({k: v for k, v in GOOD.items() if k != "score"}, "missing field 'score'"),
+    ({k: v for k, v in GOOD.items() if k != "tip"}, "missing field 'tip'"),
+    ({k: v for k, v in GOOD.items() if k != "direction"}, "missing field 'direction' (or 'tail')"),
+    ({**GOOD, "tail": [1, 2]}, "'direction' and 'tail' both given"),
+    ({**GOOD, "direction": None, "tail": [412.5, 230.0]}, "record #1"),
+    ({"image_id": 17, "tip": [5, 5], "tail": [5, 5], "score": 1}, "field 'tail': equals the tip"),
+])
+def test_structural_problems_are_named(record, words):
+    with pytest.raises(PredictionError, match="nothing was scored") as err:
+        load_predictions([GOOD, record])
+    assert words in str(err.value) and "record #1 (image_id 17)" in str(err.value)
+
+
+@pytest.mark.parametrize("doc, words", [
+    ({**wrapped(GOOD), "format": "coco"}, "field 'format'"),
+    ({**wrapped(GOOD), "version": 2}, "field 'version'"),
+    ({"format": "pointer10k-predictions", "version": 1}, "missing field 'predictions'"),
+    (42, "expected a JSON object"),
+])
+def test_file_level_problems_are_named(doc, words):
+    with pytest.raises(PredictionError, match=words):
+        load_predictions(doc)
+
+
+def test_many_errors_are_summarised():
+    with pytest.raises(PredictionError, match=r"8 problem.*\n(.*\n){5}  … and 3 more"):
+        load_predictions([{**GOOD, "score": "x"}] * 8)
+
+
+def test_files_nan_literals_bom_and_malformed_json(tmp_path):
+    path = tmp_path / "p.json"
+    path.write_text('[{"image_id": 17, "tip": [NaN, 1], "direction": [1, 0], "score": 1}]')
+    with pytest.raises(PredictionError, match=rf"(?s){path}: .*record #0 \(image_id 17\): field 'tip'"):
+        load_predictions(path)
+    path.write_bytes(b"\xef\xbb\xbf" + json.dumps([GOOD]).encode())
+    assert len(load_predictions(path).predictions) == 1
+    path.write_text("[{")
+    with pytest.raises(PredictionError, match="malformed JSON"):
+        load_predictions(path)
+    with pytest.raises(PredictionError, match="file not found"):
+        load_predictions(tmp_path / "missing.json")
+
+
+def test_more_than_20_on_one_image_warns(caplog):
+    with caplog.at_level(logging.WARNING, logger="benchmark.predictions"):
+        load_predictions([GOOD] * 21)
+    assert "only the top 20 by score count" in caplog.text and "image_id 17 with 21" in caplog.text
+    caplog.clear()
+    with caplog.at_level(logging.WARNING, logger="benchmark.predictions"):
+        load_predictions([GOOD] * 20)
+    assert caplog.text == ""
+
+
+def test_save_round_trips_atomically_and_refuses_to_overwrite(tmp_path):
+    predictions = [Prediction(1, (0.1, 0.2), (1e-3, -2.0), 0.3), Prediction(2, (5.0, 6.0), (1.0, 0.0), 1.0, 4)]
+    path = save_predictions(tmp_path / "out" / "predictions.json", predictions, "vdn", "val")
+    loaded = load_predictions(path)
+    assert loaded.predictions == predictions and (loaded.method, loaded.split) == ("vdn", "val_pointer")
+    assert json.loads(path.read_text())["format"] == "pointer10k-predictions"
+    with pytest.raises(FileExistsError):
+        save_predictions(path, predictions[:1], "vdn", "val")
+    save_predictions(path, predictions[:1], "vdn", "val", force=True)
+    assert len(load_predictions(path).predictions) == 1
+    assert sorted(p.name for p in path.parent.iterdir()) == ["predictions.json"]
+
+
+def test_save_refuses_invalid_predictions_and_writes_nothing(tmp_path):
+    with pytest.raises(PredictionError, match="record #0 .*'direction'"):
+        save_predictions(tmp_path / "p.json", [Prediction(1, (0.0, 0.0), (0.0, 0.0), 0.5)], "m", "test")
+    assert not (tmp_path / "p.json").exists()

@@ -1,0 +1,106 @@
+"""`python -m benchmark.score`: Table I on stdout, metrics.json on disk, exit 2 with a named record on bad input."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from benchmark.score import main
+from pointer10k.protocol import STAT_KEYS
+
+METRICS_KEYS = {"oks", "vds", "vector", "errors", "n_images", "n_pointers", "n_predictions", "protocol"}
+ERROR_KEYS = {"tip_px_median", "tip_rel_median", "angle_deg_median", "angle_within_5deg", "angle_within_10deg",
+              "recall_oks50"}
+
+
+def coco_file(path):
+    """Two images, three pointers; the second image without extension keys (public Pointer-10K style)."""
+    def ann(ann_id, image_id, tip, tail, bbox, **extra):
+        mid = [(tip[0] + tail[0]) / 2, (tip[1] + tail[1]) / 2]
+        return {"id": ann_id, "image_id": image_id, "category_id": 1, "bbox": bbox, "area": bbox[2] * bbox[3],
+                "iscrowd": 0, "num_keypoints": 3, "keypoints": [*tip, 2, *mid, 2, *tail, 2], **extra}
+    coco = {"images": [{"id": 1, "file_name": "000000000001.jpg", "width": 300, "height": 200},
+                       {"id": 2, "file_name": "000000000002.jpg", "width": 300, "height": 200}],
+            "annotations": [ann(1, 1, [40, 30], [50, 60], [10, 10, 80, 80], meter_id=1),
+                            ann(2, 1, [70, 50], [50, 60], [10, 10, 80, 80], meter_id=1),
+                            ann(3, 2, [200, 40], [150, 100], [100, 20, 150, 150])],
+            "meters": [{"id": 1, "image_id": 1, "bbox": [10, 10, 80, 80]}],
+            "categories": [{"id": 1, "name": "meter", "keypoints": ["tip", "mid", "tail"],
+                            "skeleton": [[1, 2], [2, 3]]}]}
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(coco))
+    return path
+
+
+PERFECT = [{"image_id": 1, "tip": [40, 30], "tail": [50, 60], "score": 0.9},
+           {"image_id": 1, "tip": [70, 50], "direction": [20, -10], "score": 0.8},
+           {"image_id": 2, "tip": [200, 40], "tail": [150, 100], "score": 0.7}]
+
+
+def write(path, doc):
+    path.write_text(json.dumps(doc))
+    return path
+
+
+def test_scores_a_file_against_a_dataset_split(tmp_path, capsys):
+    coco_file(tmp_path / "data" / "annotations" / "ann_test_pointer.json")
+    pred = write(tmp_path / "pred.json", {"format": "pointer10k-predictions", "version": 1, "method": "oracle",
+                                          "split": "test_pointer", "predictions": PERFECT})
+    out = tmp_path / "metrics.json"
+    assert main(["--pred", str(pred), "--data", str(tmp_path / "data"), "--split", "test", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out.splitlines()
+    assert printed[0].split() == list(STAT_KEYS)
+    assert [line.split()[0] for line in printed[1:]] == ["OKS", "VDS", "Vector"]
+    assert printed[1].split()[1:] == ["1.000"] * 10
+    metrics = json.loads(out.read_text())
+    assert set(metrics) == METRICS_KEYS and set(metrics["errors"]) == ERROR_KEYS
+    assert all(set(metrics[k]) == set(STAT_KEYS) for k in ("oks", "vds", "vector"))
+    assert (metrics["n_images"], metrics["n_pointers"], metrics["n_predictions"]) == (2, 3, 3)
+    assert metrics["protocol"] == "pointer10k-v1" and metrics["vector"]["AP"] == 1.0
+
+
+def test_gt_file_markdown_and_output_protection(tmp_path, capsys):
+    gt = coco_file(tmp_path / "ann.json")
+    pred = write(tmp_path / "pred.json", [{**PERFECT[0], "tail": [30, 0]}] + PERFECT[1:])
+    out = tmp_path / "metrics.json"
+    assert main(["--pred", str(pred), "--gt", str(gt), "--out", str(out), "--format", "markdown"]) == 0
+    assert capsys.readouterr().out.startswith("| metric | AP | AP50 |")
+    first = out.read_text()
+    assert main(["--pred", str(pred), "--gt", str(gt), "--out", str(out)]) == 1
+    assert "already exists" in capsys.readouterr().err and out.read_text() == first
+    assert main(["--pred", str(write(pred, PERFECT)), "--gt", str(gt), "--out", str(out), "--force"]) == 0
+    assert json.loads(out.read_text())["vds"]["AP"] == 1.0 != json.loads(first)["vds"]["AP"]
+
+
+@pytest.mark.parametrize("record, words", [
+    ({"image_id": 5, "tip": [1, 2], "direction": [1, 0], "score": 0.5}, "field 'image_id'"),
+    ({"image_id": 1, "tip": [1, 2], "direction": [0, 0], "score": 0.5}, "field 'direction'"),
+    ({"image_id": 1, "tip": [1, 2], "direction": [1, 0]}, "missing field 'score'"),
+    ({"image_id": 1, "tip": [1, 2, 3], "direction": [1, 0], "score": 0.5}, "field 'tip'"),
+])
+def test_invalid_input_exits_2_naming_the_record(tmp_path, capsys, record, words):
+    gt = coco_file(tmp_path / "ann.json")
+    pred = write(tmp_path / "pred.json", PERFECT + [record])
+    out = tmp_path / "metrics.json"
+    assert main(["--pred", str(pred), "--gt", str(gt), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert f"record #3 (image_id {record['image_id']})" in err and words in err
+    assert not out.exists()
+
+
+def test_nan_literal_and_bad_ground_truth_exit_2(tmp_path, capsys):
+    gt = coco_file(tmp_path / "ann.json")
+    pred = tmp_path / "pred.json"
+    pred.write_text('[{"image_id": 2, "tip": [1, 2], "direction": [Infinity, 0], "score": 0.5}]')
+    assert main(["--pred", str(pred), "--gt", str(gt)]) == 2
+    assert "record #0 (image_id 2): field 'direction'" in capsys.readouterr().err
+    assert main(["--pred", str(write(pred, PERFECT)), "--gt", str(tmp_path / "none.json")]) == 2
+    assert "none.json: file not found" in capsys.readouterr().err
+    assert main(["--pred", str(pred), "--data", str(tmp_path), "--split", "dev"]) == 2
+    assert "unknown split 'dev'" in capsys.readouterr().err
+
+
+def test_module_runs_with_help():
+    done = subprocess.run([sys.executable, "-m", "benchmark.score", "--help"], capture_output=True, text=True)
+    assert done.returncode == 0 and "--pred" in done.stdout and "--gt" in done.stdout
