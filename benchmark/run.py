@@ -35,12 +35,18 @@ def build_parser() -> argparse.ArgumentParser:
                         help="also write visualize.png: K patches with ground truth and detections, failures in red")
     parser.add_argument("--force", action="store_true", help="replace an existing run folder")
     parser.add_argument("--quiet", action="store_true", help="no progress bars or log lines, only the tables")
+    # Leaderboard shortcut (issue 8): score the finished run folder again as entry NAME.
+    parser.add_argument("--submit", metavar="NAME", help="also record the run as leaderboard entry NAME")
+    parser.add_argument("--entries", type=Path, help="leaderboard entries folder for --submit (default leaderboard/entries)")
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.WARNING if args.quiet else logging.INFO, format="%(message)s")
+    if args.submit and (args.limit or args.perturb):
+        print("error: --submit needs a full, unperturbed run (no --limit, no --perturb)", file=sys.stderr)
+        return 2
     try:
         result = run(args.method, args.data, args.split, checkpoint=args.checkpoint, perturb=args.perturb,
                      limit=args.limit, batch_size=args.batch_size, device=args.device, out=args.out,
@@ -56,6 +62,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(table_two_line(result.metrics, result.timing))
     if result.out_dir is not None:
         print(f"results: {result.out_dir}")
+    if args.submit:
+        return _submit(result.out_dir, args)
+    return 0
+
+
+def _submit(run_dir: Path, args: argparse.Namespace) -> int:
+    """`--submit NAME`: hand the run folder to the leaderboard (python -m leaderboard.submit's API)."""
+    from leaderboard.submit import submit_run
+
+    options = {"entries_dir": args.entries} if args.entries else {}
+    try:
+        entry = submit_run(run_dir, args.submit, args.data, args.split, **options)
+    except (ValueError, FileExistsError) as e:
+        print(f"error: --submit: {e}", file=sys.stderr)
+        return 2
+    print(f"leaderboard entry: {entry} (rebuild the board with python -m leaderboard.build)")
     return 0
 
 
