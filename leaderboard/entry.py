@@ -16,6 +16,7 @@ from typing import Any, Mapping
 
 import jsonschema
 
+from pointer10k.fileio import manifest_hash
 from pointer10k.groundtruth import DatasetError, read_json
 from pointer10k.protocol import SPLITS, STAT_KEYS
 
@@ -122,6 +123,9 @@ def dataset_identity(root: str | Path) -> DatasetIdentity:
         raise EntryError(str(e)) from None
     if not isinstance(meta, Mapping):
         raise EntryError(f"{path}: expected a JSON object")
+    if "perturbation" in meta:  # benchmark.perturb's export meta
+        raise EntryError(f"{path}: an exported perturbed set; entries are scored on the source dataset "
+                         "(perturbation results go into an entry's --curves)")
     content_hash = meta.get("content_hash")
     if not isinstance(content_hash, str) or len(content_hash) < 8:
         raise EntryError(f"{path}: field 'content_hash' is missing or not a hash string")
@@ -130,6 +134,26 @@ def dataset_identity(root: str | Path) -> DatasetIdentity:
     if not isinstance(source, str):
         source = None
     return DatasetIdentity(name=str(name), source=source, content_hash=content_hash)
+
+
+def verify_content_hash(root: str | Path, identity: DatasetIdentity) -> bool:
+    """Recompute the content hash of the files at `root` (pointer10k.build's method) and refuse a mismatch.
+
+    Returns False, without checking, when meta.json says its hash was made some other way.
+    """
+    from pointer10k.build import CONTENT_HASH_METHOD
+
+    root = Path(root)
+    meta = read_json(root / "meta.json")
+    if meta.get("content_hash_method") != CONTENT_HASH_METHOD:
+        return False
+    files = sorted((root / "annotations").glob("*.json"))
+    files += [p for split in SPLITS for p in sorted((root / "images" / split).glob("*.jpg"))]
+    actual = manifest_hash(root, [p.relative_to(root).as_posix() for p in files])
+    if actual != identity.content_hash:
+        raise EntryError(f"{root}: the files' content hash {actual} does not match {identity.content_hash} in "
+                         "meta.json: the dataset changed after it was built; rebuild it")
+    return True
 
 
 def validate_entry(entry: Any, where: str = "<entry>") -> dict[str, Any]:

@@ -172,7 +172,7 @@ def _markdown_table(board: Board) -> list[str]:
 # ---------------------------------------------------------------- HTML
 
 CURVE_KINDS = {"scale": "scale factor s", "mask_tip": "tip mask γ", "mask_tail": "tail mask γ"}
-CURVE_METRICS = {"oks_AP": "AP$^{kp}$", "vds_AP": "AP$^{vd}$"}
+CURVE_METRICS = {"AP_kp": "AP$^{kp}$", "AP_vd": "AP$^{vd}$"}  # columns of benchmark.curves' curves.csv
 
 _CSS = """
 body { font: 14px/1.45 system-ui, -apple-system, "Segoe UI", sans-serif; margin: 2em auto; max-width: 1200px;

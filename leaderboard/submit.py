@@ -25,18 +25,19 @@ from pointer10k.protocol import PROTOCOL_VERSION, canonical_split
 
 from .entry import (
     ENTRIES_DIR, ENTRY_FORMAT, ENTRY_VERSION, MAX_NOTES_LENGTH, DatasetIdentity, EntryError,
-    dataset_identity, entry_path, load_entries, slugify, validate_entry,
+    dataset_identity, entry_path, load_entries, slugify, validate_entry, verify_content_hash,
 )
 
 log = logging.getLogger(__name__)
 
 CURVE_KEY_COLUMNS = ("kind", "value")
+TIMING_DROPPED = ("data",)  # the runner's local dataset path: the entry names the dataset by its hash instead
 
 
 def submit(predictions: str | Path | Any, name: str, data_root: str | Path | None = None,
            split: str = "test", *, url: str | None = None, notes: str | None = None,
            timing: str | Path | Mapping | None = None, curves: str | Path | pd.DataFrame | None = None,
-           expected_hash: str | None = None, replace: bool = False,
+           expected_hash: str | None = None, verify_hash: bool = True, replace: bool = False,
            entries_dir: str | Path = ENTRIES_DIR, date: dt.date | None = None) -> Path:
     """Score `predictions` (a path or loaded JSON) on `split` of `data_root` and write the entry; return its path.
 
@@ -51,8 +52,13 @@ def submit(predictions: str | Path | Any, name: str, data_root: str | Path | Non
     if out.exists() and not replace:
         raise EntryError(f"{out}: an entry named {name!r} already exists; pass --replace to overwrite it")
     split = canonical_split(split)
+    url, notes = _check_url(url), _check_notes(notes)
+    timing_fields = read_timing(timing) if timing is not None else None
+    curve_rows = read_curves(curves) if curves is not None else None
     root = Path(data_root) if data_root is not None else _default_root()
     dataset = dataset_identity(root)
+    if verify_hash and not verify_content_hash(root, dataset):
+        log.warning("%s: content hash not made by pointer10k.build; recorded as given, not re-checked", root)
     if expected_hash is not None and expected_hash != dataset.content_hash:
         raise EntryError(f"{root / 'meta.json'}: dataset content hash {dataset.content_hash} does not match "
                          f"the expected {expected_hash}")
@@ -68,18 +74,22 @@ def submit(predictions: str | Path | Any, name: str, data_root: str | Path | Non
             raise EntryError(f"{predictions}: prediction file not found")
         raw = Path(predictions).read_bytes()
     loaded = load_predictions(predictions, image_ids={im.id for im in images})
-    if loaded.split and canonical_split(loaded.split) != split:
+    if loaded.split and loaded.split != split:
         raise EntryError(f"{predictions}: field split: predictions are for {loaded.split!r}, not {split!r}")
+    if timing_fields is not None:
+        _check_timing_matches(timing_fields, split, len(images), str(timing))
     metrics = evaluate(images, loaded.predictions)
+    if curve_rows is not None:
+        _check_curves_match(curve_rows, metrics["n_pointers"], str(curves))
 
     entry = {
         "format": ENTRY_FORMAT, "version": ENTRY_VERSION,
         "name": name, "slug": slug, "method": str(loaded.method or ""), "split": split,
         "dataset": dataset.as_dict(), "protocol": PROTOCOL_VERSION, "metrics": metrics,
-        "timing": read_timing(timing) if timing is not None else None,
-        "curves": read_curves(curves) if curves is not None else None,
+        "timing": timing_fields,
+        "curves": curve_rows,
         "date": (date or dt.datetime.now(dt.timezone.utc).date()).isoformat(),
-        "url": _check_url(url), "notes": _check_notes(notes),
+        "url": url, "notes": notes,
     }
     if raw is not None:
         entry["predictions_sha256"] = hashlib.sha256(raw).hexdigest()
@@ -114,7 +124,7 @@ def read_timing(source: str | Path | Mapping) -> dict[str, Any]:
     if not isinstance(timing, Mapping):
         raise EntryError(f"{where}: expected a JSON object")
     flat: dict[str, Any] = {}
-    _flatten(timing, "", flat, where)
+    _flatten({k: v for k, v in timing.items() if k not in TIMING_DROPPED}, "", flat, where)
     unit = flat.get("unit")
     if unit is not None:
         rate = flat.get(f"{unit}_per_s")
@@ -153,6 +163,27 @@ def read_curves(source: str | Path | pd.DataFrame) -> list[dict[str, Any]]:
             raise EntryError(f"{where}: row {i}: 'kind' must be text and 'value' a number")
         rows.append(row)
     return rows
+
+
+def _check_timing_matches(timing: Mapping[str, Any], split: str, n_images: int, where: str) -> None:
+    """A board entry is a full, unperturbed split: refuse timing from a `--perturb` or `--limit` run."""
+    perturbation = timing.get("perturbation", "none")
+    if perturbation != "none":
+        raise EntryError(f"{where}: field perturbation: the run used {perturbation!r}; entries are scored on the "
+                         "unperturbed split (perturbation results belong in --curves)")
+    if timing.get("split") is not None and canonical_split(str(timing["split"])) != split:
+        raise EntryError(f"{where}: field split: timing of {timing['split']!r}, entry for {split!r}")
+    if timing.get("n_images") is not None and timing["n_images"] != n_images:
+        raise EntryError(f"{where}: field n_images: the run read {timing['n_images']} images but {split} has "
+                         f"{n_images} (a --limit run cannot be an entry)")
+
+
+def _check_curves_match(rows: list[dict[str, Any]], n_pointers: int, where: str) -> None:
+    """Curves belong to the entry's split: refuse curves made on a different number of pointers (e.g. --limit)."""
+    for i, row in enumerate(rows):
+        if row.get("n_pointers") is not None and row["n_pointers"] != n_pointers:
+            raise EntryError(f"{where}: row {i} ({row.get('perturbation', row['kind'])}): scored on "
+                             f"{row['n_pointers']} pointers, the split has {n_pointers}")
 
 
 def _flatten(obj: Mapping, prefix: str, out: dict[str, Any], where: str) -> None:
@@ -213,6 +244,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--timing", type=Path, help="the runner's timing.json (fps and model size)")
     p.add_argument("--curves", type=Path, help="the runner's curves.csv (perturbation curves)")
     p.add_argument("--dataset-hash", help="refuse unless the dataset's meta.json content hash equals this")
+    p.add_argument("--no-verify-hash", dest="verify_hash", action="store_false",
+                   help="trust meta.json's content hash instead of recomputing it from the files")
     p.add_argument("--entries", type=Path, default=ENTRIES_DIR, help="entries folder (default: %(default)s)")
     p.add_argument("--replace", action="store_true", help="overwrite an existing entry of the same name")
     return p
@@ -224,7 +257,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         out = submit(args.pred, args.name, args.data, args.split, url=args.url, notes=args.notes,
                      timing=args.timing, curves=args.curves, expected_hash=args.dataset_hash,
-                     replace=args.replace, entries_dir=args.entries)
+                     verify_hash=args.verify_hash, replace=args.replace, entries_dir=args.entries)
     except (ValueError, FileExistsError) as e:  # EntryError, the scorer's PredictionError, a bad split
         print(f"error: {e}", file=sys.stderr)
         return 2

@@ -6,12 +6,18 @@ import json
 import math
 import re
 
+import cv2
+import numpy as np
 import pytest
 
+from benchmark.predictions import PredictionError
 from leaderboard import build as lb_build
+from leaderboard import submit as lb_submit
 from leaderboard.entry import ENTRY_FORMAT, ENTRY_VERSION, EntryError, load_entries, slugify, validate_entry
 from leaderboard.render import GENERATED_MARKER, boards, render_html, render_markdown
-from pointer10k.protocol import PROTOCOL_VERSION, STAT_KEYS
+from pointer10k.build import CONTENT_HASH_METHOD
+from pointer10k.fileio import manifest_hash
+from pointer10k.protocol import CATEGORY, PROTOCOL_VERSION, SPLITS, STAT_KEYS
 
 
 def _stats(ap: float) -> dict[str, float]:
@@ -112,7 +118,7 @@ def test_html_escapes_submitted_text_and_has_no_external_assets():
 
 
 def test_html_embeds_curves_as_inline_png_only_where_entries_have_them():
-    curves = [{"kind": k, "value": v, "oks_AP": 0.5 + 0.1 * i, "vds_AP": 0.4}
+    curves = [{"kind": k, "value": v, "AP_kp": 0.5 + 0.1 * i, "AP_vd": 0.4}
               for k, vals in (("scale", (0.5, 1.0, 1.5)), ("mask_tip", (3, 5)), ("mask_tail", (9, 11)))
               for i, v in enumerate(vals)]
     with_curves = render_html([_entry("a", 0.5, 0.5, curves=curves), _entry("b", 0.4, 0.5)])
@@ -153,3 +159,199 @@ def test_build_reports_a_broken_entry_by_file(tmp_path, capsys):
 
 def test_committed_outputs_are_up_to_date():
     assert lb_build.stale_outputs() == [], "run python -m leaderboard.build and commit the outputs"
+
+
+# ------------------------------------------------------------------ submit → entry → build
+
+# (image id, meter box, pointers as (tip, tail)) of the tiny test split; one meter has two pointers.
+TINY_METERS = [
+    (1, (20.0, 20.0, 120.0, 120.0), [((120.0, 60.0), (80.0, 80.0))]),
+    (2, (30.0, 10.0, 100.0, 100.0), [((60.0, 30.0), (80.0, 60.0)), ((110.0, 70.0), (80.0, 60.0))]),
+    (3, (10.0, 30.0, 130.0, 110.0), [((40.0, 110.0), (75.0, 85.0))]),
+]
+
+
+def _tiny_dataset(root, name="tiny-synth"):
+    """A three-image test split drawn with OpenCV (dial, pointer lines) plus a meta.json as pointer10k.build writes it."""
+    images, annotations, meters = [], [], []
+    (root / "annotations").mkdir(parents=True)
+    for split in SPLITS:
+        (root / "images" / split).mkdir(parents=True)
+    for image_id, box, pointers in TINY_METERS:
+        canvas = np.full((160, 160, 3), 90, np.uint8)
+        x, y, w, h = box
+        cv2.circle(canvas, (int(x + w / 2), int(y + h / 2)), int(min(w, h) / 2), (240, 240, 240), -1)
+        for tip, tail in pointers:
+            cv2.line(canvas, tuple(int(v) for v in tail), tuple(int(v) for v in tip), (20, 20, 20), 3)
+        cv2.imwrite(str(root / "images" / "test_pointer" / f"{image_id:012d}.jpg"), canvas)
+        images.append({"id": image_id, "file_name": f"{image_id:012d}.jpg", "width": 160, "height": 160})
+        meters.append({"id": image_id, "image_id": image_id, "bbox": list(box)})
+        for tip, tail in pointers:
+            mid = [(tip[0] + tail[0]) / 2, (tip[1] + tail[1]) / 2]
+            annotations.append({"id": len(annotations) + 1, "image_id": image_id, "category_id": 1,
+                                "keypoints": [*tip, 2, *mid, 2, *tail, 2], "num_keypoints": 3, "bbox": list(box),
+                                "area": w * h, "iscrowd": 0, "meter_id": image_id})
+    for split in SPLITS:
+        coco = {"images": images if split == "test_pointer" else [], "categories": [CATEGORY],
+                "annotations": annotations if split == "test_pointer" else [],
+                "meters": meters if split == "test_pointer" else []}
+        (root / "annotations" / f"ann_{split}.json").write_text(json.dumps(coco), encoding="utf-8")
+    files = sorted(p.relative_to(root).as_posix() for p in root.rglob("*") if p.is_file())
+    meta = {"name": name, "content_hash": manifest_hash(root, files), "content_hash_method": CONTENT_HASH_METHOD}
+    (root / "meta.json").write_text(json.dumps(meta), encoding="utf-8")
+    return root
+
+
+def _predictions(shift: float = 0.0, split: str = "test_pointer", method: str = "oracle") -> dict:
+    """The ground truth as predictions, every tip moved right by `shift` pixels."""
+    records = [{"image_id": image_id, "tip": [tip[0] + shift, tip[1]],
+                "direction": [tip[0] - tail[0], tip[1] - tail[1]], "score": 0.9}
+               for image_id, _, pointers in TINY_METERS for tip, tail in pointers]
+    return {"format": "pointer10k-predictions", "version": 1, "method": method, "split": split,
+            "predictions": records}
+
+
+@pytest.fixture
+def tiny(tmp_path):
+    return _tiny_dataset(tmp_path / "data")
+
+
+def _write(path, obj):
+    path.write_text(json.dumps(obj), encoding="utf-8")
+    return path
+
+
+def test_submit_scores_writes_an_entry_and_build_ranks_it(tiny, tmp_path, capsys):
+    entries = tmp_path / "entries"
+    pred = _write(tmp_path / "good.json", _predictions())
+    timing = _write(tmp_path / "timing.json", {"unit": "patches", "patches_per_s": 42.0, "model_size_mb": 1.5,
+                                               "perturbation": "none", "split": "test_pointer", "n_images": 3,
+                                               "data": "/somewhere/local", "threads": {"torch": 2}})
+    curves = tmp_path / "curves.csv"
+    curves.write_text("perturbation,kind,value,AP_kp,AP_vd,AP_vec,n_pointers\n"
+                      "scale=0.5,scale,0.5,0.4,0.5,0.3,4\nscale=1,scale,1.0,0.9,0.9,0.8,4\n"
+                      "mask_tip=3,mask_tip,3,0.7,0.8,0.6,4\n", encoding="utf-8")
+    code = lb_submit.main(["--pred", str(pred), "--name", "Oracle One", "--data", str(tiny), "--entries", str(entries),
+                           "--timing", str(timing), "--curves", str(curves), "--url", "https://example.org/o"])
+    assert code == 0, capsys.readouterr().err
+    assert "AP^vec 1.000" in capsys.readouterr().out
+    entry = json.loads((entries / "oracle-one.json").read_text())
+    meta = json.loads((tiny / "meta.json").read_text())
+    assert entry["dataset"] == {"name": "tiny-synth", "source": None, "content_hash": meta["content_hash"]}
+    assert entry["metrics"]["vector"]["AP"] == pytest.approx(1.0) and entry["metrics"]["n_pointers"] == 4
+    assert entry["method"] == "oracle" and entry["split"] == "test_pointer" and entry["protocol"] == PROTOCOL_VERSION
+    assert entry["timing"]["patches_per_s"] == 42.0 and entry["timing"]["threads.torch"] == 2
+    assert "data" not in entry["timing"]  # a local path says nothing about the result
+    assert [r["value"] for r in entry["curves"]] == [0.5, 1.0, 3]
+    assert re.fullmatch(r"\d{4}-\d{2}-\d{2}", entry["date"]) and len(entry["predictions_sha256"]) == 64
+
+    # a worse submission: every tip 8 px off, which lowers AP^kp and so AP^vec, but not AP^vd
+    lb_submit.submit(_predictions(shift=8.0), "Shifted", tiny, "test", entries_dir=entries)
+    shifted = json.loads((entries / "shifted.json").read_text())["metrics"]
+    assert shifted["oks"]["AP"] < 1.0 and shifted["vector"]["AP"] < 1.0 and shifted["vds"]["AP"] == pytest.approx(1.0)
+
+    readme, site = tmp_path / "README.md", tmp_path / "index.html"
+    lb_build.build(entries, readme, site)
+    text = readme.read_text()
+    assert text.index("| 1 | [Oracle One](https://example.org/o) | oracle | 1.000 | 1.000 | 1.000 |") \
+        < text.index("| 2 | Shifted | oracle |")
+    assert "## tiny-synth · test\\_pointer" in text and meta["content_hash"] in text
+    page = site.read_text()
+    assert page.count('<tr data-slug="') == 2 and page.count("data:image/png;base64,") == 1
+
+
+def test_an_existing_name_needs_replace(tiny, tmp_path):
+    entries = tmp_path / "entries"
+    lb_submit.submit(_predictions(), "Same", tiny, entries_dir=entries)
+    with pytest.raises(EntryError, match="already exists; pass --replace"):
+        lb_submit.submit(_predictions(shift=8.0), "same", tiny, entries_dir=entries)  # same slug
+    assert json.loads((entries / "same.json").read_text())["metrics"]["oks"]["AP"] == pytest.approx(1.0)
+    lb_submit.submit(_predictions(shift=8.0), "Same", tiny, entries_dir=entries, replace=True)
+    assert json.loads((entries / "same.json").read_text())["metrics"]["oks"]["AP"] < 1.0
+
+
+@pytest.mark.parametrize("mutate, message", [
+    (lambda d: d["predictions"][1].update(image_id=99), r"record.*1.*image_id.*99|99.*record.*1"),
+    (lambda d: d["predictions"][0].update(direction=[0.0, 0.0]), r"record.*0.*direction|direction.*record.*0"),
+    (lambda d: d["predictions"][2].pop("score"), r"record.*2.*score|score.*record.*2"),
+    (lambda d: d["predictions"][0].update(tip=[1.0]), r"record.*0.*tip|tip.*record.*0"),
+])
+def test_malformed_predictions_are_rejected_naming_the_record(tiny, tmp_path, capsys, mutate, message):
+    doc = _predictions()
+    mutate(doc)
+    pred = _write(tmp_path / "bad.json", doc)
+    entries = tmp_path / "entries"
+    with pytest.raises(PredictionError, match=message):
+        lb_submit.submit(pred, "Bad", tiny, entries_dir=entries)
+    code = lb_submit.main(["--pred", str(pred), "--name", "Bad", "--data", str(tiny), "--entries", str(entries)])
+    assert code == 2 and re.search(message, capsys.readouterr().err)
+    assert not entries.exists() or not any(entries.iterdir())
+
+
+def test_nan_in_a_prediction_file_is_rejected(tiny, tmp_path):
+    pred = tmp_path / "nan.json"
+    pred.write_text(json.dumps(_predictions()).replace('"score": 0.9', '"score": NaN', 1), encoding="utf-8")
+    with pytest.raises(PredictionError, match="record"):
+        lb_submit.submit(pred, "NaN", tiny, entries_dir=tmp_path / "entries")
+
+
+def test_a_changed_dataset_is_refused(tiny, tmp_path):
+    ann = tiny / "annotations" / "ann_test_pointer.json"
+    ann.write_text(ann.read_text().replace('"width": 160', '"width": 161', 1), encoding="utf-8")
+    with pytest.raises(EntryError, match="does not match .* in meta.json: the dataset changed"):
+        lb_submit.submit(_predictions(), "A", tiny, entries_dir=tmp_path / "entries")
+
+
+def test_a_dataset_hash_differing_from_the_boards_is_refused(tmp_path):
+    entries = tmp_path / "entries"
+    first = _tiny_dataset(tmp_path / "one")
+    lb_submit.submit(_predictions(), "First", first, entries_dir=entries)
+    second = _tiny_dataset(tmp_path / "two")
+    (second / "images" / "test_pointer" / "000000000001.jpg").write_bytes(b"other bytes")
+    meta = json.loads((second / "meta.json").read_text())
+    files = sorted(p.relative_to(second).as_posix() for p in second.rglob("*") if p.is_file() and p.name != "meta.json")
+    meta["content_hash"] = manifest_hash(second, files)
+    _write(second / "meta.json", meta)
+    with pytest.raises(EntryError, match="tiny-synth.*does not match.*'First' was scored on"):
+        lb_submit.submit(_predictions(), "Second", second, entries_dir=entries)
+    with pytest.raises(EntryError, match="does not match the expected"):
+        lb_submit.submit(_predictions(), "Third", first, entries_dir=entries, expected_hash="0" * 64)
+    assert sorted(p.name for p in entries.iterdir()) == ["first.json"]
+
+
+def test_other_refusals_name_the_problem(tiny, tmp_path):
+    entries = tmp_path / "entries"
+    with pytest.raises(EntryError, match="path separators"):
+        lb_submit.submit(_predictions(), "../escape", tiny, entries_dir=entries)
+    with pytest.raises(EntryError, match="predictions are for 'val_pointer'"):
+        lb_submit.submit(_predictions(split="val_pointer"), "Val", tiny, entries_dir=entries)
+    with pytest.raises(EntryError, match="--url"):
+        lb_submit.submit(_predictions(), "Url", tiny, entries_dir=entries, url="javascript:alert(1)")
+    with pytest.raises(EntryError, match="perturbation.*'scale=0.5'"):
+        lb_submit.submit(_predictions(), "P", tiny, entries_dir=entries, timing={"perturbation": "scale=0.5"})
+    with pytest.raises(EntryError, match="n_images.*2 images.*3"):
+        lb_submit.submit(_predictions(), "L", tiny, entries_dir=entries, timing={"n_images": 2})
+    with pytest.raises(EntryError, match="meta.json: not found"):
+        lb_submit.submit(_predictions(), "M", tmp_path / "nowhere", entries_dir=entries)
+    assert not entries.exists() or not any(entries.iterdir())
+
+
+def test_method_text_is_stored_as_data_only(tiny, tmp_path):
+    entries = tmp_path / "entries"
+    lb_submit.submit(_predictions(method="../../etc/passwd; rm -rf /"), "Plain name", tiny, entries_dir=entries)
+    assert [p.name for p in entries.iterdir()] == ["plain-name.json"]
+    assert json.loads((entries / "plain-name.json").read_text())["method"] == "../../etc/passwd; rm -rf /"
+
+
+def test_benchmark_run_submit_shortcut(tiny, tmp_path, capsys):
+    from benchmark import run as benchmark_run
+
+    entries = tmp_path / "entries"
+    out = tmp_path / "run"
+    code = benchmark_run.main(["--method", "examples.radial_ray:RadialRayMethod", "--data", str(tiny),
+                               "--out", str(out), "--quiet", "--submit", "Radial ray", "--entries", str(entries)])
+    assert code == 0, capsys.readouterr().err
+    entry = json.loads((entries / "radial-ray.json").read_text())
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert entry["metrics"] == metrics  # the entry is rescored from predictions.json, with the same result
+    assert entry["timing"]["patches_per_s"] > 0 and entry["method"] == "radial-ray"
