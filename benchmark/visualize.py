@@ -1,5 +1,9 @@
 """A grid like the paper's Fig. 7: patches as the method saw them, ground truth and detections drawn,
-failures outlined in red."""
+failures outlined in red.
+
+Ground truth is drawn by `pointer10k.show.draw_ground_truth` (green meter box, orange tail → tip
+arrow, red tip dot); detections are magenta rays ending in a dot at the detected tip.
+"""
 
 from __future__ import annotations
 
@@ -21,7 +25,7 @@ from .patches import MeterPatch, transform_meter
 from .predictions import Prediction
 
 TILE = 224
-DETECTION_BGR = (60, 200, 60)
+DETECTION_BGR = (255, 0, 255)  # magenta: pointer10k.show already uses green, orange and red for the truth
 FAILURE_BGR = (0, 0, 255)
 
 
@@ -65,15 +69,14 @@ def is_failure(meter: Meter, predictions: Sequence[Prediction]) -> bool:
 
 def draw_tile(patch: MeterPatch, meter: Meter, predictions: Sequence[Prediction], failed: bool,
               caption: str) -> np.ndarray:
-    """One tile: the patch scaled to TILE px, ground truth (pointer10k.show), detections as green rays."""
+    """One tile: the patch scaled to TILE px, ground truth (pointer10k.show), detections as magenta rays."""
     from pointer10k.show import draw_ground_truth
 
     size = patch.pixels.shape[0]
     k = TILE / size
     tile = cv2.resize(patch.pixels, (TILE, TILE), interpolation=cv2.INTER_LINEAR if k > 1 else cv2.INTER_AREA)
     to_tile = compose_affine(np.array([[k, 0.0, 0.0], [0.0, k, 0.0]]), patch.affine)
-    drawn = draw_ground_truth(tile, [transform_meter(meter, to_tile)])
-    tile = drawn if drawn is not None else tile
+    tile = draw_ground_truth(tile, [transform_meter(meter, to_tile)])
     for p in predictions:
         tip = apply_affine(to_tile, p.tip)
         d = apply_linear(to_tile, p.direction)
