@@ -57,8 +57,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     from .tables import table_text
 
     print(f"data: {result.timing['data']} ({result.timing['split']})")
-    print(f"Table I  {result.timing['method']} on {result.timing['split']} ({result.timing['perturbation']})")
-    print(table_text(result.table))
+    perturbation = result.timing["perturbation"]
+    condition = "no perturbation" if perturbation == "none" else f"perturbation {perturbation}"
+    print(f"Table I  {result.timing['method']} on {result.timing['split']}, {condition}")
+    print(table_text(result.table), end="")
     print(table_two_line(result.metrics, result.timing))
     if result.out_dir is not None:
         print(f"results: {result.out_dir}")

@@ -224,7 +224,7 @@ def run(method: str | ImageMethod | PatchMethod = "vdn", data: str | Path | None
 
                 draw_grid(records, inference, tmp / "visualize.png")
             save_metrics(tmp / "metrics.json", metrics)  # last: its presence means a complete run
-        log.info("wrote %s", out_dir)
+        log.debug("wrote %s", out_dir)
     return RunResult(out_dir, metrics, timing, table, inference.predictions)
 
 
