@@ -119,10 +119,13 @@ def test_two_needles_at_other_input_size():
         assert_found(found, tip, tail, math.sqrt(BBOX[2] * BBOX[3]))
 
 
-def test_light_needle_not_taken_from_flanks_when_both_polarities_run():
-    image, [(tip, tail)] = render_dial(560, 440, BBOX, [(60, 0.8)], light_face=False)
-    found = read_in_image(HoughMethod(params=HoughParams(polarity="both")), image, BBOX)
-    assert_found(found[:1], tip, tail, math.sqrt(BBOX[2] * BBOX[3]))
+@pytest.mark.parametrize("light_face", [True, False])
+@pytest.mark.parametrize("polarity", ["auto", "both"])
+def test_needle_not_taken_from_its_flanks(light_face, polarity):
+    image, [(tip, tail)] = render_dial(560, 440, BBOX, [(60, 0.8)], light_face=light_face)
+    found = read_in_image(HoughMethod(params=HoughParams(polarity=polarity)), image, BBOX)
+    assert len(found) == 1
+    assert_found(found, tip, tail, math.sqrt(BBOX[2] * BBOX[3]))
 
 
 def test_builtin_name_loads_and_predictions_are_plain_floats():
@@ -150,8 +153,8 @@ def test_debug_dir_writes_images_for_the_first_patches(tmp_path):
     method = HoughMethod(debug_dir=str(folder), debug_limit=2)
     method.predict_patches(np.stack([patch] * 3))
     names = sorted(p.name for p in folder.iterdir())
-    assert names == ["00000_binary_dark.png", "00000_lines.png", "00000_skeleton_dark.png",
-                     "00001_binary_dark.png", "00001_lines.png", "00001_skeleton_dark.png"]
+    assert names == [f"{i:05d}_{kind}.png" for i in range(2) for kind in
+                     ("binary_dark", "binary_light", "lines", "skeleton_dark", "skeleton_light")]
     skeleton = cv2.imread(str(folder / "00000_skeleton_dark.png"), cv2.IMREAD_GRAYSCALE)
     binary = cv2.imread(str(folder / "00000_binary_dark.png"), cv2.IMREAD_GRAYSCALE)
     assert skeleton.shape == (SIZE, SIZE) and 0 < np.count_nonzero(skeleton) < np.count_nonzero(binary)

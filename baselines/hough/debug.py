@@ -19,16 +19,18 @@ def _cv_point(x: float, y: float) -> tuple[int, int]:
 
 
 def draw_reading(patch_bgr: np.ndarray, reading: PatchReading) -> np.ndarray:
-    """The patch with all Hough segments (yellow), the dial circle and centre (cyan), the pointers (red, tip green)."""
+    """The patch with all Hough segments (yellow), the centre hypotheses (grey; the chosen one cyan), the pointers
+    (red, tip green, with scores)."""
     canvas = patch_bgr.copy()
     for stage in reading.stages:
         for x0, y0, x1, y1 in stage.segments:
             cv2.line(canvas, _cv_point(x0, y0), _cv_point(x1, y1), (0, 220, 255), 1, cv2.LINE_AA, SHIFT)
-    c = reading.centre
-    if c.from_circle:
-        cv2.circle(canvas, _cv_point(c.x, c.y), int(round(c.radius * (1 << SHIFT))), (255, 255, 0), 1,
-                   cv2.LINE_AA, SHIFT)
-    cv2.drawMarker(canvas, (int(c.x), int(c.y)), (255, 255, 0), cv2.MARKER_CROSS, 9, 1)
+    for h in reading.hypotheses:
+        colour = (255, 255, 0) if h == reading.centre else (160, 160, 160)
+        if h.source != "patch":
+            cv2.circle(canvas, _cv_point(h.x, h.y), int(round(h.radius * (1 << SHIFT))), colour, 1,
+                       cv2.LINE_AA, SHIFT)
+        cv2.drawMarker(canvas, (int(h.x), int(h.y)), colour, cv2.MARKER_CROSS, 9, 1)
     for p in reading.pointers:
         cv2.line(canvas, _cv_point(*p.tail), _cv_point(*p.tip), (0, 0, 255), 2, cv2.LINE_AA, SHIFT)
         cv2.circle(canvas, _cv_point(*p.tip), 3 << SHIFT, (0, 200, 0), -1, cv2.LINE_AA, SHIFT)

@@ -2,7 +2,8 @@
 
 A Hough segment is directionless; it becomes a pointer when it passes within `centre_radius_frac`
 of the rotation centre: its endpoint farther from the centre is the tip and the direction runs from
-the nearer endpoint to the tip. Its score is length × alignment with the centre × skeleton support.
+the nearer endpoint to the tip. Its score is length × alignment with the centre × skeleton support ×
+contrast with the face on both sides.
 """
 
 from __future__ import annotations
@@ -47,11 +48,6 @@ def _segment_distance(point: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
     return float(np.linalg.norm(point - (a + t * ab)))
 
 
-def _line_distance(point: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
-    ab = b - a
-    return float(abs(ab[0] * (point[1] - a[1]) - ab[1] * (point[0] - a[0])) / max(np.linalg.norm(ab), 1e-12))
-
-
 def refine_segment(a: np.ndarray, b: np.ndarray, points: np.ndarray, tol: float, gap: float,
                    iterations: int = 2) -> tuple[np.ndarray, np.ndarray, float] | None:
     """Least-squares fit of the skeleton pixels along segment a–b, grown along the line across gaps ≤ `gap`.
@@ -82,8 +78,11 @@ def refine_segment(a: np.ndarray, b: np.ndarray, points: np.ndarray, tol: float,
         if chosen.shape[0] < 2:
             return None
         mean = chosen.mean(axis=0)
-        _, vectors = np.linalg.eigh(np.cov((chosen - mean).T))
-        axis = vectors[:, -1] * (1.0 if vectors[:, -1] @ u >= 0 else -1.0)
+        d = chosen - mean
+        # Principal axis of the pixels (closed form for 2 × 2 scatter), oriented like a → b.
+        theta = 0.5 * np.arctan2(2.0 * (d[:, 0] @ d[:, 1]), d[:, 0] @ d[:, 0] - d[:, 1] @ d[:, 1])
+        axis = np.array([np.cos(theta), np.sin(theta)])
+        axis = axis if axis @ u >= 0 else -axis
         s = (chosen - mean) @ axis
         a, b = mean + s.min() * axis, mean + s.max() * axis
         covered = np.unique(np.floor(s - s.min()).astype(int)).size
@@ -104,42 +103,101 @@ def _extend_tip(tip: np.ndarray, direction: np.ndarray, binary: np.ndarray, limi
     return best
 
 
-def pointer_candidates(skeleton: np.ndarray, binary: np.ndarray, centre: RotationCentre,
-                       params: HoughParams, polarity: str,
-                       segments: np.ndarray | None = None) -> list[PointerLine]:
-    """Every Hough segment that passes near the rotation centre, as an oriented, scored pointer."""
+def line_contrast(grey: np.ndarray, near: np.ndarray, tip: np.ndarray, polarity: str, offset: float) -> float:
+    """Median grey-level step from the line to the brighter (dark pointer) or darker (light pointer) side.
+
+    Positive only where the line stands out from the face on both sides, as a pointer does; the
+    one-sided edge next to a pointer of the other polarity scores about zero.
+    """
+    length = float(np.linalg.norm(tip - near))
+    u = (tip - near) / length
+    n = np.array([-u[1], u[0]])
+    t = np.linspace(0.1 * length, 0.9 * length, max(2, int(0.8 * length)))
+    on = near + t[:, None] * u
+    # cv2.remap samples at OpenCV pixel-centre coordinates: continuous − 0.5.
+    samples = [cv2.remap(grey, (p[:, 0] - 0.5).astype(np.float32)[None], (p[:, 1] - 0.5).astype(np.float32)[None],
+                         cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)[0].astype(np.float64)
+               for p in (on, on + offset * n, on - offset * n)]
+    line, left, right = samples
+    step = np.minimum(left, right) - line if polarity == "dark" else line - np.maximum(left, right)
+    return float(np.median(step))
+
+
+@dataclass(frozen=True)
+class LineSegment:
+    """A refined skeleton line of one polarity (continuous patch pixels), before it is oriented."""
+
+    a: tuple[float, float]
+    b: tuple[float, float]
+    support: float
+    contrast: float
+    polarity: str
+
+
+def _line_distances(points: np.ndarray, segments: np.ndarray) -> np.ndarray:
+    """Distances (P × K) of points from the infinite lines through segments (x0, y0, x1, y1)."""
+    a, ab = segments[:, :2], segments[:, 2:] - segments[:, :2]
+    cross = ab[None, :, 0] * (points[:, None, 1] - a[None, :, 1]) - ab[None, :, 1] * (points[:, None, 0] - a[None, :, 0])
+    return np.abs(cross) / np.maximum(np.linalg.norm(ab, axis=1), 1e-12)[None]
+
+
+def line_segments(skeleton: np.ndarray, grey: np.ndarray, params: HoughParams, polarity: str,
+                  centres: list[RotationCentre], segments: np.ndarray | None = None) -> list[LineSegment]:
+    """The Hough segments of a skeleton that may be pointers, grown and fitted to its pixels.
+
+    Only segments on a line through some centre hypothesis (a pointer's fragment is) are refined,
+    and only lines that stand out from the face on both sides are kept; fragments of one line
+    refine to the same segment, which is kept once.
+    """
     size = skeleton.shape[0]
     segments = hough_segments(skeleton, params) if segments is None else segments
+    if len(segments) and centres:
+        near = _line_distances(np.array([[c.x, c.y] for c in centres]), segments).min(axis=0)
+        segments = segments[near <= 1.5 * params.centre_radius_frac * size]
     rows, cols = np.nonzero(skeleton)
     points = np.column_stack([cols, rows]).astype(np.float64) + 0.5
-    c = np.array([centre.x, centre.y])
-    radius = params.centre_radius_frac * size
     tol = max(1.0, params.inlier_frac * size)
     gap = params.max_gap_frac * size
-    out = []
+    out: list[LineSegment] = []
     for x0, y0, x1, y1 in segments:
-        a, b = np.array([x0, y0]), np.array([x1, y1])
-        # A fragment of a pointer lies on a line through the centre; the refinement then grows it.
-        if _line_distance(c, a, b) > 1.5 * radius:
-            continue
-        refined = refine_segment(a, b, points, tol, gap)
+        refined = refine_segment(np.array([x0, y0]), np.array([x1, y1]), points, tol, gap)
         if refined is None:
             continue
         a, b, support = refined
+        if any(min(np.hypot(*(a - s.a)) + np.hypot(*(b - s.b)), np.hypot(*(a - s.b)) + np.hypot(*(b - s.a))) < tol
+               for s in out):
+            continue
+        contrast = line_contrast(grey, a, b, polarity, params.contrast_offset_frac * size)
+        if contrast <= 0:
+            continue
+        out.append(LineSegment((float(a[0]), float(a[1])), (float(b[0]), float(b[1])), support, contrast, polarity))
+    return out
+
+
+def orient(lines: list[LineSegment], centre: RotationCentre, binaries: dict[str, np.ndarray],
+           params: HoughParams) -> list[PointerLine]:
+    """The lines that pass near the rotation centre, oriented away from it and scored, as pointers."""
+    size = next(iter(binaries.values())).shape[0]
+    c = np.array([centre.x, centre.y])
+    radius = params.centre_radius_frac * size
+    out = []
+    for line in lines:
+        a, b = np.array(line.a), np.array(line.b)
         if _segment_distance(c, a, b) > radius:
             continue
         near, far = (a, b) if np.linalg.norm(a - c) <= np.linalg.norm(b - c) else (b, a)
-        length = float(np.linalg.norm(far - near))
-        direction = (far - near) / length
         if np.linalg.norm(far - c) < params.min_reach_frac * size:
             continue
-        tip = _extend_tip(far, direction, binary, params.tip_extension_frac * size)
+        length = float(np.linalg.norm(far - near))
+        direction = (far - near) / length
+        tip = _extend_tip(far, direction, binaries[line.polarity], params.tip_extension_frac * size)
         offset = abs(float((c - near) @ np.array([-direction[1], direction[0]])))
         alignment = max(0.0, 1.0 - offset / radius)
         length_term = min(1.0, length / (params.full_length_frac * size))
-        score = length_term * alignment * support
+        contrast_term = min(1.0, line.contrast / params.full_contrast)
+        score = length_term * alignment * line.support * contrast_term
         out.append(PointerLine((float(tip[0]), float(tip[1])), (float(near[0]), float(near[1])),
-                               (float(direction[0]), float(direction[1])), score, polarity))
+                               (float(direction[0]), float(direction[1])), score, line.polarity))
     return out
 
 

@@ -22,7 +22,7 @@ class HoughParams:
     clahe_tiles: int = 8
     # Which pointers to look for: "dark" on light faces, "light" on dark faces, "auto" picks the
     # minority side of the dial's Otsu split (the face is the majority), "both" runs both.
-    polarity: str = "auto"
+    polarity: str = "both"
     # Adaptive mean threshold: window side and the offset (grey levels) a pixel must differ by.
     block_frac: float = 0.12
     threshold_offset: float = 10.0
@@ -40,6 +40,10 @@ class HoughParams:
     circle_max_frac: float = 0.5
     circle_centre_tol_frac: float = 0.1
     circle_quality: float = 0.8
+    # Hub circles (the spindle cap, anywhere in the analysed disc) are further centre hypotheses.
+    hub_min_frac: float = 0.015
+    hub_max_frac: float = 0.08
+    max_hubs: int = 2
     # A pointer's segment must pass within this radius of the rotation centre and reach this far.
     centre_radius_frac: float = 0.1
     min_reach_frac: float = 0.15
@@ -47,8 +51,11 @@ class HoughParams:
     # binarised pointer by at most this much past the skeleton's end (thinning shortens ends).
     inlier_frac: float = 0.008
     tip_extension_frac: float = 0.03
-    # Length at which the length term of the score saturates.
+    # Score terms: the length at which the length term saturates; the contrast (grey levels of the
+    # normalised patch, line vs. both sides at this offset) at which the contrast term saturates.
     full_length_frac: float = 0.35
+    contrast_offset_frac: float = 0.02
+    full_contrast: float = 30.0
     # Lines closer than this in angle (or this close to anti-parallel: a pointer's tail) are one pointer.
     duplicate_angle_deg: float = 10.0
     max_pointers: int = 3
@@ -65,11 +72,12 @@ class HoughParams:
                 raise ValueError(f"HoughParams.{f.name}: expected a number, got {value!r}")
             if f.name == "threshold_offset":
                 continue
-            if f.name == "min_score" and value >= 0:
+            if f.name in ("min_score", "max_hubs") and value >= 0:
                 continue
             if not value > 0:
                 raise ValueError(f"HoughParams.{f.name}: must be positive, got {value!r}")
-        if self.circle_min_frac >= self.circle_max_frac:
-            raise ValueError("HoughParams: circle_min_frac must be smaller than circle_max_frac")
+        for low, high in (("circle_min_frac", "circle_max_frac"), ("hub_min_frac", "hub_max_frac")):
+            if getattr(self, low) >= getattr(self, high):
+                raise ValueError(f"HoughParams: {low} must be smaller than {high}")
         if not 0 < self.circle_quality <= 1:
             raise ValueError(f"HoughParams.circle_quality: must lie in (0, 1], got {self.circle_quality}")
