@@ -133,6 +133,11 @@ class MeterPatches(Dataset):
                 "scalar": torch.from_numpy(scalar), "affine": torch.from_numpy(affine), "index": index}
 
 
+def worker_init(_worker_id: int) -> None:
+    """DataLoader workers: one OpenCV thread each, so 2 cores are not oversubscribed."""
+    cv2.setNumThreads(1)
+
+
 class EpochSampler(Sampler):
     """The seeded permutation of epoch `epoch`, as (epoch, index) keys, starting at position `start`."""
 

@@ -1,0 +1,74 @@
+"""VDN checkpoints: `{config, state_dict, meta}` dicts of plain types and tensors, safe to `torch.load(weights_only=True)`."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from .configs import VDNConfig
+from .model import VDN
+
+
+def make_checkpoint(config: VDNConfig, model: torch.nn.Module, meta: dict[str, Any], **extra: Any) -> dict[str, Any]:
+    """The checkpoint dict of `model`; `extra` (e.g. training state) is stored beside the three main keys."""
+    state = {k: v.detach().cpu().clone() for k, v in model.state_dict().items()}
+    return {"config": config.to_dict(), "state_dict": state, "meta": dict(meta), **extra}
+
+
+def save_checkpoint(checkpoint: dict[str, Any], path: str | Path) -> None:
+    """Write atomically: a temporary file in the same folder, then rename."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    try:
+        torch.save(checkpoint, tmp)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def read_checkpoint(path: str | Path) -> dict[str, Any]:
+    """Load a checkpoint with `weights_only=True`; raise ValueError naming the file if it is not one."""
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"{path}: checkpoint not found")
+    try:
+        ckpt = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as e:  # corrupt file or disallowed (non-tensor) content
+        raise ValueError(f"{path}: not a loadable VDN checkpoint: {e}") from None
+    if not isinstance(ckpt, dict) or not {"config", "state_dict", "meta"} <= set(ckpt):
+        raise ValueError(f"{path}: not a VDN checkpoint (expected a dict with config, state_dict, meta)")
+    return ckpt
+
+
+def load_model(path: str | Path, config: VDNConfig | None = None) -> tuple[VDN, VDNConfig, dict[str, Any]]:
+    """Build the model of a checkpoint (or of `config`, which the checkpoint must fit) and load its weights in fp32."""
+    ckpt = read_checkpoint(path)
+    try:
+        stored = VDNConfig.from_dict(ckpt["config"])
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"{path}: checkpoint config is malformed: {e}") from None
+    config = config or stored
+    model = VDN.from_config(config)
+    load_state(model, ckpt["state_dict"], f"{path} (config {stored.name})", config.name)
+    return model, config, ckpt["meta"]
+
+
+def load_state(model: torch.nn.Module, state: dict[str, torch.Tensor], source: str, config_name: str) -> None:
+    """Load `state` into `model`, failing with a message that says the checkpoint does not fit the config."""
+    own = model.state_dict()
+    missing = [k for k in own if k not in state]
+    unexpected = [k for k in state if k not in own]
+    wrong = [f"{k} {tuple(state[k].shape)} vs {tuple(own[k].shape)}"
+             for k in state if k in own and tuple(state[k].shape) != tuple(own[k].shape)]
+    if missing or unexpected or wrong:
+        raise ValueError(f"checkpoint {source} does not fit config {config_name}: "
+                         f"{len(missing)} missing keys {missing[:3]}, {len(unexpected)} unexpected {unexpected[:3]}, "
+                         f"{len(wrong)} of wrong shape {wrong[:3]}")
+    model.load_state_dict({k: v.to(own[k].dtype) for k, v in state.items()})

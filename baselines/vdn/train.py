@@ -1,0 +1,348 @@
+"""Train a VDN (`python -m baselines.vdn.train --config NAME --data ROOT`): Adam, stepped lr, ramped scalar loss, resumable.
+
+Outputs in `--out`: `last.pt` (full training state, written every epoch and every N steps),
+`best.pt` (`{config, state_dict, meta}` of the best validation mean of AP^kp and AP^vd),
+`log.csv` and `curves.png`. `--resume` continues from `last.pt` and ends exactly where an
+uninterrupted run would: batches are keyed by (seed, epoch, position) and the model, optimiser,
+scheduler, RNG and running-loss state are all restored.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import hashlib
+import logging
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import torch
+import torch.nn.functional as F
+from torch.utils.data import DataLoader
+from tqdm import tqdm
+
+from benchmark.predictions import Prediction
+from pointer10k.groundtruth import load_split, read_json
+
+from .backbones import load_pretrained
+from .checkpoint import load_state, make_checkpoint, read_checkpoint, save_checkpoint
+from .configs import CONFIGS, VDNConfig, get_config
+from .data import EpochSampler, MeterPatches, worker_init
+from .inference import extract_peaks, peaks_to_image
+from .model import VDN
+
+log = logging.getLogger(__name__)
+
+LOG_COLUMNS = ["epoch", "lr", "loss", "loss_heatmap", "loss_scalar", "scalar_weight", "ap_kp", "ap_vd", "ap_mean",
+               "seconds"]
+
+
+@dataclass
+class TrainOptions:
+    """How to run (not what to train): paths, seed, workers, precision, checkpoint cadence."""
+
+    data: Path
+    out: Path
+    seed: int = 0
+    workers: int = 1
+    precision: str = "auto"  # auto | fp32 | bf16
+    checkpoint_every: int = 100  # steps
+    resume: bool = False
+    force: bool = False
+    pretrained: Path | None = None
+    progress: bool = True
+    stop_after_steps: int | None = None  # end (as a kill would, after a checkpoint) once this many steps are done
+    extra_meta: dict[str, Any] = field(default_factory=dict)
+
+
+def use_bf16(precision: str) -> bool:
+    """bf16 autocast where asked, or under `auto` where the CPU has native bf16 (AVX512-BF16 / AMX)."""
+    if precision not in ("auto", "fp32", "bf16"):
+        raise ValueError(f"precision must be auto, fp32 or bf16, not {precision!r}")
+    if precision == "auto":
+        return torch.backends.cpu.get_cpu_capability() in ("AVX512", "AVX512_BF16", "AMX") and _has_bf16_flag()
+    return precision == "bf16"
+
+
+def _has_bf16_flag() -> bool:
+    try:
+        flags = Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return False
+    return "avx512_bf16" in flags or "amx_bf16" in flags
+
+
+def autocast(enabled: bool):
+    return torch.autocast("cpu", dtype=torch.bfloat16) if enabled else contextlib.nullcontext()
+
+
+def lr_factor(config: VDNConfig, epoch: int) -> float:
+    """×`lr_factor` at each milestone (fractions of the epochs): the paper's 140/190 of 200."""
+    passed = sum(epoch >= round(m * config.epochs) for m in config.lr_milestones)
+    return config.lr_factor ** passed
+
+
+def scalar_weight(config: VDNConfig, epoch: int) -> float:
+    """μ·ε/E with ε the 0-based epoch: zero in the first epoch, rising towards μ."""
+    return config.mu * epoch / config.epochs
+
+
+def vdn_loss(heatmap: torch.Tensor, scalar: torch.Tensor, target_heatmap: torch.Tensor, target_scalar: torch.Tensor,
+             weight: float) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """(total, heatmap MSE, scalar-map MSE) in fp32 whatever precision the outputs came in."""
+    lh = F.mse_loss(heatmap.float(), target_heatmap)
+    lv = F.mse_loss(scalar.float(), target_scalar)
+    return lh + weight * lv, lh, lv
+
+
+def train_step(model: VDN, optimizer: torch.optim.Optimizer, batch: dict[str, torch.Tensor], weight: float,
+               bf16: bool) -> tuple[float, float, float]:
+    """One optimisation step on `batch`; returns the (total, heatmap, scalar) losses."""
+    x = model.preprocess(batch["image"])
+    with autocast(bf16):
+        heatmap, scalar = model(x)
+    loss, lh, lv = vdn_loss(heatmap, scalar, batch["heatmap"], batch["scalar"], weight)
+    optimizer.zero_grad(set_to_none=True)
+    loss.backward()
+    optimizer.step()
+    return loss.item(), lh.item(), lv.item()
+
+
+@torch.inference_mode()
+def predict_dataset(model: VDN, dataset: MeterPatches, config: VDNConfig, batch_size: int, bf16: bool,
+                    workers: int = 0, progress: bool = False) -> list[Prediction]:
+    """Predictions in original image pixels for every meter patch of an un-augmented dataset."""
+    was_training = model.training
+    model.eval()
+    loader = DataLoader(dataset, batch_size=batch_size, shuffle=False, num_workers=workers, worker_init_fn=worker_init)
+    predictions = []
+    for batch in tqdm(loader, desc="validate", leave=False, disable=not progress):
+        with autocast(bf16):
+            heatmap, scalar = model(model.preprocess(batch["image"]))
+        peaks = extract_peaks(heatmap, scalar, config.peak_threshold, config.peak_min_distance)
+        for index, affine, patch_peaks in zip(batch["index"].tolist(), batch["affine"].numpy(), peaks):
+            meter = dataset.meters[index]
+            for tip, direction, score in peaks_to_image(patch_peaks, config.stride, affine):
+                predictions.append(Prediction(meter.image_id, tip, direction, score, meter.id))
+    model.train(was_training)
+    return predictions
+
+
+def validate(model: VDN, dataset: MeterPatches, config: VDNConfig, batch_size: int, bf16: bool,
+             workers: int = 0, progress: bool = False) -> dict[str, float] | None:
+    """AP^kp and AP^vd of the suite's own scorer on `dataset`, or None while `benchmark.metrics` is unavailable."""
+    try:
+        from benchmark.metrics import evaluate
+    except ImportError as e:
+        log.warning("validation skipped: benchmark.metrics.evaluate is not available (%s)", e)
+        return None
+    predictions = predict_dataset(model, dataset, config, batch_size, bf16, workers, progress)
+    if not predictions:  # nothing above the threshold yet (early epochs): AP is 0 by definition
+        return {"ap_kp": 0.0, "ap_vd": 0.0, "ap_mean": 0.0}
+    metrics = evaluate(list(dataset.records.values()), predictions)
+    ap_kp, ap_vd = float(metrics["oks"]["AP"]), float(metrics["vds"]["AP"])
+    return {"ap_kp": ap_kp, "ap_vd": ap_vd, "ap_mean": (ap_kp + ap_vd) / 2}
+
+
+def data_hash(root: Path) -> str:
+    """The dataset's content hash from meta.json, else the SHA-256 of the train annotation file."""
+    meta = root / "meta.json"
+    if meta.is_file():
+        value = read_json(meta)
+        if isinstance(value, dict) and value.get("content_hash"):
+            return str(value["content_hash"])
+    ann = root / "annotations" / "ann_train_pointer.json"
+    return "sha256:" + hashlib.sha256(ann.read_bytes()).hexdigest()
+
+
+def code_version() -> str:
+    try:
+        out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=Path(__file__).parent, capture_output=True,
+                             text=True, timeout=5)
+        return out.stdout.strip() or "unknown"
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+def write_log(history: list[dict[str, Any]], out: Path) -> None:
+    """log.csv and curves.png, each written atomically."""
+    frame = pd.DataFrame(history, columns=LOG_COLUMNS)
+    _atomic(out / "log.csv", lambda p: frame.to_csv(p, index=False, float_format="%.6g"))
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, (ax_loss, ax_ap) = plt.subplots(1, 2, figsize=(10, 4))
+    ax_loss.plot(frame["epoch"], frame["loss_heatmap"], label="MSE(H)")
+    ax_loss.plot(frame["epoch"], frame["loss_scalar"], label="MSE(V)")
+    ax_loss.set(xlabel="epoch", ylabel="loss", yscale="log", title="training loss")
+    ax_loss.legend()
+    val = frame.dropna(subset=["ap_kp"])
+    ax_ap.plot(val["epoch"], val["ap_kp"], "o-", label="AP$^{kp}$")
+    ax_ap.plot(val["epoch"], val["ap_vd"], "s-", label="AP$^{vd}$")
+    ax_ap.set(xlabel="epoch", ylabel="AP", ylim=(0, 1), title="validation")
+    ax_ap.legend()
+    fig.tight_layout()
+    _atomic(out / "curves.png", lambda p: fig.savefig(p, format="png", dpi=100))
+    plt.close(fig)
+
+
+def _atomic(path: Path, write) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def train(config: VDNConfig, options: TrainOptions) -> Path:
+    """Train (or resume) `config` on `options.data`; returns the output folder."""
+    out = Path(options.out)
+    last = out / "last.pt"
+    if options.resume:
+        if not last.is_file():
+            raise ValueError(f"{last}: nothing to resume (no last.pt in {out})")
+    elif out.exists() and any(out.iterdir()) and not options.force:
+        raise ValueError(f"{out} already holds a run: pass --resume to continue it or --force to overwrite it")
+    out.mkdir(parents=True, exist_ok=True)
+    bf16 = use_bf16(options.precision)
+
+    torch.manual_seed(options.seed)
+    model = VDN.from_config(config).to(memory_format=torch.channels_last)
+    if options.pretrained:
+        load_pretrained(model.backbone, options.pretrained)
+    optimizer = torch.optim.Adam(model.parameters(), lr=config.lr)
+    scheduler = torch.optim.lr_scheduler.LambdaLR(optimizer, lambda e: lr_factor(config, e))
+    epoch, step, history, best = 0, 0, [], -1.0
+    sums = [0.0, 0.0, 0.0, 0]
+
+    if options.resume:
+        ckpt = read_checkpoint(last)
+        stored = VDNConfig.from_dict(ckpt["config"])
+        if stored != config:
+            raise ValueError(f"{last}: checkpoint was trained with config {stored} which differs from {config}")
+        load_state(model, ckpt["state_dict"], str(last), config.name)
+        state = ckpt["train"]
+        optimizer.load_state_dict(state["optimizer"])
+        scheduler.load_state_dict(state["scheduler"])
+        torch.set_rng_state(state["torch_rng"])
+        epoch, step, history, best = state["epoch"], state["step"], list(state["history"]), state["best"]
+        sums = list(state["sums"])
+        if state["seed"] != options.seed:
+            raise ValueError(f"{last}: run used seed {state['seed']}, not {options.seed}")
+        log.info("resumed %s at epoch %d, step %d", out, epoch, step)
+
+    train_set = MeterPatches.from_split(options.data, "train_pointer", config.input_size, config.heatmap_size,
+                                        sigma=config.sigma, augment=True, seed=options.seed)
+    val_set = MeterPatches.from_split(options.data, "val_pointer", config.input_size, config.heatmap_size,
+                                      sigma=config.sigma)
+    steps_per_epoch = len(train_set) // config.batch_size
+    if steps_per_epoch == 0:
+        raise ValueError(f"{options.data}: {len(train_set)} training meters, fewer than one batch of "
+                         f"{config.batch_size}")
+    meta = {"data": str(options.data), "data_hash": data_hash(Path(options.data)), "code_version": code_version(),
+            "seed": options.seed, "precision": "bf16" if bf16 else "fp32", **options.extra_meta}
+    log.info("%s: %d train meters, %d val meters, %d steps/epoch, %d epochs, %s", config.name, len(train_set),
+             len(val_set), steps_per_epoch, config.epochs, meta["precision"])
+
+    def save_last() -> None:
+        train_state = {"optimizer": optimizer.state_dict(), "scheduler": scheduler.state_dict(), "epoch": epoch,
+                       "step": step, "history": history, "best": best, "sums": sums, "seed": options.seed,
+                       "torch_rng": torch.get_rng_state()}
+        save_checkpoint(make_checkpoint(config, model, {**meta, "epochs_done": epoch}, train=train_state), last)
+
+    model.train()
+    steps_done = 0
+    while epoch < config.epochs:
+        weight = scalar_weight(config, epoch)
+        started = time.perf_counter()
+        sampler = EpochSampler(len(train_set), options.seed, epoch, start=step * config.batch_size)
+        loader = DataLoader(train_set, batch_size=config.batch_size, sampler=sampler, drop_last=True,
+                            num_workers=options.workers, worker_init_fn=worker_init)
+        bar = tqdm(loader, total=steps_per_epoch, initial=step, desc=f"epoch {epoch + 1}/{config.epochs}",
+                   disable=not options.progress, leave=False)
+        for batch in bar:
+            total, lh, lv = train_step(model, optimizer, batch, weight, bf16)
+            sums = [sums[0] + total, sums[1] + lh, sums[2] + lv, sums[3] + 1]
+            step += 1
+            steps_done += 1
+            bar.set_postfix(loss=f"{sums[0] / sums[3]:.3g}")
+            if step < steps_per_epoch and options.checkpoint_every and step % options.checkpoint_every == 0:
+                save_last()
+            if options.stop_after_steps is not None and steps_done >= options.stop_after_steps:
+                save_last()
+                return out
+        bar.close()
+        row = {"epoch": epoch + 1, "lr": optimizer.param_groups[0]["lr"], "loss": sums[0] / sums[3],
+               "loss_heatmap": sums[1] / sums[3], "loss_scalar": sums[2] / sums[3], "scalar_weight": weight,
+               "seconds": time.perf_counter() - started}
+        epoch, step, sums = epoch + 1, 0, [0.0, 0.0, 0.0, 0]
+        scheduler.step()
+        if epoch % config.val_every == 0 or epoch == config.epochs:
+            metrics = validate(model, val_set, config, config.batch_size, bf16, options.workers, options.progress)
+            if metrics is not None:
+                row.update(metrics)
+                log.info("epoch %d: loss %.4g, AP^kp %.3f, AP^vd %.3f", epoch, row["loss"], metrics["ap_kp"],
+                         metrics["ap_vd"])
+                if metrics["ap_mean"] > best:
+                    best = metrics["ap_mean"]
+                    save_checkpoint(make_checkpoint(config, model, {**meta, "epochs": epoch, "val": metrics}),
+                                    out / "best.pt")
+        history.append(row)
+        save_last()
+        write_log(history, out)
+        log.info("epoch %d done in %.0f s, loss %.4g", epoch, row["seconds"], row["loss"])
+    if best < 0:  # no validation metric was available: the final model is the one to keep
+        save_checkpoint(make_checkpoint(config, model, {**meta, "epochs": epoch, "val": None}), out / "best.pt")
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m baselines.vdn.train", description=__doc__.splitlines()[0])
+    parser.add_argument("--config", required=True, choices=sorted(CONFIGS), help="named configuration")
+    parser.add_argument("--data", required=True, type=Path, help="dataset root in the DESIGN §2 layout")
+    parser.add_argument("--out", type=Path, help="output folder (default runs/CONFIG)")
+    parser.add_argument("--epochs", type=int, help="override the config's epochs")
+    parser.add_argument("--batch-size", type=int, help="override the config's batch size")
+    parser.add_argument("--val-every", type=int, help="validate every K epochs")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--workers", type=int, default=1, help="data-loading processes")
+    parser.add_argument("--threads", type=int, help="torch intra-op threads (default: torch's choice)")
+    parser.add_argument("--precision", default="auto", choices=["auto", "fp32", "bf16"],
+                        help="bf16 autocast (auto: where the CPU has native bf16)")
+    parser.add_argument("--checkpoint-every", type=int, default=100, help="also save last.pt every N steps")
+    parser.add_argument("--pretrained", type=Path, help="ImageNet backbone state dict (torchvision names)")
+    parser.add_argument("--resume", action="store_true", help="continue the run in --out from last.pt")
+    parser.add_argument("--force", action="store_true", help="overwrite an existing run in --out")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bars")
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    config = get_config(args.config).with_overrides(epochs=args.epochs, batch_size=args.batch_size,
+                                                    val_every=args.val_every)
+    options = TrainOptions(data=args.data, out=args.out or Path("runs") / config.name, seed=args.seed,
+                           workers=args.workers, precision=args.precision, checkpoint_every=args.checkpoint_every,
+                           resume=args.resume, force=args.force, pretrained=args.pretrained,
+                           progress=not args.no_progress)
+    try:
+        out = train(config, options)
+    except ValueError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    print(out)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

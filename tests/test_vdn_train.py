@@ -1,0 +1,114 @@
+"""VDN training: schedule, loss ramp, an optimisation step, checkpoints, and exact resumption."""
+
+import csv
+
+import pytest
+import torch
+
+from baselines.vdn.checkpoint import load_model, make_checkpoint, read_checkpoint, save_checkpoint
+from baselines.vdn.configs import VDNConfig, get_config
+from baselines.vdn.data import MeterPatches
+from baselines.vdn.model import VDN
+from baselines.vdn.train import TrainOptions, lr_factor, main, scalar_weight, train, train_step, vdn_loss
+from vdn_tiny_dataset import make_tiny_dataset
+
+TINY = VDNConfig("tiny", "resnet18", input_size=64, deconv_filters=16, epochs=3, batch_size=4, val_every=2)
+
+
+
+@pytest.fixture(autouse=True, scope="module")
+def one_thread():
+    """One intra-op thread: on the shared 2-core machine, spinning OpenMP threads make steps 10× slower."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+@pytest.fixture(scope="module")
+def root(tmp_path_factory):
+    return make_tiny_dataset(tmp_path_factory.mktemp("tiny"), images_per_split=(8, 2, 1))
+
+
+def test_lr_steps_at_70_and_95_percent():
+    c = get_config("vdn_r18_384")
+    assert [lr_factor(c, e) for e in (0, 139, 140, 189)] == [1.0, 1.0, 0.1, 0.1]
+    assert lr_factor(c, 190) == pytest.approx(0.01)
+
+
+def test_scalar_loss_ramp_is_zero_in_the_first_epoch():
+    c = get_config("vdn_r18_384")
+    assert [scalar_weight(c, e) for e in (0, 1, 100, 199)] == [0.0, 1 / 200, 0.5, 199 / 200]
+    h, v = torch.zeros(1, 1, 2, 2), torch.ones(1, 2, 2, 2)
+    total, lh, lv = vdn_loss(h, v, torch.ones(1, 1, 2, 2), torch.zeros(1, 2, 2, 2), weight=0.25)
+    assert (float(lh), float(lv), float(total)) == (1.0, 1.0, 1.25)
+
+
+def test_one_step_lowers_the_loss_on_a_fixed_batch(root):
+    torch.manual_seed(0)
+    ds = MeterPatches.from_split(root, "train", 64, 16)
+    batch = torch.utils.data.default_collate([ds[i] for i in range(4)])
+    model = VDN("resnet18", deconv_filters=16).train()
+    optimizer = torch.optim.Adam(model.parameters(), lr=1e-3)
+    first, _, _ = train_step(model, optimizer, batch, 1.0, bf16=False)
+    with torch.no_grad():
+        heatmap, scalar = model(model.preprocess(batch["image"]))
+        after, _, _ = vdn_loss(heatmap, scalar, batch["heatmap"], batch["scalar"], 1.0)
+    assert float(after) < first
+
+
+def test_checkpoint_round_trip_and_mismatch(tmp_path):
+    model = VDN.from_config(TINY).eval()
+    save_checkpoint(make_checkpoint(TINY, model, {"epochs": 0}), tmp_path / "m.pt")
+    raw = torch.load(tmp_path / "m.pt", weights_only=True)
+    assert set(raw) == {"config", "state_dict", "meta"}
+    loaded, config, meta = load_model(tmp_path / "m.pt")
+    assert config == TINY and meta == {"epochs": 0}
+    x = torch.randn(1, 3, 64, 64)
+    with torch.inference_mode():
+        assert torch.equal(model(x)[0], loaded.eval()(x)[0])
+    other = VDNConfig("other", "resnet18", input_size=64, deconv_filters=32)
+    with pytest.raises(ValueError, match="does not fit config other"):
+        load_model(tmp_path / "m.pt", other)
+    (tmp_path / "bad.pt").write_bytes(b"not a checkpoint")
+    with pytest.raises(ValueError, match="bad.pt"):
+        read_checkpoint(tmp_path / "bad.pt")
+
+
+def options(root, out, **kw):
+    return TrainOptions(data=root, out=out, precision="fp32", workers=0, checkpoint_every=0, progress=False, **kw)
+
+
+def test_resumed_run_ends_where_an_uninterrupted_one_does(root, tmp_path):
+    straight = train(TINY, options(root, tmp_path / "straight"))
+    # Killed after 1 step (mid-epoch), then after 3 more (across an epoch end), then run to the end.
+    split = tmp_path / "split"
+    train(TINY, options(root, split, stop_after_steps=1))
+    train(TINY, options(root, split, resume=True, stop_after_steps=3))
+    train(TINY, options(root, split, resume=True))
+    a, b = read_checkpoint(straight / "last.pt"), read_checkpoint(split / "last.pt")
+    assert a["train"]["epoch"] == b["train"]["epoch"] == 3
+    for k, v in a["state_dict"].items():
+        assert torch.equal(v, b["state_dict"][k]), k
+    assert a["train"]["optimizer"]["state"][0]["exp_avg"].equal(b["train"]["optimizer"]["state"][0]["exp_avg"])
+    rows_a = list(csv.DictReader(open(straight / "log.csv")))
+    rows_b = list(csv.DictReader(open(split / "log.csv")))
+    assert [r["loss"] for r in rows_a] == [r["loss"] for r in rows_b] and len(rows_a) == 3
+    assert (straight / "curves.png").stat().st_size > 0 and (straight / "best.pt").is_file()
+
+
+def test_existing_run_is_not_overwritten_and_resume_needs_a_run(root, tmp_path):
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "log.csv").write_text("x")
+    with pytest.raises(ValueError, match="--force"):
+        train(TINY, options(root, out))
+    with pytest.raises(ValueError, match="nothing to resume"):
+        train(TINY, options(root, tmp_path / "empty", resume=True))
+
+
+def test_cli_help_and_error_exit(root, tmp_path, capsys):
+    with pytest.raises(SystemExit) as e:
+        main(["--help"])
+    assert e.value.code == 0
+    assert main(["--config", "vdn_r18_256", "--data", str(root), "--out", str(tmp_path / "x"), "--resume"]) == 2
+    assert "nothing to resume" in capsys.readouterr().err
