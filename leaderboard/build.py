@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import re
 import sys
 from pathlib import Path
 
@@ -21,6 +22,7 @@ log = logging.getLogger(__name__)
 PACKAGE_DIR = Path(__file__).resolve().parent
 README = PACKAGE_DIR / "README.md"
 SITE = PACKAGE_DIR / "site" / "index.html"
+_EMBEDDED_PNG = re.compile(r"data:image/png;base64,[A-Za-z0-9+/=]+")
 
 
 def render(entries_dir: str | Path = ENTRIES_DIR) -> dict[str, str]:
@@ -48,11 +50,18 @@ def stale_outputs(entries_dir: str | Path = ENTRIES_DIR, readme: str | Path = RE
     """Outputs whose content differs from what the entries render to (for `--check` and CI)."""
     texts = render(entries_dir)
     return [path for path, text in ((Path(readme), texts["markdown"]), (Path(site), texts["html"]))
-            if not path.is_file() or path.read_text(encoding="utf-8") != text]
+            if not path.is_file() or _comparable(path.read_text(encoding="utf-8")) != _comparable(text)]
+
+
+def _comparable(text: str) -> str:
+    """The page with embedded PNGs masked: their bytes depend on the matplotlib version, not on the entries."""
+    return _EMBEDDED_PNG.sub("data:image/png;base64,", text)
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m leaderboard.build", description=__doc__.splitlines()[0])
+    p = argparse.ArgumentParser(prog="python -m leaderboard.build",
+                                description="Render the leaderboard entries into a Markdown table and a static "
+                                            "HTML page (sortable, curves embedded).")
     p.add_argument("--entries", type=Path, default=ENTRIES_DIR, help="entries folder (default: %(default)s)")
     p.add_argument("--readme", type=Path, default=README, help="Markdown output (default: %(default)s)")
     p.add_argument("--site", type=Path, default=SITE, help="HTML output (default: %(default)s)")

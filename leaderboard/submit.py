@@ -228,13 +228,16 @@ def _check_notes(notes: str | None) -> str | None:
 
 
 def _default_root() -> Path:
-    from benchmark.defaults import default_dataset_root
+    """The runner's embedded default dataset (built on first use), so both score the same data."""
+    from benchmark.runner import resolve_data
 
-    return default_dataset_root()
+    return resolve_data(None)
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m leaderboard.submit", description=__doc__.splitlines()[0])
+    p = argparse.ArgumentParser(prog="python -m leaderboard.submit",
+                                description="Validate and score a prediction JSON with the suite's scorer and "
+                                            "record it as leaderboard/entries/<slug>.json.")
     p.add_argument("--pred", required=True, type=Path, help="prediction JSON (DESIGN §5)")
     p.add_argument("--name", required=True, help="entry name shown on the board (no path separators)")
     p.add_argument("--data", type=Path, help="dataset root (default: the embedded Pointer-Synth dataset)")
