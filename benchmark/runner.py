@@ -20,12 +20,12 @@ from tqdm import tqdm
 
 from pointer10k import fileio
 from pointer10k.groundtruth import ImageRecord, load_split, split_paths
-from pointer10k.protocol import PAPER_INPUT_SIZE, SPLIT_ALIASES, canonical_split
+from pointer10k.protocol import SPLIT_ALIASES, canonical_split
 
 from .geometry import Perturbation
 from .method import BUILTIN_METHODS, ImageMethod, MeterBox, PatchMethod, load_method
 from .patches import MeterPatch, batched, identity_box, iter_image_patches, read_image, stack, to_original
-from .perturb import ExportedSet, load_export, to_source
+from .perturb import DEFAULT_PATCH_SIZE, ExportedSet, load_export, to_source
 from .predictions import Prediction, save_predictions
 from .timing import MethodClock, timing_record
 
@@ -57,7 +57,7 @@ class RunResult:
 
 def predict_split(method: ImageMethod | PatchMethod, records: Sequence[ImageRecord], image_dir: str | Path,
                   perturbation: Perturbation = Perturbation(), batch_size: int = DEFAULT_BATCH_SIZE,
-                  keep: set[tuple[int, int]] | frozenset = frozenset(), patch_size: int = PAPER_INPUT_SIZE,
+                  keep: set[tuple[int, int]] | frozenset = frozenset(), patch_size: int = DEFAULT_PATCH_SIZE,
                   progress: bool = True) -> Inference:
     """Run `method` on every meter of `records`; predictions come back in original image pixels.
 
@@ -202,7 +202,7 @@ def run(method: str | ImageMethod | PatchMethod = "vdn", data: str | Path | None
             raise FileExistsError(f"{out_dir} exists; use --force to replace it or --out to choose another folder")
 
     keep = _pick_samples(records, visualize, seed)
-    patch_size = exported.patch_size if exported is not None else PAPER_INPUT_SIZE
+    patch_size = exported.patch_size if exported is not None else DEFAULT_PATCH_SIZE
     inference = predict_split(model, records, image_dir, perturbation, batch_size, keep, patch_size, progress)
     metrics = score_split(records, inference.predictions, exported)
     table = metrics_table(metrics)

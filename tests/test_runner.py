@@ -116,7 +116,7 @@ def test_image_method_under_a_perturbation_reads_the_perturbed_patch(tiny, tmp_p
     image_method = RecordingImageMethod()
     result = run(image_method, tiny, "test", perturb="scale=0.75", out=tmp_path / "img", progress=False)
     assert result.timing["unit"] == "patches"
-    assert all(shape == (384, 384, 3) and len(meters) == 1 for _, _, shape, meters in image_method.calls)
+    assert all(shape == (256, 256, 3) and len(meters) == 1 for _, _, shape, meters in image_method.calls)
 
 
 def test_plugin_from_examples_through_the_cli(tiny, tmp_path, capsys, monkeypatch):
