@@ -8,7 +8,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from benchmark.method import PatchMethod, PointerEstimate
+from benchmark.method import ImageMethod, PatchMethod, PointerEstimate
 from pointer10k.protocol import CATEGORY, IMAGE_NAME_FORMAT
 
 
@@ -81,4 +81,25 @@ class DarkestPixelMethod(PatchMethod):
             c = self.input_size / 2.0
             direction = (tip[0] - c, tip[1] - c) if (tip[0], tip[1]) != (c, c) else (1.0, 0.0)
             out.append([PointerEstimate(tip=tip, direction=direction, score=float(1.0 - grey.min() / 766.0))])
+        return out
+
+
+class DarkestPixelImageMethod(ImageMethod):
+    """The same rule as a whole-image method: per meter box, the darkest non-zero pixel inside it."""
+
+    name = "darkest-pixel-image"
+
+    def predict(self, image_bgr, meters):
+        grey = image_bgr.astype(np.int32).sum(axis=2)
+        grey[grey == 0] = 10**6
+        out = []
+        for m in meters:
+            x0, y0 = max(int(m.bbox[0]), 0), max(int(m.bbox[1]), 0)
+            x1, y1 = int(np.ceil(m.bbox[0] + m.bbox[2])), int(np.ceil(m.bbox[1] + m.bbox[3]))
+            crop = grey[y0:y1, x0:x1]
+            y, x = np.unravel_index(np.argmin(crop), crop.shape)
+            tip = (x0 + x + 0.5, y0 + y + 0.5)
+            c = (m.bbox[0] + m.bbox[2] / 2, m.bbox[1] + m.bbox[3] / 2)
+            out.append(PointerEstimate(tip=tip, direction=(tip[0] - c[0] + 1e-3, tip[1] - c[1]),
+                                       score=float(1.0 - crop.min() / 766.0), meter_id=m.id))
         return out

@@ -13,7 +13,7 @@ from benchmark.method import PointerEstimate
 from benchmark.patches import identity_box, meter_patch, to_original, transform_meter
 from benchmark.predictions import Prediction
 from pointer10k.groundtruth import Meter, Pointer, load_split
-from runner_tiny import DarkestPixelMethod, make_dataset
+from runner_tiny import DarkestPixelImageMethod, DarkestPixelMethod, make_dataset
 
 BOX = (100.0, 50.0, 200.0, 100.0)  # centre (200, 100); patch square side 1.25 · 200 = 250 px
 METER = Meter(id=7, image_id=3, bbox=BOX, pointers=(Pointer(id=1, meter_id=7, tip=(250.0, 80.0), tail=(190.0, 110.0)),))
@@ -152,3 +152,12 @@ def test_exported_set_scores_like_the_in_process_perturbed_run(tiny, tmp_path):
         assert score.main(["--pred", str(tmp_path / f"ex-{label}" / "predictions.json"), "--data", str(exp),
                            "--split", "test", "--out", str(tmp_path / f"score-{label}.json")]) == 0
         assert json.loads((tmp_path / f"score-{label}.json").read_text()) == inproc.metrics
+
+
+def test_image_methods_score_alike_in_process_and_on_an_exported_set(tiny, tmp_path):
+    from benchmark.runner import run
+
+    inproc = run(DarkestPixelImageMethod(), tiny, "test", perturb="mask_tip=9", write=False, progress=False)
+    exp = perturb.export(tiny, "test", "mask_tip=9", tmp_path / "exp", progress=False)  # default size 256
+    on_export = run(DarkestPixelImageMethod(), exp, "test", write=False, progress=False)
+    assert on_export.metrics == inproc.metrics and inproc.metrics["n_predictions"] > 0
