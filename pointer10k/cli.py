@@ -10,7 +10,9 @@ from . import __version__
 from .build import register as register_build
 from .coco import register as register_convert
 from .fileio import OutputExistsError
+from .show import register as register_show
 from .split import register as register_split
+from .stats import register as register_stats
 from .synth.cli import register as register_synth
 
 log = logging.getLogger("pointer10k")
@@ -19,6 +21,8 @@ REGISTRARS = [
     register_convert,
     register_split,
     register_build,
+    register_stats,
+    register_show,
     register_synth,
 ]
 

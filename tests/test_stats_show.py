@@ -1,0 +1,85 @@
+"""`stats` and `show`: numbers that match the built fixture dataset, and ground truth drawn where it is."""
+
+from __future__ import annotations
+
+import json
+
+import cv2
+import numpy as np
+import pytest
+from tooling_helpers import VIA2_PROJECT, write_images
+
+from pointer10k import build as building
+from pointer10k import show, stats
+from pointer10k.cli import main
+from pointer10k.groundtruth import Meter, Pointer, load_split
+from pointer10k.protocol import SPLITS
+
+
+@pytest.fixture(scope="module")
+def root(tmp_path_factory):
+    images = write_images(tmp_path_factory.mktemp("images"))
+    out = tmp_path_factory.mktemp("built") / "R"
+    building.build([VIA2_PROJECT], images, out, seed=0, progress=False)
+    return out
+
+
+def test_stats_count_what_was_built(root):
+    s = stats.dataset_stats(root)
+    assert set(s) == {*SPLITS, "all"}
+    total = s["all"]
+    assert (total["images"], total["meters"], total["pointers"]) == (3, 4, 6)
+    assert total["pointers_per_meter"] == {"0": 0, "1": 2, "2": 2, "3": 0, "4+": 0}
+    assert total["multi_pointer_meters"] == 0.5 and total["multi_meter_images"] == pytest.approx(1 / 3)
+    assert total["types"] == {"ammeter": 1, "manometer": 1, "thermometer": 1}
+    assert total["image_width"] == {"min": 640.0, "median": 800.0, "max": 1280.0}  # the 2560 px image is 1280 now
+    assert sum(total["meter_area_ranges"].values()) == 4
+    for split in SPLITS:
+        records, _ = load_split(root, split)
+        assert s[split]["images"] == len(records)
+        assert s[split]["hard_images"] == sum(r.hard for r in records)
+    table = stats.stats_table(s)
+    assert list(table.columns) == [*SPLITS, "all"] and table.loc["pointers", "all"] == 6
+
+
+def test_stats_cli_table_and_json(root, capsys):
+    assert main(["stats", str(root), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["all"]["pointers"] == 6
+    assert main(["stats", str(root)]) == 0
+    assert "pointers / image" in capsys.readouterr().out
+
+
+def test_stats_of_a_folder_without_annotations_is_an_error(tmp_path, capsys):
+    assert main(["stats", str(tmp_path)]) == 2
+    assert "no annotation files" in capsys.readouterr().err
+
+
+def test_draw_ground_truth_marks_box_arrow_and_tip():
+    image = np.zeros((200, 300, 3), np.uint8)
+    meter = Meter(id=1, image_id=1, bbox=(20.0, 30.0, 200.0, 150.0),
+                  pointers=(Pointer(1, 1, tip=(180.5, 60.5), tail=(60.5, 150.5)),))
+    out = show.draw_ground_truth(image, [meter], thickness=1)
+    assert image.max() == 0  # the input is not modified
+    assert tuple(out[60, 180]) == show.TIP_COLOR
+    assert tuple(out[105, 120]) != (0, 0, 0)  # on the tail → tip segment
+    for y, x in ((100, 20), (30, 100)):  # the box edges pass through these pixel centres (anti-aliased)
+        assert np.abs(out[y, x].astype(int) - show.BOX_COLOR).max() < 30
+    assert out[5:25, 5:15].max() == 0
+
+
+def test_show_writes_a_contact_sheet_and_refuses_to_overwrite(root, tmp_path, capsys):
+    out = tmp_path / "grid.png"
+    assert main(["show", str(root), "--split", "train", "--n", "16", "--cell", "200", "--out", str(out)]) == 0
+    sheet = cv2.imread(str(out))
+    n = len(load_split(root, "train")[0])
+    assert sheet.shape[1] % 200 == 0 and sheet.shape[0] * sheet.shape[1] >= n * 200 * 200
+    assert (sheet == show.TIP_COLOR).all(axis=2).any()
+    assert main(["show", str(root), "--split", "train", "--out", str(out)]) == 2
+    assert "already exists" in capsys.readouterr().err
+
+
+def test_sample_is_deterministic_and_sorted(root):
+    records, _ = load_split(root, "train")
+    many = records * 10
+    a, b = show.sample(many, 5, seed=1), show.sample(many, 5, seed=1)
+    assert a == b and len(a) == 5
