@@ -28,6 +28,7 @@ from pointer10k.groundtruth import DatasetError, ImageRecord, load_coco, load_sp
 from pointer10k.protocol import CATEGORY, CATEGORY_ID, PROTOCOL_VERSION, canonical_split
 
 from .geometry import Perturbation
+from .method import PointerEstimate
 from .patches import identity_box, iter_image_patches, to_original, transform_meter
 from .predictions import Prediction
 
@@ -212,9 +213,7 @@ def to_source(predictions: Iterable[Prediction], exported: ExportedSet,
     return records, mapped
 
 
-def _as_estimate(pred: Prediction):
-    from .method import PointerEstimate
-
+def _as_estimate(pred: Prediction) -> PointerEstimate:
     return PointerEstimate(tip=pred.tip, direction=pred.direction, score=pred.score, meter_id=pred.meter_id)
 
 

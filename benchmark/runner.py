@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Sequence
 
 import numpy as np
+import pandas as pd
 from tqdm import tqdm
 
 from pointer10k import fileio
@@ -24,7 +25,9 @@ from pointer10k.protocol import SPLIT_ALIASES, canonical_split
 
 from .geometry import Perturbation
 from .method import BUILTIN_METHODS, ImageMethod, MeterBox, PatchMethod, load_method
-from .patches import MeterPatch, batched, identity_box, iter_image_patches, read_image, stack, to_original
+from .patches import (
+    MeterPatch, batched, identity_box, iter_image_patches, meter_patch, read_image, stack, to_original,
+)
 from .perturb import DEFAULT_PATCH_SIZE, ExportedSet, load_export, to_source
 from .predictions import Prediction, save_predictions
 from .timing import MethodClock, timing_record
@@ -51,7 +54,7 @@ class RunResult:
     out_dir: Path | None
     metrics: dict
     timing: dict
-    table: "object"
+    table: pd.DataFrame
     predictions: list[Prediction]
 
 
@@ -103,8 +106,6 @@ def _predict_patches(method, records, image_dir, perturbation, batch_size, keep,
 
 
 def _predict_images(method, records, image_dir, perturbation, keep, patch_size, progress, started):
-    from .patches import meter_patch
-
     clock, predictions, kept = MethodClock(), [], {}
     perturbed = perturbation.kind != "none"
     box = identity_box(patch_size)
