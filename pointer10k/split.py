@@ -150,32 +150,44 @@ def _deal(keys: list[str], groups: dict[str, list[ImageRecord]], targets: dict[s
 
 def _tune_test(assignment: dict[str, list[str]], groups: dict[str, list[ImageRecord]], targets: dict[str, float],
                lo: float, hi: float) -> None:
-    """Move single groups into or out of test until its non-hard count lies in [lo, hi] (or no move helps).
+    """Move or swap single groups between test and train/val until test's non-hard count lies in [lo, hi].
 
-    Train and val are never emptied, so tiny datasets keep every split usable at the cost of the share.
+    Each step takes the move that best closes the gap to the band (then to the exact target); it stops
+    when none helps. Train and val are never emptied, so tiny datasets keep every split usable.
     """
     def count(name: str) -> int:
         return sum(len(groups[k]) for k in assignment[name])
 
+    def miss(t: float) -> float:
+        return max(lo - t, t - hi, 0.0)
+
+    def by_size(keys: Iterable[tuple[str, str]]) -> list[tuple[str, str]]:
+        """One representative per (split, size): groups of equal size are interchangeable here."""
+        seen: dict[tuple[str, int], tuple[str, str]] = {}
+        for key, name in keys:
+            seen.setdefault((name, len(groups[key])), (key, name))
+        return list(seen.values())
+
+    goal = targets[TEST]
     for _ in range(_MAX_MOVES):
         t = count(TEST)
-        if lo <= t <= hi:
+        if miss(t) == 0:
             return
-        goal = targets[TEST]
-        if t < lo:
-            pool = [(k, s) for s in (TRAIN, VAL) if len(assignment[s]) > 1 for k in assignment[s]]  # never empty one
-            best = min(pool, key=lambda ks: abs(t + len(groups[ks[0]]) - goal), default=None)
-            if best is None or abs(t + len(groups[best[0]]) - goal) >= abs(t - goal):
-                return
-            assignment[best[1]].remove(best[0])
-            assignment[TEST].append(best[0])
-        else:
-            best_key = min(assignment[TEST], key=lambda k: abs(t - len(groups[k]) - goal), default=None)
-            if best_key is None or abs(t - len(groups[best_key]) - goal) >= abs(t - goal):
-                return
-            assignment[TEST].remove(best_key)
-            dest = max((TRAIN, VAL), key=lambda s: (targets[s] - count(s)) / max(targets[s], 1e-9))
-            assignment[dest].append(best_key)
+        outside = by_size((k, name) for name in (TRAIN, VAL) if len(assignment[name]) > 1 for k in assignment[name])
+        inside = by_size((k, TEST) for k in assignment[TEST])
+        dest = max((TRAIN, VAL), key=lambda name: (targets[name] - count(name)) / max(targets[name], 1e-9))
+        options = [(t + len(groups[k]), [(k, name, TEST)]) for k, name in outside]
+        options += [(t - len(groups[k]), [(k, TEST, dest)]) for k, _ in inside]
+        options += [(t - len(groups[a]) + len(groups[b]), [(a, TEST, name), (b, name, TEST)])
+                    for a, _ in inside for b, name in outside]
+        if not options:
+            return
+        new_t, moves = min(options, key=lambda o: (miss(o[0]), abs(o[0] - goal)))
+        if (miss(new_t), abs(new_t - goal)) >= (miss(t), abs(t - goal)):
+            return
+        for key, source, target in moves:
+            assignment[source].remove(key)
+            assignment[target].append(key)
 
 
 def write_split(result: SplitResult, out_dir: str | Path, force: bool = False) -> Path:
