@@ -283,7 +283,8 @@ def curves_png(board: Board) -> bytes | None:
         return None
     kinds = [k for k in CURVE_KINDS if any(r["kind"] == k for e in with_curves for r in e["curves"])]
     kinds += sorted({r["kind"] for e in with_curves for r in e["curves"]} - set(kinds))
-    fig = Figure(figsize=(4.2 * len(kinds), 3.6), dpi=100, layout="constrained")
+    fig = Figure(figsize=(4.2 * len(kinds), 3.4 + 0.25 * ((2 * len(with_curves) + 3) // 4)), dpi=100,
+                 layout="constrained")
     axes = fig.subplots(1, len(kinds), squeeze=False)[0]
     colours = [f"C{i}" for i in range(10)]
     for ax, kind in zip(axes, kinds):
@@ -300,7 +301,11 @@ def curves_png(board: Board) -> bytes | None:
         ax.set_ylim(0, 1)
         ax.grid(alpha=0.3)
         ax.set_title(kind.replace("_", " "))
-    axes[-1].legend(fontsize=7, loc="lower left")
+    legend = {}
+    for ax in axes:
+        for handle, label in zip(*ax.get_legend_handles_labels()):
+            legend.setdefault(label, handle)
+    fig.legend(legend.values(), legend.keys(), loc="outside lower center", ncols=min(4, len(legend)), fontsize=8)
     buf = io.BytesIO()
     fig.savefig(buf, format="png", metadata={"Software": None})  # no version stamp: identical bytes per build
     return buf.getvalue()
