@@ -6,6 +6,8 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from pointer10k import split as splitting
 from pointer10k.groundtruth import DatasetError, ImageRecord, Meter, Pointer, load_coco, read_json
@@ -106,3 +108,15 @@ def test_write_split_writes_three_coco_files_and_a_summary(tmp_path):
     summary = read_json(tmp_path / "out" / "split.json")
     assert summary["counts"][TEST]["images"] == len(result.splits[TEST])
     assert summary["hard_types"] == list(result.hard_types)
+
+
+@settings(max_examples=8, deadline=None)
+@given(n_types=st.integers(30, 300), n_untyped=st.integers(0, 400), hard_every=st.integers(2, 15),
+       seed=st.integers(0, 2**31 - 1))
+def test_band_and_ratios_hold_across_dataset_shapes(n_types, n_untyped, hard_every, seed):
+    records = _records(n_types=n_types, n_untyped=n_untyped, hard_every=hard_every, seed=seed % 1000)
+    result = splitting.split(records, seed=seed)
+    n = len(records)
+    assert result.hard_share == pytest.approx(0.4, abs=0.02)
+    for name, ratio in zip(SPLITS, (0.7, 0.2, 0.1)):
+        assert len(result.splits[name]) / n == pytest.approx(ratio, abs=0.02)
