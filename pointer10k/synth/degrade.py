@@ -42,19 +42,19 @@ def glass(rng, face: np.ndarray, plate_mask: np.ndarray, centre, radius: float) 
     haze = np.zeros((_LOW, _LOW), np.float32)
     if rng.random() < 0.45:  # dirt, oil smears and condensation reduce contrast towards a murky colour
         haze = np.clip(noise(rng, _LOW, _LOW, int(rng.integers(8, 30)), 3) * rng.uniform(0.6, 1.6) - 0.3, 0, 0.85)
-    up = lambda x: cv2.resize(x.astype(np.float32), (T, T), interpolation=cv2.INTER_LINEAR)  # noqa: E731
-    gain, add, haze = up(gain), up(add), up(haze)
-    out = face.astype(np.float32) * gain[..., None] + add[..., None]
+    size = (face.shape[1], face.shape[0])
+    out = face.astype(np.float32)
+    out *= cv2.resize(gain.astype(np.float32), size, interpolation=cv2.INTER_LINEAR)[..., None]
+    out += cv2.resize(add, size, interpolation=cv2.INTER_LINEAR)[..., None]
     if haze.any():
+        hz = cv2.resize(haze.astype(np.float32), size, interpolation=cv2.INTER_LINEAR)[..., None]
         murk = np.array(rng.integers(60, 170, 3), np.float32)
-        out = out * (1 - haze[..., None]) + murk * haze[..., None]
-    if rng.random() < 0.5:  # dust specks
-        n = int(rng.integers(20, 300))
-        pts = rng.integers(0, T, (n, 2))
-        vals = rng.uniform(-70, 90, n)
-        specks = np.zeros((T, T), np.float32)
-        specks[pts[:, 1], pts[:, 0]] = vals
-        out += cv2.GaussianBlur(specks, (0, 0), 1.2)[..., None] * 4
+        out = out * (1 - hz) + murk * hz
+    if rng.random() < 0.5:  # dust specks on the glass
+        for _ in range(int(rng.integers(20, 200))):
+            x, y = rng.uniform(0, T, 2)
+            v = float(rng.uniform(-60, 90))
+            cv2.circle(out, (int(x), int(y)), int(rng.integers(0, 2)), (v + 128, v + 128, v + 128), -1, cv2.LINE_AA)
     out = np.clip(out, 0, 255).astype(np.uint8)
     keep = plate_mask[..., None] > 0
     return np.where(keep, out, face)
@@ -70,16 +70,13 @@ def camera_pipeline() -> A.Compose:
         A.OneOf([A.GaussianBlur(blur_limit=(3, 9)), A.MotionBlur(blur_limit=(3, 13)),
                  A.Defocus(radius=(2, 5), alias_blur=(0.1, 0.3))], p=0.45),
         A.Downscale(scale_range=(0.3, 0.7), p=0.15),
-        A.OneOf([A.GaussNoise(std_range=(0.01, 0.06)), A.ISONoise(color_shift=(0.01, 0.05), intensity=(0.1, 0.5))],
-                p=0.5),
+        A.GaussNoise(std_range=(0.01, 0.06), noise_scale_factor=0.5, p=0.5),
     ])
 
 
-def vignette(rng, image: np.ndarray) -> np.ndarray:
-    """Lens vignetting and an uneven illumination gradient over the whole frame."""
-    h, w = image.shape[:2]
-    yy, xx = np.mgrid[0:32, 0:32].astype(np.float32) / 31 - 0.5
+def illumination(rng, w: int, h: int) -> np.ndarray:
+    """Per-pixel gain (h × w × 1, float32): lens vignetting and an uneven illumination gradient over the frame."""
+    yy, xx = np.mgrid[0:24, 0:24].astype(np.float32) / 23 - 0.5
     g = 1 - rng.uniform(0, 0.6) * (xx ** 2 + yy ** 2) * 2
-    g *= 1 + rng.uniform(-0.25, 0.25) * xx + rng.uniform(-0.25, 0.25) * yy
-    g = cv2.resize(g, (w, h), interpolation=cv2.INTER_LINEAR)
-    return np.clip(image.astype(np.float32) * g[..., None], 0, 255).astype(np.uint8)
+    g *= 1 + rng.uniform(-0.3, 0.3) * xx + rng.uniform(-0.3, 0.3) * yy
+    return cv2.resize(g.astype(np.float32), (w, h), interpolation=cv2.INTER_LINEAR)[..., None]

@@ -59,22 +59,8 @@ def _fmt(v: float) -> str:
     return f"{v:g}" if abs(v) >= 1 or v == 0 else f"{v:.2g}".lstrip("0") if v > 0 else f"{v:g}"
 
 
-def _metal(shape, mask, centre, inner: float, outer: float, colour, light: float) -> np.ndarray:
-    """Shaded metal ring: angular lighting for a turned bezel plus a rounded radial profile."""
-    h, w = shape
-    yy, xx = np.mgrid[0:h, 0:w].astype(np.float32) + 0.5
-    dx, dy = xx - centre[0], yy - centre[1]
-    phi = np.arctan2(dy, dx)
-    r = np.sqrt(dx * dx + dy * dy)
-    t = np.clip((r - inner) / max(outer - inner, 1.0), 0, 1)
-    profile = 0.55 + 0.45 * np.clip(np.sin(np.pi * t), 0, 1) ** 0.6
-    angular = 0.6 + 0.4 * np.cos(2 * (phi - light)) * (1 - t) + 0.25 * np.cos(phi - light)
-    shade = (profile * angular)[..., None]
-    out = np.clip(np.asarray(colour, np.float32) * shade * 1.1, 0, 255)
-    return np.where(mask[..., None], out, 0).astype(np.uint8)
-
-
-def _draw_scale(face: np.ndarray, dial: DialSpec, ink, pil_draw, font_name: str) -> None:
+def _draw_scale(face: np.ndarray, dial: DialSpec, ink) -> None:
+    """Zone bands, major/minor ticks and the scale arc (OpenCV, anti-aliased)."""
     r = dial.radius
     tick_dir = 1 if dial.tick_outward else -1
     for lo, hi, colour in dial.zones:
@@ -98,15 +84,20 @@ def _draw_scale(face: np.ndarray, dial: DialSpec, ink, pil_draw, font_name: str)
         angles = np.linspace(dial.start, dial.start + dial.sweep, 80)
         pts = cv_points([dial.point(a, r) for a in angles])
         cv2.polylines(face, [pts], False, ink, max(1, int(lw)), cv2.LINE_AA, SHIFT)
-    if dial.numerals:
-        size = int(max(10, r * 0.12))
-        font = _font(font_name, size)
-        rn = r - tick_dir * 0.0 + (-0.2 * r if dial.tick_outward else -0.27 * r)
-        for i, (v, f) in enumerate(zip(dial.values, fracs)):
-            if dial.sweep >= 360 and i == len(fracs) - 1:
-                continue
-            x, y = dial.point(dial.start + dial.sweep * f, rn)
-            pil_draw.text((x, y), _fmt(v), fill=tuple(int(c) for c in ink), font=font, anchor="mm")
+
+
+def _draw_numerals(draw: ImageDraw.ImageDraw, dial: DialSpec, ink, font_name: str) -> None:
+    if not dial.numerals:
+        return
+    r = dial.radius
+    font = _font(font_name, int(max(10, r * 0.12)))
+    rn = r - (0.2 * r if dial.tick_outward else 0.27 * r)
+    fracs = dial.major_fractions()
+    for i, (v, f) in enumerate(zip(dial.values, fracs)):
+        if dial.sweep >= 360 and i == len(fracs) - 1:
+            continue
+        x, y = dial.point(dial.start + dial.sweep * f, rn)
+        draw.text((x, y), _fmt(v), fill=ink, font=font, anchor="mm")
 
 
 def _tick(face, dial: DialSpec, angle: float, r0: float, r1: float, width: float, ink) -> None:
@@ -116,129 +107,177 @@ def _tick(face, dial: DialSpec, angle: float, r0: float, r1: float, width: float
     fill_poly(face, np.array([a + n, b + n, b - n, a - n]), ink)
 
 
-@lru_cache(maxsize=48)
+_T = TEMPLATE_SIZE
+_YY, _XX = np.mgrid[0:_T, 0:_T].astype(np.float32) + 0.5
+_RAD = np.sqrt((_XX - _T / 2) ** 2 + (_YY - _T / 2) ** 2)
+_PHI = np.arctan2(_YY - _T / 2, _XX - _T / 2)
+
+
+@lru_cache(maxsize=8)
 def render_layers(type_id: int, meter: MeterType | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(face BGR, over-layer BGRA, silhouette mask) of a meter type in the template frame; cached per type."""
     m = meter if meter is not None else make_type(type_id)
     T = TEMPLATE_SIZE
     rng = np.random.default_rng([0xFACE, type_id])
-    face = np.zeros((T, T, 3), np.uint8)
     over = np.zeros((T, T, 4), np.uint8)
     sil = np.zeros((T, T), np.uint8)
+    plate_mask = np.zeros((T, T), np.uint8)
     light = float(rng.uniform(-np.pi, np.pi))
     c = m.plate_centre
-    # Plate with a gentle radial gradient (printed faces are never perfectly flat in a photograph).
     if m.plate == "circle":
         fill_circle(sil, c, m.plate_size[0] + m.bezel_width, 255)
-        plate_mask = np.zeros_like(sil)
         fill_circle(plate_mask, c, m.plate_size[0], 255)
     else:
         fill_poly(sil, rounded_rect(c, np.add(m.plate_size, m.bezel_width), m.corner + m.bezel_width), 255)
-        plate_mask = np.zeros_like(sil)
         fill_poly(plate_mask, rounded_rect(c, m.plate_size, m.corner), 255)
-    yy, xx = np.mgrid[0:T, 0:T].astype(np.float32)
-    rad = np.sqrt((xx - c[0]) ** 2 + (yy - c[1]) ** 2) / (T / 2)
-    grad = (1.0 - 0.08 * rad ** 2)[..., None]
-    face[:] = np.clip(np.asarray(m.face, np.float32) * grad, 0, 255).astype(np.uint8)
-    pil = Image.fromarray(face[..., ::-1].copy())
-    draw = ImageDraw.Draw(pil)
+    # Plate with a gentle radial fall-off (printed faces are never perfectly flat in a photograph).
+    grad = (1.0 - 0.08 * (_RAD / (T / 2)) ** 2)[..., None]
+    face = (np.asarray(m.face, np.float32) * grad).astype(np.uint8)
     for dial in m.dials:
         if dial.disc_radius > 0 and not dial.disc_over:
             fill_circle(face, dial.pivot, dial.disc_radius, dial.disc_colour)
-    pil = Image.fromarray(face[..., ::-1].copy())
+    for dial in m.dials:
+        _draw_scale(face, dial, m.ink)
+    if m.counter:
+        _counter_box(face, m)
+    pil = Image.fromarray(face[..., ::-1])
     draw = ImageDraw.Draw(pil)
     ink = tuple(int(v) for v in m.ink[::-1])
-    tmp = face.copy()
     for dial in m.dials:
-        _draw_scale(tmp, dial, m.ink, draw, m.font)
-    # Ticks were drawn with OpenCV on `tmp`, numerals with PIL on `pil`: merge them.
-    text = np.asarray(pil)[..., ::-1]
-    face = np.where(np.any(text != face, axis=2, keepdims=True), text, tmp).astype(np.uint8)
-    pil = Image.fromarray(face[..., ::-1].copy())
-    draw = ImageDraw.Draw(pil)
+        _draw_numerals(draw, dial, ink, m.font)
     d0 = m.dials[0]
     fs = int(max(12, d0.radius * 0.1))
     if m.window is not None:
         wx0, wy0, wx1, wy1 = m.window
         draw.text(((wx0 + wx1) / 2, wy1 + 0.35 * fs), m.unit, fill=ink, font=_font(m.font, fs), anchor="mt")
     else:
-        below = d0.pivot[1] + d0.radius * 0.45
-        draw.text((d0.pivot[0], below), m.unit, fill=ink, font=_font(m.font, fs), anchor="mm")
+        draw.text((d0.pivot[0], d0.pivot[1] + d0.radius * 0.45), m.unit, fill=ink, font=_font(m.font, fs),
+                  anchor="mm")
         draw.text((d0.pivot[0], d0.pivot[1] - d0.radius * 0.4), m.brand, fill=ink,
                   font=_font("DejaVuSans-Bold.ttf", int(fs * 0.8)), anchor="mm")
-    face = np.asarray(pil)[..., ::-1].copy()
     if m.counter:
-        _counter(face, m, rng)
+        _counter_digits(draw, m, rng)
+    face = np.asarray(pil)[..., ::-1].copy()
     face[plate_mask == 0] = 0
     # Over-layer: window housing, inner discs over the pointers, caps, bezel.
     if m.window is not None:
-        housing = plate_mask.copy()
-        wx0, wy0, wx1, wy1 = m.window
-        win = np.zeros_like(sil)
-        fill_poly(win, rounded_rect(((wx0 + wx1) / 2, (wy0 + wy1) / 2), ((wx1 - wx0) / 2, (wy1 - wy0) / 2), 6), 255)
-        housing = cv2.subtract(housing, win)
-        hc = np.asarray(m.bezel_colour if m.bezel == "painted" else rng.integers(60, 210, 3), np.float32)
-        shade = (1.0 - 0.12 * (yy - wy0) / T)[..., None]
-        over[..., :3] = np.where(housing[..., None] > 0, np.clip(hc * shade, 0, 255), over[..., :3])
-        over[..., 3] = np.maximum(over[..., 3], housing)
-        fs2 = int(fs * 0.9)
-        pil = Image.fromarray(np.ascontiguousarray(over[..., :3][..., ::-1]))
-        dr = ImageDraw.Draw(pil)
-        tc = (235, 235, 235) if hc.mean() < 120 else (25, 25, 25)
-        dr.text((c[0], wy1 + 2.2 * fs2), m.brand, fill=tc, font=_font("DejaVuSans-Bold.ttf", fs2), anchor="mt")
-        dr.text((c[0], wy1 + 3.6 * fs2), "JCQ-" + str(10 + m.type_id % 7), fill=tc, font=_font(m.font, fs2),
-                anchor="mt")
-        over[..., :3] = np.where(housing[..., None] > 0, np.asarray(pil)[..., ::-1], over[..., :3])
+        _housing(over, m, plate_mask, rng, fs)
     for dial in m.dials:
         if dial.disc_radius > 0 and dial.disc_over:
             _over_circle(over, dial.pivot, dial.disc_radius, dial.disc_colour)
+            ring(over, dial.pivot, dial.disc_radius, 2, (*[int(v * 0.6) for v in dial.disc_colour], 255))
         if dial.cap_radius > 0:
-            _over_circle(over, dial.pivot, dial.cap_radius, dial.cap_colour)
-            hl = np.asarray(dial.cap_colour, float) * 0.5 + 110
-            p = np.asarray(dial.pivot) + dial.cap_radius * 0.3 * np.array([np.cos(light), np.sin(light)])
-            tmp = over.copy()
-            fill_circle(tmp, p, dial.cap_radius * 0.35, (*np.clip(hl, 0, 255).astype(int).tolist(), 255))
-            blur = cv2.GaussianBlur(tmp, (0, 0), max(1.0, dial.cap_radius * 0.2))
-            cap_mask = np.zeros_like(sil)
-            fill_circle(cap_mask, dial.pivot, dial.cap_radius - 0.5, 255)
-            over[cap_mask > 0] = blur[cap_mask > 0]
-            over[..., 3][cap_mask > 0] = 255
+            _cap(over, dial, light)
     bezel_mask = cv2.subtract(sil, plate_mask) > 0
     outer_r = m.plate_size[0] + m.bezel_width if m.plate == "circle" else max(m.plate_size) + m.bezel_width
     inner_r = m.plate_size[0] if m.plate == "circle" else min(m.plate_size)
-    metal = _metal((T, T), bezel_mask, c, inner_r, outer_r, m.bezel_colour, light)
-    over[..., :3][bezel_mask] = metal[bezel_mask]
-    over[..., 3][bezel_mask] = 255
+    over[bezel_mask] = np.c_[_metal(bezel_mask, inner_r, outer_r, m.bezel_colour, light, m.bezel),
+                             np.full(int(bezel_mask.sum()), 255, np.uint8)]
     for k in range(m.screws):
         a = np.pi / 4 + k * 2 * np.pi / max(m.screws, 1)
-        rr = (outer_r + inner_r) / 2 if m.plate == "circle" else None
-        p = (np.asarray(c) + rr * np.array([np.cos(a), np.sin(a)])) if rr else (
-            np.asarray(c) + (np.asarray(m.plate_size) + m.bezel_width / 2) * np.sign([np.cos(a), np.sin(a)]))
+        if m.plate == "circle":
+            p = np.asarray(c) + (outer_r + inner_r) / 2 * np.array([np.cos(a), np.sin(a)])
+        else:
+            p = np.asarray(c) + (np.asarray(m.plate_size) + m.bezel_width / 2) * np.sign([np.cos(a), np.sin(a)])
         sr = max(3.0, m.bezel_width * 0.28)
         _over_circle(over, p, sr, (150, 150, 150))
         q = cv_points([p - [sr * 0.8, 0], p + [sr * 0.8, 0]])
-        cv2.line(over, tuple(q[0]), tuple(q[1]), (50, 50, 50, 255), max(1, int(sr * 0.3)), cv2.LINE_AA, SHIFT)
+        cv2.line(over, tuple(q[0]), tuple(q[1]), (50, 50, 50, 255), max(1, int(sr * 0.3)),
+                 cv2.LINE_AA, SHIFT)
     return face, over, sil
+
+
+@lru_cache(maxsize=24)
+def layers_at(type_id: int, meter: MeterType, side: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The layers resized to `side` px (continuous coordinates scale by side / TEMPLATE_SIZE)."""
+    face, over, sil = render_layers(type_id, meter)
+    if side == TEMPLATE_SIZE:
+        return face, over, sil
+    size = (side, side)
+    return (cv2.resize(face, size, interpolation=cv2.INTER_AREA), cv2.resize(over, size, interpolation=cv2.INTER_AREA),
+            cv2.resize(sil, size, interpolation=cv2.INTER_AREA))
+
+
+def _metal(mask: np.ndarray, inner: float, outer: float, colour, light: float, kind: str) -> np.ndarray:
+    """Shaded bezel pixels under `mask`: turned-metal angular highlights plus a rounded radial profile."""
+    r, phi = _RAD[mask], _PHI[mask]
+    t = np.clip((r - inner) / max(outer - inner, 1.0), 0, 1)
+    profile = 0.55 + 0.45 * np.clip(np.sin(np.pi * t), 0, 1) ** 0.6
+    if kind in ("chrome", "brass"):
+        angular = 0.55 + 0.35 * np.cos(2 * (phi - light)) + 0.3 * np.cos(phi - light)
+    else:  # painted or black housings: matte, lit from one side
+        angular = 0.8 + 0.2 * np.cos(phi - light)
+    shade = (profile * angular)[:, None]
+    return np.clip(np.asarray(colour, np.float32) * shade * 1.15, 0, 255).astype(np.uint8)
+
+
+def _cap(over: np.ndarray, dial: DialSpec, light: float) -> None:
+    """A domed pivot cap with a soft highlight, drawn into a small region of the over-layer."""
+    rc = dial.cap_radius
+    x0, y0 = int(max(0, dial.pivot[0] - rc - 4)), int(max(0, dial.pivot[1] - rc - 4))
+    x1, y1 = int(min(_T, dial.pivot[0] + rc + 5)), int(min(_T, dial.pivot[1] + rc + 5))
+    roi = over[y0:y1, x0:x1]
+    local = np.asarray(dial.pivot) - (x0, y0)
+    col = np.asarray(dial.cap_colour, np.float32)
+    yy, xx = np.mgrid[0:y1 - y0, 0:x1 - x0].astype(np.float32) + 0.5
+    hx, hy = local + rc * 0.35 * np.array([np.cos(light), np.sin(light)])
+    hl = np.exp(-((xx - hx) ** 2 + (yy - hy) ** 2) / (2 * (0.3 * rc) ** 2))[..., None]
+    shaded = np.clip(col * 0.8 + (col * 0.4 + 120) * hl, 0, 255).astype(np.uint8)
+    mask = np.zeros(roi.shape[:2], np.uint8)
+    fill_circle(mask, local, rc, 255)
+    a = mask[..., None].astype(np.float32) / 255.0
+    roi[..., :3] = (roi[..., :3] * (1 - a) + shaded * a).astype(np.uint8)
+    roi[..., 3] = np.maximum(roi[..., 3], mask)
+
+
+def _housing(over: np.ndarray, m: MeterType, plate_mask: np.ndarray, rng, fs: int) -> None:
+    """Arrester-monitor front plate: everything but the window, with its legend."""
+    wx0, wy0, wx1, wy1 = m.window
+    c = m.plate_centre
+    win = np.zeros_like(plate_mask)
+    fill_poly(win, rounded_rect(((wx0 + wx1) / 2, (wy0 + wy1) / 2), ((wx1 - wx0) / 2, (wy1 - wy0) / 2), 6), 255)
+    housing = cv2.subtract(plate_mask, win)
+    hc = np.asarray(m.bezel_colour if m.bezel == "painted" else rng.integers(60, 210, 3), np.float32)
+    shade = (1.0 - 0.12 * (_YY - wy0) / _T)[..., None]
+    colour = np.clip(hc * shade, 0, 255).astype(np.uint8)
+    pil = Image.fromarray(np.ascontiguousarray(colour[..., ::-1]))
+    dr = ImageDraw.Draw(pil)
+    tc = (235, 235, 235) if hc.mean() < 120 else (25, 25, 25)
+    fs2 = int(fs * 0.9)
+    dr.text((c[0], wy1 + 2.2 * fs2), m.brand, fill=tc, font=_font("DejaVuSans-Bold.ttf", fs2), anchor="mt")
+    dr.text((c[0], wy1 + 3.6 * fs2), f"JCQ-{10 + m.type_id % 7}", fill=tc, font=_font(m.font, fs2), anchor="mt")
+    colour = np.asarray(pil)[..., ::-1]
+    keep = housing > 0
+    over[..., :3][keep] = colour[keep]
+    over[..., 3] = np.maximum(over[..., 3], housing)
+    # The window's inner edge: a dark rim where the plate's thickness shows.
+    pts = rounded_rect(((wx0 + wx1) / 2, (wy0 + wy1) / 2), ((wx1 - wx0) / 2, (wy1 - wy0) / 2), 6)
+    cv2.polylines(over, [cv_points(pts)], True, (30, 30, 30, 255), 3, cv2.LINE_AA, SHIFT)
 
 
 def _over_circle(over, centre, radius, colour) -> None:
     fill_circle(over, centre, radius, (*[int(v) for v in colour], 255))
 
 
-def _counter(face: np.ndarray, m: MeterType, rng) -> None:
-    """A digit-counter window (water meters, energy meters) above the pivot."""
+def _counter_geometry(m: MeterType) -> tuple[float, float, float, float]:
     d = m.dials[0]
     w, h = d.radius * 0.9, d.radius * 0.22
-    cx, cy = d.pivot[0], d.pivot[1] - d.radius * 0.55 if m.family != "water" else d.pivot[1] + d.radius * 0.55
-    if m.family == "water":
-        cy = m.plate_centre[1] - m.plate_size[0] * 0.55
+    cy = d.pivot[1] - d.radius * 0.55 if m.family != "water" else m.plate_centre[1] - m.plate_size[0] * 0.5
+    return d.pivot[0], cy, w, h
+
+
+def _counter_box(face: np.ndarray, m: MeterType) -> None:
+    """The frame of a digit-counter window (water meters, energy meters)."""
+    cx, cy, w, h = _counter_geometry(m)
+    fill_poly(face, rounded_rect((cx, cy), (w / 2 + 3, h / 2 + 3), 5), (90, 90, 90))
     fill_poly(face, rounded_rect((cx, cy), (w / 2, h / 2), 4), (20, 20, 20))
-    n = 5
+
+
+def _counter_digits(draw: ImageDraw.ImageDraw, m: MeterType, rng) -> None:
+    cx, cy, w, h = _counter_geometry(m)
     font = _font("DejaVuSansMono-Bold.ttf", int(h * 0.75))
-    pil = Image.fromarray(face[..., ::-1].copy())
-    dr = ImageDraw.Draw(pil)
+    n = 5
     for i in range(n):
         x = cx - w / 2 + (i + 0.5) * w / n
         col = (230, 230, 230) if i < n - 1 else (220, 40, 40)
-        dr.text((x, cy), str(int(rng.integers(0, 10))), fill=col, font=font, anchor="mm")
-    face[:] = np.asarray(pil)[..., ::-1]
+        draw.text((x, cy), str(int(rng.integers(0, 10))), fill=col, font=font, anchor="mm")

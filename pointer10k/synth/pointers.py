@@ -62,13 +62,14 @@ def outline(spec: PointerSpec, tip: np.ndarray, pivot: np.ndarray, tail: np.ndar
     return shapes
 
 
-def draw(img: np.ndarray, spec: PointerSpec, tip, pivot, tail, colour=None) -> None:
+def draw(img: np.ndarray, spec: PointerSpec, tip, pivot, tail, colour=None, scale: float = 1.0) -> None:
+    """Draw the pointer into `img`, whose continuous coordinates are the template's times `scale`."""
     colour = spec.colour if colour is None else colour
     for shape in outline(spec, np.asarray(tip, float), np.asarray(pivot, float), np.asarray(tail, float)):
         if isinstance(shape, tuple):
-            fill_circle(img, shape[1], shape[2], colour)
+            fill_circle(img, shape[1] * scale, shape[2] * scale, colour)
         else:
-            fill_poly(img, shape, colour)
+            fill_poly(img, shape * scale, colour)
 
 
 def _inside_plate(m: MeterType, p: np.ndarray) -> bool:

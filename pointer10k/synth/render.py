@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import cv2
 import numpy as np
 
 from . import pointers as ptr
-from .degrade import camera_pipeline, glass, vignette
-from .dial import fill_circle, fill_poly, render_layers, rounded_rect
+from .degrade import camera_pipeline, glass, illumination
+from .dial import fill_circle, fill_poly, layers_at, rounded_rect
 from .scene import IMAGE_SIZE_WEIGHTS, IMAGE_SIZES, background, camera_homography, composite, project
 from .types import TEMPLATE_SIZE, DialSpec, MeterType
 
@@ -66,13 +67,22 @@ def _readings(rng, m: MeterType, dial: DialSpec) -> list[tuple[float, float]]:
     return out
 
 
-def _render_meter(rng, m: MeterType) -> tuple[np.ndarray, np.ndarray, list[ptr.PlacedPointer]]:
-    """The meter in the template frame with its pointers placed and its glass degraded."""
-    face, over, sil = render_layers(m.type_id, m)
+LEVELS = (160, 320, 640)  # working resolutions of the dial frame; the smallest ≥ 1.25 × the meter's size is used
+
+
+def _level(size_px: float) -> int:
+    return next((L for L in LEVELS if L >= 1.25 * size_px), LEVELS[-1])
+
+
+def _render_meter(rng, m: MeterType, side: int) -> tuple[np.ndarray, np.ndarray, list[ptr.PlacedPointer]]:
+    """The meter at `side` px (template × side / TEMPLATE_SIZE) with its pointers placed and its glass degraded.
+
+    Labels are computed in the template frame; pixels are drawn at the working scale.
+    """
+    k = side / TEMPLATE_SIZE
+    face, over, sil = layers_at(m.type_id, m, side)
     img = face.copy()
     placed: list[ptr.PlacedPointer] = []
-    shadow = np.zeros(img.shape[:2], np.uint8)
-    off = rng.normal(0, 2.5, 2)
     draws = []
     for di, dial in enumerate(m.dials):
         for spec, (reading, angle) in zip(dial.pointers, _readings(rng, m, dial)):
@@ -82,23 +92,31 @@ def _render_meter(rng, m: MeterType) -> tuple[np.ndarray, np.ndarray, list[ptr.P
             draws.append((spec, tip, np.asarray(dial.pivot, float), tail))
     # Main pointers on top of drag/max pointers; every pointer casts a soft shadow on the dial.
     draws.sort(key=lambda d: d[0].role == "main")
+    off = rng.normal(0, 3.0, 2)
+    shadow = np.zeros(img.shape[:2], np.uint8)
     for spec, tip, pivot, tail in draws:
-        ptr.draw(shadow, spec, tip + off, pivot + off, tail + off, colour=255)
-    if draws:
-        k = cv2.GaussianBlur(shadow, (0, 0), 2.0).astype(np.float32)[..., None] / 255.0
-        img = (img.astype(np.float32) * (1 - 0.45 * k)).astype(np.uint8)
+        ptr.draw(shadow, spec, tip + off, pivot + off, tail + off, colour=255, scale=k)
+    shadow = cv2.GaussianBlur(shadow, (0, 0), max(0.8, 2.5 * k))
+    img = (img * (1 - 0.45 / 255.0 * shadow[..., None].astype(np.float32))).astype(np.uint8)
     for spec, tip, pivot, tail in draws:
         colour = tuple(int(np.clip(c * rng.uniform(0.85, 1.1), 0, 255)) for c in spec.colour)
-        ptr.draw(img, spec, tip, pivot, tail, colour)
-    a = over[..., 3:4].astype(np.float32) / 255.0
-    img = (img.astype(np.float32) * (1 - a) + over[..., :3].astype(np.float32) * a).astype(np.uint8)
-    plate = np.zeros(img.shape[:2], np.uint8)
-    if m.plate == "circle":
-        fill_circle(plate, m.plate_centre, m.plate_size[0], 255)
-    else:
-        fill_poly(plate, rounded_rect(m.plate_centre, m.plate_size, m.corner), 255)
-    img = glass(rng, img, plate, m.plate_centre, float(max(m.plate_size)))
+        ptr.draw(img, spec, tip, pivot, tail, colour, scale=k)
+    a = over[..., 3:4].astype(np.float32) * (1 / 255.0)
+    img = (img * (1 - a) + over[..., :3] * a).astype(np.uint8)
+    plate = _plate_mask(m, side)
+    img = glass(rng, img, plate, np.asarray(m.plate_centre) * k, float(max(m.plate_size)) * k)
     return img, sil, placed
+
+
+@lru_cache(maxsize=24)
+def _plate_mask(m: MeterType, side: int) -> np.ndarray:
+    k = side / TEMPLATE_SIZE
+    plate = np.zeros((side, side), np.uint8)
+    if m.plate == "circle":
+        fill_circle(plate, np.asarray(m.plate_centre) * k, m.plate_size[0] * k, 255)
+    else:
+        fill_poly(plate, rounded_rect(m.plate_centre, m.plate_size, m.corner) * k, 255)
+    return plate
 
 
 def _poses(rng, m: MeterType, w: int, h: int) -> list[np.ndarray]:
@@ -144,11 +162,14 @@ def render_image(seed: int, index: int, types: list[MeterType]) -> tuple[np.ndar
     w, h = IMAGE_SIZES[int(rng.choice(len(IMAGE_SIZES), p=IMAGE_SIZE_WEIGHTS))]
     if rng.random() < 0.5 and w > h and rng.random() < 0.2:
         w, h = h, w
-    image = background(rng, w, h)
+    gain = illumination(rng, w, h)
+    image = background(rng, w, h, gain)
     labels = []
     for hm in _poses(rng, m, w, h):
-        rgb, sil, placed = _render_meter(rng, m)
-        composite(image, rgb, sil, hm, rng)
+        size = float(np.sqrt(cv2.contourArea(project(hm, m.outer_outline(48)).astype(np.float32))))
+        side = _level(size)
+        rgb, sil, placed = _render_meter(rng, m, side)
+        composite(image, rgb, sil, hm @ np.diag([TEMPLATE_SIZE / side, TEMPLATE_SIZE / side, 1.0]), rng, gain)
         plate = project(hm, m.plate_outline())
         x0, y0 = plate.min(axis=0)
         x1, y1 = plate.max(axis=0)
@@ -157,7 +178,6 @@ def render_image(seed: int, index: int, types: list[MeterType]) -> tuple[np.ndar
                                         None if p.tail_visible is None else project(hm, p.tail_visible)[0])
                       for p in placed]
         labels.append(MeterLabel(m, hm, (float(x0), float(y0), float(x1 - x0), float(y1 - y0)), image_ptrs))
-    image = vignette(rng, image)
     if _PIPELINE is None:
         _PIPELINE = camera_pipeline()
     _PIPELINE.set_random_seed(int(rng.integers(2**31 - 1)))
@@ -165,5 +185,3 @@ def render_image(seed: int, index: int, types: list[MeterType]) -> tuple[np.ndar
     quality = int(rng.choice([int(rng.integers(30, 60)), int(rng.integers(60, 96))], p=(0.25, 0.75)))
     return image, ImageLabel(w, h, labels, quality)
 
-
-TEMPLATE = TEMPLATE_SIZE

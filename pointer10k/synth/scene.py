@@ -29,8 +29,8 @@ def _colour(rng, lo=30, hi=220) -> np.ndarray:
     return rng.integers(lo, hi, 3).astype(np.float32)
 
 
-def background(rng, w: int, h: int) -> np.ndarray:
-    """A procedural background of `w`×`h` (BGR uint8), rendered at half resolution and upsampled."""
+def background(rng, w: int, h: int, gain: np.ndarray) -> np.ndarray:
+    """A procedural background of `w`×`h` (BGR uint8) under illumination `gain`, rendered at half resolution."""
     hw, hh = (w + 1) // 2, (h + 1) // 2
     kind = BACKGROUNDS[int(rng.integers(len(BACKGROUNDS)))]
     yy = np.linspace(0, 1, hh, dtype=np.float32)[:, None, None]
@@ -86,6 +86,7 @@ def background(rng, w: int, h: int) -> np.ndarray:
         leaf = np.clip((n1 + n2) - 0.8, 0, 1)
         img = np.array([40, 90, 50], np.float32) * (0.4 + leaf * 1.5) + np.array([10, 20, 30]) * n2 * 2
     img = _clutter(rng, np.ascontiguousarray(img, np.float32), hw, hh)
+    img *= cv2.resize(gain, (hw, hh), interpolation=cv2.INTER_AREA)[..., None]
     return cv2.resize(np.clip(img, 0, 255).astype(np.uint8), (w, h), interpolation=cv2.INTER_LINEAR)
 
 
@@ -150,7 +151,7 @@ def to_opencv_h(h: np.ndarray) -> np.ndarray:
     return shift @ h @ unshift
 
 
-def composite(image: np.ndarray, rgb: np.ndarray, alpha: np.ndarray, h: np.ndarray, rng) -> None:
+def composite(image: np.ndarray, rgb: np.ndarray, alpha: np.ndarray, h: np.ndarray, rng, gain: np.ndarray) -> None:
     """Warp the rendered meter (template frame) into `image` in place, with a soft cast shadow behind it."""
     H, W = image.shape[:2]
     outline = project(h, [[0, 0], [rgb.shape[1], 0], [rgb.shape[1], rgb.shape[0]], [0, rgb.shape[0]]])
@@ -180,5 +181,5 @@ def composite(image: np.ndarray, rgb: np.ndarray, alpha: np.ndarray, h: np.ndarr
     sh = cv2.warpAffine(a[..., 0], np.float32([[1, 0, sh_off[0]], [0, 1, sh_off[1]]]), size)
     sh = cv2.GaussianBlur(sh, (0, 0), max(1.0, 0.03 * max(size)))[..., None]
     roi *= 1 - rng.uniform(0.2, 0.6) * sh
-    roi = roi * (1 - a) + warped.astype(np.float32) * a
+    roi = roi * (1 - a) + warped * (a * gain[y0:y1, x0:x1])
     image[y0:y1, x0:x1] = np.clip(roi, 0, 255).astype(np.uint8)

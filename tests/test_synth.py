@@ -1,0 +1,181 @@
+"""Pointer-Synth: exact labels (tail rule, warping convention, tip on pointer pixels), outputs, determinism, build round trip."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import cv2
+import numpy as np
+import pytest
+
+from pointer10k.groundtruth import load_split
+from pointer10k.synth import make_synthetic, make_type, meter_types, synthesize
+from pointer10k.synth import pointers as ptr
+from pointer10k.synth.render import render_image
+from pointer10k.synth.scene import camera_homography, composite, project
+from pointer10k.synth.types import TEMPLATE_SIZE, PointerSpec
+
+T = TEMPLATE_SIZE
+
+
+def _round_type(**dial_changes):
+    """A round single-dial type with the given dial fields replaced."""
+    m = next(t for t in meter_types() if t.family == "round" and t.dials[0].pivot_style == "central")
+    dial = dataclasses.replace(m.dials[0], **dial_changes)
+    return dataclasses.replace(m, dials=(dial,))
+
+
+def test_tail_under_cap_is_the_cap_edge():
+    m = _round_type(cap_radius=30.0, disc_radius=0.0, disc_over=False)
+    dial = m.dials[0]
+    spec = PointerSpec("needle", (0, 0, 0), 2.0, 1.0, 0.0, "main")  # no counterweight: true tail at the pivot
+    _, tip, tail = ptr.place(dial, 0, spec, dial.values[0] + 0.3 * (dial.values[-1] - dial.values[0]))
+    vis = ptr.visible_tail(m, dial, tail, tip)
+    assert np.allclose(tail, dial.pivot)
+    assert abs(np.linalg.norm(vis - np.asarray(dial.pivot)) - 30.0) < 1e-6
+    direction = (tip - tail) / np.linalg.norm(tip - tail)
+    assert ptr.visible(m, dial, vis + 1e-3 * direction) and not ptr.visible(m, dial, vis - 1e-3 * direction)
+
+
+def test_visible_counterweight_is_the_true_tail():
+    m = _round_type(cap_radius=10.0, disc_radius=0.0, disc_over=False)
+    dial = m.dials[0]
+    spec = PointerSpec("blade", (0, 0, 0), 10.0, 1.0, 0.3, "main")
+    _, tip, tail = ptr.place(dial, 0, spec, dial.values[0])
+    assert np.allclose(ptr.visible_tail(m, dial, tail, tip), tail)
+    assert abs(np.linalg.norm(tail - np.asarray(dial.pivot)) - 0.3 * dial.radius) < 1e-9
+
+
+def test_disc_over_pointer_hides_the_inner_part():
+    m = _round_type(cap_radius=12.0, disc_radius=100.0, disc_over=True)
+    dial = m.dials[0]
+    spec = PointerSpec("needle", (0, 0, 0), 2.0, 1.0, 0.25, "main")
+    _, tip, tail = ptr.place(dial, 0, spec, dial.values[-1])
+    vis = ptr.visible_tail(m, dial, tail, tip)
+    assert abs(np.linalg.norm(vis - np.asarray(dial.pivot)) - 100.0) < 1e-6
+    # The visible end lies between the pivot and the tip (the tail side beyond the pivot is all under the disc).
+    assert np.dot(vis - np.asarray(dial.pivot), tip - np.asarray(dial.pivot)) > 0
+
+
+def test_window_meter_tail_on_window_edge():
+    m = next(t for t in meter_types() if t.family == "window")
+    dial = m.dials[0]
+    spec = dial.pointers[0]
+    _, tip, tail = ptr.place(dial, 0, spec, 0.5 * (dial.values[0] + dial.values[-1]))
+    assert ptr.visible(m, dial, tip) and not ptr.visible(m, dial, tail)
+    vis = ptr.visible_tail(m, dial, tail, tip)
+    assert abs(vis[1] - m.window[3]) < 1e-6  # enters the window through its lower edge
+
+
+@pytest.mark.parametrize("style", ["needle", "blade", "arrow", "fat"])
+@pytest.mark.parametrize("side", [160, 640])
+def test_tip_lies_on_pointer_pixels(style, side):
+    m = _round_type()
+    dial = m.dials[0]
+    k = side / T
+    spec = PointerSpec(style, (0, 0, 0), {"needle": 1.2, "blade": 10, "arrow": 4, "fat": 40}[style], 1.0, 0.2, "main")
+    for value in np.linspace(dial.values[0], dial.values[-1], 7):
+        _, tip, tail = ptr.place(dial, 0, spec, value)
+        mask = np.zeros((side, side), np.uint8)
+        ptr.draw(mask, spec, tip, np.asarray(dial.pivot), tail, colour=255, scale=k)
+        x, y = tip * k
+        near = mask[int(np.floor(y - 1)):int(np.floor(y + 1)) + 1, int(np.floor(x - 1)):int(np.floor(x + 1)) + 1]
+        assert near.max() > 0, (style, side, value)
+        # …and nothing of the pointer lies beyond the tip along its axis.
+        d = (tip - np.asarray(dial.pivot)) / np.linalg.norm(tip - np.asarray(dial.pivot))
+        ys, xs = np.nonzero(mask > 64)
+        along = ((np.c_[xs, ys] + 0.5) / k - tip) @ d
+        assert along.max() < 1.5 / k
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_warped_pixels_match_projected_labels(seed):
+    """A blob drawn at a template point lands, after the compositing warp, where the label projects it (< 0.5 px)."""
+    rng = np.random.default_rng(seed)
+    m = make_type(seed)
+    for size in (90.0, 400.0):
+        h = camera_homography(rng, m, (320, 240), size, image_width=640)
+        point = rng.uniform(200, 440, 2)
+        tmpl = np.zeros((T, T, 3), np.uint8)
+        yy, xx = np.mgrid[0:T, 0:T] + 0.5
+        blob = np.exp(-((xx - point[0]) ** 2 + (yy - point[1]) ** 2) / (2 * 12.0 ** 2))
+        tmpl[...] = (blob * 255)[..., None].astype(np.uint8)
+        image = np.zeros((480, 640, 3), np.uint8)
+        composite(image, tmpl, np.full((T, T), 255, np.uint8), h, rng, np.ones((480, 640, 1), np.float32))
+        w = image[..., 0].astype(float)
+        w[w < 0.2 * w.max()] = 0
+        ys, xs = np.mgrid[0:480, 0:640] + 0.5
+        centroid = np.array([(w * xs).sum(), (w * ys).sum()]) / w.sum()
+        # Perspective moves a blob's centroid slightly off its centre's image; compare with the projected centroid.
+        tw = blob.copy()
+        tw[tw < 0.2 * tw.max()] = 0
+        q = project(h, np.c_[xx.ravel(), yy.ravel()])
+        expected = (q * tw.ravel()[:, None]).sum(axis=0) / tw.sum()
+        assert np.linalg.norm(centroid - expected) < 0.5, (seed, size, centroid, expected)
+
+
+def test_image_labels_inside_boxes_and_frame():
+    types = meter_types()
+    for i in range(25):
+        image, label = render_image(11, i, types)
+        assert image.shape == (label.height, label.width, 3)
+        for meter in label.meters:
+            x, y, w, h = meter.bbox
+            assert 0 <= x and 0 <= y and x + w <= label.width and y + h <= label.height
+            for p in meter.pointers:
+                assert x <= p.tip[0] <= x + w and y <= p.tip[1] <= y + h
+                if p.tail_visible is not None:
+                    assert np.linalg.norm(p.tail_visible - p.tip) > 1.0
+
+
+def test_synthesize_outputs_and_determinism(tmp_path):
+    a = synthesize(tmp_path / "a", 6, seed=5, workers=1, progress=False)
+    b = synthesize(tmp_path / "b", 6, seed=5, workers=2, progress=False)
+    c = synthesize(tmp_path / "c", 6, seed=6, workers=1, progress=False)
+    files_a = sorted(p.relative_to(a) for p in a.rglob("*") if p.is_file())
+    assert files_a == sorted(p.relative_to(b) for p in b.rglob("*") if p.is_file())
+    assert all((a / f).read_bytes() == (b / f).read_bytes() for f in files_a)
+    assert (a / "images" / "synth_000000.jpg").read_bytes() != (c / "images" / "synth_000000.jpg").read_bytes()
+    via = json.loads((a / "via_project.json").read_text())
+    assert set(via) >= {"_via_settings", "_via_img_metadata"}
+    entry = next(iter(via["_via_img_metadata"].values()))
+    assert entry["file_attributes"]["source"] == "synthetic"
+    shapes = {r["shape_attributes"]["name"] for r in entry["regions"]}
+    assert shapes <= {"rect", "polyline"} and "rect" in shapes
+    extras = json.loads((a / "extras.json").read_text())
+    assert len(extras["images"]) == 6
+    meter = extras["images"][0]["meters"][0]
+    hm = np.asarray(meter["homography"])
+    for dial in meter["dials"]:
+        for sp in dial["scale_points"]:
+            assert np.allclose(project(hm, sp["xy_template"])[0], sp["xy"], atol=1e-3)
+    tvia = json.loads((a / "templates" / "via_templates.json").read_text())
+    for e in tvia["_via_img_metadata"].values():
+        assert (a / "templates" / e["filename"]).is_file()
+        points = [r for r in e["regions"] if r["shape_attributes"]["name"] == "point"]
+        assert points and all("value" in r["region_attributes"] for r in points)
+
+
+def test_existing_output_refused(tmp_path):
+    synthesize(tmp_path / "a", 1, seed=0, workers=1, progress=False)
+    with pytest.raises(FileExistsError):
+        synthesize(tmp_path / "a", 1, seed=0, workers=1, progress=False)
+
+
+def test_make_synthetic_round_trip(tmp_path):
+    root = make_synthetic(tmp_path / "R", n_images=24, seed=2, workers=1, progress=False)
+    extras = json.loads((root / "extras.json").read_text())
+    by_id = {e["image_id"]: e for e in extras["images"]}
+    n = 0
+    for split in ("train", "val", "test"):
+        for record in load_split(root, split)[0]:
+            e = by_id[record.id]
+            assert e["built_file_name"] == record.file_name
+            tips = [p["tip"] for m in e["meters"] for d in m["dials"] for p in d["pointers"] if p["tail"] is not None]
+            got = sorted(tuple(p.tip) for mt in record.meters for p in mt.pointers)
+            assert len(got) == len(tips)
+            assert np.allclose(sorted(map(tuple, tips)), got, atol=2e-3)
+            n += 1
+    assert n == 24
+    assert (root / "templates" / "via_templates.json").is_file()
