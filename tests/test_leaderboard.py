@@ -9,6 +9,8 @@ import re
 import cv2
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 from benchmark.predictions import PredictionError
 from leaderboard import build as lb_build
@@ -59,6 +61,15 @@ def test_slugify_keeps_letters_digits_and_dashes(name, slug):
 def test_slugify_refuses_paths_and_empty_names(name):
     with pytest.raises(EntryError, match="entry name"):
         slugify(name)
+
+
+@given(st.text(max_size=90))
+def test_slugify_gives_a_plain_file_stem_or_refuses(name):
+    try:
+        slug = slugify(name)
+    except EntryError:
+        return
+    assert re.fullmatch(r"[a-z0-9]+(-[a-z0-9]+)*", slug) and "/" not in name and "\\" not in name
 
 
 def test_entry_validation_names_the_field():

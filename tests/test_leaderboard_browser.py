@@ -43,8 +43,8 @@ def browser(tmp_path_factory):
 
 @pytest.fixture
 def page(tmp_path):
-    entries = [_entry("alpha", 0.40, 0.70), _entry("bravo", 0.80, 0.60), _entry("charlie", 0.60, 0.90),
-               _entry("delta", 0.60, 0.50, timing={"unit": "patches", "patches_per_s": 12.5})]
+    entries = [_entry("alpha", 0.40, 0.70), _entry("bravo", 0.80, 0.60, timing={"unit": "patches", "patches_per_s": 9.0}),
+               _entry("charlie", 0.60, 0.90), _entry("delta", 0.60, 0.50, timing={"unit": "patches", "patches_per_s": 12.5})]
     path = tmp_path / "index.html"
     path.write_text(render_html(entries), encoding="utf-8")
     return path
@@ -63,7 +63,7 @@ def test_rows_render_in_rank_order(browser, page):
     browser.get(page.as_uri())
     assert _column(browser, "name") == ["bravo", "charlie", "delta", "alpha"]
     assert _column(browser, "ap_vec") == ["0.800", "0.600", "0.600", "0.400"]
-    assert _column(browser, "fps") == ["–", "–", "12.5", "–"]
+    assert _column(browser, "fps") == ["9.0", "–", "12.5", "–"]
 
 
 def test_clicking_a_header_sorts_and_clicking_again_reverses(browser, page):
@@ -81,4 +81,6 @@ def test_clicking_a_header_sorts_and_clicking_again_reverses(browser, page):
     browser.find_element(By.CSS_SELECTOR, 'th[data-key="name"]').click()
     assert _column(browser, "name") == ["alpha", "bravo", "charlie", "delta"]
     browser.find_element(By.CSS_SELECTOR, 'th[data-key="fps"]').click()
-    assert _column(browser, "name")[0] == "delta"  # entries without a rate stay last
+    assert _column(browser, "fps") == ["9.0", "12.5", "–", "–"]  # numeric order; entries without a rate last
+    browser.find_element(By.CSS_SELECTOR, 'th[data-key="fps"]').click()
+    assert _column(browser, "fps") == ["12.5", "9.0", "–", "–"]
