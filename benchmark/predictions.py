@@ -60,9 +60,9 @@ def prediction_schema() -> dict[str, Any]:
         return json.load(f)
 
 
-@lru_cache(maxsize=2)
+@lru_cache(maxsize=4)
 def _validator(form: str) -> jsonschema.Draft202012Validator:
-    """A validator for one form ('wrapped' or 'bare') of the schema, so error paths stay plain."""
+    """A validator for one part ('wrapped', 'bare' or 'record') of the schema, so error paths stay plain."""
     schema = prediction_schema()
     return jsonschema.Draft202012Validator({"$ref": f"#/$defs/{form}", "$defs": schema["$defs"]})
 
@@ -86,7 +86,7 @@ def load_predictions(source: str | Path | Any, image_ids: Collection[int] | None
         raise PredictionError(f"{name}: expected a JSON object with 'predictions' or a list of records, "
                               f"got {type(doc).__name__}")
 
-    problems = [_describe(err, doc, form) for err in sorted(_validator(form).iter_errors(doc), key=_error_key)]
+    problems = _schema_problems(doc, form)
     if not problems:
         problems = _semantic_problems(records, image_ids)
     if problems:
@@ -142,25 +142,61 @@ def _prediction(r: dict[str, Any]) -> Prediction:
                       meter_id=None if meter_id is None else int(meter_id))
 
 
-def _error_key(err: jsonschema.ValidationError) -> tuple:
-    return tuple((0, p) if isinstance(p, int) else (1, str(p)) for p in err.absolute_path)
+def _schema_problems(doc: Any, form: str) -> list[str]:
+    """Schema errors in words. The wrapper is validated once, and each record through a cache by shape.
 
-
-def _describe(err: jsonschema.ValidationError, doc: Any, form: str) -> str:
-    """A schema error in words: where (record, image id, field) and what is wrong."""
-    path = list(err.absolute_path)
+    The record schema constrains only keys, JSON types and array lengths, so records of one shape
+    (see `_shape`) share one verdict; jsonschema then runs once per shape instead of once per
+    record (about 100 µs each), and again with full detail only for the records that fail.
+    """
     if form == "wrapped":
-        if not path or path[0] != "predictions" or len(path) == 1:
-            if err.validator == "required":
-                return f"missing field {_missing(err)!r}"
-            return f"field {path[0]!r}: {err.message}" if path else err.message
-        path = path[1:]
-    if not path:
-        return f"'predictions': {err.message}"
-    index, rest = path[0], path[1:]
-    record = err.instance if not rest else _at(doc, form, index)
+        records = doc.get("predictions")
+        head = {**doc, "predictions": []} if isinstance(records, list) else doc
+        problems = [_file_problem(err) for err in _sorted(_validator("wrapped").iter_errors(head))]
+        if problems or not isinstance(records, list):
+            return problems
+    else:
+        records = doc
+    validator, verdicts, problems = _validator("record"), {}, []
+    for k, record in enumerate(records):
+        shape = _shape(record)
+        if shape not in verdicts:
+            verdicts[shape] = validator.is_valid(record)
+        if not verdicts[shape]:
+            problems += [_record_problem(err, k, record) for err in _sorted(validator.iter_errors(record))]
+    return problems
+
+
+def _shape(value: Any) -> tuple:
+    """What the record schema can see of a JSON value: its JSON type (integral or not, for numbers), keys and items."""
+    kind = type(value)
+    if kind is float:
+        return ("float", value.is_integer())
+    if kind is list:
+        return ("list", *map(_shape, value))
+    if kind is dict:
+        return ("dict", *sorted((str(k), _shape(v)) for k, v in value.items()))
+    if kind in (int, bool, str, type(None)):
+        return (kind.__name__,)
+    return (kind.__name__, id(value))  # not a JSON value: never shared
+
+
+def _sorted(errors: Iterable[jsonschema.ValidationError]) -> list[jsonschema.ValidationError]:
+    return sorted(errors, key=lambda e: tuple(map(str, e.absolute_path)))
+
+
+def _file_problem(err: jsonschema.ValidationError) -> str:
+    path = list(err.absolute_path)
+    if err.validator == "required":
+        return f"missing field {_missing(err)!r}"
+    return f"field {path[0]!r}: {err.message}" if path else err.message
+
+
+def _record_problem(err: jsonschema.ValidationError, index: int, record: Any) -> str:
+    """A record's schema error in words: where (record, image id, field) and what is wrong."""
+    path = list(err.absolute_path)
     where = _where(index, record)
-    if not rest:
+    if not path:
         if err.validator == "required":
             return f"{where}: missing field {_missing(err)!r}"
         if err.validator == "oneOf" and isinstance(record, dict):
@@ -168,13 +204,8 @@ def _describe(err: jsonschema.ValidationError, doc: Any, form: str) -> str:
                 return f"{where}: fields 'direction' and 'tail' both given; give one of them"
             return f"{where}: missing field 'direction' (or 'tail')"
         return f"{where}: {err.message}"
-    element = f" element {rest[1]}" if len(rest) > 1 else ""
-    return f"{where}: field {rest[0]!r}{element}: {err.message}"
-
-
-def _at(doc: Any, form: str, index: int) -> Any:
-    records = doc if form == "bare" else doc["predictions"]
-    return records[index]
+    element = f" element {path[1]}" if len(path) > 1 else ""
+    return f"{where}: field {path[0]!r}{element}: {err.message}"
 
 
 def _where(index: int, record: Any) -> str:

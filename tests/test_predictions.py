@@ -3,10 +3,13 @@
 import json
 import logging
 
+import jsonschema
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
-from benchmark.predictions import (Prediction, PredictionError, load_predictions, prediction_schema,
-                                   save_predictions)
+from benchmark.predictions import (Prediction, PredictionError, _schema_problems, load_predictions,
+                                   prediction_schema, save_predictions)
 
 GOOD = {"image_id": 17, "tip": [412.5, 230.0], "direction": [-0.62, 0.78], "score": 0.93}
 
@@ -133,3 +136,21 @@ def test_save_refuses_invalid_predictions_and_writes_nothing(tmp_path):
     with pytest.raises(PredictionError, match="record #0 .*'direction'"):
         save_predictions(tmp_path / "p.json", [Prediction(1, (0.0, 0.0), (0.0, 0.0), 0.5)], "m", "test")
     assert not (tmp_path / "p.json").exists()
+
+
+scalars = st.one_of(st.integers(-3, 3), st.floats(allow_nan=True, allow_infinity=True), st.sampled_from([1.0, 2.0]),
+                    st.booleans(), st.none(), st.text(max_size=2))
+values = st.one_of(scalars, st.lists(scalars, max_size=3))
+records = st.dictionaries(st.sampled_from(["image_id", "tip", "direction", "tail", "score", "meter_id",
+                                           "category_id", "other"]), values, max_size=7)
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(st.one_of(records, st.just(GOOD), scalars), min_size=1, max_size=6))
+def test_shape_cached_validation_agrees_with_jsonschema(docs):
+    """Validating one record per shape gives jsonschema's own verdict on the whole file, record by record."""
+    full = jsonschema.Draft202012Validator(prediction_schema())
+    assert (not _schema_problems(docs, "bare")) == full.is_valid(docs)
+    failing = {f"record #{k} " for k, r in enumerate(docs) if not full.is_valid([r])}
+    reported = {p.split("(")[0] for p in _schema_problems(docs, "bare")}
+    assert reported == failing
