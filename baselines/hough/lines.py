@@ -48,6 +48,10 @@ def _segment_distance(point: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
     return float(np.linalg.norm(point - (a + t * ab)))
 
 
+def _line_distance(point: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
+    return float(_line_distances(point[None], np.r_[a, b][None])[0, 0])
+
+
 def refine_segment(a: np.ndarray, b: np.ndarray, points: np.ndarray, tol: float, gap: float,
                    iterations: int = 2) -> tuple[np.ndarray, np.ndarray, float] | None:
     """Least-squares fit of the skeleton pixels along segment a–b, grown along the line across gaps ≤ `gap`.
@@ -183,9 +187,11 @@ def orient(lines: list[LineSegment], centre: RotationCentre, binaries: dict[str,
     out = []
     for line in lines:
         a, b = np.array(line.a), np.array(line.b)
-        if _segment_distance(c, a, b) > radius:
-            continue
         near, far = (a, b) if np.linalg.norm(a - c) <= np.linalg.norm(b - c) else (b, a)
+        # On a line through the centre, starting near it (a cap may hide the pivot), reaching out.
+        if (_segment_distance(c, a, b) > radius and (_line_distance(c, a, b) > radius
+                                                    or np.linalg.norm(near - c) > params.max_start_frac * size)):
+            continue
         if np.linalg.norm(far - c) < params.min_reach_frac * size:
             continue
         length = float(np.linalg.norm(far - near))

@@ -44,8 +44,10 @@ class HoughParams:
     hub_min_frac: float = 0.015
     hub_max_frac: float = 0.08
     max_hubs: int = 2
-    # A pointer's segment must pass within this radius of the rotation centre and reach this far.
+    # A pointer's segment must pass within this radius of the rotation centre (or lie on a line that
+    # does and start within `max_start_frac` of it: a cap may hide the pivot) and reach this far.
     centre_radius_frac: float = 0.1
+    max_start_frac: float = 0.25
     min_reach_frac: float = 0.15
     # Skeleton pixels within this distance of a line support it; the tip may grow along the
     # binarised pointer by at most this much past the skeleton's end (thinning shortens ends).
