@@ -13,7 +13,8 @@ from pathlib import Path
 from typing import Sequence
 
 from pointer10k.fileio import OutputExistsError
-from pointer10k.groundtruth import DatasetError, load_coco, split_paths
+from pointer10k.groundtruth import DatasetError, ImageRecord, load_coco, split_paths
+from pointer10k.protocol import canonical_split
 
 from .metrics import evaluate, save_metrics
 from .perturb import load_export, to_source
@@ -32,11 +33,19 @@ def build_parser() -> argparse.ArgumentParser:
     truth = parser.add_mutually_exclusive_group(required=True)
     truth.add_argument("--data", type=Path, help="dataset root in the COCO layout (use with --split)")
     truth.add_argument("--gt", type=Path, help="a COCO annotation file instead of --data/--split")
-    parser.add_argument("--split", default="test", help="split under --data: train, val or test (default test)")
+    parser.add_argument("--split", default="test_pointer", type=_split,
+                        help="split under --data: train, val or test (default test)")
     parser.add_argument("--out", type=Path, help="write metrics.json here")
     parser.add_argument("--force", action="store_true", help="replace an existing --out file")
     parser.add_argument("--format", choices=sorted(FORMATS), default="text", help="table style printed (default text)")
     return parser
+
+
+def _split(name: str) -> str:
+    try:
+        return canonical_split(name)
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -44,8 +53,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     try:
         gt_path = args.gt if args.gt is not None else split_paths(args.data, args.split)[0]
-        images = load_coco(gt_path)
+        images = _load_ground_truth(gt_path)
         predictions = load_predictions(args.pred, image_ids={im.id for im in images})
+        if args.gt is None and predictions.split not in (None, args.split):
+            log.warning("%s was made for %s but is scored against %s", args.pred, predictions.split, args.split)
         if args.out is not None and args.out.exists() and not args.force:
             raise OutputExistsError(f"{args.out}: output already exists (use --force to replace it)")
         scored = predictions.predictions
@@ -56,9 +67,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (PredictionError, DatasetError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    except ValueError as e:  # an unknown split name
-        print(f"error: {e}", file=sys.stderr)
-        return 2
     except OutputExistsError as e:
         print(f"error: {e}", file=sys.stderr)
         return 1
@@ -67,6 +75,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         save_metrics(args.out, metrics, force=args.force)
         log.info("wrote %s", args.out)
     return 0
+
+
+def _load_ground_truth(path: Path) -> list[ImageRecord]:
+    """The ground-truth records; a file the reader trips over is reported as invalid input, naming it."""
+    try:
+        return load_coco(path)
+    except DatasetError:
+        raise
+    except (KeyError, TypeError, ValueError, AttributeError) as e:
+        raise DatasetError(f"{path}: not a COCO pointer file: {type(e).__name__}: {e}") from None
 
 
 if __name__ == "__main__":

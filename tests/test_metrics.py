@@ -131,6 +131,14 @@ def test_error_summary_of_known_offsets():
     assert errors["recall_oks50"] == 0.5
 
 
+def test_degenerate_ground_truth_is_scored_and_warned(caplog):
+    flat = Meter(id=1, image_id=1, bbox=(0, 0, 0, 0), pointers=(Pointer(1, 1, (5.0, 5.0), (5.0, 5.0)),))
+    images = [ImageRecord(id=1, file_name="1.jpg", width=10, height=10, meters=(flat,))]
+    metrics = evaluate(images, [Prediction(1, (5.0, 5.0), (0.0, 1.0), 0.5)])
+    assert "tip = tail" in caplog.text and metrics["vds"]["AP"] == pytest.approx(1.0)
+    assert metrics["errors"]["tip_px_median"] == 0 and metrics["errors"]["tip_rel_median"] is None
+
+
 def test_detections_take_the_box_of_their_meter():
     images = two_meter_image()
     predictions = [Prediction(7, (30.0, 30.0), (1.0, 0.0), 0.5, meter_id=2),  # named meter wins

@@ -97,8 +97,20 @@ def test_nan_literal_and_bad_ground_truth_exit_2(tmp_path, capsys):
     assert "record #0 (image_id 2): field 'direction'" in capsys.readouterr().err
     assert main(["--pred", str(write(pred, PERFECT)), "--gt", str(tmp_path / "none.json")]) == 2
     assert "none.json: file not found" in capsys.readouterr().err
-    assert main(["--pred", str(pred), "--data", str(tmp_path), "--split", "dev"]) == 2
-    assert "unknown split 'dev'" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exit_:
+        main(["--pred", str(pred), "--data", str(tmp_path), "--split", "dev"])
+    assert exit_.value.code == 2 and "unknown split 'dev'" in capsys.readouterr().err
+    gt.write_text(json.dumps({"images": [{"id": 1}]}))  # no width/height
+    assert main(["--pred", str(pred), "--gt", str(gt)]) == 2
+    assert f"{gt}: not a COCO pointer file" in capsys.readouterr().err
+
+
+def test_split_mismatch_is_warned(tmp_path, caplog):
+    coco_file(tmp_path / "data" / "annotations" / "ann_val_pointer.json")
+    pred = write(tmp_path / "pred.json", {"format": "pointer10k-predictions", "version": 1, "split": "test",
+                                          "predictions": PERFECT})
+    assert main(["--pred", str(pred), "--data", str(tmp_path / "data"), "--split", "val"]) == 0
+    assert "made for test_pointer but is scored against val_pointer" in caplog.text
 
 
 def test_module_runs_with_help():

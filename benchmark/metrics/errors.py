@@ -18,16 +18,18 @@ def error_summary(dt_tip: np.ndarray, dt_direction: np.ndarray, gt_tip: np.ndarr
                   gt_area: np.ndarray, n_pointers: int) -> dict[str, float | None]:
     """Errors over matched pairs (row k of each array is one detection/pointer pair) out of `n_pointers`.
 
-    Tip error in pixels and as a fraction of √(meter area); angle error in degrees; shares in [0, 1].
+    Tip error in pixels and as a fraction of √(meter area) (pairs with a positive area); angle error in
+    degrees; shares in [0, 1].
     """
     tip_px = np.hypot(*(np.asarray(dt_tip, float) - np.asarray(gt_tip, float)).reshape(-1, 2).T)
-    tip_rel = tip_px / np.sqrt(np.asarray(gt_area, float).reshape(-1))
+    area = np.asarray(gt_area, float).reshape(-1)
+    tip_rel = tip_px[area > 0] / np.sqrt(area[area > 0])  # a zero-area meter box has no scale
     angle = np.degrees(included_angle(np.asarray(dt_direction, float).reshape(-1, 2),
                                       np.asarray(gt_direction, float).reshape(-1, 2)))
     matched = len(tip_px)
 
     def median(values: np.ndarray) -> float | None:
-        return float(np.median(values)) if matched else None
+        return float(np.median(values)) if len(values) else None
 
     def share(mask: np.ndarray) -> float | None:
         return float(np.mean(mask)) if matched else None
