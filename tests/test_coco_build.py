@@ -171,3 +171,22 @@ def test_atomic_write_json_refuses_and_leaves_no_temp(tmp_path):
         fileio.atomic_write_json(path, {"x": float("nan")}, force=True)
     assert json.loads(path.read_text()) == {"x": 1}
     assert [p.name for p in Path(tmp_path).iterdir()] == ["a.json"]
+
+
+def test_pycocotools_reads_the_built_annotations(built):
+    import contextlib
+    import io
+
+    from pycocotools.coco import COCO
+
+    root, _ = built
+    total = 0
+    for s in SPLITS:
+        with contextlib.redirect_stdout(io.StringIO()):
+            api = COCO(str(root / "annotations" / f"ann_{s}.json"))
+        assert api.getCatIds(catNms=["meter"]) == [1]
+        for image_id in api.getImgIds():
+            for ann in api.loadAnns(api.getAnnIds(imgIds=[image_id])):
+                assert ann["image_id"] == image_id and len(ann["keypoints"]) == 9
+                total += 1
+    assert total == 6
