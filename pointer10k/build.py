@@ -19,7 +19,7 @@ from tqdm import tqdm
 
 from . import __version__, coco, fileio, resize
 from . import split as splitting
-from .groundtruth import DatasetError, ImageRecord, image_file_name
+from .groundtruth import DatasetError, ImageRecord, image_file_name, read_json
 from .protocol import HARD_TEST_FRACTION, MAX_IMAGE_WIDTH, PROTOCOL_VERSION, SPLITS
 
 log = logging.getLogger(__name__)
@@ -81,6 +81,27 @@ def build(via_files: Sequence[str | Path], images_dir: str | Path, out_root: str
     return meta
 
 
+def content_hash(root: str | Path) -> str:
+    """Recompute a built dataset's `content_hash` from the files under `root` (see CONTENT_HASH_METHOD)."""
+    root = Path(root)
+    relpaths = [f"annotations/{p.name}" for p in (root / "annotations").glob("ann_*.json")]
+    relpaths += [f"images/{s}/{p.name}" for s in SPLITS for p in (root / "images" / s).glob("*.jpg")]
+    if not relpaths:
+        raise DatasetError(f"{root}: no annotation or image files (expected the DESIGN §2 layout)")
+    return fileio.manifest_hash(root, relpaths)
+
+
+def verify(root: str | Path) -> tuple[bool, str, str]:
+    """(matches, recorded hash, recomputed hash) of the dataset at `root` against its meta.json."""
+    root = Path(root)
+    meta = read_json(root / "meta.json")
+    recorded = meta.get("content_hash") if isinstance(meta, dict) else None
+    if not isinstance(recorded, str):
+        raise DatasetError(f"{root / 'meta.json'}: field 'content_hash' is missing")
+    actual = content_hash(root)
+    return actual == recorded, recorded, actual
+
+
 def _refuse_sources_inside(out_root: Path, sources: list[Path]) -> None:
     """Replacing `out_root` must never delete an input: refuse an output folder that holds one."""
     root = out_root.resolve()
@@ -108,6 +129,23 @@ def register(subparsers) -> None:
     p.add_argument("--workers", type=int, default=None, help="image writer threads (default: CPU count, ≤ 8)")
     p.add_argument("--force", action="store_true", help="replace an existing non-empty ROOT")
     p.set_defaults(func=_run_build)
+
+
+def register_verify(subparsers) -> None:
+    p = subparsers.add_parser("verify", help="check a built dataset's files against meta.json's content_hash",
+                              description="Recompute the content hash of ROOT's annotation and image files and "
+                                          "compare it with meta.json (exit 1 on a mismatch).")
+    p.add_argument("root", metavar="ROOT", help="dataset root (DESIGN §2 layout)")
+    p.set_defaults(func=_run_verify)
+
+
+def _run_verify(args) -> int:
+    ok, recorded, actual = verify(args.root)
+    if ok:
+        print(f"{args.root}: ok, content hash {actual}")
+        return 0
+    print(f"{args.root}: MISMATCH: meta.json says {recorded}, the files hash to {actual}")
+    return 1
 
 
 def _run_build(args) -> int:

@@ -8,6 +8,7 @@ import sys
 
 from . import __version__
 from .build import register as register_build
+from .build import register_verify
 from .coco import register as register_convert
 from .fileio import OutputExistsError
 from .show import register as register_show
@@ -21,6 +22,7 @@ REGISTRARS = [
     register_convert,
     register_split,
     register_build,
+    register_verify,
     register_stats,
     register_show,
     register_synth,

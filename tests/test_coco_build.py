@@ -190,3 +190,18 @@ def test_pycocotools_reads_the_built_annotations(built):
                 assert ann["image_id"] == image_id and len(ann["keypoints"]) == 9
                 total += 1
     assert total == 6
+
+
+def test_verify_detects_a_changed_file(images, tmp_path, capsys):
+    from pointer10k.cli import main
+
+    root = tmp_path / "R"
+    building.build([VIA2_PROJECT], images, root, progress=False)
+    assert building.verify(root)[0]
+    assert main(["verify", str(root)]) == 0
+    victim = next((root / "images").rglob("*.jpg"))
+    victim.write_bytes(victim.read_bytes() + b"\0")
+    ok, recorded, actual = building.verify(root)
+    assert not ok and recorded != actual
+    assert main(["verify", str(root)]) == 1
+    assert "MISMATCH" in capsys.readouterr().out
