@@ -197,5 +197,5 @@ def test_select_pointers_drops_duplicates_and_tails():
         u = (math.cos(math.radians(angle)), math.sin(math.radians(angle)))
         return PointerLine((u[0] * 50, u[1] * 50), (0.0, 0.0), u, score, "dark")
     chosen = select_pointers([line(0, 0.9), line(5, 0.8), line(178, 0.7), line(90, 0.6), line(200, 0.01)],
-                             HoughParams(max_pointers=3))
+                             HoughParams(max_pointers=3, duplicate_angle_deg=7.0, min_score=0.05))
     assert [p.score for p in chosen] == [0.9, 0.6]

@@ -55,13 +55,13 @@ class HoughParams:
     tip_extension_frac: float = 0.03
     # Score terms: the length at which the length term saturates; the contrast (grey levels of the
     # normalised patch, line vs. both sides at this offset) at which the contrast term saturates.
-    full_length_frac: float = 0.35
+    full_length_frac: float = 0.2
     contrast_offset_frac: float = 0.02
     full_contrast: float = 30.0
     # Lines closer than this in angle (or this close to anti-parallel: a pointer's tail) are one pointer.
-    duplicate_angle_deg: float = 10.0
+    duplicate_angle_deg: float = 7.0
     max_pointers: int = 3
-    min_score: float = 0.05
+    min_score: float = 0.01
 
     def __post_init__(self):
         if self.polarity not in POLARITIES:
