@@ -80,7 +80,12 @@ class _Region:
 def load(path: str | Path) -> list[LabelledImage]:
     """Read one VIA file (any supported version) into labelled images, in file order."""
     path = Path(path)
-    data = read_json(path)
+    if path.is_dir():
+        raise ViaError(f"{path}: is a folder, expected a VIA JSON file")
+    try:
+        data = read_json(path)
+    except OSError as e:  # unreadable (permissions, I/O); read_json already reports missing and malformed files
+        raise ViaError(f"{path}: cannot read: {e.strerror or e}") from None
     origin = str(path)
     if isinstance(data, dict) and "_via_img_metadata" in data:
         _check_version(origin, data.get("_via_data_format_version"), 2)
