@@ -10,16 +10,14 @@ from __future__ import annotations
 import datetime
 import logging
 import os
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import replace
 from pathlib import Path
 from typing import Any, Sequence
 
-from tqdm import tqdm
-
 from . import __version__, coco, fileio, resize
 from . import split as splitting
 from .groundtruth import DatasetError, ImageRecord, image_file_name, read_json
+from .parallel import thread_map
 from .protocol import HARD_TEST_FRACTION, MAX_IMAGE_WIDTH, PROTOCOL_VERSION, SPLITS
 
 log = logging.getLogger(__name__)
@@ -48,9 +46,7 @@ def build(via_files: Sequence[str | Path], images_dir: str | Path, out_root: str
             s, r = job
             return resize.export_image(infos[r.file_name], tmp / "images" / s / image_file_name(r.id))
 
-        with ThreadPoolExecutor(max_workers=workers) as pool:
-            sizes = list(tqdm(pool.map(export, jobs), total=len(jobs), desc="writing images", unit="img",
-                              disable=not progress))
+        sizes = thread_map(export, jobs, workers, "writing images", progress)
 
         out: dict[str, list[ImageRecord]] = {s: [] for s in SPLITS}
         for (s, r), (w, h) in zip(jobs, sizes):

@@ -7,14 +7,12 @@ then file order. `convert` is the whole VIA → one COCO file step behind `pytho
 from __future__ import annotations
 
 import logging
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
-from tqdm import tqdm
-
 from . import __version__, fileio, resize, via
 from .groundtruth import DatasetError, ImageRecord, Meter, Pointer
+from .parallel import thread_map
 from .protocol import CATEGORY, CATEGORY_ID, PROTOCOL_VERSION
 
 log = logging.getLogger(__name__)
@@ -98,9 +96,7 @@ def probe_images(images_dir: str | Path, origins: Mapping[str, str], workers: in
         except DatasetError as e:
             raise DatasetError(f"{origins[name]}: image '{name}': {e}") from None
 
-    with ThreadPoolExecutor(max_workers=workers or 4) as pool:
-        infos = list(tqdm(pool.map(probe, names), total=len(names), desc="reading image headers", unit="img",
-                          disable=not progress, leave=False))
+    infos = thread_map(probe, names, workers or 4, "reading image headers", progress, leave=False)
     return dict(zip(names, infos))
 
 

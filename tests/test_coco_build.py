@@ -205,3 +205,23 @@ def test_verify_detects_a_changed_file(images, tmp_path, capsys):
     assert not ok and recorded != actual
     assert main(["verify", str(root)]) == 1
     assert "MISMATCH" in capsys.readouterr().out
+
+
+def test_thread_map_keeps_order_and_stops_soon_after_a_failure():
+    import time
+
+    from pointer10k.parallel import thread_map
+
+    assert thread_map(lambda x: x * x, range(50), 4, "squares", progress=False) == [x * x for x in range(50)]
+    calls = []
+
+    def work(x):
+        calls.append(x)
+        time.sleep(0.01)
+        if x == 3:
+            raise RuntimeError("boom")
+        return x
+
+    with pytest.raises(RuntimeError, match="boom"):
+        thread_map(work, range(200), 2, "work", progress=False)
+    assert len(calls) < 20
