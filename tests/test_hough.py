@@ -199,3 +199,31 @@ def test_select_pointers_drops_duplicates_and_tails():
     chosen = select_pointers([line(0, 0.9), line(5, 0.8), line(178, 0.7), line(90, 0.6), line(200, 0.01)],
                              HoughParams(max_pointers=3, duplicate_angle_deg=7.0, min_score=0.05))
     assert [p.score for p in chosen] == [0.9, 0.6]
+
+
+def test_runner_scores_hough_like_any_method(tmp_path):
+    """`benchmark.runner.run("hough", …)` on a tiny COCO set of rendered dials: near-perfect scores."""
+    import json
+
+    from benchmark.runner import run
+
+    (tmp_path / "annotations").mkdir()
+    split_dir = tmp_path / "images" / "test_pointer"
+    split_dir.mkdir(parents=True)
+    images, annotations, meters = [], [], []
+    for image_id, (angle, light) in enumerate([(-70, True), (25, False), (160, True)], start=1):
+        image, [(tip, tail)] = render_dial(560, 440, BBOX, [(angle, 0.8)], light_face=light, seed=image_id)
+        cv2.imwrite(str(split_dir / f"{image_id:012d}.jpg"), image, [cv2.IMWRITE_JPEG_QUALITY, 95])
+        images.append({"id": image_id, "file_name": f"{image_id:012d}.jpg", "width": 560, "height": 440})
+        mid = (tip + tail) / 2
+        annotations.append({"id": image_id, "image_id": image_id, "category_id": 1, "meter_id": image_id,
+                            "keypoints": [*tip, 2, *mid, 2, *tail, 2], "num_keypoints": 3, "iscrowd": 0,
+                            "bbox": list(BBOX), "area": BBOX[2] * BBOX[3]})
+        meters.append({"id": image_id, "image_id": image_id, "bbox": list(BBOX)})
+    coco = {"images": images, "annotations": annotations, "meters": meters,
+            "categories": [{"id": 1, "name": "meter", "keypoints": ["tip", "mid", "tail"], "skeleton": [[1, 2], [2, 3]]}]}
+    (tmp_path / "annotations" / "ann_test_pointer.json").write_text(json.dumps(coco))
+    result = run("hough", tmp_path, "test", write=False, progress=False)
+    assert len(result.predictions) == 3
+    assert result.metrics["vector"]["AP"] > 0.9
+    assert result.metrics["errors"]["recall_oks50"] == 1.0
