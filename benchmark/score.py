@@ -19,7 +19,7 @@ from pointer10k.protocol import canonical_split
 from .metrics import evaluate, save_metrics
 from .perturb import load_export, to_source
 from .predictions import PredictionError, load_predictions
-from .tables import metrics_table, table_csv, table_markdown, table_text
+from .tables import errors_line, metrics_table, table_csv, table_markdown, table_text
 
 log = logging.getLogger("benchmark.score")
 FORMATS = {"text": table_text, "markdown": table_markdown, "csv": table_csv}
@@ -71,6 +71,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"error: {e}", file=sys.stderr)
         return 1
     sys.stdout.write(FORMATS[args.format](metrics_table(metrics)))
+    if args.format == "text":
+        sys.stdout.write(errors_line(metrics["errors"]))
     if args.out is not None:
         save_metrics(args.out, metrics, force=args.force)
         log.info("wrote %s", args.out)

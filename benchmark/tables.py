@@ -38,3 +38,14 @@ def table_csv(df: pd.DataFrame) -> str:
 def table_text(df: pd.DataFrame) -> str:
     """Plain aligned text for the terminal."""
     return _formatted(df).rename_axis(None).to_string() + "\n"
+
+
+def errors_line(errors: Mapping[str, Any]) -> str:
+    """The error summary in one line for people: median tip and angle errors, shares within 5°/10°, recall."""
+    def value(key: str, fmt: str) -> str:
+        return "n/a" if errors.get(key) is None else format(errors[key], fmt)
+
+    return (f"matched at OKS >= 0.5: tip error median {value('tip_px_median', '.2f')} px "
+            f"({value('tip_rel_median', '.1%')} of sqrt(area)), angle error median "
+            f"{value('angle_deg_median', '.2f')} deg, within 5 deg {value('angle_within_5deg', '.1%')}, "
+            f"within 10 deg {value('angle_within_10deg', '.1%')}; recall {value('recall_oks50', '.3f')}\n")

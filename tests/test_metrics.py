@@ -14,7 +14,7 @@ from benchmark.metrics.errors import error_summary
 from benchmark.metrics.oks import detection_boxes
 from benchmark.metrics.vds import included_angle, vds
 from benchmark.predictions import Prediction, PredictionError
-from benchmark.tables import metrics_table, table_csv, table_markdown, table_text
+from benchmark.tables import errors_line, metrics_table, table_csv, table_markdown, table_text
 from pointer10k.groundtruth import ImageRecord, Meter, Pointer
 from pointer10k.protocol import STAT_KEYS
 
@@ -297,3 +297,8 @@ def test_tables_have_paper_layout_and_three_decimals():
     ap = f"{table.loc['VDS', 'AP']:.3f}"
     assert ap in text and f"| VDS | {ap} |" in markdown and f"\nVDS,{ap}," in csv
     assert csv.splitlines()[0] == "metric," + ",".join(STAT_KEYS)
+
+
+def test_errors_line_says_n_a_for_undefined_values():
+    line = errors_line(evaluate(two_meter_image(), [])["errors"])
+    assert "tip error median n/a px" in line and line.endswith("recall 0.000\n")

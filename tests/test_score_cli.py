@@ -51,8 +51,10 @@ def test_scores_a_file_against_a_dataset_split(tmp_path, capsys):
     assert main(["--pred", str(pred), "--data", str(tmp_path / "data"), "--split", "test", "--out", str(out)]) == 0
     printed = capsys.readouterr().out.splitlines()
     assert printed[0].split() == list(STAT_KEYS)
-    assert [line.split()[0] for line in printed[1:]] == ["OKS", "VDS", "Vector"]
+    assert [line.split()[0] for line in printed[1:4]] == ["OKS", "VDS", "Vector"]
     assert printed[1].split()[1:] == ["1.000"] * 10
+    assert printed[4].startswith("matched at OKS >= 0.5: tip error median 0.00 px (0.0% of sqrt(area))")
+    assert printed[4].endswith("within 5 deg 100.0%, within 10 deg 100.0%; recall 1.000")
     metrics = json.loads(out.read_text())
     assert set(metrics) == METRICS_KEYS and set(metrics["errors"]) == ERROR_KEYS
     assert all(set(metrics[k]) == set(STAT_KEYS) for k in ("oks", "vds", "vector"))
