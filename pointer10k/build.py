@@ -110,7 +110,7 @@ def _refuse_sources_inside(out_root: Path, sources: list[Path]) -> None:
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         "build", help="VIA files + images → a dataset in the DESIGN §2 layout",
-        description="Convert, split 7:2:1 (hard types only in test), write images as %%012d.jpg (wider than "
+        description="Convert, split 7:2:1 (hard types only in test), write images as %012d.jpg (wider than "
                     f"{MAX_IMAGE_WIDTH} px scaled to {MAX_IMAGE_WIDTH} px, labels with them) and meta.json, "
                     "atomically into ROOT.")
     p.add_argument("--via", required=True, nargs="+", action="extend", metavar="FILE", help="VIA file(s); repeatable")
