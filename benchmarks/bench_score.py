@@ -5,6 +5,9 @@ twice what pycocotools needs for the OKS part alone. Both are measured here, on 
 data, in one run (best of --repeat):
 
     python benchmarks/bench_score.py --pointers 10000 --predictions 30000 --repeat 3
+
+With --write DIR it also writes the data as DIR/ann.json (COCO) and DIR/predictions.json, so that
+`python -m benchmark.score --pred DIR/predictions.json --gt DIR/ann.json` can be tried on it.
 """
 
 from __future__ import annotations
@@ -12,6 +15,7 @@ from __future__ import annotations
 import argparse
 import copy
 import time
+from pathlib import Path
 from typing import Callable
 
 import numpy as np
@@ -19,7 +23,8 @@ from pycocotools.coco import COCO
 
 from benchmark.metrics import evaluate
 from benchmark.metrics.oks import PointerEval, coco_ground_truth, coco_results, load_results, quiet
-from benchmark.predictions import Prediction
+from benchmark.predictions import Prediction, save_predictions
+from pointer10k import coco
 from pointer10k.groundtruth import ImageRecord, Meter, Pointer
 
 
@@ -87,9 +92,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--reference", action="store_true",
                         help="also time evaluate(engine='cocoeval'): three COCOeval runs")
+    parser.add_argument("--write", type=Path, metavar="DIR", help="also write DIR/ann.json and DIR/predictions.json")
+    parser.add_argument("--force", action="store_true", help="replace existing files under --write")
     args = parser.parse_args(argv)
 
     images, predictions = random_benchmark(args.pointers, args.predictions, args.seed)
+    if args.write is not None:
+        coco.write(coco.from_records(images, "bench_score random data"), args.write / "ann.json", force=args.force)
+        save_predictions(args.write / "predictions.json", predictions, "bench-score-noise", "test", force=args.force)
+        print(f"wrote {args.write / 'ann.json'} and {args.write / 'predictions.json'}")
     print(f"{len(images)} images, {args.pointers} pointers, {len(predictions)} predictions; best of {args.repeat}")
     dataset, results = coco_ground_truth(images).dataset, coco_results(images, predictions)
     plain = best_time(plain_pycocotools_oks, args.repeat, lambda: (copy.deepcopy(dataset), copy.deepcopy(results)))
