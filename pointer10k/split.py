@@ -4,8 +4,8 @@ Hard types: the candidates are the `hard_types` given, else the types whose imag
 else every type; a seeded search picks the subset whose image count is closest to
 hard_fraction × test ratio × N. All other groups (a type, or an untyped image on its own) are dealt
 largest first to the split furthest below its target, test's target being the non-hard count that
-makes the hard share exactly `hard_fraction`; single-group moves then pull the share inside the
-±2-point band where the group sizes allow it. In the output, `hard` says whether the type was held out.
+makes the hard share exactly `hard_fraction`; single-group moves and swaps then pull the share
+inside the ±2-point band where the group sizes allow it. In the output, `hard` says whether the type was held out.
 """
 
 from __future__ import annotations
