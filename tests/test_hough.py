@@ -201,14 +201,12 @@ def test_select_pointers_drops_duplicates_and_tails():
     assert [p.score for p in chosen] == [0.9, 0.6]
 
 
-def test_runner_scores_hough_like_any_method(tmp_path):
-    """`benchmark.runner.run("hough", …)` on a tiny COCO set of rendered dials: near-perfect scores."""
+def write_dataset(root, split="test_pointer"):
+    """A tiny COCO pointer dataset (DESIGN §2) of three rendered one-needle dials under `root`."""
     import json
 
-    from benchmark.runner import run
-
-    (tmp_path / "annotations").mkdir()
-    split_dir = tmp_path / "images" / "test_pointer"
+    (root / "annotations").mkdir(parents=True)
+    split_dir = root / "images" / split
     split_dir.mkdir(parents=True)
     images, annotations, meters = [], [], []
     for image_id, (angle, light) in enumerate([(-70, True), (25, False), (160, True)], start=1):
@@ -222,8 +220,27 @@ def test_runner_scores_hough_like_any_method(tmp_path):
         meters.append({"id": image_id, "image_id": image_id, "bbox": list(BBOX)})
     coco = {"images": images, "annotations": annotations, "meters": meters,
             "categories": [{"id": 1, "name": "meter", "keypoints": ["tip", "mid", "tail"], "skeleton": [[1, 2], [2, 3]]}]}
-    (tmp_path / "annotations" / "ann_test_pointer.json").write_text(json.dumps(coco))
-    result = run("hough", tmp_path, "test", write=False, progress=False)
+    (root / "annotations" / f"ann_{split}.json").write_text(json.dumps(coco))
+    return root
+
+
+def test_runner_scores_hough_like_any_method(tmp_path):
+    """`benchmark.runner.run("hough", …)` on rendered dials: near-perfect scores, through the suite's scorer."""
+    from benchmark.runner import run
+
+    result = run("hough", write_dataset(tmp_path / "data"), "test", write=False, progress=False)
     assert len(result.predictions) == 3
     assert result.metrics["vector"]["AP"] > 0.9
     assert result.metrics["errors"]["recall_oks50"] == 1.0
+
+
+def test_debug_cli_writes_a_few_patches_and_keeps_existing_output(tmp_path, capsys):
+    from baselines.hough.__main__ import main
+
+    data, out = write_dataset(tmp_path / "data"), tmp_path / "debug"
+    argv = ["--debug-dir", str(out), "--data", str(data), "--split", "test", "--limit", "2"]
+    assert main(argv) == 0
+    assert sorted(p.name for p in out.glob("*_lines.png")) == ["00000_lines.png", "00001_lines.png"]
+    assert main(argv) == 2 and "--force" in capsys.readouterr().err
+    assert main(argv + ["--force", "--limit", "1"]) == 0
+    assert sorted(p.name for p in out.glob("*_lines.png")) == ["00000_lines.png"]

@@ -4,12 +4,17 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import Sequence
 
 import cv2
 import numpy as np
 
-from .pipeline import PatchReading
+from pointer10k.fileio import atomic_output_dir
 
+from .params import HoughParams
+from .pipeline import PatchReading, read_patch
+
+Point = tuple[float, float]
 SHIFT = 4  # cv2 drawing with 4 fractional bits, so sub-pixel positions are drawn where they are
 
 
@@ -18,10 +23,12 @@ def _cv_point(x: float, y: float) -> tuple[int, int]:
     return int(round((x - 0.5) * (1 << SHIFT))), int(round((y - 0.5) * (1 << SHIFT)))
 
 
-def draw_reading(patch_bgr: np.ndarray, reading: PatchReading) -> np.ndarray:
+def draw_reading(patch_bgr: np.ndarray, reading: PatchReading, truth: Sequence[tuple[Point, Point]] = ()) -> np.ndarray:
     """The patch with all Hough segments (yellow), the centre hypotheses (grey; the chosen one cyan), the pointers
-    (red, tip green, with scores)."""
+    (red, tip green, with scores) and, where given, the true (tip, tail) pairs as magenta arrows."""
     canvas = patch_bgr.copy()
+    for tip, tail in truth:
+        cv2.arrowedLine(canvas, _cv_point(*tail), _cv_point(*tip), (255, 0, 255), 1, cv2.LINE_AA, SHIFT, 0.08)
     for stage in reading.stages:
         for x0, y0, x1, y1 in stage.segments:
             cv2.line(canvas, _cv_point(x0, y0), _cv_point(x1, y1), (0, 220, 255), 1, cv2.LINE_AA, SHIFT)
@@ -62,8 +69,9 @@ class DebugWriter:
         self.limit = limit
         self.written = 0
 
-    def write(self, patch_bgr: np.ndarray, reading: PatchReading) -> None:
-        """Write the images of one patch, unless `limit` patches have been written already."""
+    def write(self, patch_bgr: np.ndarray, reading: PatchReading, truth: Sequence[tuple[Point, Point]] = ()) -> None:
+        """Write the images of one patch (and its true pointers, where a diagnostic tool knows them),
+        unless `limit` patches have been written already."""
         if self.written >= self.limit:
             return
         self.folder.mkdir(parents=True, exist_ok=True)
@@ -71,5 +79,32 @@ class DebugWriter:
         for stage in reading.stages:
             _write_png(self.folder / f"{stem}_binary_{stage.polarity}.png", stage.binary)
             _write_png(self.folder / f"{stem}_skeleton_{stage.polarity}.png", stage.skeleton)
-        _write_png(self.folder / f"{stem}_lines.png", draw_reading(patch_bgr, reading))
+        _write_png(self.folder / f"{stem}_lines.png", draw_reading(patch_bgr, reading, truth))
         self.written += 1
+
+
+def debug_split(data: str | os.PathLike | None, split: str, out: str | os.PathLike, limit: int = 8,
+                size: int = 256, perturb: str | None = None, force: bool = False,
+                params: HoughParams | None = None) -> Path:
+    """Write the debug images of the first `limit` meter patches of a split (true pointers drawn too)."""
+    from benchmark.geometry import Perturbation, apply_affine
+    from benchmark.patches import iter_image_patches
+    from benchmark.runner import resolve_data
+    from pointer10k.groundtruth import load_split
+
+    params = params if params is not None else HoughParams()
+    perturbation = Perturbation.parse(perturb)
+    records, image_dir = load_split(resolve_data(data), split)
+    meters = {(r.id, m.id): m for r in records for m in r.meters}
+    with atomic_output_dir(out, force=force) as tmp:
+        writer = DebugWriter(tmp, limit)
+        for _, patches in iter_image_patches(records, image_dir, size, perturbation):
+            for patch in patches:
+                if writer.written >= limit:
+                    break
+                truth = [(tuple(apply_affine(patch.affine, p.tip)), tuple(apply_affine(patch.affine, p.tail)))
+                         for p in meters[patch.image_id, patch.meter_id].pointers]
+                writer.write(patch.pixels, read_patch(patch.pixels, params), truth)
+            if writer.written >= limit:
+                break
+    return Path(out)

@@ -1,0 +1,40 @@
+"""`python -m baselines.hough --debug-dir DIR`: the Hough baseline's intermediate images for a few patches."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+from pathlib import Path
+
+from pointer10k.fileio import OutputExistsError
+from pointer10k.groundtruth import DatasetError
+
+from .debug import debug_split
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="python -m baselines.hough",
+        description="Write, for the first meter patches of a split, the binarised image and skeleton of each "
+                    "polarity and the detected lines, centre hypotheses and pointers (true pointers in magenta).")
+    parser.add_argument("--debug-dir", type=Path, required=True, help="output folder (new, or use --force)")
+    parser.add_argument("--data", type=Path, help="dataset root (default: the embedded Pointer-Synth set)")
+    parser.add_argument("--split", default="val", help="train, val or test (default val)")
+    parser.add_argument("--limit", type=int, default=8, help="number of patches (default 8)")
+    parser.add_argument("--size", type=int, default=256, help="patch side in pixels (default 256)")
+    parser.add_argument("--perturb", metavar="KIND=V", help="scale=0.5, mask_tip=5 or mask_tail=11")
+    parser.add_argument("--force", action="store_true", help="replace an existing debug folder")
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    try:
+        out = debug_split(args.data, args.split, args.debug_dir, args.limit, args.size, args.perturb, args.force)
+    except (OutputExistsError, DatasetError, ValueError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    print(f"debug images: {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
