@@ -10,7 +10,7 @@ import cv2
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from tooling_helpers import VIA2_PROJECT, VIA3_PROJECT, write_images
+from tooling_helpers import VIA2_EXPORT, VIA2_PROJECT, VIA3_PROJECT, write_images
 
 from pointer10k import build as building
 from pointer10k import coco, fileio, resize
@@ -64,6 +64,9 @@ def test_via3_gives_the_same_coco_annotations(images):
     via2 = coco.from_records(coco.convert([VIA2_PROJECT], images, progress=False)[0])
     via3 = coco.from_records(coco.convert([VIA3_PROJECT], images, progress=False)[0])
     assert via3 == via2
+    # the plain export lists the images in another order: ids follow file names, not file order
+    export = coco.from_records(coco.convert([VIA2_EXPORT], images, progress=False)[0])
+    assert export == via2
 
 
 @settings(max_examples=200, deadline=None)
