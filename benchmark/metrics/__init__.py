@@ -49,7 +49,7 @@ def evaluate(images: Sequence[ImageRecord], predictions: Sequence[Prediction], e
         result = joint_evaluate(images, predictions, boxes)
         stats, (dt_index, gt_index) = result.stats, result.oks50_pairs
     elif engine == "cocoeval":
-        stats, (dt_index, gt_index) = _cocoeval(images, predictions)
+        stats, (dt_index, gt_index) = _cocoeval(images, predictions, boxes)
     else:
         raise ValueError(f"unknown engine {engine!r}: expected one of {', '.join(ENGINES)}")
 
@@ -70,10 +70,10 @@ def save_metrics(path, metrics: dict[str, Any], force: bool = False):
     return atomic_write_json(path, metrics, force=force, indent=2)
 
 
-def _cocoeval(images: list[ImageRecord], predictions: Sequence[Prediction]):
+def _cocoeval(images: list[ImageRecord], predictions: Sequence[Prediction], boxes: np.ndarray):
     """The three metrics as three pycocotools evaluations; also the OKS ≥ 0.5 matches (all areas)."""
     coco_gt = coco_ground_truth(images)
-    coco_dt = load_results(coco_gt, coco_results(images, predictions))
+    coco_dt = load_results(coco_gt, coco_results(images, predictions, boxes))
     stats, evaluators = {}, {}
     for name, cls in zip(METRICS, (PointerEval, VDSeval, VectorEval)):
         evaluators[name] = cls(coco_gt, coco_dt)

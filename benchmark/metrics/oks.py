@@ -134,9 +134,13 @@ def detection_boxes(images: Sequence[ImageRecord], predictions: Sequence[Predict
     return out
 
 
-def coco_results(images: Sequence[ImageRecord], predictions: Sequence[Prediction]) -> list[dict]:
-    """Detections as COCO keypoint results (tip only), each with its meter box and its direction."""
-    boxes = detection_boxes(images, predictions)
+def coco_results(images: Sequence[ImageRecord], predictions: Sequence[Prediction],
+                 boxes: np.ndarray | None = None) -> list[dict]:
+    """Detections as COCO keypoint results (tip only), each with its meter box and its direction.
+
+    `boxes` are the `detection_boxes` of the predictions, computed here when not given.
+    """
+    boxes = detection_boxes(images, predictions) if boxes is None else boxes
     return [{"image_id": p.image_id, "category_id": CATEGORY_ID, "keypoints": [p.tip[0], p.tip[1], 1],
              "score": p.score, "bbox": [float(v) for v in box], "direction": list(p.direction)}
             for p, box in zip(predictions, boxes)]
