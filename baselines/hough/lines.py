@@ -1,8 +1,9 @@
 """Steps 4–5: probabilistic Hough lines on the skeleton, refined and oriented from the rotation centre.
 
 A Hough segment is directionless; it becomes a pointer when it passes within `centre_radius_frac`
-of the rotation centre: its endpoint farther from the centre is the tip and the direction runs from
-the nearer endpoint to the tip. Its score is length × alignment with the centre × skeleton support ×
+of the rotation centre (or lies on a line that does and starts within `max_start_frac` of it, for
+pivots hidden under a cap): its endpoint farther from the centre is the tip and the direction runs
+from the nearer endpoint to the tip. Its score is length × alignment with the centre × skeleton support ×
 contrast with the face on both sides.
 """
 
@@ -46,6 +47,13 @@ def _segment_distance(point: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
     ab = b - a
     t = np.clip(np.dot(point - a, ab) / max(np.dot(ab, ab), 1e-12), 0.0, 1.0)
     return float(np.linalg.norm(point - (a + t * ab)))
+
+
+def _line_distances(points: np.ndarray, segments: np.ndarray) -> np.ndarray:
+    """Distances (P × K) of points from the infinite lines through segments (x0, y0, x1, y1)."""
+    a, ab = segments[:, :2], segments[:, 2:] - segments[:, :2]
+    cross = ab[None, :, 0] * (points[:, None, 1] - a[None, :, 1]) - ab[None, :, 1] * (points[:, None, 0] - a[None, :, 0])
+    return np.abs(cross) / np.maximum(np.linalg.norm(ab, axis=1), 1e-12)[None]
 
 
 def _line_distance(point: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
@@ -136,13 +144,6 @@ class LineSegment:
     support: float
     contrast: float
     polarity: str
-
-
-def _line_distances(points: np.ndarray, segments: np.ndarray) -> np.ndarray:
-    """Distances (P × K) of points from the infinite lines through segments (x0, y0, x1, y1)."""
-    a, ab = segments[:, :2], segments[:, 2:] - segments[:, :2]
-    cross = ab[None, :, 0] * (points[:, None, 1] - a[None, :, 1]) - ab[None, :, 1] * (points[:, None, 0] - a[None, :, 0])
-    return np.abs(cross) / np.maximum(np.linalg.norm(ab, axis=1), 1e-12)[None]
 
 
 def line_segments(skeleton: np.ndarray, grey: np.ndarray, params: HoughParams, polarity: str,
