@@ -4,9 +4,14 @@ import json
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
+from benchmark.metrics import evaluate
+from benchmark.predictions import Prediction
 from benchmark.score import main
+from pointer10k import coco
+from pointer10k.groundtruth import ImageRecord, Meter, Pointer
 from pointer10k.protocol import STAT_KEYS
 
 METRICS_KEYS = {"oks", "vds", "vector", "errors", "n_images", "n_pointers", "n_predictions", "protocol"}
@@ -113,6 +118,28 @@ def test_split_mismatch_is_warned(tmp_path, caplog):
                                           "predictions": PERFECT})
     assert main(["--pred", str(pred), "--data", str(tmp_path / "data"), "--split", "val"]) == 0
     assert "made for test_pointer but is scored against val_pointer" in caplog.text
+
+
+def test_metrics_json_equals_evaluate_of_the_same_data(tmp_path):
+    """Through files and JSON floats, nothing changes: the CLI's numbers are evaluate()'s, unrounded."""
+    rng = np.random.default_rng(0)
+    images, records = [], []
+    for image_id in range(1, 41):
+        side = float(rng.uniform(20, 200))
+        tips = rng.uniform(0, side, (int(rng.integers(0, 4)), 2))
+        pointers = tuple(Pointer(image_id * 10 + k, image_id, tuple(t), tuple(t - rng.uniform(-9, 9, 2)))
+                         for k, t in enumerate(tips))
+        images.append(ImageRecord(image_id, f"{image_id:012d}.jpg", 256, 256,
+                                  (Meter(image_id, image_id, (0.0, 0.0, side, side), pointers),)))
+        for _ in range(int(rng.integers(0, 6))):
+            records.append({"image_id": image_id, "tip": rng.uniform(0, side, 2).tolist(),
+                            "direction": rng.normal(size=2).tolist(), "score": float(rng.uniform())})
+    gt = coco.write(coco.from_records(images), tmp_path / "ann.json")
+    pred = write(tmp_path / "pred.json", records)
+    assert main(["--pred", str(pred), "--gt", str(gt), "--out", str(tmp_path / "m.json")]) == 0
+    in_memory = [Prediction(r["image_id"], tuple(r["tip"]), tuple(r["direction"]), r["score"]) for r in records]
+    expected = evaluate(images, in_memory)
+    assert json.loads((tmp_path / "m.json").read_text()) == expected
 
 
 def test_module_runs_with_help():
