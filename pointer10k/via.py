@@ -30,6 +30,7 @@ KEYPOINT_ROLES = ("tip", "tail")
 VIA3_SHAPES = {1: "point", 2: "rect", 3: "circle", 4: "ellipse", 5: "line", 6: "polyline", 7: "polygon",
                8: "extreme_rect", 9: "extreme_circle"}
 POINTER_SHAPES = ("polyline", "polygon", "line")
+VIA3_CHECKBOX = 2  # attribute type code
 
 _TRUE = {"true", "1", "yes", "y", "hard"}
 _FALSE = {"false", "0", "no", "n", ""}
@@ -197,6 +198,7 @@ def _load_via3(origin: str, data: dict) -> list[LabelledImage]:
                        f"must be objects ({e})") from None
     names = {aid: str(a.get("aname", aid)) for aid, a in attributes.items()}
     options = {aid: {str(k): str(v) for k, v in (a.get("options") or {}).items()} for aid, a in attributes.items()}
+    checkbox = {aid: a.get("type") == VIA3_CHECKBOX for aid, a in attributes.items()}
 
     view_file: dict[str, str] = {}
     for vid, view in views.items():
@@ -217,7 +219,8 @@ def _load_via3(origin: str, data: dict) -> list[LabelledImage]:
         ctx = f"{origin}: image '{image}': metadata {mid!r}"
         if m.get("z"):
             raise ViaError(f"{ctx}: temporal (video/audio) annotations are not supported")
-        av = {names.get(str(k), str(k)): _resolve(_text(v), options.get(str(k), {})) for k, v in (m.get("av") or {}).items()}
+        av = {names.get(str(k), str(k)): _value(v, options.get(str(k), {}), checkbox.get(str(k), False))
+              for k, v in (m.get("av") or {}).items()}
         xy = m.get("xy") or []
         if not xy:  # no spatial extent: file-level attributes
             file_attributes[vid].update(av)
@@ -334,20 +337,25 @@ def _number(value: Any, ctx: str, field: str) -> float:
     return number
 
 
-def _text(value: Any) -> str:
-    """A VIA attribute value as text; checkbox values ({option: true}) become their checked options."""
+def _value(value: Any, options: Mapping[str, str], checkbox: bool = False) -> str:
+    """An attribute value as text, option ids mapped to their labels.
+
+    VIA stores option ids for radio/dropdown attributes, `{id: true}` (VIA 2) or "id,id" (VIA 3) for
+    checkboxes; checked options are joined with commas.
+    """
     if isinstance(value, dict):
-        return ",".join(str(k) for k, v in value.items() if v)
+        return ",".join(_resolve(str(k), options) for k, v in value.items() if v)
     if isinstance(value, bool):
         return "true" if value else "false"
-    return "" if value is None else str(value)
+    text = "" if value is None else str(value)
+    if checkbox:
+        return ",".join(_resolve(part, options) for part in text.split(",") if part)
+    return _resolve(text, options)
 
 
 def _resolve(value: str, options: Mapping[str, str]) -> str:
-    """Map a stored option id to its description (VIA stores ids for radio/dropdown attributes).
-
-    A value that already names a keypoint role is kept, so `{"tip": "Tip of the pointer"}` still reads as tip.
-    """
+    """Map one stored option id to its label; a value already naming a keypoint role is kept as it is,
+    so `{"tip": "Tip of the pointer"}` still reads as tip."""
     if value.strip().lower() in KEYPOINT_ROLES or value not in options or not options[value].strip():
         return value
     return options[value]
@@ -356,7 +364,7 @@ def _resolve(value: str, options: Mapping[str, str]) -> str:
 def _attributes(raw: Any, options: Mapping[str, Mapping[str, str]]) -> dict[str, str]:
     if not isinstance(raw, dict):
         return {}
-    return {str(k): _resolve(_text(v), options.get(str(k), {})) for k, v in raw.items()}
+    return {str(k): _value(v, options.get(str(k), {})) for k, v in raw.items()}
 
 
 def _flag(value: str, ctx: str) -> bool:

@@ -136,3 +136,16 @@ def test_via3_bad_region_names_the_metadata_id(tmp_path):
     project["metadata"]["1_p2"]["xy"] = [5, 400, 150, 400, 150]
     with pytest.raises(via.ViaError, match=r"image 'a.jpg': metadata '1_p2' \(line\): zero-length pointer"):
         via.load(write_json(tmp_path / "v3.json", project))
+
+
+def test_checkbox_attributes_map_option_ids(tmp_path):
+    project = via2_project()
+    project["_via_attributes"]["file"]["hard"] = {"type": "checkbox", "options": {"h": "true"}, "default_options": {}}
+    project["_via_img_metadata"]["a.jpg1234"]["file_attributes"]["hard"] = {"h": True}
+    a = next(im for im in via.load(write_json(tmp_path / "v2.json", project)) if im.file_name == "a.jpg")
+    assert a.hard is True
+    v3 = json.loads(VIA3_PROJECT.read_text())
+    v3["attribute"]["1"].update(type=2, options={"m": "manometer", "x": "spare"})
+    v3["metadata"]["1_fa"]["av"]["1"] = "m"
+    a = next(im for im in via.load(write_json(tmp_path / "v3.json", v3)) if im.file_name == "a.jpg")
+    assert a.meter_type == "manometer"
