@@ -78,20 +78,7 @@ def load_predictions(source: str | Path | Any, image_ids: Collection[int] | None
     else:
         name, doc = "<predictions>", source
 
-    if isinstance(doc, list):
-        form, records = "bare", doc
-    elif isinstance(doc, dict):
-        form, records = "wrapped", doc.get("predictions")
-    else:
-        raise PredictionError(f"{name}: expected a JSON object with 'predictions' or a list of records, "
-                              f"got {type(doc).__name__}")
-
-    problems = _schema_problems(doc, form)
-    if not problems:
-        problems = _semantic_problems(records, image_ids)
-    if problems:
-        raise PredictionError(_summary(name, problems))
-
+    form, records = _validate(doc, name, image_ids)
     predictions = [_prediction(r) for r in records]
     _warn_over_max_dets(name, predictions)
     method = doc.get("method") if form == "wrapped" else None
@@ -109,8 +96,23 @@ def save_predictions(path: str | Path, predictions: Iterable[Prediction], method
         "split": SPLIT_ALIASES.get(split, split),
         "predictions": [_record(p) for p in predictions],
     }
-    load_predictions(doc)
+    _validate(doc, str(path), None)
     return atomic_write_json(path, doc, force=force)
+
+
+def _validate(doc: Any, name: str, image_ids: Collection[int] | None) -> tuple[str, list[Any]]:
+    """The form ('wrapped' or 'bare') and the records of a valid document; PredictionError otherwise."""
+    if isinstance(doc, list):
+        form, records = "bare", doc
+    elif isinstance(doc, dict):
+        form, records = "wrapped", doc.get("predictions")
+    else:
+        raise PredictionError(f"{name}: expected a JSON object with 'predictions' or a list of records, "
+                              f"got {type(doc).__name__}")
+    problems = _schema_problems(doc, form) or _semantic_problems(records, image_ids)
+    if problems:
+        raise PredictionError(_summary(name, problems))
+    return form, records
 
 
 def _read(path: Path) -> Any:

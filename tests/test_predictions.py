@@ -133,7 +133,7 @@ def test_save_round_trips_atomically_and_refuses_to_overwrite(tmp_path):
 
 
 def test_save_refuses_invalid_predictions_and_writes_nothing(tmp_path):
-    with pytest.raises(PredictionError, match="record #0 .*'direction'"):
+    with pytest.raises(PredictionError, match=r"(?s)p\.json: .*record #0 .*'direction'"):
         save_predictions(tmp_path / "p.json", [Prediction(1, (0.0, 0.0), (0.0, 0.0), 0.5)], "m", "test")
     assert not (tmp_path / "p.json").exists()
 
