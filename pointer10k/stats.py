@@ -16,6 +16,15 @@ from .protocol import SPLITS
 # COCO area ranges (DESIGN §6): medium 32²–96², large > 96².
 MEDIUM_AREA, LARGE_AREA = 32 ** 2, 96 ** 2
 HISTOGRAM_BINS = ("0", "1", "2", "3", "4+")
+SIDE_EDGES = (0, 32, 64, 96, 128, 192, 256, 384, 512, 768)  # px; the last bin is open-ended
+
+
+def _histogram(values: Sequence[float], edges: Sequence[float] = SIDE_EDGES) -> dict[str, int]:
+    """Counts per bin `[a, b)` labelled "a-b", the last one "a+"."""
+    labels = [f"{a}-{b}" for a, b in zip(edges, edges[1:])] + [f"{edges[-1]}+"]
+    index = np.searchsorted(np.asarray(edges[1:]), np.asarray(values, dtype=float), side="right")
+    counts = np.bincount(index, minlength=len(labels)) if len(values) else np.zeros(len(labels), int)
+    return {label: int(c) for label, c in zip(labels, counts)}
 
 
 def _spread(values: Sequence[float]) -> dict[str, float]:
@@ -50,6 +59,8 @@ def record_stats(records: Sequence[ImageRecord]) -> dict[str, Any]:
         "image_width": _spread([r.width for r in records]),
         "image_height": _spread([r.height for r in records]),
         "meter_side": _spread([float(np.sqrt(a)) for a in areas]),
+        "meter_side_histogram": _histogram([float(np.sqrt(a)) for a in areas]),
+        "image_width_histogram": _histogram([r.width for r in records], (0, 320, 480, 640, 800, 960, 1120, 1280)),
         "meter_area_ranges": {"small": sum(a < MEDIUM_AREA for a in areas),
                               "medium": sum(MEDIUM_AREA <= a <= LARGE_AREA for a in areas),
                               "large": sum(a > LARGE_AREA for a in areas)},

@@ -34,6 +34,8 @@ def test_stats_count_what_was_built(root):
     assert total["types"] == {"ammeter": 1, "manometer": 1, "thermometer": 1}
     assert total["image_width"] == {"min": 640.0, "median": 800.0, "max": 1280.0}  # the 2560 px image is 1280 now
     assert sum(total["meter_area_ranges"].values()) == 4
+    assert total["meter_side_histogram"]["192-256"] == 2 and sum(total["meter_side_histogram"].values()) == 4
+    assert total["image_width_histogram"]["1280+"] == 1
     for split in SPLITS:
         records, _ = load_split(root, split)
         assert s[split]["images"] == len(records)
