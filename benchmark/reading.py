@@ -12,6 +12,7 @@ Points are continuous image coordinates (pixel (i, j) covers [i, i+1) × [j, j+1
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
@@ -20,8 +21,13 @@ import cv2
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
+import pandas as pd
+from tqdm import tqdm
+
 from benchmark.geometry import apply_affine, patch_affine, warp_patch
-from pointer10k.groundtruth import DatasetError, read_json
+from pointer10k.groundtruth import DatasetError, ImageRecord, load_split, read_json
+
+log = logging.getLogger(__name__)
 
 Point = tuple[float, float]
 Box = tuple[float, float, float, float]
@@ -190,6 +196,28 @@ def reading_error(scale: Scale, predicted: float, true: float) -> float:
     return 100.0 * error / scale.span
 
 
+@dataclass(frozen=True)
+class PointerReading:
+    """One pointer read on one dial: the value (None where the ray misses the scale) and, then, the side."""
+
+    dial: int
+    value: float | None
+    beyond: str = ""  # "below" or "above" the scale's range where the ray misses it
+
+
+def read_pointer(dials: Sequence[Scale], tip, direction, tail=None) -> PointerReading:
+    """Read a pointer on the nearest dial's scale (Eq. 2); a miss says on which end of the scale it lies."""
+    k = nearest_dial(dials, tip)
+    scale = dials[k]
+    crossing = scale_crossing(scale, tip, direction, tail)
+    if crossing is not None:
+        return PointerReading(k, crossing.value)
+    tip = np.asarray(tip, dtype=np.float64)
+    first_nearer = np.hypot(*(tip - scale.points[0])) <= np.hypot(*(tip - scale.points[-1]))
+    end_value = scale.values[0] if first_nearer else scale.values[-1]
+    return PointerReading(k, None, "below" if end_value == scale.values.min() else "above")
+
+
 def nearest_dial(scales: Sequence[Scale], tip) -> int:
     """Index of the dial whose scale polyline is nearest the pointer's tip (k-NN with k = 1, Sec. III-A)."""
     if not scales:
@@ -241,6 +269,26 @@ class HomographyResult:
         return self.homography is not None
 
 
+def _box_to_box(t_affine, template_box: Box, i_affine, image_box: Box, points: np.ndarray) -> np.ndarray:
+    """Template patch points where the axis-aligned map of the template box onto the image box puts them."""
+    def corners(affine, box):
+        x, y, w, h = box
+        return apply_affine(affine, [(x, y), (x + w, y + h)])
+
+    (t0, t1), (i0, i1) = corners(t_affine, template_box), corners(i_affine, image_box)
+    return i0 + (points - t0) * (i1 - i0) / (t1 - t0)
+
+
+def _descriptor_distances(a: np.ndarray, b: np.ndarray, norm: int) -> np.ndarray:
+    """All pairwise descriptor distances: L2 for SIFT, Hamming for ORB's binary strings."""
+    if norm == cv2.NORM_HAMMING:
+        bits_a, bits_b = np.unpackbits(a, axis=1).astype(np.float32), np.unpackbits(b, axis=1).astype(np.float32)
+        return bits_a @ (1 - bits_b).T + (1 - bits_a) @ bits_b.T
+    a, b = a.astype(np.float32), b.astype(np.float32)
+    d2 = (a * a).sum(1)[:, None] + (b * b).sum(1)[None, :] - 2.0 * a @ b.T
+    return np.sqrt(np.maximum(d2, 0.0))
+
+
 def _as_3x3(affine: np.ndarray) -> np.ndarray:
     return np.vstack([np.asarray(affine, dtype=np.float64), [0.0, 0.0, 1.0]])
 
@@ -261,25 +309,31 @@ class HomographyMatcher:
 
     Both meters are cut with the suite's patch protocol (`benchmark.geometry.patch_affine`) at
     `patch_size` pixels and matched only inside their boxes (grown by `box_margin`), so the
-    background never votes (Sec. III-A). A result that folds, mirrors or blows up the template box
-    is rejected as degenerate rather than used.
+    background never votes (Sec. III-A). Matching is guided: a template keypoint may only pair with
+    image keypoints within `guide_radius` × patch size of where the box-to-box map puts it (None:
+    unguided); the ratio test then runs among those. A result that folds, mirrors or blows up the
+    template box is rejected as degenerate rather than used. Defaults were tuned on Pointer-Synth
+    train meters (docs/sections/reading.md).
     """
 
     detector: str = "sift"
     patch_size: int = 384
     max_features: int = 4000
-    ratio: float = 0.75
+    ratio: float = 0.9
     ransac_threshold: float = 3.0
+    guide_radius: float | None = 0.15
+    contrast_threshold: float = 0.02
     min_matches: int = 12
     min_inliers: int = 10
     box_margin: float = 0.05
     max_area_ratio: float = 8.0
     _features: object = field(default=None, init=False, repr=False)
     _norm: int = field(default=cv2.NORM_L2, init=False, repr=False)
+    _cache: dict = field(default_factory=dict, init=False, repr=False)
 
     def __post_init__(self):
         if self.detector == "sift":
-            self._features = cv2.SIFT_create(nfeatures=self.max_features)
+            self._features = cv2.SIFT_create(nfeatures=self.max_features, contrastThreshold=self.contrast_threshold)
             self._norm = cv2.NORM_L2
         elif self.detector == "orb":
             self._features = cv2.ORB_create(nfeatures=self.max_features)
@@ -297,29 +351,48 @@ class HomographyMatcher:
         points = np.array([k.pt for k in keypoints], dtype=np.float64).reshape(-1, 2) + 0.5
         return affine, points, descriptors
 
-    def match(self, template_image: np.ndarray, template_box: Box,
-              image: np.ndarray, image_box: Box) -> HomographyResult:
-        """The homography mapping template pixels to image pixels of one meter, or a failure reason."""
-        t_affine, t_pts, t_desc = self._describe(template_image, template_box)
+    def match(self, template_image: np.ndarray, template_box: Box, image: np.ndarray, image_box: Box,
+              template_key: object = None) -> HomographyResult:
+        """The homography mapping template pixels to image pixels of one meter, or a failure reason.
+
+        A hashable `template_key` lets the template's keypoints be computed once and reused.
+        """
+        if template_key is None:
+            t_affine, t_pts, t_desc = self._describe(template_image, template_box)
+        else:
+            key = (template_key, tuple(template_box))
+            if key not in self._cache:
+                self._cache[key] = self._describe(template_image, template_box)
+            t_affine, t_pts, t_desc = self._cache[key]
         i_affine, i_pts, i_desc = self._describe(image, image_box)
         if t_desc is None or i_desc is None or len(t_pts) < 2 or len(i_pts) < 2:
             return HomographyResult(None, FEW_KEYPOINTS)
-        matcher = cv2.BFMatcher(self._norm)
-        good = [pair[0] for pair in matcher.knnMatch(t_desc, i_desc, k=2)
-                if len(pair) == 2 and pair[0].distance < self.ratio * pair[1].distance]
-        if len(good) < self.min_matches:
-            return HomographyResult(None, FEW_MATCHES, n_matches=len(good))
-        src = t_pts[[m.queryIdx for m in good]]
-        dst = i_pts[[m.trainIdx for m in good]]
+        distance = _descriptor_distances(t_desc, i_desc, self._norm)
+        if self.guide_radius is not None:
+            # The two boxes frame the same dial: a template keypoint may only match image keypoints near
+            # where the box-to-box map puts it, which keeps repeated ticks and numerals apart.
+            guess = _box_to_box(t_affine, template_box, i_affine, image_box, t_pts)
+            far = np.hypot(guess[:, None, 0] - i_pts[None, :, 0], guess[:, None, 1] - i_pts[None, :, 1])
+            distance = np.where(far <= self.guide_radius * self.patch_size, distance, np.inf)
+        order = np.argsort(distance, axis=1)[:, :2]
+        rows = np.arange(len(t_pts))
+        best = distance[rows, order[:, 0]]
+        second = distance[rows, order[:, 1]] if distance.shape[1] > 1 else np.full(len(t_pts), np.inf)
+        keep = np.isfinite(best) & (best < self.ratio * second)
+        n_good = int(keep.sum())
+        if n_good < self.min_matches:
+            return HomographyResult(None, FEW_MATCHES, n_matches=n_good)
+        src = t_pts[keep]
+        dst = i_pts[order[keep, 0]]
         h_patch, inliers = cv2.findHomography(src, dst, cv2.RANSAC, self.ransac_threshold)
         n_inliers = int(inliers.sum()) if inliers is not None else 0
         if h_patch is None or n_inliers < self.min_inliers:
-            return HomographyResult(None, NO_HOMOGRAPHY, n_matches=len(good), n_inliers=n_inliers)
+            return HomographyResult(None, NO_HOMOGRAPHY, n_matches=n_good, n_inliers=n_inliers)
         full = np.linalg.inv(_as_3x3(i_affine)) @ h_patch @ _as_3x3(t_affine)
         full = full / full[2, 2]
         if not plausible_homography(full, template_box, image_box, self.max_area_ratio):
-            return HomographyResult(None, DEGENERATE_HOMOGRAPHY, n_matches=len(good), n_inliers=n_inliers)
-        return HomographyResult(full / full[2, 2], "", n_matches=len(good), n_inliers=n_inliers)
+            return HomographyResult(None, DEGENERATE_HOMOGRAPHY, n_matches=n_good, n_inliers=n_inliers)
+        return HomographyResult(full / full[2, 2], "", n_matches=n_good, n_inliers=n_inliers)
 
 
 def plausible_homography(homography: np.ndarray, template_box: Box, image_box: Box,
@@ -348,6 +421,9 @@ VALUE_ATTRIBUTE = "value"      # region attribute of a scale point: its scale va
 DIAL_ATTRIBUTE = "dial"        # optional region attribute grouping the scale points of one dial
 TYPE_ATTRIBUTE = "meter_type"  # file attribute naming the template (else the image's file stem)
 _VIA3_SHAPES = {1: "point", 2: "rect"}
+# A scale point may sit a little outside its meter's box (a scale running past the plate's edge, a
+# click beside the border): up to this fraction of the box's larger side it still belongs to it.
+POINT_BOX_TOLERANCE = 0.1
 
 
 @dataclass(frozen=True)
@@ -377,7 +453,8 @@ def load_templates(source: str | Path) -> dict[str, Template]:
     """Templates by name from a VIA project (or a folder of them) labelled with the convention below.
 
     Per image: `rect` regions are meters; `point` regions carrying a numeric `value` region attribute
-    are scale points, each belonging to the smallest box that contains it and grouped into dials by
+    are scale points, each belonging to the smallest box that contains it (else the box it lies just
+    outside of, within POINT_BOX_TOLERANCE of the box size) and grouped into dials by
     an optional `dial` region attribute; the file attribute `meter_type` names the template (else the
     image's file stem). Image paths are relative to the project file's folder.
     """
@@ -451,6 +528,12 @@ def _via3_entries(path: Path, data: dict) -> Iterable[tuple[str, dict, list]]:
         yield image, *entries[vid]
 
 
+def _box_gap(box: Box, point: Point) -> float:
+    """Distance from `point` to `box` (0 inside)."""
+    x, y, w, h = box
+    return float(np.hypot(max(x - point[0], 0.0, point[0] - x - w), max(y - point[1], 0.0, point[1] - y - h)))
+
+
 def _number(value: Any, ctx: str, field: str) -> float:
     try:
         number = float(value)
@@ -487,10 +570,10 @@ def _template(path: Path, image: str, file_attributes: Mapping, regions: list) -
         raise DatasetError(f"{path}: image '{image}': template '{name}' has no meter box (rect region)")
     dials: list[dict[str, list[tuple[Point, float]]]] = [{} for _ in boxes]
     for ctx, xy, value, dial in points:
-        inside = [i for i, (x, y, w, h) in enumerate(boxes) if x <= xy[0] <= x + w and y <= xy[1] <= y + h]
+        inside = [i for i, b in enumerate(boxes) if _box_gap(b, xy) <= POINT_BOX_TOLERANCE * max(b[2], b[3])]
         if not inside:
             raise DatasetError(f"{ctx}: scale point ({xy[0]:g}, {xy[1]:g}) lies in no meter box")
-        owner = min(inside, key=lambda i: boxes[i][2] * boxes[i][3])
+        owner = min(inside, key=lambda i: (_box_gap(boxes[i], xy) > 0, boxes[i][2] * boxes[i][3]))
         dials[owner].setdefault(dial, []).append((xy, value))
     meters = []
     for k, (box, by_dial) in enumerate(zip(boxes, dials)):
@@ -507,3 +590,328 @@ def _template(path: Path, image: str, file_attributes: Mapping, regions: list) -
     if path.parent.resolve() not in image_path.parents:
         raise DatasetError(f"{path}: image '{image}' escapes the template folder")
     return Template(name=name, image_path=image_path, meters=tuple(meters))
+
+
+# ---------------------------------------------------------------------------------------------------
+# Ground-truth readings (Pointer-Synth's extras.json joined with the built COCO split)
+
+EXTRAS_FILE = "extras.json"
+TEMPLATES_DIR = "templates"
+# Extras and COCO describe the same point; they may differ by the 4-decimal rounding of both files.
+_JOIN_TOLERANCE = 0.05
+
+
+@dataclass(frozen=True)
+class TruePointer:
+    """A labelled pointer with its true reading: tip and labelled tail (image px), dial index, value."""
+
+    pointer_id: int
+    dial: int
+    value: float
+    tip: Point
+    tail: Point
+
+
+@dataclass(frozen=True)
+class TrueMeter:
+    """A meter's template name, true template → image homography and its labelled pointers' readings."""
+
+    image_id: int
+    meter_id: int
+    bbox: Box
+    template: str
+    homography: np.ndarray
+    pointers: tuple[TruePointer, ...]
+
+
+def load_truth(root: str | Path, records: Sequence[ImageRecord]) -> dict[tuple[int, int], TrueMeter]:
+    """True readings of the meters of `records` from `ROOT/extras.json`, keyed by (image id, meter id).
+
+    The join goes by the entry's `image_id` (written by `make_synthetic`), else through the source
+    file names of `meta.json`; the meters of an image are in the same order in both files, and each
+    labelled pointer is found in the extras by its tip. Coordinates are scaled to the annotated image
+    size where they differ.
+    """
+    root = Path(root)
+    extras_path, meta_path = root / EXTRAS_FILE, root / "meta.json"
+    extras = read_json(extras_path)
+    entries = extras.get("images") if isinstance(extras, dict) else extras
+    if not isinstance(entries, list):
+        raise DatasetError(f"{extras_path}: expected a list of image entries (or an object with 'images')")
+    by_id = {int(e["image_id"]): e for e in entries if isinstance(e, dict) and "image_id" in e}
+    if not by_id:  # extras written before the build: join through meta.json's source file names
+        by_name = {str(e.get("file_name")): e for e in entries if isinstance(e, dict)}
+        sources = read_json(meta_path).get("source_files") or {}
+        by_id = {int(i): by_name[name] for i, name in sources.items() if name in by_name}
+    truth: dict[tuple[int, int], TrueMeter] = {}
+    for record in records:
+        if record.id not in by_id:
+            raise DatasetError(f"{extras_path}: image {record.id} ({record.file_name}) has no extras entry")
+        entry = by_id[record.id]
+        name = entry.get("file_name", record.file_name)
+        ctx = f"{extras_path}: image '{name}' (id {record.id})"
+        meters = entry.get("meters") or []
+        if len(meters) != len(record.meters):
+            raise DatasetError(f"{ctx}: {len(meters)} meters in the extras, {len(record.meters)} in the annotations")
+        sx = record.width / float(entry.get("width", record.width))
+        sy = record.height / float(entry.get("height", record.height))
+        scale = np.diag([sx, sy, 1.0])
+        for k, (meter, extra) in enumerate(zip(record.meters, meters)):
+            where = f"{ctx}: meter #{k}"
+            bbox = np.asarray(extra["bbox"], dtype=np.float64) * [sx, sy, sx, sy]
+            if np.abs(bbox - meter.bbox).max() > _JOIN_TOLERANCE * max(1.0, sx, sy):
+                raise DatasetError(f"{where}: box {bbox.round(2).tolist()} does not match annotation box {meter.bbox}")
+            labelled = []
+            for d, dial in enumerate(extra.get("dials") or []):
+                for q in dial.get("pointers") or []:
+                    if q.get("visible", q.get("tail") is not None):
+                        labelled.append((d, float(q["reading"]), np.asarray(q["tip"], dtype=np.float64) * [sx, sy]))
+            pointers = []
+            for p in meter.pointers:
+                dist = [np.hypot(*(tip - p.tip)) for _, _, tip in labelled]
+                if not dist or min(dist) > _JOIN_TOLERANCE * max(1.0, sx, sy):
+                    raise DatasetError(f"{where}: pointer {p.id} (tip {p.tip}) has no true reading in the extras")
+                d, value, _ = labelled[int(np.argmin(dist))]
+                pointers.append(TruePointer(p.id, d, value, p.tip, p.tail))
+            h = scale @ np.asarray(extra["homography"], dtype=np.float64)
+            truth[(record.id, meter.id)] = TrueMeter(record.id, meter.id, meter.bbox, str(extra["meter_type"]),
+                                                      h / h[2, 2], tuple(pointers))
+    return truth
+
+
+# ---------------------------------------------------------------------------------------------------
+# The reading benchmark
+
+READING_THRESHOLDS = (0.5, 1.0, 3.0, 5.0)  # % of span: the acceptance check, and the paper's field figures
+COLUMNS = ("image_id", "meter_id", "pointer_id", "meter_type", "dial", "predicted_dial", "true_value",
+           "predicted_value", "beyond", "span", "error_pct", "failure")
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """A pointer to read: tip, tail → tip direction, the tail where known, and the method's score."""
+
+    tip: Point
+    direction: Point
+    tail: Point | None = None
+    score: float = 1.0
+
+
+def _homographies(record: ImageRecord, image: np.ndarray | None, truth: Mapping[tuple[int, int], TrueMeter],
+                  templates: Mapping[str, Template], matcher: HomographyMatcher | None,
+                  template_images: dict[str, np.ndarray]) -> dict[int, tuple[TemplateMeter | None, HomographyResult]]:
+    """Per meter of `record`: its template meter and the template → image homography (or why not).
+
+    A template with one meter is a model of a meter type and pairs with every meter of that type; a
+    template with several (one capture of a checkpoint) is paired box to box by the Hungarian method.
+    """
+    out: dict[int, tuple[TemplateMeter | None, HomographyResult]] = {}
+    by_template: dict[str, list] = {}
+    for meter in record.meters:
+        name = truth[(record.id, meter.id)].template if (record.id, meter.id) in truth else record.meter_type
+        if name is None or name not in templates:
+            out[meter.id] = (None, HomographyResult(None, NO_TEMPLATE))
+        else:
+            by_template.setdefault(name, []).append(meter)
+    for name, meters in by_template.items():
+        template = templates[name]
+        if len(template.meters) == 1:
+            pairs = [(i, 0) for i in range(len(meters))]
+        else:
+            pairs = assign_boxes([m.bbox for m in meters], [t.bbox for t in template.meters])
+        paired = dict(pairs)
+        for i, meter in enumerate(meters):
+            if i not in paired:
+                out[meter.id] = (None, HomographyResult(None, NO_TEMPLATE))
+                continue
+            t_meter = template.meters[paired[i]]
+            if matcher is None:
+                out[meter.id] = (t_meter, HomographyResult(truth[(record.id, meter.id)].homography))
+                continue
+            if name not in template_images:
+                template_images[name] = template.image()
+            out[meter.id] = (t_meter, matcher.match(template_images[name], t_meter.bbox, image, meter.bbox,
+                                                    template_key=name))
+    return out
+
+
+def _pair(truths: Sequence[TruePointer], candidates: Sequence[Candidate]) -> dict[int, Candidate]:
+    """The k best-scored candidates (k = number of labelled pointers) paired to them by tip distance."""
+    best = sorted(candidates, key=lambda c: -c.score)[:len(truths)]
+    if not best or not truths:
+        return {}
+    cost = np.array([[np.hypot(c.tip[0] - t.tip[0], c.tip[1] - t.tip[1]) for c in best] for t in truths])
+    rows, cols = linear_sum_assignment(cost)
+    return {int(r): best[c] for r, c in zip(rows, cols)}
+
+
+def _row(meter: TrueMeter, truth: TruePointer, t_meter: TemplateMeter | None, homography: HomographyResult,
+         candidate: Candidate | None) -> dict:
+    """One readings.csv row: the true reading, the pipeline's reading and its error (or failure)."""
+    row = {"image_id": meter.image_id, "meter_id": meter.meter_id, "pointer_id": truth.pointer_id,
+           "meter_type": meter.template, "dial": truth.dial, "predicted_dial": None, "true_value": truth.value,
+           "predicted_value": None, "beyond": "", "span": None, "error_pct": None, "failure": ""}
+    if t_meter is None or not homography.ok:
+        row["failure"] = homography.reason or NO_TEMPLATE
+        return row
+    if truth.dial >= len(t_meter.dials):
+        raise DatasetError(f"template '{meter.template}': pointer {truth.pointer_id} belongs to dial {truth.dial}, "
+                           f"the template has {len(t_meter.dials)}")
+    true_scale = t_meter.dials[truth.dial]
+    row["span"] = true_scale.span
+    if candidate is None:
+        row["failure"] = NO_POINTER
+        return row
+    dials = [d.project(homography.homography) for d in t_meter.dials]
+    reading = read_pointer(dials, candidate.tip, candidate.direction, candidate.tail)
+    row["predicted_dial"] = reading.dial
+    lo, hi = true_scale.values.min(), true_scale.values.max()
+    true_beyond = "" if true_scale.closed else ("below" if truth.value < lo else "above" if truth.value > hi else "")
+    if reading.value is None:
+        row["beyond"] = reading.beyond
+        if reading.dial == truth.dial and true_beyond == reading.beyond:
+            row["error_pct"] = 0.0  # "beyond the scale on this side" is the right answer for a pinned pointer
+        else:
+            row["failure"] = OUT_OF_RANGE
+        return row
+    row["predicted_value"] = reading.value
+    row["error_pct"] = reading_error(true_scale, reading.value, truth.value)
+    return row
+
+
+def read_split(root: str | Path, split: str = "test", method=None, *, oracle_pointers: bool = False,
+               oracle_homography: bool = False, matcher: HomographyMatcher | None = None,
+               templates: Mapping[str, Template] | None = None, limit: int | None = None,
+               batch_size: int = 16, progress: bool = True) -> pd.DataFrame:
+    """Read every labelled pointer of `split` end to end and compare with its true reading (readings.csv rows).
+
+    `method` (an ImageMethod or PatchMethod) detects the pointers unless `oracle_pointers` hands the
+    labelled tip and tail over; homographies come from keypoint matching unless `oracle_homography`
+    takes the true ones. The two switches separate pointer errors from matching errors.
+    """
+    root = Path(root)
+    records, image_dir = load_split(root, split)
+    if limit is not None:
+        records = records[:limit]
+    truth = load_truth(root, records)
+    templates = load_templates(root / TEMPLATES_DIR) if templates is None else templates
+    if not oracle_homography and matcher is None:
+        matcher = HomographyMatcher()
+    candidates = _truth_candidates(truth) if oracle_pointers else _method_candidates(
+        method, records, image_dir, batch_size, progress)
+    from benchmark.patches import read_image
+
+    rows, template_images = [], {}
+    for record in tqdm(records, desc="reading", unit="image", disable=not progress):
+        image = None if oracle_homography else read_image(image_dir, record)
+        views = _homographies(record, image, truth, templates, None if oracle_homography else matcher,
+                              template_images)
+        for meter in record.meters:
+            true_meter = truth[(record.id, meter.id)]
+            t_meter, homography = views[meter.id]
+            paired = _pair(true_meter.pointers, candidates.get((record.id, meter.id), []))
+            for k, p in enumerate(true_meter.pointers):
+                rows.append(_row(true_meter, p, t_meter, homography, paired.get(k)))
+    return pd.DataFrame(rows, columns=list(COLUMNS))
+
+
+def _truth_candidates(truth: Mapping[tuple[int, int], TrueMeter]) -> dict[tuple[int, int], list[Candidate]]:
+    """The oracle: every labelled pointer as a candidate, tail included."""
+    return {key: [Candidate(p.tip, (p.tip[0] - p.tail[0], p.tip[1] - p.tail[1]), p.tail) for p in m.pointers]
+            for key, m in truth.items()}
+
+
+def _method_candidates(method, records: Sequence[ImageRecord], image_dir: Path, batch_size: int,
+                       progress: bool) -> dict[tuple[int, int], list[Candidate]]:
+    """The method's pointers per (image id, meter id), in original pixels, via the runner's patch protocol."""
+    if method is None:
+        raise ValueError("a method is needed to detect pointers (or use the pointer oracle)")
+    from benchmark.runner import predict_split
+
+    inference = predict_split(method, records, image_dir, batch_size=batch_size, progress=progress)
+    boxes = {r.id: r.meters for r in records}
+    out: dict[tuple[int, int], list[Candidate]] = {}
+    for p in inference.predictions:
+        meter_id = p.meter_id
+        if meter_id is None:  # a whole-image method that did not say: the smallest box holding the tip
+            inside = [m for m in boxes[p.image_id] if m.bbox[0] <= p.tip[0] <= m.bbox[0] + m.bbox[2]
+                      and m.bbox[1] <= p.tip[1] <= m.bbox[1] + m.bbox[3]]
+            if not inside:
+                continue
+            meter_id = min(inside, key=lambda m: m.area).id
+        out.setdefault((p.image_id, meter_id), []).append(Candidate(p.tip, p.direction, None, p.score))
+    return out
+
+
+def reading_metrics(rows: pd.DataFrame) -> dict:
+    """reading_metrics.json: median |error| (% of span), shares within ±0.5/1/3/5 %, failure rate and reasons.
+
+    Shares count every labelled pointer (a failure is never within); a meter is within when all its
+    pointers are. The median is over the pointers that were read.
+    """
+    error = pd.to_numeric(rows["error_pct"], errors="coerce").abs()
+    failed = rows["failure"].fillna("") != ""
+    meters = rows.assign(abs_error=error.fillna(np.inf)).groupby(["image_id", "meter_id"])["abs_error"].max()
+    share = lambda mask: float(mask.mean()) if len(mask) else None  # noqa: E731
+    return {
+        "n_pointers": int(len(rows)),
+        "n_meters": int(len(meters)),
+        "median_abs_error_pct": float(error.median()) if error.notna().any() else None,
+        "mean_abs_error_pct": float(error.mean()) if error.notna().any() else None,
+        "within_pct": {f"{t:g}": share(error.fillna(np.inf) <= t) for t in READING_THRESHOLDS},
+        "meters_within_pct": {f"{t:g}": share(meters <= t) for t in READING_THRESHOLDS},
+        "failure_rate": share(failed),
+        "failures": {str(k): int(v) for k, v in rows.loc[failed, "failure"].value_counts().sort_index().items()},
+        "wrong_dial": int(((rows["predicted_dial"].notna()) & (rows["predicted_dial"] != rows["dial"])).sum()),
+    }
+
+
+def metrics_frame(metrics: Mapping[str, Any], label: str) -> pd.DataFrame:
+    """One table row for people: pointers, median |error|, shares within ±0.5/1/3/5 % of span, failure rate."""
+    def pct(v):
+        return None if v is None else 100.0 * v
+
+    row = {"pointers": metrics["n_pointers"], "median |err| %": metrics["median_abs_error_pct"],
+           **{f"±{k}%": pct(v) for k, v in metrics["within_pct"].items()},
+           "meters ±0.5%": pct(metrics["meters_within_pct"]["0.5"]), "failed %": pct(metrics["failure_rate"])}
+    return pd.DataFrame([row], index=pd.Index([label], name="reading"))
+
+
+def run_reading(method: str | None = None, data: str | Path | None = None, split: str = "test", *,
+                oracle_pointers: bool = False, oracle_homography: bool = False, out: str | Path | None = None,
+                checkpoint: str | Path | None = None, device: str | None = None, batch_size: int = 16,
+                detector: str = "sift", limit: int | None = None, force: bool = False,
+                progress: bool = True) -> tuple[pd.DataFrame, dict, Path]:
+    """The reading benchmark of one configuration: rows and metrics, written to `out` atomically."""
+    from benchmark.method import load_method
+    from benchmark.runner import resolve_data
+    from pointer10k import fileio
+    from pointer10k.protocol import canonical_split
+
+    split = canonical_split(split)
+    if not oracle_pointers and not method:
+        raise ValueError("--method is required unless --oracle-pointers is given")
+    label = "oracle" if oracle_pointers else str(method)
+    short = split.replace("_pointer", "")
+    out_dir = Path(out) if out is not None else Path("results") / (
+        f"reading-{label.replace(':', '-').replace('.', '-')}-{short}" + ("-oracle-h" if oracle_homography else ""))
+    if out_dir.exists() and any(out_dir.iterdir()) and not force:
+        raise FileExistsError(f"{out_dir} exists; use --force to replace it or --out to choose another folder")
+    root = resolve_data(data)
+    model = None if oracle_pointers else load_method(method, checkpoint=checkpoint, device=device,
+                                                     batch_size=batch_size)
+    matcher = None if oracle_homography else HomographyMatcher(detector=detector)
+    rows = read_split(root, split, model, oracle_pointers=oracle_pointers, oracle_homography=oracle_homography,
+                      matcher=matcher, limit=limit, batch_size=batch_size, progress=progress)
+    metrics = {
+        **reading_metrics(rows),
+        "method": label, "split": split, "data": str(root),
+        "oracle_pointers": oracle_pointers, "oracle_homography": oracle_homography,
+        "matcher": None if matcher is None else {k: v for k, v in vars(matcher).items() if not k.startswith("_")},
+        "reading": "Eq. 2 on the chord between consecutive scale points, in image pixels (Sec. III-A)",
+    }
+    with fileio.atomic_output_dir(out_dir, force=force) as tmp:
+        rows.to_csv(Path(tmp) / "readings.csv", index=False, float_format="%.6g")
+        fileio.atomic_write_json(Path(tmp) / "reading_metrics.json", metrics, indent=2)
+    log.info("wrote %s", out_dir)
+    return rows, metrics, out_dir

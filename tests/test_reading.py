@@ -235,14 +235,14 @@ def test_via2_template_groups_scale_points_by_box_and_dial(tmp_path):
     regions = [_rect(0, 0, 200, 100), _rect(10, 10, 80, 80),
                _point(30, 50, 2, dial="a"), _point(20, 60, 0, dial="a"), _point(40, 40, 4, dial="a"),
                _point(50, 60, 10, dial="b"), _point(60, 50, 20, dial="b"),
-               _point(150, 50, 0.5), _point(170, 50, 1.5)]
+               _point(150, 50, 0.5), _point(170, 50, 1.5), _point(205, 50, 2.5)]  # just outside: still its box
     (template,) = load_templates(_via2(tmp_path, regions)).values()
     assert template.name == "synth-dual-007" and template.image().shape == (200, 200, 3)
     outer, inner = template.meters
     assert [d.name for d in inner.dials] == ["a", "b"] and len(outer.dials) == 1
     np.testing.assert_array_equal(inner.dials[0].values, [0.0, 2.0, 4.0])
     np.testing.assert_array_equal(inner.dials[0].points[0], [20.0, 60.0])
-    assert outer.dials[0].span == 1.0
+    assert outer.dials[0].span == 2.0
 
 
 def test_via3_template_is_read_too(tmp_path):
@@ -261,7 +261,7 @@ def test_via3_template_is_read_too(tmp_path):
 @pytest.mark.parametrize("regions, message", [
     ([_rect(0, 0, 50, 50), {"shape_attributes": {"name": "point", "cx": 5, "cy": 5}, "region_attributes": {}}],
      "region #1 \\(point\\): a scale point needs region attribute 'value'"),
-    ([_rect(0, 0, 50, 50), _point(5, 5, 0), _point(80, 5, 1)], "region #2 .*lies in no meter box"),
+    ([_rect(0, 0, 50, 50), _point(5, 5, 0), _point(60, 5, 1)], "region #2 .*lies in no meter box"),
     ([_rect(0, 0, 50, 50), _point(5, 5, 0), _point(10, 5, 0)], "monotonic"),
     ([_rect(0, 0, 50, 50), _point(5, 5, "high"), _point(10, 5, 0)], "field 'value' must be a finite number"),
     ([_point(5, 5, 0)], "no meter box"),

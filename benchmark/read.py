@@ -1,0 +1,64 @@
+"""`python -m benchmark.read --method hough`: read meters end to end (Sec. III-A) and score the readings."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+from pathlib import Path
+from typing import Sequence
+
+from pointer10k.groundtruth import DatasetError
+
+from .reading import metrics_frame, run_reading
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="python -m benchmark.read",
+        description="Read every labelled pointer of a split through the paper's pipeline (template, homography, "
+                    "Eq. 1 projection of the scale points, Eq. 2 reading) and compare with the true readings of "
+                    "extras.json. Writes readings.csv and reading_metrics.json to the output folder.")
+    parser.add_argument("--method", help="vdn, hough, or a plugin as package.module:ClassName "
+                                         "(not needed with --oracle-pointers)")
+    parser.add_argument("--data", type=Path, help="dataset root with extras.json and templates/ "
+                                                  "(default: the embedded Pointer-Synth set)")
+    parser.add_argument("--split", default="test", help="train, val or test (default test)")
+    parser.add_argument("--oracle-pointers", action="store_true",
+                        help="read the labelled tip and tail instead of a method's pointers")
+    parser.add_argument("--oracle-homography", action="store_true",
+                        help="use the true template → image homography instead of keypoint matching")
+    parser.add_argument("--detector", default="sift", choices=("sift", "orb"), help="keypoints for matching")
+    parser.add_argument("--checkpoint", type=Path, help="model weights for methods that take them (vdn)")
+    parser.add_argument("--device", help="cpu or cuda (methods that use torch)")
+    parser.add_argument("--batch-size", type=int, default=16, help="patches per method call (default 16)")
+    parser.add_argument("--limit", type=int, help="only the first N images of the split")
+    parser.add_argument("--out", type=Path, help="output folder (default results/reading-<method>-<split>[-oracle-h])")
+    parser.add_argument("--force", action="store_true", help="replace an existing output folder")
+    parser.add_argument("--quiet", action="store_true", help="no progress bars or log lines, only the table")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(level=logging.WARNING if args.quiet else logging.INFO, format="%(message)s")
+    try:
+        _, metrics, out_dir = run_reading(
+            args.method, args.data, args.split, oracle_pointers=args.oracle_pointers,
+            oracle_homography=args.oracle_homography, out=args.out, checkpoint=args.checkpoint, device=args.device,
+            batch_size=args.batch_size, detector=args.detector, limit=args.limit, force=args.force,
+            progress=not args.quiet)
+    except (DatasetError, ValueError, FileExistsError, FileNotFoundError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    label = metrics["method"] + (" + true homography" if metrics["oracle_homography"] else " + keypoint homography")
+    print(f"data: {metrics['data']} ({metrics['split']})")
+    print(metrics_frame(metrics, label).to_string(float_format=lambda v: f"{v:.2f}"))
+    if metrics["failures"]:
+        print("failures: " + ", ".join(f"{k} {v}" for k, v in metrics["failures"].items()))
+    print(f"results: {out_dir}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
