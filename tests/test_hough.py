@@ -101,6 +101,21 @@ def test_two_needles_both_found():
         assert_found(found, tip, tail, math.sqrt(BBOX[2] * BBOX[3]))
 
 
+@pytest.mark.parametrize("angle", [-90, -120])
+def test_off_centre_pivot_with_a_visible_hub(angle):
+    """A sector meter: square plate, pivot low in the box, needle longer than the box is high."""
+    image = np.full((440, 560, 3), 110, np.uint8)
+    x, y, w, h = BBOX
+    cv2.rectangle(image, _cv((x, y)), _cv((x + w, y + h)), (240, 240, 240), -1, cv2.LINE_AA, SHIFT)
+    pivot = np.array([x + w / 2, y + 0.8 * h])
+    u = np.array([math.cos(math.radians(angle)), math.sin(math.radians(angle))])
+    tip, tail = pivot + 0.55 * w * u, pivot - 0.05 * w * u
+    cv2.line(image, _cv(tail), _cv(tip), (20, 20, 20), 4, cv2.LINE_AA, SHIFT)
+    cv2.circle(image, _cv(pivot), int(0.04 * w * (1 << SHIFT)), (20, 20, 20), -1, cv2.LINE_AA, SHIFT)
+    found = read_in_image(HoughMethod(), image, BBOX)
+    assert_found(found[:1], tip, tail, math.sqrt(w * h))
+
+
 @pytest.mark.parametrize("value", [0, 128, 255])
 def test_uniform_patch_has_no_pointers(value):
     patches = np.full((2, SIZE, SIZE, 3), value, np.uint8)
