@@ -28,6 +28,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help="read the labelled tip and tail instead of a method's pointers")
     parser.add_argument("--oracle-homography", action="store_true",
                         help="use the true template → image homography instead of keypoint matching")
+    parser.add_argument("--interpolation", default="chord", choices=("chord", "arc"),
+                        help="chord: the paper's Eq. 2 between scale points (default); arc: by angle on the "
+                             "circle through a round scale's points, in the template frame")
     parser.add_argument("--detector", default="sift", choices=("sift", "orb"), help="keypoints for matching")
     parser.add_argument("--checkpoint", type=Path, help="model weights for methods that take them (vdn)")
     parser.add_argument("--device", help="cpu or cuda (methods that use torch)")
@@ -46,12 +49,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         _, metrics, out_dir = run_reading(
             args.method, args.data, args.split, oracle_pointers=args.oracle_pointers,
             oracle_homography=args.oracle_homography, out=args.out, checkpoint=args.checkpoint, device=args.device,
-            batch_size=args.batch_size, detector=args.detector, limit=args.limit, force=args.force,
-            progress=not args.quiet)
+            batch_size=args.batch_size, detector=args.detector, interpolation=args.interpolation,
+            limit=args.limit, force=args.force, progress=not args.quiet)
     except (DatasetError, ValueError, FileExistsError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     label = metrics["method"] + (" + true homography" if metrics["oracle_homography"] else " + keypoint homography")
+    label += f" ({metrics['interpolation']})"
     print(f"data: {metrics['data']} ({metrics['split']})")
     print(metrics_frame(metrics, label).to_string(float_format=lambda v: f"{v:.2f}"))
     if metrics["failures"]:

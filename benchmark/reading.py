@@ -47,6 +47,8 @@ DEGENERATE_HOMOGRAPHY = "degenerate_homography"  # the model folds, flips or col
 RAY_BACKOFF = 0.25
 # A scale whose ends lie closer than this fraction of its extent is a full circle.
 CLOSED_TOLERANCE = 0.02
+# Scale points within this RMS fraction of the fitted radius lie on a circle (arc interpolation).
+CIRCLE_TOLERANCE = 0.01
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -205,13 +207,63 @@ class PointerReading:
     beyond: str = ""  # "below" or "above" the scale's range where the ray misses it
 
 
-def read_pointer(dials: Sequence[Scale], tip, direction, tail=None) -> PointerReading:
-    """Read a pointer on the nearest dial's scale (Eq. 2); a miss says on which end of the scale it lies."""
+def fit_circle(points) -> tuple[np.ndarray, float, float]:
+    """(centre, radius, RMS residual) of the least-squares circle through ≥ 3 points (Kåsa's algebraic fit)."""
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    a = np.hstack([2.0 * pts, np.ones((len(pts), 1))])
+    b = (pts ** 2).sum(axis=1)
+    (cx, cy, k), *_ = np.linalg.lstsq(a, b, rcond=None)
+    radius = float(np.sqrt(max(k + cx * cx + cy * cy, 0.0)))
+    residual = float(np.sqrt(np.mean((np.hypot(pts[:, 0] - cx, pts[:, 1] - cy) - radius) ** 2)))
+    return np.array([cx, cy]), radius, residual
+
+
+def arc_value(scale: Scale, crossing: Crossing, tip, direction, tail=None) -> float | None:
+    """The reading interpolated by angle along the scale's circle instead of along the chord (Eq. 2).
+
+    Frontal round scales put their points on a circle about the pivot; between two sparse points Eq. 2's
+    chord errs by up to ~0.9 % of span (4 segments over 270°), the arc does not. None where the points are
+    not concyclic (RMS residual > CIRCLE_TOLERANCE × radius) or the angle falls off the scale.
+    """
+    if len(scale.points) < 3:
+        return None
+    centre, radius, residual = fit_circle(scale.points)
+    if not radius > 0 or residual > CIRCLE_TOLERANCE * radius:
+        return None
+    origin, d, _ = pointer_ray(tip, direction, tail)
+    # Where the pointer's line meets the circle, nearest the chord crossing.
+    oc = origin - centre
+    b, c = float(np.dot(d, oc)), float(np.dot(oc, oc) - radius * radius)
+    disc = b * b - c
+    if disc < 0:
+        return None
+    p = np.asarray(crossing.point)
+    roots = [-b - np.sqrt(disc), -b + np.sqrt(disc)]
+    hit = min((origin + t * d for t in roots), key=lambda q: float(np.hypot(*(q - p))))
+    angles = np.unwrap(np.arctan2(scale.points[:, 1] - centre[1], scale.points[:, 0] - centre[0]))
+    q = crossing.segment
+    theta = np.arctan2(hit[1] - centre[1], hit[0] - centre[0])
+    theta = angles[q] + (theta - angles[q] + np.pi) % (2 * np.pi) - np.pi
+    rising = angles[-1] > angles[0]
+    if (theta < angles[0] or theta > angles[-1]) if rising else (theta > angles[0] or theta < angles[-1]):
+        return None
+    j = int(np.clip(np.searchsorted(angles if rising else -angles, theta if rising else -theta) - 1,
+                    0, len(angles) - 2))
+    f = (theta - angles[j]) / (angles[j + 1] - angles[j])
+    return float(scale.values[j] + f * (scale.values[j + 1] - scale.values[j]))
+
+
+def read_pointer(dials: Sequence[Scale], tip, direction, tail=None, arc: bool = False) -> PointerReading:
+    """Read a pointer on the nearest dial's scale (Eq. 2, or by angle on a circular scale where `arc`).
+
+    A miss says on which end of the scale the pointer lies.
+    """
     k = nearest_dial(dials, tip)
     scale = dials[k]
     crossing = scale_crossing(scale, tip, direction, tail)
     if crossing is not None:
-        return PointerReading(k, crossing.value)
+        value = arc_value(scale, crossing, tip, direction, tail) if arc else None
+        return PointerReading(k, crossing.value if value is None else value)
     tip = np.asarray(tip, dtype=np.float64)
     first_nearer = np.hypot(*(tip - scale.points[0])) <= np.hypot(*(tip - scale.points[-1]))
     end_value = scale.values[0] if first_nearer else scale.values[-1]
@@ -682,6 +734,7 @@ def load_truth(root: str | Path, records: Sequence[ImageRecord]) -> dict[tuple[i
 # ---------------------------------------------------------------------------------------------------
 # The reading benchmark
 
+INTERPOLATIONS = ("chord", "arc")
 READING_THRESHOLDS = (0.5, 1.0, 3.0, 5.0)  # % of span: the acceptance check, and the paper's field figures
 COLUMNS = ("image_id", "meter_id", "pointer_id", "meter_type", "dial", "predicted_dial", "true_value",
            "predicted_value", "beyond", "span", "error_pct", "failure")
@@ -745,8 +798,19 @@ def _pair(truths: Sequence[TruePointer], candidates: Sequence[Candidate]) -> dic
     return {int(r): best[c] for r, c in zip(rows, cols)}
 
 
+def _to_template(homography: np.ndarray, candidate: Candidate) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """(tip, direction, tail) of an image pointer mapped into the template frame (lines stay lines)."""
+    inverse = np.linalg.inv(homography)
+    tip = np.asarray(candidate.tip, dtype=np.float64)
+    d = np.asarray(candidate.direction, dtype=np.float64)
+    behind = tip - d / np.hypot(*d)  # one pixel back along the pointer
+    tip_t, behind_t = project_points(inverse, [tip, behind])
+    tail_t = None if candidate.tail is None else project_points(inverse, [candidate.tail])[0]
+    return tip_t, tip_t - behind_t, tail_t
+
+
 def _row(meter: TrueMeter, truth: TruePointer, t_meter: TemplateMeter | None, homography: HomographyResult,
-         candidate: Candidate | None) -> dict:
+         candidate: Candidate | None, interpolation: str = "chord") -> dict:
     """One readings.csv row: the true reading, the pipeline's reading and its error (or failure)."""
     row = {"image_id": meter.image_id, "meter_id": meter.meter_id, "pointer_id": truth.pointer_id,
            "meter_type": meter.template, "dial": truth.dial, "predicted_dial": None, "true_value": truth.value,
@@ -762,8 +826,12 @@ def _row(meter: TrueMeter, truth: TruePointer, t_meter: TemplateMeter | None, ho
     if candidate is None:
         row["failure"] = NO_POINTER
         return row
-    dials = [d.project(homography.homography) for d in t_meter.dials]
-    reading = read_pointer(dials, candidate.tip, candidate.direction, candidate.tail)
+    if interpolation == "arc":
+        # Read in the frontal template, where round scales are circles: the pointer goes back through M⁻¹.
+        reading = read_pointer(t_meter.dials, *_to_template(homography.homography, candidate), arc=True)
+    else:
+        dials = [d.project(homography.homography) for d in t_meter.dials]  # Eq. 1
+        reading = read_pointer(dials, candidate.tip, candidate.direction, candidate.tail)
     row["predicted_dial"] = reading.dial
     lo, hi = true_scale.values.min(), true_scale.values.max()
     true_beyond = "" if true_scale.closed else ("below" if truth.value < lo else "above" if truth.value > hi else "")
@@ -782,13 +850,17 @@ def _row(meter: TrueMeter, truth: TruePointer, t_meter: TemplateMeter | None, ho
 def read_split(root: str | Path, split: str = "test", method=None, *, oracle_pointers: bool = False,
                oracle_homography: bool = False, matcher: HomographyMatcher | None = None,
                templates: Mapping[str, Template] | None = None, limit: int | None = None,
-               batch_size: int = 16, progress: bool = True) -> pd.DataFrame:
+               batch_size: int = 16, interpolation: str = "chord", progress: bool = True) -> pd.DataFrame:
     """Read every labelled pointer of `split` end to end and compare with its true reading (readings.csv rows).
 
     `method` (an ImageMethod or PatchMethod) detects the pointers unless `oracle_pointers` hands the
     labelled tip and tail over; homographies come from keypoint matching unless `oracle_homography`
     takes the true ones. The two switches separate pointer errors from matching errors.
+    `interpolation` is "chord" (the paper's Eq. 2 in the image) or "arc" (by angle on circular scales,
+    in the template frame).
     """
+    if interpolation not in INTERPOLATIONS:
+        raise ValueError(f"interpolation {interpolation!r}: expected one of {', '.join(INTERPOLATIONS)}")
     root = Path(root)
     records, image_dir = load_split(root, split)
     if limit is not None:
@@ -811,7 +883,7 @@ def read_split(root: str | Path, split: str = "test", method=None, *, oracle_poi
             t_meter, homography = views[meter.id]
             paired = _pair(true_meter.pointers, candidates.get((record.id, meter.id), []))
             for k, p in enumerate(true_meter.pointers):
-                rows.append(_row(true_meter, p, t_meter, homography, paired.get(k)))
+                rows.append(_row(true_meter, p, t_meter, homography, paired.get(k), interpolation))
     return pd.DataFrame(rows, columns=list(COLUMNS))
 
 
@@ -880,8 +952,8 @@ def metrics_frame(metrics: Mapping[str, Any], label: str) -> pd.DataFrame:
 def run_reading(method: str | None = None, data: str | Path | None = None, split: str = "test", *,
                 oracle_pointers: bool = False, oracle_homography: bool = False, out: str | Path | None = None,
                 checkpoint: str | Path | None = None, device: str | None = None, batch_size: int = 16,
-                detector: str = "sift", limit: int | None = None, force: bool = False,
-                progress: bool = True) -> tuple[pd.DataFrame, dict, Path]:
+                detector: str = "sift", interpolation: str = "chord", limit: int | None = None,
+                force: bool = False, progress: bool = True) -> tuple[pd.DataFrame, dict, Path]:
     """The reading benchmark of one configuration: rows and metrics, written to `out` atomically."""
     from benchmark.method import load_method
     from benchmark.runner import resolve_data
@@ -894,7 +966,8 @@ def run_reading(method: str | None = None, data: str | Path | None = None, split
     label = "oracle" if oracle_pointers else str(method)
     short = split.replace("_pointer", "")
     out_dir = Path(out) if out is not None else Path("results") / (
-        f"reading-{label.replace(':', '-').replace('.', '-')}-{short}" + ("-oracle-h" if oracle_homography else ""))
+        f"reading-{label.replace(':', '-').replace('.', '-')}-{short}" + ("-oracle-h" if oracle_homography else "")
+        + ("-arc" if interpolation == "arc" else ""))
     if out_dir.exists() and any(out_dir.iterdir()) and not force:
         raise FileExistsError(f"{out_dir} exists; use --force to replace it or --out to choose another folder")
     root = resolve_data(data)
@@ -902,13 +975,18 @@ def run_reading(method: str | None = None, data: str | Path | None = None, split
                                                      batch_size=batch_size)
     matcher = None if oracle_homography else HomographyMatcher(detector=detector)
     rows = read_split(root, split, model, oracle_pointers=oracle_pointers, oracle_homography=oracle_homography,
-                      matcher=matcher, limit=limit, batch_size=batch_size, progress=progress)
+                      matcher=matcher, limit=limit, batch_size=batch_size, interpolation=interpolation,
+                      progress=progress)
     metrics = {
         **reading_metrics(rows),
         "method": label, "split": split, "data": str(root),
         "oracle_pointers": oracle_pointers, "oracle_homography": oracle_homography,
         "matcher": None if matcher is None else {k: v for k, v in vars(matcher).items() if not k.startswith("_")},
-        "reading": "Eq. 2 on the chord between consecutive scale points, in image pixels (Sec. III-A)",
+        "interpolation": interpolation,
+        "reading": ("Eq. 2 on the chord between consecutive scale points, in image pixels (Sec. III-A)"
+                    if interpolation == "chord" else
+                    "by angle between consecutive scale points on the fitted scale circle, in the template frame "
+                    "(Eq. 2 on the chord where the points are not concyclic)"),
     }
     with fileio.atomic_output_dir(out_dir, force=force) as tmp:
         rows.to_csv(Path(tmp) / "readings.csv", index=False, float_format="%.6g")

@@ -4,13 +4,16 @@ import json
 
 import cv2
 import numpy as np
+import pandas as pd
 import pytest
 
-from pointer10k.groundtruth import DatasetError
+from benchmark.method import ImageMethod, PointerEstimate
 from benchmark.reading import (
-    DEGENERATE_HOMOGRAPHY, FEW_KEYPOINTS, HomographyMatcher, Scale, assign_boxes, eq2_value,
-    load_templates, nearest_dial, plausible_homography, project_points, reading_error, scale_crossing,
+    DEGENERATE_HOMOGRAPHY, FEW_KEYPOINTS, NO_POINTER, NO_TEMPLATE, HomographyMatcher, Scale, assign_boxes,
+    eq2_value, fit_circle, load_templates, nearest_dial, plausible_homography, project_points, read_pointer,
+    read_split, reading_error, reading_metrics, scale_crossing,
 )
+from pointer10k.groundtruth import DatasetError
 
 
 def _arc_scale(values, start_deg=225.0, sweep_deg=270.0, centre=(100.0, 100.0), radius=80.0, name=""):
@@ -269,3 +272,181 @@ def test_via3_template_is_read_too(tmp_path):
 def test_template_errors_name_file_image_and_region(tmp_path, regions, message):
     with pytest.raises(DatasetError, match=message):
         load_templates(_via2(tmp_path, regions))
+
+
+# --- arc interpolation -------------------------------------------------------------------------------
+
+def test_sparse_round_scale_chord_errs_and_arc_is_exact():
+    # Four segments over 270°: Eq. 2's chord drifts from the angle between scale points.
+    scale = _arc_scale([0.0, 20.0, 40.0, 60.0, 80.0])
+    pivot = np.array([100.0, 100.0])
+    worst = 0.0
+    for value in np.linspace(1.0, 79.0, 40):
+        a = np.deg2rad(225.0 - 270.0 * value / 80.0)
+        tip = pivot + 70.0 * np.array([np.cos(a), -np.sin(a)])
+        chord = read_pointer([scale], tip, tip - pivot, pivot)
+        arc = read_pointer([scale], tip, tip - pivot, pivot, arc=True)
+        assert arc.value == pytest.approx(value, abs=1e-9)
+        worst = max(worst, abs(chord.value - value) / 80.0 * 100.0)
+    assert 0.5 < worst < 1.0  # the paper's Eq. 2 on 67.5° chords: up to ~0.9 % of span
+
+
+def test_circle_fit_and_arc_fallback_on_a_straight_scale():
+    centre, radius, residual = fit_circle(_arc_scale(np.arange(5.0), centre=(10.0, -4.0), radius=33.0).points)
+    np.testing.assert_allclose(centre, (10.0, -4.0), atol=1e-9)
+    assert radius == pytest.approx(33.0) and residual < 1e-9
+    straight = Scale([(0.0, 0.0), (10.0, 0.0), (30.0, 0.0)], [0.0, 1.0, 2.0])
+    assert read_pointer([straight], (20.0, -1.0), (0.0, -1.0), (20.0, 10.0), arc=True).value == pytest.approx(1.5)
+
+
+def test_a_missed_scale_says_which_end():
+    scale = _arc_scale([0, 25, 50, 75, 100])
+    pivot = np.array([100.0, 100.0])
+    low = read_pointer([scale], pivot + (-10.0, 60.0), (-10.0, 60.0), pivot)   # just past 0, bottom left
+    high = read_pointer([scale], pivot + (10.0, 60.0), (10.0, 60.0), pivot)    # just past 100, bottom right
+    assert (low.value, low.beyond) == (None, "below") and (high.value, high.beyond) == (None, "above")
+
+
+# --- the pipeline on a hand-made dataset -------------------------------------------------------------
+
+TEMPLATE_SCALE = _arc_scale(np.arange(0, 101, 10.0), centre=(200.0, 200.0), radius=144.0)
+SCENES = [  # (template → image homography, true readings)
+    (np.array([[0.55, 0.12, 300.0], [-0.08, 0.6, 180.0], [2.5e-4, 1.5e-4, 1.0]]), [37.5, 81.0]),
+    (np.array([[0.8, -0.1, 40.0], [0.1, 0.75, 30.0], [-1e-4, 2e-4, 1.0]]), [3.2]),
+    (np.array([[0.6, 0.0, 150.0], [0.0, 0.6, 100.0], [0.0, 0.0, 1.0]]), [64.0]),
+]
+
+
+def _tip_tail(value):
+    a = np.deg2rad(225.0 - 270.0 * value / 100.0)
+    return np.array([200.0, 200.0]) + 130.0 * np.array([np.cos(a), -np.sin(a)]), np.array([200.0, 200.0])
+
+
+def _write_dataset(root):
+    """A DESIGN §2 test split of warped dials, with the extras.json and templates/ Pointer-Synth writes."""
+    (root / "annotations").mkdir(parents=True)
+    (root / "images" / "test_pointer").mkdir(parents=True)
+    (root / "templates").mkdir()
+    template = _dial_template()
+    cv2.imwrite(str(root / "templates" / "dial-a.jpg"), template, [cv2.IMWRITE_JPEG_QUALITY, 98])
+    regions = [_rect(20, 20, 360, 360)] + [_point(x, y, v, dial="0") for (x, y), v in
+                                           zip(TEMPLATE_SCALE.points, TEMPLATE_SCALE.values)]
+    via = {"_via_img_metadata": {"dial-a.jpg1": {"filename": "dial-a.jpg", "size": 1, "regions": regions,
+                                                 "file_attributes": {"meter_type": "dial-a"}}}}
+    (root / "templates" / "via_templates.json").write_text(json.dumps(via))
+    rng = np.random.default_rng(7)
+    images, annotations, meters, extras = [], [], [], []
+    for k, (h, values) in enumerate(SCENES, start=1):
+        scene = cv2.GaussianBlur(rng.integers(0, 255, size=(480, 640, 3), dtype=np.uint8), (0, 0), 3)
+        scene = cv2.warpPerspective(template, _to_opencv_h(h), (640, 480), dst=scene,
+                                    borderMode=cv2.BORDER_TRANSPARENT)
+        corners = project_points(h, [(20, 20), (380, 20), (380, 380), (20, 380)])
+        x0, y0 = corners.min(axis=0)
+        x1, y1 = corners.max(axis=0)
+        bbox = [float(x0), float(y0), float(x1 - x0), float(y1 - y0)]
+        pointers = []
+        for j, v in enumerate(values):
+            tip, tail = project_points(h, _tip_tail(v))
+            cv2.line(scene, tuple(int(c) for c in tail), tuple(int(c) for c in tip), (0, 0, 200), 3)
+            annotations.append({"id": 10 * k + j, "image_id": k, "category_id": 1, "bbox": bbox,
+                                "area": bbox[2] * bbox[3], "iscrowd": 0, "num_keypoints": 3, "meter_id": k,
+                                "keypoints": [*tip, 2, *(tip + tail) / 2, 2, *tail, 2]})
+            pointers.append({"reading": v, "tip": tip.tolist(), "tail": tail.tolist(), "visible": True})
+        cv2.imwrite(str(root / "images" / "test_pointer" / f"{k:012d}.jpg"), scene, [cv2.IMWRITE_JPEG_QUALITY, 95])
+        images.append({"id": k, "file_name": f"{k:012d}.jpg", "width": 640, "height": 480, "meter_type": "dial-a"})
+        meters.append({"id": k, "image_id": k, "bbox": bbox})
+        extras.append({"image_id": k, "file_name": f"raw_{k}.jpg", "width": 640, "height": 480,
+                       "meters": [{"meter_type": "dial-a", "bbox": bbox, "homography": h.tolist(),
+                                   "dials": [{"pointers": pointers}]}]})
+    coco = {"images": images, "annotations": annotations, "meters": meters,
+            "categories": [{"id": 1, "name": "meter", "keypoints": ["tip", "mid", "tail"]}]}
+    (root / "annotations" / "ann_test_pointer.json").write_text(json.dumps(coco))
+    (root / "extras.json").write_text(json.dumps({"format": "pointer-synth-extras", "images": extras}))
+    (root / "meta.json").write_text("{}")
+    return root
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory):
+    return _write_dataset(tmp_path_factory.mktemp("reading"))
+
+
+class FixedPointers(ImageMethod):
+    """A test double that 'detects' the pointers it was built with (and a weak spurious one)."""
+
+    name = "fixed"
+
+    def __init__(self, answers):
+        self.answers = answers
+
+    def predict(self, image_bgr, meters):
+        out = []
+        for m in meters:
+            for tip, direction, score in self.answers.get(m.id, []):
+                out.append(PointerEstimate(tuple(tip), tuple(direction), score, m.id))
+        return out
+
+
+def test_both_oracles_read_every_pointer(dataset):
+    rows = read_split(dataset, "test", oracle_pointers=True, oracle_homography=True, progress=False)
+    assert list(rows["true_value"]) == [37.5, 81.0, 3.2, 64.0]
+    assert rows["failure"].eq("").all() and rows["error_pct"].abs().max() < 0.1
+    arc = read_split(dataset, "test", oracle_pointers=True, oracle_homography=True, interpolation="arc",
+                     progress=False)
+    assert arc["error_pct"].abs().max() < 1e-6
+    m = reading_metrics(rows)
+    assert m["n_pointers"] == 4 and m["n_meters"] == 3 and m["within_pct"]["0.5"] == 1.0 and m["failure_rate"] == 0
+
+
+def test_keypoint_homography_reads_within_one_percent(dataset):
+    rows = read_split(dataset, "test", oracle_pointers=True, progress=False)
+    assert rows["failure"].eq("").all(), rows
+    assert rows["error_pct"].abs().max() < 1.0
+
+
+def test_method_pointers_are_paired_by_tip_and_missing_ones_reported(dataset):
+    h, values = SCENES[0]
+    found = []
+    for v in values:
+        tip, tail = project_points(h, _tip_tail(v))
+        found.append((tip, tip - tail, 0.9))
+    spurious = (found[0][0] + 40.0, found[0][1], 0.1)  # lowest score: dropped by the top-k rule
+    method = FixedPointers({1: [found[1], spurious, found[0]], 2: []})
+    rows = read_split(dataset, "test", method, oracle_homography=True, progress=False)
+    assert rows.loc[rows.image_id == 1, "error_pct"].abs().max() < 0.1
+    assert list(rows.loc[rows.image_id != 1, "failure"]) == [NO_POINTER, NO_POINTER]
+    metrics = reading_metrics(rows)
+    assert metrics["failures"] == {NO_POINTER: 2} and metrics["failure_rate"] == 0.5
+
+
+def test_missing_template_is_a_failure_not_a_crash(dataset):
+    rows = read_split(dataset, "test", oracle_pointers=True, oracle_homography=True, templates={}, progress=False)
+    assert rows["failure"].eq(NO_TEMPLATE).all()
+
+
+def test_cli_writes_readings_and_metrics_and_refuses_to_overwrite(dataset, tmp_path, capsys):
+    from benchmark.read import main
+
+    out = tmp_path / "run"
+    assert main(["--data", str(dataset), "--oracle-pointers", "--oracle-homography", "--out", str(out), "--quiet"]) == 0
+    printed = capsys.readouterr().out
+    assert "oracle + true homography" in printed and "±5%" in printed
+    csv = pd.read_csv(out / "readings.csv")
+    assert list(csv.columns[:3]) == ["image_id", "meter_id", "pointer_id"] and len(csv) == 4
+    metrics = json.loads((out / "reading_metrics.json").read_text())
+    assert metrics["within_pct"]["5"] == 1.0 and metrics["oracle_homography"] is True
+    assert main(["--data", str(dataset), "--oracle-pointers", "--oracle-homography", "--out", str(out), "--quiet"]) == 2
+    assert "exists" in capsys.readouterr().err
+    assert main(["--data", str(dataset), "--out", str(tmp_path / "x"), "--quiet"]) == 2  # no method, no oracle
+
+
+def test_truth_join_errors_name_the_file(dataset, tmp_path):
+    import shutil
+
+    broken = tmp_path / "broken"
+    shutil.copytree(dataset, broken)
+    extras = json.loads((broken / "extras.json").read_text())
+    extras["images"][1]["meters"][0]["bbox"][0] += 5.0
+    (broken / "extras.json").write_text(json.dumps(extras))
+    with pytest.raises(DatasetError, match="extras.json: image 'raw_2.jpg' \\(id 2\\): meter #0: box"):
+        read_split(broken, "test", oracle_pointers=True, oracle_homography=True, progress=False)
