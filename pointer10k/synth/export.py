@@ -111,28 +111,38 @@ def template_image(m: MeterType) -> np.ndarray:
     return (img * s + 255 * (1 - s)).astype(np.uint8)
 
 
-def write_templates(folder: Path, types: list[MeterType]) -> None:
-    """`folder/<type>.jpg` for every type plus one VIA project of their scale points (`value`) and meter rects."""
+def template_jpeg(m: MeterType) -> bytes:
+    ok, buf = cv2.imencode(".jpg", template_image(m), [cv2.IMWRITE_JPEG_QUALITY, 95])
+    if not ok:
+        raise RuntimeError(f"JPEG encoding failed for template {m.name}")
+    return buf.tobytes()
+
+
+def template_entry(m: MeterType, size: int) -> dict:
+    """VIA entry of a type's template: the meter rect and every scale point with its `value` (and `dial`)."""
+    outline = m.plate_outline()
+    x0, y0 = outline.min(axis=0)
+    x1, y1 = outline.max(axis=0)
+    regions = [{"shape_attributes": {"name": "rect", "x": _r(x0), "y": _r(y0), "width": _r(x1 - x0),
+                                     "height": _r(y1 - y0)}, "region_attributes": {}}]
+    for di, dial in enumerate(m.dials):
+        for v, p in dial.scale_points():
+            regions.append({"shape_attributes": {"name": "point", "cx": _r(p[0]), "cy": _r(p[1])},
+                            "region_attributes": {"value": f"{v:.6g}", "dial": str(di)}})
+    return {"filename": f"{m.name}.jpg", "size": size, "regions": regions,
+            "file_attributes": {"meter_type": m.name, "source": "synthetic", "hard": "true" if m.hard else "false"}}
+
+
+def write_templates(folder: Path, templates: dict[int, tuple[MeterType, bytes]]) -> None:
+    """`folder/<type>.jpg` for every type given plus one VIA project of their scale points and meter rects."""
     folder.mkdir(parents=True, exist_ok=True)
     entries = []
-    for m in types:
-        name = f"{m.name}.jpg"
-        ok, buf = cv2.imencode(".jpg", template_image(m), [cv2.IMWRITE_JPEG_QUALITY, 95])
-        data = buf.tobytes()
-        (folder / name).write_bytes(data)
-        outline = m.plate_outline()
-        x0, y0 = outline.min(axis=0)
-        x1, y1 = outline.max(axis=0)
-        regions = [{"shape_attributes": {"name": "rect", "x": _r(x0), "y": _r(y0), "width": _r(x1 - x0),
-                                         "height": _r(y1 - y0)}, "region_attributes": {}}]
-        for di, dial in enumerate(m.dials):
-            for v, p in dial.scale_points():
-                regions.append({"shape_attributes": {"name": "point", "cx": _r(p[0]), "cy": _r(p[1])},
-                                "region_attributes": {"value": f"{v:.6g}", "dial": str(di)}})
-        entries.append({"filename": name, "size": len(data), "regions": regions,
-                        "file_attributes": {"meter_type": m.name, "source": "synthetic",
-                                            "hard": "true" if m.hard else "false"}})
+    for type_id in sorted(templates):
+        m, data = templates[type_id]
+        (folder / f"{m.name}.jpg").write_bytes(data)
+        entries.append(template_entry(m, len(data)))
     (folder / TEMPLATE_VIA).write_text(json.dumps(via_project(entries, "templates"), indent=1) + "\n")
 
 
-__all__ = ["via_entry", "via_project", "extras_entry", "write_templates", "template_image", "TEMPLATE_SIZE"]
+__all__ = ["via_entry", "via_project", "extras_entry", "write_templates", "template_image", "template_jpeg",
+           "template_entry", "TEMPLATE_SIZE"]

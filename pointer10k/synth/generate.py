@@ -19,7 +19,7 @@ from tqdm import tqdm
 
 from .. import fileio
 from ..protocol import SPLITS
-from .export import EXTRAS_FORMAT, EXTRAS_VERSION, extras_entry, via_entry, via_project, write_templates
+from .export import EXTRAS_FORMAT, EXTRAS_VERSION, extras_entry, template_jpeg, via_entry, via_project, write_templates
 from .render import choose_type, render_image
 from .types import FAMILIES, N_TYPES, TEMPLATE_SIZE, MeterType, meter_types
 
@@ -66,11 +66,19 @@ def _types_by_ids(ids: tuple[int, ...]) -> list[MeterType]:
     return [by_id[i] for i in ids]
 
 
-def _render_chunk(args: tuple[int, tuple[int, ...], list[int]]) -> list[tuple[int, bytes, dict, dict]]:
-    """Worker: render and JPEG-encode a chunk of images; return (index, jpeg, via entry, extras entry)."""
-    seed, type_ids, indices = args
+def _worker_init() -> None:
+    cv2.setNumThreads(1)  # one process per core; OpenCV's own threads would only oversubscribe
+
+
+def _render_chunk(args: tuple[int, tuple[int, ...], list[int], bool]):
+    """Worker: render and JPEG-encode a chunk of images of one type (and that type's template if asked).
+
+    Returns ([(index, jpeg bytes, VIA entry, extras entry)], (type id, template jpeg) or None).
+    """
+    seed, type_ids, indices, with_template = args
     types = _types_by_ids(type_ids)
     out = []
+    template = None
     for i in indices:
         image, label = render_image(seed, i, types)
         ok, buf = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, label.jpeg_quality])
@@ -79,13 +87,24 @@ def _render_chunk(args: tuple[int, tuple[int, ...], list[int]]) -> list[tuple[in
         data = buf.tobytes()
         name = image_name(i)
         out.append((i, data, via_entry(name, len(data), label), extras_entry(name, label)))
-    return out
+        if with_template and template is None:
+            m = label.meters[0].meter_type
+            template = (m.type_id, template_jpeg(m))
+    return out, template
 
 
-def _chunks(seed: int, n_images: int, types: list[MeterType]) -> list[list[int]]:
-    """Image indices grouped by meter type, so each worker's per-type face cache is hit (output is order-free)."""
-    order = sorted(range(n_images), key=lambda i: (choose_type(seed, i, types).type_id, i))
-    return [order[k:k + _CHUNK] for k in range(0, len(order), _CHUNK)]
+def _jobs(seed: int, n_images: int, types: list[MeterType]) -> list[tuple[int, tuple[int, ...], list[int], bool]]:
+    """Chunks of image indices of one meter type each (so a worker's face cache is hit; output is order-free)."""
+    type_ids = tuple(t.type_id for t in types)
+    by_type: dict[int, list[int]] = {}
+    for i in range(n_images):
+        by_type.setdefault(choose_type(seed, i, types).type_id, []).append(i)
+    jobs = []
+    for t in sorted(by_type):
+        idx = by_type[t]
+        for k in range(0, len(idx), _CHUNK):
+            jobs.append((seed, type_ids, idx[k:k + _CHUNK], k == 0))
+    return jobs
 
 
 def synthesize(out_dir: str | Path, n_images: int, seed: int, types: str | Sequence[str | int] | None = None,
@@ -94,7 +113,6 @@ def synthesize(out_dir: str | Path, n_images: int, seed: int, types: str | Seque
     if n_images < 1:
         raise ValueError(f"--images must be ≥ 1, got {n_images}")
     chosen = select_types(types)
-    type_ids = tuple(t.type_id for t in chosen)
     workers = max(1, workers or os.cpu_count() or 1)
     out_dir = Path(out_dir)
     vias: dict[int, dict] = {}
@@ -102,13 +120,18 @@ def synthesize(out_dir: str | Path, n_images: int, seed: int, types: str | Seque
     with fileio.atomic_output_dir(out_dir, force=force) as tmp:
         images = tmp / "images"
         images.mkdir()
-        jobs = [(seed, type_ids, c) for c in _chunks(seed, n_images, chosen)]
+        jobs = _jobs(seed, n_images, chosen)
+        by_id = {t.type_id: t for t in chosen}
+        templates: dict[int, tuple[MeterType, bytes]] = {}
         bar = tqdm(total=n_images, desc="rendering", unit="img", disable=not progress)
 
-        def take(results):
+        def take(result) -> None:
+            results, template = result
             for i, data, via, extra in results:
                 (images / image_name(i)).write_bytes(data)
                 vias[i], extras[i] = via, extra
+            if template is not None:
+                templates[template[0]] = (by_id[template[0]], template[1])
             bar.update(len(results))
 
         if workers == 1:
@@ -116,9 +139,9 @@ def synthesize(out_dir: str | Path, n_images: int, seed: int, types: str | Seque
                 take(_render_chunk(job))
         else:
             ctx = multiprocessing.get_context("fork" if "fork" in multiprocessing.get_all_start_methods() else None)
-            with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-                for results in pool.map(_render_chunk, jobs):
-                    take(results)
+            with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_worker_init) as pool:
+                for result in pool.map(_render_chunk, jobs):
+                    take(result)
         bar.close()
         order = sorted(vias)
         fileio.atomic_write_json(tmp / VIA_FILE, via_project([vias[i] for i in order], "pointer-synth"))
@@ -127,7 +150,7 @@ def synthesize(out_dir: str | Path, n_images: int, seed: int, types: str | Seque
             "template_size": TEMPLATE_SIZE, "coordinates": "continuous image pixels; pixel (i, j) covers [i, i+1)",
             "homography": "template → image, applied to continuous template coordinates (x, y, 1)",
             "images": [extras[i] for i in order]})
-        write_templates(tmp / TEMPLATES_DIR, chosen)
+        write_templates(tmp / TEMPLATES_DIR, templates)
     log.info("synthesized %d images into %s", n_images, out_dir)
     return out_dir
 
