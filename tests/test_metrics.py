@@ -6,6 +6,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from pycocotools.coco import COCO
 from pycocotools.cocoeval import COCOeval
 
@@ -302,3 +304,32 @@ def test_tables_have_paper_layout_and_three_decimals():
 def test_errors_line_says_n_a_for_undefined_values():
     line = errors_line(evaluate(two_meter_image(), [])["errors"])
     assert "tip error median n/a px" in line and line.endswith("recall 0.000\n")
+
+
+grid = st.tuples(st.integers(0, 6), st.integers(0, 6)).map(lambda p: (float(p[0]), float(p[1])))
+directions = st.sampled_from([(1.0, 0.0), (0.0, 1.0), (-1.0, 0.0), (1.0, 1.0), (2.0, 0.0)])
+
+
+@st.composite
+def tie_heavy_cases(draw):
+    """Tiny images on a coarse grid: equal similarities, equal scores and duplicate pointers are common."""
+    images, predictions, next_id = [], [], 1
+    for image_id in range(1, draw(st.integers(1, 4)) + 1):
+        side = draw(st.sampled_from([4.0, 40.0, 120.0]))
+        pointers = []
+        for tip, direction in draw(st.lists(st.tuples(grid, directions), max_size=4)):
+            pointers.append(Pointer(next_id, image_id, tip, (tip[0] - direction[0], tip[1] - direction[1])))
+            next_id += 1
+        images.append(ImageRecord(image_id, f"{image_id}.jpg", 10, 10,
+                                  (Meter(image_id, image_id, (0.0, 0.0, side, side), tuple(pointers)),)))
+        for tip, direction, score in draw(st.lists(st.tuples(grid, directions, st.sampled_from([0.2, 0.5, 0.9])),
+                                                   max_size=23)):
+            predictions.append(Prediction(image_id, tip, direction, score))
+    return images, predictions
+
+
+@settings(max_examples=60, deadline=None)
+@given(tie_heavy_cases())
+def test_joint_pass_breaks_ties_like_cocoeval(case):
+    images, predictions = case
+    assert evaluate(images, predictions) == evaluate(images, predictions, engine="cocoeval")
