@@ -328,7 +328,7 @@ def tie_heavy_cases(draw):
     return images, predictions
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=60, deadline=None, derandomize=True)
 @given(tie_heavy_cases())
 def test_joint_pass_breaks_ties_like_cocoeval(case):
     images, predictions = case

@@ -145,7 +145,7 @@ records = st.dictionaries(st.sampled_from(["image_id", "tip", "direction", "tail
                                            "category_id", "other"]), values, max_size=7)
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=300, deadline=None, derandomize=True)
 @given(st.lists(st.one_of(records, st.just(GOOD), scalars), min_size=1, max_size=6))
 def test_shape_cached_validation_agrees_with_jsonschema(docs):
     """Validating one record per shape gives jsonschema's own verdict on the whole file, record by record."""
