@@ -5,7 +5,7 @@ from __future__ import annotations
 import os
 import tempfile
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import torch
 
@@ -20,13 +20,18 @@ def make_checkpoint(config: VDNConfig, model: torch.nn.Module, meta: dict[str, A
 
 
 def save_checkpoint(checkpoint: dict[str, Any], path: str | Path) -> None:
-    """Write atomically: a temporary file in the same folder, then rename."""
+    atomic_write(path, lambda tmp: torch.save(checkpoint, tmp))
+
+
+def atomic_write(path: str | Path, write: Callable[[str], Any]) -> None:
+    """Call `write(temporary path)` in the target's folder, then rename onto `path`: never a half-written file."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     os.close(fd)
+    os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; give the file the permissions open() would
     try:
-        torch.save(checkpoint, tmp)
+        write(tmp)
         os.replace(tmp, path)
     finally:
         if os.path.exists(tmp):
@@ -72,3 +77,9 @@ def load_state(model: torch.nn.Module, state: dict[str, torch.Tensor], source: s
                          f"{len(missing)} missing keys {missing[:3]}, {len(unexpected)} unexpected {unexpected[:3]}, "
                          f"{len(wrong)} of wrong shape {wrong[:3]}")
     model.load_state_dict({k: v.to(own[k].dtype) for k, v in state.items()})
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask

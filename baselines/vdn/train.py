@@ -13,16 +13,13 @@ import argparse
 import contextlib
 import hashlib
 import logging
-import os
 import subprocess
 import sys
-import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import pandas as pd
 import torch
 import torch.nn.functional as F
@@ -30,10 +27,10 @@ from torch.utils.data import DataLoader
 from tqdm import tqdm
 
 from benchmark.predictions import Prediction
-from pointer10k.groundtruth import load_split, read_json
+from pointer10k.groundtruth import read_json
 
 from .backbones import load_pretrained
-from .checkpoint import load_state, make_checkpoint, read_checkpoint, save_checkpoint
+from .checkpoint import atomic_write, load_state, make_checkpoint, read_checkpoint, save_checkpoint
 from .configs import CONFIGS, VDNConfig, get_config
 from .data import EpochSampler, MeterPatches, worker_init
 from .inference import extract_peaks, peaks_to_image
@@ -68,7 +65,7 @@ def use_bf16(precision: str) -> bool:
     if precision not in ("auto", "fp32", "bf16"):
         raise ValueError(f"precision must be auto, fp32 or bf16, not {precision!r}")
     if precision == "auto":
-        return torch.backends.cpu.get_cpu_capability() in ("AVX512", "AVX512_BF16", "AMX") and _has_bf16_flag()
+        return _has_bf16_flag()
     return precision == "bf16"
 
 
@@ -175,7 +172,7 @@ def code_version() -> str:
 def write_log(history: list[dict[str, Any]], out: Path) -> None:
     """log.csv and curves.png, each written atomically."""
     frame = pd.DataFrame(history, columns=LOG_COLUMNS)
-    _atomic(out / "log.csv", lambda p: frame.to_csv(p, index=False, float_format="%.6g"))
+    atomic_write(out / "log.csv", lambda p: frame.to_csv(p, index=False, float_format="%.6g"))
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -190,19 +187,8 @@ def write_log(history: list[dict[str, Any]], out: Path) -> None:
     ax_ap.set(xlabel="epoch", ylabel="AP", ylim=(0, 1), title="validation")
     ax_ap.legend()
     fig.tight_layout()
-    _atomic(out / "curves.png", lambda p: fig.savefig(p, format="png", dpi=100))
+    atomic_write(out / "curves.png", lambda p: fig.savefig(p, format="png", dpi=100))
     plt.close(fig)
-
-
-def _atomic(path: Path, write) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
 
 
 def train(config: VDNConfig, options: TrainOptions) -> Path:
@@ -346,3 +332,4 @@ def main(argv: list[str] | None = None) -> int:
 
 if __name__ == "__main__":
     sys.exit(main())
+
