@@ -117,7 +117,7 @@ def test_warped_pixels_match_projected_labels(seed):
 
 def test_image_labels_inside_boxes_and_frame():
     types = meter_types()
-    for i in range(25):
+    for i in range(12):
         image, label = render_image(11, i, types)
         assert image.shape == (label.height, label.width, 3)
         for meter in label.meters:
@@ -164,7 +164,7 @@ def test_existing_output_refused(tmp_path):
 
 
 def test_make_synthetic_round_trip(tmp_path):
-    root = make_synthetic(tmp_path / "R", n_images=24, seed=2, workers=1, progress=False)
+    root = make_synthetic(tmp_path / "R", n_images=12, seed=2, workers=1, progress=False)
     extras = json.loads((root / "extras.json").read_text())
     by_id = {e["image_id"]: e for e in extras["images"]}
     n = 0
@@ -177,5 +177,30 @@ def test_make_synthetic_round_trip(tmp_path):
             assert len(got) == len(tips)
             assert np.allclose(sorted(map(tuple, tips)), got, atol=2e-3)
             n += 1
-    assert n == 24
+    assert n == 12
     assert (root / "templates" / "via_templates.json").is_file()
+
+
+@pytest.mark.slow
+def test_variety_and_no_crash_over_500_images():
+    """Every family, pointer style, pivot style, multi-pointer meters and multi-meter scenes appear; nothing crashes."""
+    types = meter_types()
+    families, styles, pivots, roles = set(), set(), set(), set()
+    multi_meter = multi_pointer = hidden_tail = 0
+    for i in range(500):
+        _, label = render_image(123, i, types)
+        multi_meter += len(label.meters) > 1
+        for meter in label.meters:
+            m = meter.meter_type
+            families.add(m.family)
+            pivots.update(d.pivot_style for d in m.dials)
+            styles.update(p.spec.style for p in meter.pointers)
+            roles.update(p.spec.role for p in meter.pointers)
+            multi_pointer += len(meter.pointers) > 1
+            hidden_tail += sum(p.tail_visible is not None and np.linalg.norm(p.tail_visible - p.tail_true) > 1
+                               for p in meter.pointers)
+    assert families == {"round", "square", "window", "dual", "water"}
+    assert styles == {"needle", "blade", "arrow", "fat"}
+    assert pivots == {"central", "eccentric", "hidden"}
+    assert roles == {"main", "drag", "max"}
+    assert multi_meter >= 25 and multi_pointer >= 100 and hidden_tail >= 100

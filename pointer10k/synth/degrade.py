@@ -40,15 +40,16 @@ def glass(rng, face: np.ndarray, plate_mask: np.ndarray, centre, radius: float) 
         band = (xx - cx) * np.cos(th) + (yy - cy) * np.sin(th) - off
         add += rng.uniform(30, 120) * np.exp(-(band / (rng.uniform(0.05, 0.25) * r)) ** 2)
     haze = np.zeros((_LOW, _LOW), np.float32)
-    if rng.random() < 0.45:  # dirt, oil smears and condensation reduce contrast towards a murky colour
-        haze = np.clip(noise(rng, _LOW, _LOW, int(rng.integers(8, 30)), 3) * rng.uniform(0.6, 1.6) - 0.3, 0, 0.85)
+    if rng.random() < 0.35:  # dirt, oil smears and condensation reduce contrast towards a murky colour
+        haze = np.clip(noise(rng, _LOW, _LOW, int(rng.integers(8, 30)), 3) * rng.uniform(0.5, 1.3) - 0.3, 0, 0.6)
     size = (face.shape[1], face.shape[0])
     out = face.astype(np.float32)
     out *= cv2.resize(gain.astype(np.float32), size, interpolation=cv2.INTER_LINEAR)[..., None]
     out += cv2.resize(add, size, interpolation=cv2.INTER_LINEAR)[..., None]
     if haze.any():
         hz = cv2.resize(haze.astype(np.float32), size, interpolation=cv2.INTER_LINEAR)[..., None]
-        murk = np.array(rng.integers(60, 170, 3), np.float32)
+        grey = rng.uniform(70, 170)
+        murk = np.array([grey * rng.uniform(0.8, 1.0), grey * rng.uniform(0.9, 1.05), grey], np.float32)
         out = out * (1 - hz) + murk * hz
     if rng.random() < 0.5:  # dust specks on the glass
         for _ in range(int(rng.integers(20, 200))):

@@ -138,7 +138,7 @@ def synthesize(out_dir: str | Path, n_images: int, seed: int, types: str | Seque
             for job in jobs:
                 take(_render_chunk(job))
         else:
-            ctx = multiprocessing.get_context("fork" if "fork" in multiprocessing.get_all_start_methods() else None)
+            ctx = multiprocessing.get_context("spawn")  # fork after OpenCV has started threads can deadlock
             with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_worker_init) as pool:
                 for result in pool.map(_render_chunk, jobs):
                     take(result)

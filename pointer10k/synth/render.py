@@ -129,8 +129,8 @@ def _poses(rng, m: MeterType, w: int, h: int) -> list[np.ndarray]:
             lo = 60.0
             hi = min(w, h) * (0.95 if n == 1 else 0.5)
             size = float(np.exp(rng.uniform(np.log(lo), np.log(max(hi, lo + 1)))))
-            if n == 1 and rng.random() < 0.5:
-                size = float(rng.uniform(0.4, 0.95) * min(w, h))
+            if n == 1 and rng.random() < 0.6:  # most photographs are taken to read one meter: it fills the frame
+                size = float(rng.uniform(0.35, 0.95) * min(w, h))
             centre = rng.uniform([size / 2, size / 2], [max(w - size / 2, size / 2 + 1), max(h - size / 2, size / 2 + 1)])
             hm = camera_homography(rng, m, centre, size, image_width=w)
             outer = project(hm, m.outer_outline(48))

@@ -26,7 +26,10 @@ def noise(rng, h: int, w: int, cell: int, octaves: int = 3) -> np.ndarray:
 
 
 def _colour(rng, lo=30, hi=220) -> np.ndarray:
-    return rng.integers(lo, hi, 3).astype(np.float32)
+    """A muted colour, as industrial paint, concrete and cabinets are: a grey level with a small random tint."""
+    grey = rng.uniform(lo, hi)
+    tint = rng.normal(0, 0.18, 3) * grey
+    return np.clip(grey + tint, 0, 255).astype(np.float32)
 
 
 def background(rng, w: int, h: int, gain: np.ndarray) -> np.ndarray:
@@ -93,8 +96,8 @@ def background(rng, w: int, h: int, gain: np.ndarray) -> np.ndarray:
 def _clutter(rng, img: np.ndarray, w: int, h: int) -> np.ndarray:
     """Blurred random objects (boxes, discs, cables, labels) in front of the background."""
     layer = img.copy()
-    for _ in range(int(rng.integers(0, 9))):
-        c = _colour(rng, 0, 255).tolist()
+    for _ in range(int(rng.integers(0, 6))):
+        c = (_colour(rng, 10, 240) if rng.random() < 0.8 else rng.integers(0, 255, 3).astype(np.float32)).tolist()
         k = rng.random()
         x, y = int(rng.integers(0, w)), int(rng.integers(0, h))
         s = int(rng.integers(5, max(6, min(w, h) // 3)))
@@ -110,7 +113,7 @@ def _clutter(rng, img: np.ndarray, w: int, h: int) -> np.ndarray:
             cv2.rectangle(layer, (x, y), (x + lw, y + lh), (225, 225, 220), -1)
             for k in range(y + 3, y + lh - 2, 5):
                 cv2.line(layer, (x + 3, k), (x + 3 + int(rng.integers(lw // 3, lw)) - 6, k), (40, 40, 40), 1)
-    sigma = float(rng.choice([0.0, 0.0, 1.0, 3.0]))
+    sigma = float(rng.choice([0.7, 1.5, 3.0, 6.0]))
     return cv2.GaussianBlur(layer, (0, 0), sigma) if sigma > 0 else layer
 
 

@@ -78,7 +78,8 @@ class DialSpec:
         """(value, template point) at every major and minor tick, on the scale radius."""
         fracs = self.major_fractions()
         out = []
-        sub = max(self.minor_per_major, 1)
+        # Non-linear scales get dense points so that interpolating between neighbours (Eq. 2) stays exact.
+        sub = max(self.minor_per_major, 1) if self.exponent == 1.0 else max(self.minor_per_major, 20)
         for i, f in enumerate(fracs):
             out.append((float(self.values[i]), self.point(self.start + self.sweep * f, self.radius)))
             if i + 1 < len(fracs):
@@ -205,6 +206,8 @@ def _dial(rng, family: str, pivot, radius: float, face, ink, small: bool, half_l
         sweep = float(rng.choice([90, 120, 180, 240, 270, 270, 270, 300, 330, rng.uniform(60, 330)]))
         start = -sweep / 2 + float(rng.choice([0, 0, 0, rng.uniform(-60, 60)]))
     values, minor = _scale_values(rng)
+    if family == "window" or sweep < 100:  # short arcs carry few numbered ticks
+        values = values[: int(rng.integers(3, 6)) + 1]
     if family == "water":
         values, minor = tuple(float(v) for v in range(11)), int(rng.choice([0, 1, 2, 5]))
     exponent = 1.0 if rng.random() < 0.85 or family == "water" else float(rng.uniform(0.6, 1.6))
