@@ -364,7 +364,8 @@ class HomographyMatcher:
     background never votes (Sec. III-A). Matching is guided: a template keypoint may only pair with
     image keypoints within `guide_radius` × patch size of where the box-to-box map puts it (None:
     unguided); the ratio test then runs among those. A result that folds, mirrors or blows up the
-    template box is rejected as degenerate rather than used. Defaults were tuned on Pointer-Synth
+    template box, or whose view of the template meter fills the image box with an IoU below
+    `min_box_iou` (`box_agreement`), is rejected as degenerate rather than used. Defaults were tuned on Pointer-Synth
     train meters (docs/sections/reading.md).
     """
 
@@ -375,6 +376,7 @@ class HomographyMatcher:
     ransac_threshold: float = 3.0
     guide_radius: float | None = 0.15
     contrast_threshold: float = 0.02
+    min_box_iou: float = 0.75
     min_matches: int = 12
     min_inliers: int = 10
     box_margin: float = 0.05
@@ -442,9 +444,37 @@ class HomographyMatcher:
             return HomographyResult(None, NO_HOMOGRAPHY, n_matches=n_good, n_inliers=n_inliers)
         full = np.linalg.inv(_as_3x3(i_affine)) @ h_patch @ _as_3x3(t_affine)
         full = full / full[2, 2]
-        if not plausible_homography(full, template_box, image_box, self.max_area_ratio):
+        if not plausible_homography(full, template_box, image_box, self.max_area_ratio) or \
+                box_agreement(full, template_box, image_box) < self.min_box_iou:
             return HomographyResult(None, DEGENERATE_HOMOGRAPHY, n_matches=n_good, n_inliers=n_inliers)
         return HomographyResult(full / full[2, 2], "", n_matches=n_good, n_inliers=n_inliers)
+
+
+def _iou(a: np.ndarray, b: np.ndarray) -> float:
+    """IoU of two boxes given as (x0, y0, x1, y1)."""
+    w = max(0.0, min(a[2], b[2]) - max(a[0], b[0]))
+    h = max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
+    inter = w * h
+    union = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter
+    return float(inter / union) if union > 0 else 0.0
+
+
+def box_agreement(homography: np.ndarray, template_box: Box, image_box: Box) -> float:
+    """How well the template meter, seen through `homography`, fills the image meter box (IoU, 0…1).
+
+    The plate is either the template box (square and window meters) or the ellipse inscribed in it
+    (round meters); the better of the two projected outlines' boxes is compared with the image box.
+    """
+    x, y, w, h = template_box
+    t = np.linspace(0.0, 2.0 * np.pi, 64, endpoint=False)
+    ellipse = np.stack([x + w / 2 * (1 + np.cos(t)), y + h / 2 * (1 + np.sin(t))], axis=1)
+    corners = np.array([(x, y), (x + w, y), (x + w, y + h), (x, y + h)], dtype=np.float64)
+    target = np.array([image_box[0], image_box[1], image_box[0] + image_box[2], image_box[1] + image_box[3]])
+    best = 0.0
+    for outline in (ellipse, corners):
+        q = project_points(homography, outline)
+        best = max(best, _iou(np.r_[q.min(axis=0), q.max(axis=0)], target))
+    return best
 
 
 def plausible_homography(homography: np.ndarray, template_box: Box, image_box: Box,

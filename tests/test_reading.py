@@ -450,3 +450,14 @@ def test_truth_join_errors_name_the_file(dataset, tmp_path):
     (broken / "extras.json").write_text(json.dumps(extras))
     with pytest.raises(DatasetError, match="extras.json: image 'raw_2.jpg' \\(id 2\\): meter #0: box"):
         read_split(broken, "test", oracle_pointers=True, oracle_homography=True, progress=False)
+
+
+def test_box_agreement_is_one_for_the_true_view_and_low_for_a_shifted_one():
+    from benchmark.reading import box_agreement
+
+    h = np.array([[0.5, 0.0, 100.0], [0.0, 0.5, 50.0], [0.0, 0.0, 1.0]])
+    t_box = (20.0, 20.0, 360.0, 360.0)
+    i_box = (110.0, 60.0, 180.0, 180.0)
+    assert box_agreement(h, t_box, i_box) == pytest.approx(1.0)
+    shifted = np.array([[0.5, 0.0, 190.0], [0.0, 0.5, 50.0], [0.0, 0.0, 1.0]])
+    assert box_agreement(shifted, t_box, i_box) < 0.5
