@@ -4,7 +4,9 @@ A template is a frontal image of a meter type (or of a checkpoint) with meter bo
 scale points and their values. Reading one meter: pair its box with a template box (Hungarian on
 centre distance), find the template → image homography by keypoint matching inside the two patches,
 project the scale points into the image (Eq. 1), cut each pointer's ray with the scale polyline of the
-nearest dial and interpolate the value along the crossed segment (Eq. 2).
+nearest dial and interpolate the value along the crossed segment (Eq. 2; optionally by angle on the
+dial's circle, in the template frame). `read_split` runs this on a dataset whose true readings are
+known (Pointer-Synth's extras.json) and `reading_metrics` scores it; `python -m benchmark.read` is the CLI.
 
 Points are continuous image coordinates (pixel (i, j) covers [i, i+1) × [j, j+1)); homographies are
 3 × 3 float64 matrices acting on such points.
@@ -19,9 +21,8 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import cv2
 import numpy as np
-from scipy.optimize import linear_sum_assignment
-
 import pandas as pd
+from scipy.optimize import linear_sum_assignment
 from tqdm import tqdm
 
 from benchmark.geometry import apply_affine, patch_affine, warp_patch
@@ -590,9 +591,13 @@ def _via2_entries(path: Path, metadata: Any) -> Iterable[tuple[str, dict, list]]
 
 
 def _via3_entries(path: Path, data: dict) -> Iterable[tuple[str, dict, list]]:
-    names = {str(k): str(a.get("aname", k)) for k, a in (data.get("attribute") or {}).items()}
-    files = {str(k): f for k, f in data["file"].items()}
-    view_image = {str(v): files[str(view["fid_list"][0])]["fname"] for v, view in data["view"].items()}
+    try:
+        names = {str(k): str(a.get("aname", k)) for k, a in (data.get("attribute") or {}).items()}
+        files = {str(k): f for k, f in data["file"].items()}
+        view_image = {str(v): files[str(view["fid_list"][0])]["fname"] for v, view in data["view"].items()}
+    except (AttributeError, KeyError, IndexError, TypeError) as e:
+        raise DatasetError(f"{path}: malformed VIA 3 project: 'attribute', 'file' and 'view' must be objects "
+                           f"and each view must show a file ({e!r})") from None
     entries: dict[str, tuple[dict, list]] = {v: ({}, []) for v in view_image}
     for mid, m in data["metadata"].items():
         vid = str(m.get("vid"))
@@ -624,6 +629,11 @@ def _number(value: Any, ctx: str, field: str) -> float:
     if not np.isfinite(number):
         raise DatasetError(f"{ctx}: field '{field}' must be a finite number, got {value!r}")
     return number
+
+
+def _dial_order(name: str) -> tuple:
+    """Dials named 0, 1, 2 … in numeric order (Pointer-Synth's dial indices), other names after, by name."""
+    return (0, int(name), "") if name.isdigit() else (1, 0, name)
 
 
 def _template(path: Path, image: str, file_attributes: Mapping, regions: list) -> Template:
@@ -662,7 +672,7 @@ def _template(path: Path, image: str, file_attributes: Mapping, regions: list) -
         if not by_dial:
             raise DatasetError(f"{path}: image '{image}': meter box #{k} of template '{name}' has no scale points")
         scales = []
-        for dial, labelled in sorted(by_dial.items()):
+        for dial, labelled in sorted(by_dial.items(), key=lambda kv: _dial_order(kv[0])):
             try:
                 scales.append(Scale.from_unordered([p for p, _ in labelled], [v for _, v in labelled], dial))
             except ValueError as e:
