@@ -64,8 +64,8 @@ def glass(rng, face: np.ndarray, plate_mask: np.ndarray, centre, radius: float) 
 def camera_pipeline() -> A.Compose:
     """Photometric camera effects (no geometry: labels come exactly from the homography)."""
     return A.Compose([
-        A.OneOf([A.RandomBrightnessContrast(brightness_limit=(-0.45, 0.35), contrast_limit=(-0.4, 0.25)),
-                 A.RandomGamma(gamma_limit=(50, 220))], p=0.8),
+        A.OneOf([A.RandomBrightnessContrast(brightness_limit=(-0.35, 0.3), contrast_limit=(-0.35, 0.25)),
+                 A.RandomGamma(gamma_limit=(60, 180))], p=0.8),
         A.OneOf([A.RGBShift(r_shift_limit=25, g_shift_limit=20, b_shift_limit=25),
                  A.HueSaturationValue(hue_shift_limit=8, sat_shift_limit=30, val_shift_limit=15)], p=0.6),
         A.OneOf([A.GaussianBlur(blur_limit=(3, 9)), A.MotionBlur(blur_limit=(3, 13)),

@@ -180,9 +180,13 @@ def composite(image: np.ndarray, rgb: np.ndarray, alpha: np.ndarray, h: np.ndarr
     warped = cv2.warpPerspective(rgb, m, size, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
     a = cv2.warpPerspective(alpha, m, size, flags=cv2.INTER_LINEAR).astype(np.float32)[..., None] / 255.0
     roi = image[y0:y1, x0:x1].astype(np.float32)
+    # The soft shadow cast behind the meter, computed at quarter resolution (it is smooth anyway).
     sh_off = rng.normal(0, 0.04, 2) * max(size)
-    sh = cv2.warpAffine(a[..., 0], np.float32([[1, 0, sh_off[0]], [0, 1, sh_off[1]]]), size)
-    sh = cv2.GaussianBlur(sh, (0, 0), max(1.0, 0.03 * max(size)))[..., None]
+    q = 4 if min(size) >= 64 else 1
+    small = cv2.resize(a[..., 0], (max(1, size[0] // q), max(1, size[1] // q)), interpolation=cv2.INTER_AREA)
+    small = cv2.warpAffine(small, np.float32([[1, 0, sh_off[0] / q], [0, 1, sh_off[1] / q]]), small.shape[::-1])
+    small = cv2.GaussianBlur(small, (0, 0), max(0.5, 0.03 * max(size) / q))
+    sh = cv2.resize(small, size, interpolation=cv2.INTER_LINEAR)[..., None]
     roi *= 1 - rng.uniform(0.2, 0.6) * sh
     roi = roi * (1 - a) + warped * (a * gain[y0:y1, x0:x1])
     image[y0:y1, x0:x1] = np.clip(roi, 0, 255).astype(np.uint8)
