@@ -31,7 +31,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--interpolation", default="chord", choices=("chord", "arc"),
                         help="chord: the paper's Eq. 2 between scale points (default); arc: by angle on the "
                              "circle through a round scale's points, in the template frame")
-    parser.add_argument("--detector", default="sift", choices=("sift", "orb"), help="keypoints for matching")
+    parser.add_argument("--detector", default="sift+orb", choices=("sift+orb", "sift", "orb"),
+                        help="keypoints for matching; sift+orb tries ORB where SIFT fails (default)")
     parser.add_argument("--checkpoint", type=Path, help="model weights for methods that take them (vdn)")
     parser.add_argument("--device", help="cpu or cuda (methods that use torch)")
     parser.add_argument("--batch-size", type=int, default=16, help="patches per method call (default 16)")

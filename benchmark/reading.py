@@ -322,6 +322,9 @@ class HomographyResult:
         return self.homography is not None
 
 
+DETECTORS = ("sift", "orb")
+
+
 def _box_to_box(t_affine, template_box: Box, i_affine, image_box: Box, points: np.ndarray) -> np.ndarray:
     """Template patch points where the axis-aligned map of the template box onto the image box puts them."""
     def corners(affine, box):
@@ -358,7 +361,7 @@ def _box_mask(size: int, affine: np.ndarray, bbox: Box, grow: float) -> np.ndarr
 
 @dataclass
 class HomographyMatcher:
-    """Template patch → image patch homography: SIFT (or ORB) keypoints, Lowe's ratio test, RANSAC.
+    """Template patch → image patch homography: SIFT (then ORB) keypoints, Lowe's ratio test, RANSAC.
 
     Both meters are cut with the suite's patch protocol (`benchmark.geometry.patch_affine`) at
     `patch_size` pixels and matched only inside their boxes (grown by `box_margin`), so the
@@ -370,7 +373,7 @@ class HomographyMatcher:
     train meters (docs/sections/reading.md).
     """
 
-    detector: str = "sift"
+    detector: str = "sift+orb"
     patch_size: int = 384
     max_features: int = 4000
     ratio: float = 0.9
@@ -382,26 +385,27 @@ class HomographyMatcher:
     min_inliers: int = 10
     box_margin: float = 0.05
     max_area_ratio: float = 8.0
-    _features: object = field(default=None, init=False, repr=False)
-    _norm: int = field(default=cv2.NORM_L2, init=False, repr=False)
+    _extractors: list = field(default_factory=list, init=False, repr=False)
     _cache: dict = field(default_factory=dict, init=False, repr=False)
 
     def __post_init__(self):
-        if self.detector == "sift":
-            self._features = cv2.SIFT_create(nfeatures=self.max_features, contrastThreshold=self.contrast_threshold)
-            self._norm = cv2.NORM_L2
-        elif self.detector == "orb":
-            self._features = cv2.ORB_create(nfeatures=self.max_features)
-            self._norm = cv2.NORM_HAMMING
-        else:
-            raise ValueError(f"keypoint detector {self.detector!r}: expected 'sift' or 'orb'")
+        names = self.detector.split("+")
+        if not names or any(n not in DETECTORS for n in names):
+            raise ValueError(f"keypoint detector {self.detector!r}: expected one of {', '.join(DETECTORS)} "
+                             "or a fallback chain such as 'sift+orb'")
+        for name in names:
+            if name == "sift":
+                features = cv2.SIFT_create(nfeatures=self.max_features, contrastThreshold=self.contrast_threshold)
+                self._extractors.append((name, features, cv2.NORM_L2))
+            else:
+                self._extractors.append((name, cv2.ORB_create(nfeatures=self.max_features), cv2.NORM_HAMMING))
 
-    def _describe(self, image: np.ndarray, bbox: Box):
+    def _describe(self, features, image: np.ndarray, bbox: Box):
         affine = patch_affine(bbox, self.patch_size)
         patch = warp_patch(image, affine, self.patch_size)
         gray = cv2.cvtColor(patch, cv2.COLOR_BGR2GRAY) if patch.ndim == 3 else patch
         mask = _box_mask(self.patch_size, affine, bbox, self.box_margin)
-        keypoints, descriptors = self._features.detectAndCompute(gray, mask)
+        keypoints, descriptors = features.detectAndCompute(gray, mask)
         # OpenCV keypoints sit on pixel centres at integers; the suite's points at i + 0.5.
         points = np.array([k.pt for k in keypoints], dtype=np.float64).reshape(-1, 2) + 0.5
         return affine, points, descriptors
@@ -410,19 +414,31 @@ class HomographyMatcher:
               template_key: object = None) -> HomographyResult:
         """The homography mapping template pixels to image pixels of one meter, or a failure reason.
 
-        A hashable `template_key` lets the template's keypoints be computed once and reused.
+        With a fallback chain ('sift+orb') the next detector is tried when one fails; the reason
+        reported is the first detector's. A hashable `template_key` lets the template's keypoints be
+        computed once and reused.
         """
-        if template_key is None:
-            t_affine, t_pts, t_desc = self._describe(template_image, template_box)
-        else:
-            key = (template_key, tuple(template_box))
-            if key not in self._cache:
-                self._cache[key] = self._describe(template_image, template_box)
-            t_affine, t_pts, t_desc = self._cache[key]
-        i_affine, i_pts, i_desc = self._describe(image, image_box)
+        first = None
+        for name, features, norm in self._extractors:
+            if template_key is None:
+                described = self._describe(features, template_image, template_box)
+            else:
+                key = (name, template_key, tuple(template_box))
+                if key not in self._cache:
+                    self._cache[key] = self._describe(features, template_image, template_box)
+                described = self._cache[key]
+            result = self._match(described, self._describe(features, image, image_box), norm,
+                                 template_box, image_box)
+            if result.ok:
+                return result
+            first = first or result
+        return first
+
+    def _match(self, template, image, norm: int, template_box: Box, image_box: Box) -> HomographyResult:
+        (t_affine, t_pts, t_desc), (i_affine, i_pts, i_desc) = template, image
         if t_desc is None or i_desc is None or len(t_pts) < 2 or len(i_pts) < 2:
             return HomographyResult(None, FEW_KEYPOINTS)
-        distance = _descriptor_distances(t_desc, i_desc, self._norm)
+        distance = _descriptor_distances(t_desc, i_desc, norm)
         if self.guide_radius is not None:
             # The two boxes frame the same dial: a template keypoint may only match image keypoints near
             # where the box-to-box map puts it, which keeps repeated ticks and numerals apart.
@@ -437,9 +453,7 @@ class HomographyMatcher:
         n_good = int(keep.sum())
         if n_good < self.min_matches:
             return HomographyResult(None, FEW_MATCHES, n_matches=n_good)
-        src = t_pts[keep]
-        dst = i_pts[order[keep, 0]]
-        h_patch, inliers = cv2.findHomography(src, dst, cv2.RANSAC, self.ransac_threshold)
+        h_patch, inliers = cv2.findHomography(t_pts[keep], i_pts[order[keep, 0]], cv2.RANSAC, self.ransac_threshold)
         n_inliers = int(inliers.sum()) if inliers is not None else 0
         if h_patch is None or n_inliers < self.min_inliers:
             return HomographyResult(None, NO_HOMOGRAPHY, n_matches=n_good, n_inliers=n_inliers)
@@ -448,7 +462,7 @@ class HomographyMatcher:
         if not plausible_homography(full, template_box, image_box, self.max_area_ratio) or \
                 box_agreement(full, template_box, image_box) < self.min_box_iou:
             return HomographyResult(None, DEGENERATE_HOMOGRAPHY, n_matches=n_good, n_inliers=n_inliers)
-        return HomographyResult(full / full[2, 2], "", n_matches=n_good, n_inliers=n_inliers)
+        return HomographyResult(full, "", n_matches=n_good, n_inliers=n_inliers)
 
 
 def _iou(a: np.ndarray, b: np.ndarray) -> float:
@@ -992,7 +1006,7 @@ def metrics_frame(metrics: Mapping[str, Any], label: str) -> pd.DataFrame:
 def run_reading(method: str | None = None, data: str | Path | None = None, split: str = "test", *,
                 oracle_pointers: bool = False, oracle_homography: bool = False, out: str | Path | None = None,
                 checkpoint: str | Path | None = None, device: str | None = None, batch_size: int = 16,
-                detector: str = "sift", interpolation: str = "chord", limit: int | None = None,
+                detector: str = "sift+orb", interpolation: str = "chord", limit: int | None = None,
                 force: bool = False, progress: bool = True) -> tuple[pd.DataFrame, dict, Path]:
     """The reading benchmark of one configuration: rows and metrics, written to `out` atomically."""
     from benchmark.method import load_method

@@ -166,7 +166,8 @@ def _to_opencv_h(h):
     return np.linalg.inv(shift) @ h @ shift
 
 
-def test_homography_is_recovered_from_a_known_synthetic_warp():
+@pytest.mark.parametrize("detector", ["sift", "orb", "sift+orb"])
+def test_homography_is_recovered_from_a_known_synthetic_warp(detector):
     template = _dial_template()
     t_box = (20.0, 20.0, 360.0, 360.0)
     truth = np.array([[0.55, 0.12, 300.0], [-0.08, 0.6, 180.0], [2.5e-4, 1.5e-4, 1.0]])
@@ -178,12 +179,19 @@ def test_homography_is_recovered_from_a_known_synthetic_warp():
     corners = project_points(truth, [(20, 20), (380, 20), (380, 380), (20, 380)])
     x0, y0 = corners.min(axis=0)
     x1, y1 = corners.max(axis=0)
-    result = HomographyMatcher().match(template, t_box, warped, (x0, y0, x1 - x0, y1 - y0))
+    result = HomographyMatcher(detector=detector).match(template, t_box, warped, (x0, y0, x1 - x0, y1 - y0))
     assert result.ok, result.reason
     scale_points = _arc_scale(np.arange(11), centre=(200.0, 200.0), radius=150.0).points
     error = np.hypot(*(project_points(result.homography, scale_points) - project_points(truth, scale_points)).T)
     assert error.max() < 1.0, error
     assert result.n_inliers >= 20
+
+
+def test_unknown_detector_is_refused():
+    with pytest.raises(ValueError, match="keypoint detector 'surf'"):
+        HomographyMatcher(detector="surf")
+    with pytest.raises(ValueError):
+        HomographyMatcher(detector="sift+")
 
 
 def test_homography_failures_are_reported_not_replaced():
