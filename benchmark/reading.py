@@ -740,6 +740,9 @@ def load_truth(root: str | Path, records: Sequence[ImageRecord]) -> dict[tuple[i
     """
     root = Path(root)
     extras_path, meta_path = root / EXTRAS_FILE, root / "meta.json"
+    if not extras_path.is_file():
+        raise DatasetError(f"{extras_path}: file not found; the reading benchmark needs the true readings "
+                           "that `python -m pointer10k make-synthetic` writes there")
     extras = read_json(extras_path)
     entries = extras.get("images") if isinstance(extras, dict) else extras
     if not isinstance(entries, list):

@@ -469,3 +469,13 @@ def test_box_agreement_is_one_for_the_true_view_and_low_for_a_shifted_one():
     assert box_agreement(h, t_box, i_box) == pytest.approx(1.0)
     shifted = np.array([[0.5, 0.0, 190.0], [0.0, 0.5, 50.0], [0.0, 0.0, 1.0]])
     assert box_agreement(shifted, t_box, i_box) < 0.5
+
+
+def test_a_dataset_without_true_readings_is_refused_with_a_clear_message(dataset, tmp_path):
+    import shutil
+
+    bare = tmp_path / "bare"
+    shutil.copytree(dataset, bare)
+    (bare / "extras.json").unlink()
+    with pytest.raises(DatasetError, match="extras.json: file not found; the reading benchmark needs"):
+        read_split(bare, "test", oracle_pointers=True, oracle_homography=True, progress=False)
