@@ -41,6 +41,7 @@ FEW_KEYPOINTS = "few_keypoints"        # template or image patch has too few key
 FEW_MATCHES = "few_matches"            # too few matches survive the ratio test
 NO_HOMOGRAPHY = "no_homography"        # RANSAC found no model with enough inliers
 DEGENERATE_HOMOGRAPHY = "degenerate_homography"  # the model folds, flips or collapses the meter box
+FAILURES = (OUT_OF_RANGE, NO_POINTER, NO_TEMPLATE, FEW_KEYPOINTS, FEW_MATCHES, NO_HOMOGRAPHY, DEGENERATE_HOMOGRAPHY)
 
 # The ray starts this fraction of the scale's extent (diagonal of its points' box) behind the tip when
 # the tail is unknown: a tip drawn just beyond the scale still crosses it, while the far side of a

@@ -479,3 +479,22 @@ def test_a_dataset_without_true_readings_is_refused_with_a_clear_message(dataset
     (bare / "extras.json").unlink()
     with pytest.raises(DatasetError, match="extras.json: file not found; the reading benchmark needs"):
         read_split(bare, "test", oracle_pointers=True, oracle_homography=True, progress=False)
+
+
+@pytest.mark.slow
+def test_pointer_synth_extras_and_templates_read_back_with_both_oracles(tmp_path):
+    """End to end on the generator's own output: its extras join the built COCO and Eq. 2 reads them."""
+    from benchmark.reading import FAILURES
+    from pointer10k.synth import make_synthetic
+
+    root = make_synthetic(tmp_path / "synth", n_images=12, seed=3, types="144,127,40,235,92,108", workers=1,
+                          progress=False)
+    for split in ("train", "val", "test"):
+        chord = read_split(root, split, oracle_pointers=True, oracle_homography=True, progress=False)
+        arc = read_split(root, split, oracle_pointers=True, oracle_homography=True, interpolation="arc",
+                         progress=False)
+        assert len(chord) > 0 and chord["failure"].eq("").all() and arc["failure"].eq("").all()
+        assert chord["error_pct"].abs().max() < 1.0   # type 144: 4 chords over 270° (see the docs)
+        assert arc["error_pct"].abs().max() < 0.5
+        matched = read_split(root, split, oracle_pointers=True, progress=False)
+        assert set(matched["failure"]) <= {""} | set(FAILURES)
