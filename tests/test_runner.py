@@ -57,7 +57,7 @@ def test_hough_end_to_end_writes_a_complete_run_folder(tiny, tmp_path):
 
 
 def test_vdn_end_to_end_with_a_tiny_checkpoint(tiny, tmp_path):
-    vdn = pytest.importorskip("baselines.vdn.method")
+    pytest.importorskip("baselines.vdn.method")
     checkpoint = _tiny_vdn_checkpoint(tmp_path)
     out = tmp_path / "vdn"
     result = run("vdn", tiny, "test", checkpoint=checkpoint, out=out, batch_size=4, progress=False)
@@ -66,7 +66,7 @@ def test_vdn_end_to_end_with_a_tiny_checkpoint(tiny, tmp_path):
     assert timing["model_size_mb"] > 0 and timing["batch_size"] == 4 and timing["device"].startswith("cpu")
     assert result.metrics["n_pointers"] > 0
     assert isinstance(result.metrics["oks"]["AP"], float)
-    assert vdn.VDNMethod is not None
+    assert timing["method"] == "vdn-test-tiny"  # the checkpoint's config named the method
 
 
 def _tiny_vdn_checkpoint(tmp_path: Path) -> Path:
