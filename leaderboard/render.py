@@ -180,14 +180,15 @@ body { font: 14px/1.45 system-ui, -apple-system, "Segoe UI", sans-serif; margin:
 h1 { font-size: 1.6em; } h2 { font-size: 1.25em; margin-top: 2em; }
 p.meta { color: #555; margin-top: -0.5em; } code { font-size: 0.92em; }
 table.board { border-collapse: collapse; width: 100%; margin: 0.5em 0 1em; }
-table.board th, table.board td { padding: 4px 8px; border-bottom: 1px solid #ddd; text-align: left; }
+table.board th, table.board td { padding: 4px 8px; border-bottom: 1px solid #ddd; text-align: left;
+                                 white-space: nowrap; }
 table.board td.num, table.board th.num { text-align: right; font-variant-numeric: tabular-nums; }
 table.board th { cursor: pointer; user-select: none; background: #f4f5f7; position: sticky; top: 0; }
 table.board th:hover { background: #e6e8eb; }
 table.board th[aria-sort=ascending]::after { content: " ▲"; font-size: 0.75em; }
 table.board th[aria-sort=descending]::after { content: " ▼"; font-size: 0.75em; }
 table.board tbody tr:hover { background: #fafbfc; }
-td.notes { color: #555; max-width: 24em; }
+td.notes { color: #555; min-width: 16em; white-space: normal; }
 figure { margin: 1em 0; } figure img { max-width: 100%; height: auto; }
 figcaption { color: #555; }
 """
