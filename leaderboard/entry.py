@@ -166,9 +166,21 @@ def validate_entry(entry: Any, where: str = "<entry>") -> dict[str, Any]:
     for field, value in _numbers(entry):
         if not math.isfinite(value):
             raise EntryError(f"{where}: field {field}: {value} is not a finite number")
+    check_timing_numbers(entry["timing"] or {}, where, "timing/")
     if entry["slug"] != slugify(entry["name"]):
         raise EntryError(f"{where}: field slug: {entry['slug']!r} is not the slug of name {entry['name']!r}")
     return entry
+
+
+def check_timing_numbers(timing: Mapping[str, Any], where: str, prefix: str = "") -> None:
+    """The rate (`<unit>_per_s`) and `model_size_mb` the board shows must be positive numbers or absent."""
+    unit = timing.get("unit", "patches")
+    if not isinstance(unit, str) or not re.fullmatch(r"[a-z]+", unit):
+        raise EntryError(f"{where}: field {prefix}unit: must be a lower-case word such as 'patches', got {unit!r}")
+    for key in (f"{unit}_per_s", "model_size_mb"):
+        value = timing.get(key)
+        if value is not None and (isinstance(value, bool) or not isinstance(value, (int, float)) or value <= 0):
+            raise EntryError(f"{where}: field {prefix}{key}: must be a positive number or null, got {value!r}")
 
 
 def entry_path(slug: str, entries_dir: str | Path = ENTRIES_DIR) -> Path:

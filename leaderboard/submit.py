@@ -25,7 +25,7 @@ from pointer10k.protocol import PROTOCOL_VERSION, canonical_split
 
 from .entry import (
     ENTRIES_DIR, ENTRY_FORMAT, ENTRY_VERSION, MAX_NOTES_LENGTH, DatasetIdentity, EntryError,
-    dataset_identity, entry_path, load_entries, slugify, validate_entry, verify_content_hash,
+    check_timing_numbers, dataset_identity, entry_path, load_entries, slugify, validate_entry, verify_content_hash,
 )
 
 log = logging.getLogger(__name__)
@@ -125,11 +125,7 @@ def read_timing(source: str | Path | Mapping) -> dict[str, Any]:
         raise EntryError(f"{where}: expected a JSON object")
     flat: dict[str, Any] = {}
     _flatten({k: v for k, v in timing.items() if k not in TIMING_DROPPED}, "", flat, where)
-    unit = flat.get("unit")
-    if unit is not None:
-        rate = flat.get(f"{unit}_per_s")
-        if rate is not None and not (isinstance(rate, (int, float)) and rate > 0):
-            raise EntryError(f"{where}: field {unit}_per_s: must be a positive number, got {rate!r}")
+    check_timing_numbers(flat, where)
     return flat
 
 

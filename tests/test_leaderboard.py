@@ -84,6 +84,8 @@ def test_entry_validation_names_the_field():
         validate_entry(nan)
     with pytest.raises(EntryError, match="slug"):
         validate_entry({**entry, "slug": "other"})
+    with pytest.raises(EntryError, match="timing/patches_per_s: must be a positive number"):
+        validate_entry({**entry, "timing": {"patches_per_s": "fast"}})
 
 
 def test_load_entries_refuses_a_file_not_named_after_its_slug(tmp_path):
@@ -342,6 +344,8 @@ def test_other_refusals_name_the_problem(tiny, tmp_path):
         lb_submit.submit(_predictions(), "P", tiny, entries_dir=entries, timing={"perturbation": "scale=0.5"})
     with pytest.raises(EntryError, match="n_images.*2 images.*3"):
         lb_submit.submit(_predictions(), "L", tiny, entries_dir=entries, timing={"n_images": 2})
+    with pytest.raises(EntryError, match="timing.*model_size_mb: must be a positive number"):
+        lb_submit.submit(_predictions(), "S", tiny, entries_dir=entries, timing={"model_size_mb": -1})
     with pytest.raises(EntryError, match="meta.json: not found"):
         lb_submit.submit(_predictions(), "M", tmp_path / "nowhere", entries_dir=entries)
     assert not entries.exists() or not any(entries.iterdir())
