@@ -58,6 +58,7 @@ def atomic_write_bytes(path: str | Path, data: bytes, force: bool = False) -> Pa
     created = _make_parents(path)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
+        os.chmod(tmp, 0o666 & ~current_umask())  # mkstemp makes 0600; give what open() would
         with os.fdopen(fd, "wb") as f:
             f.write(data)
             f.flush()
@@ -69,6 +70,13 @@ def atomic_write_bytes(path: str | Path, data: bytes, force: bool = False) -> Pa
         _remove_empty(created)
         raise
     return path
+
+
+def current_umask() -> int:
+    """The process umask (reading it means setting it, so it is set straight back)."""
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
 
 
 def atomic_write_text(path: str | Path, text: str, force: bool = False) -> Path:
@@ -96,6 +104,7 @@ def atomic_output_dir(path: str | Path, force: bool = False) -> Iterator[Path]:
     created = _make_parents(path)
     tmp = Path(tempfile.mkdtemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp"))
     try:
+        os.chmod(tmp, 0o777 & ~current_umask())  # mkdtemp makes 0700; give what mkdir() would
         yield tmp
         old = None
         if path.exists() or path.is_symlink():

@@ -176,6 +176,18 @@ def test_atomic_write_json_refuses_and_leaves_no_temp(tmp_path):
     assert [p.name for p in Path(tmp_path).iterdir()] == ["a.json"]
 
 
+def test_atomic_outputs_get_the_permissions_open_and_mkdir_would_give(tmp_path):
+    old = os.umask(0o022)
+    try:
+        path = fileio.atomic_write_text(tmp_path / "a.txt", "x")
+        with fileio.atomic_output_dir(tmp_path / "out") as tmp:
+            (tmp / "f").write_text("y")
+    finally:
+        os.umask(old)
+    assert path.stat().st_mode & 0o777 == 0o644
+    assert (tmp_path / "out").stat().st_mode & 0o777 == 0o755
+
+
 def test_pycocotools_reads_the_built_annotations(built):
     import contextlib
     import io
