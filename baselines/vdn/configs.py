@@ -61,7 +61,7 @@ CONFIGS: dict[str, VDNConfig] = {c.name: c for c in (
     VDNConfig("vdn_r50_384", "resnet50"),
     VDNConfig("vdn_res2net50_384", "res2net50_26w_4s"),
     # CPU default, sized in docs/sections/vdn.md from the measured step throughput on 2 cores.
-    VDNConfig("vdn_r18_256", "resnet18", input_size=256, epochs=8, batch_size=16, val_every=3),
+    VDNConfig("vdn_r18_256", "resnet18", input_size=256, epochs=10, batch_size=16, val_every=3),
 )}
 
 
