@@ -39,7 +39,7 @@ class HoughParams:
     circle_min_frac: float = 0.25
     circle_max_frac: float = 0.5
     circle_centre_tol_frac: float = 0.1
-    circle_quality: float = 0.8
+    circle_quality: float = 0.9
     # Hub circles (the spindle cap, anywhere in the analysed disc) are further centre hypotheses.
     hub_min_frac: float = 0.015
     hub_max_frac: float = 0.08
