@@ -16,8 +16,8 @@ import cv2
 import numpy as np
 
 from baselines.hough import HoughMethod
-from benchmark.geometry import patch_affine, warp_patch
-from pointer10k.groundtruth import load_split, split_paths
+from benchmark.patches import image_patches
+from pointer10k.groundtruth import load_split
 
 
 def rendered_patches(count: int, size: int, seed: int) -> np.ndarray:
@@ -46,19 +46,15 @@ def rendered_patches(count: int, size: int, seed: int) -> np.ndarray:
 
 def dataset_patches(root: Path, split: str, count: int, size: int) -> np.ndarray:
     """The first `count` meter patches of a COCO pointer dataset, made with the suite's patch protocol."""
-    _, image_dir = split_paths(root, split)
+    records, image_dir = load_split(root, split)
     out = []
-    for record in load_split(root, split):
-        image = cv2.imread(str(image_dir / record.file_name), cv2.IMREAD_COLOR)
-        if image is None:
-            raise SystemExit(f"cannot read image {image_dir / record.file_name}")
-        for meter in record.meters:
-            out.append(warp_patch(image, patch_affine(meter.bbox, size), size))
-            if len(out) == count:
-                return np.stack(out)
+    for record in records:
+        out += [p.pixels for p in image_patches(image_dir, record, size)]
+        if len(out) >= count:
+            break
     if not out:
         raise SystemExit(f"no meters in {root} split {split}")
-    return np.stack(out)
+    return np.stack(out[:count])
 
 
 def main(argv: list[str] | None = None) -> None:

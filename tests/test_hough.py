@@ -10,7 +10,7 @@ import pytest
 
 from baselines.hough import HoughMethod, HoughParams
 from baselines.hough.lines import refine_segment, select_pointers, PointerLine
-from benchmark.geometry import apply_affine, apply_linear, invert_affine, patch_affine, to_opencv, warp_patch
+from benchmark.geometry import apply_affine, apply_linear, invert_affine, patch_affine, warp_patch
 from benchmark.method import load_method
 
 SIZE = 256
