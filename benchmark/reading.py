@@ -962,6 +962,9 @@ def _method_candidates(method, records: Sequence[ImageRecord], image_dir: Path, 
     boxes = {r.id: r.meters for r in records}
     out: dict[tuple[int, int], list[Candidate]] = {}
     for p in inference.predictions:
+        if not (np.isfinite([*p.tip, *p.direction]).all() and np.hypot(*p.direction) > 0):
+            log.warning("image %d: a pointer without a usable tip or direction is ignored", p.image_id)
+            continue
         meter_id = p.meter_id
         if meter_id is None:  # a whole-image method that did not say: the smallest box holding the tip
             inside = [m for m in boxes[p.image_id] if m.bbox[0] <= p.tip[0] <= m.bbox[0] + m.bbox[2]

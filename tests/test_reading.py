@@ -419,7 +419,8 @@ def test_method_pointers_are_paired_by_tip_and_missing_ones_reported(dataset):
         tip, tail = project_points(h, _tip_tail(v))
         found.append((tip, tip - tail, 0.9))
     spurious = (found[0][0] + 40.0, found[0][1], 0.1)  # lowest score: dropped by the top-k rule
-    method = FixedPointers({1: [found[1], spurious, found[0]], 2: []})
+    broken = (found[0][0], (0.0, 0.0), 0.99)  # no direction: ignored, not a crash
+    method = FixedPointers({1: [found[1], spurious, found[0], broken], 2: []})
     rows = read_split(dataset, "test", method, oracle_homography=True, progress=False)
     assert rows.loc[rows.image_id == 1, "error_pct"].abs().max() < 0.1
     assert list(rows.loc[rows.image_id != 1, "failure"]) == [NO_POINTER, NO_POINTER]
