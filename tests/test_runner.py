@@ -121,6 +121,7 @@ def test_image_method_under_a_perturbation_reads_the_perturbed_patch(tiny, tmp_p
 
 def test_plugin_from_examples_through_the_cli(tiny, tmp_path, capsys, monkeypatch):
     monkeypatch.chdir(REPO)
+    monkeypatch.syspath_prepend(str(REPO))  # what `python -m` does for the repo root
     out = tmp_path / "plugin"
     code = run_cli.main(["--method", "examples.radial_ray:RadialRayMethod", "--data", str(tiny), "--split", "test",
                          "--out", str(out), "--quiet"])
