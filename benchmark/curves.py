@@ -119,7 +119,7 @@ def plot_scale(df: pd.DataFrame, path: Path, method: str) -> None:
     ax.set_xticks(list(rows.value))
     ax.set_ylim(0.0, 1.02)
     ax.grid(alpha=0.3)
-    ax.legend(loc="lower center")
+    ax.legend(loc="best")
     ax.set_title(f"{method}: input scaling")
     fig.tight_layout()
     fig.savefig(path)
@@ -149,9 +149,10 @@ def plot_masks(df: pd.DataFrame, path: Path, method: str) -> None:
         ax.grid(alpha=0.3)
     axes[0].set_ylabel("AP")
     axes[0].set_ylim(0.0, 1.02)
-    axes[1].legend(loc="lower left", fontsize="small")
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=len(labels), fontsize="small", frameon=False)
     fig.suptitle(f"{method}: masked inputs")
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0.07, 1, 1))  # room below the axes for the shared legend
     fig.savefig(path)
     plt.close(fig)
 
