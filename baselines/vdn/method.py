@@ -1,0 +1,130 @@
+"""`VDNMethod`: the reference VDN behind the suite's patch interface (DESIGN §8), batched, bf16 where the CPU has it.
+
+The runner cuts the meter patches and maps the answers back to the original image; this class
+only turns N × S × S × 3 uint8 BGR patches into pointers in patch pixels: preprocess, one
+forward pass under `torch.inference_mode` in channels-last (bf16 autocast under `precision`
+auto/bf16), max-pool NMS peaks with sub-pixel refinement and (α, β) read at each peak
+(`baselines.vdn.inference`, the code validation uses too).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from benchmark.method import PatchMethod, PointerEstimate
+
+from .checkpoint import load_model
+from .configs import VDNConfig
+from .inference import extract_peaks, peaks_to_image
+from .train import bf16_for
+
+log = logging.getLogger(__name__)
+
+DEFAULT_CHECKPOINT = Path(__file__).parent / "weights" / "vdn_r18_256_synth.pt"
+IDENTITY = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])  # patch → patch: answers stay in patch pixels
+PRECISIONS = ("auto", "fp32", "bf16")
+
+
+class VDNMethod(PatchMethod):
+    """A trained VDN reading meter patches of its config's input size.
+
+    `checkpoint` defaults to the shipped `baselines/vdn/weights/vdn_r18_256_synth.pt`; `precision`
+    is auto (bf16 autocast where the device has native bf16: AMX/AVX512-BF16 CPUs, bf16 GPUs),
+    fp32 or bf16; `threshold` and `min_distance` override the config's peak settings;
+    `batch_size` caps how many patches go through the network at once.
+    """
+
+    name = "vdn"
+
+    def __init__(self, checkpoint: str | Path | None = None, device: str = "cpu", batch_size: int = 32,
+                 precision: str = "auto", threshold: float | None = None, min_distance: int | None = None):
+        path = Path(checkpoint) if checkpoint is not None else DEFAULT_CHECKPOINT
+        if not path.is_file():
+            raise ValueError(
+                f"{path}: no VDN checkpoint there. Train one with `python -m baselines.vdn.train --config "
+                f"vdn_r18_256 --data ROOT` and pass `--checkpoint runs/vdn_r18_256/best.pt`"
+                + ("" if checkpoint is not None else ", or put the shipped model at that path"))
+        model, config, meta = load_model(path)
+        self.checkpoint = path
+        self._setup(model, config, meta, device, batch_size, precision, threshold, min_distance)
+
+    @classmethod
+    def from_model(cls, model: torch.nn.Module, config: VDNConfig, device: str = "cpu", batch_size: int = 32,
+                   precision: str = "auto", threshold: float | None = None,
+                   min_distance: int | None = None) -> "VDNMethod":
+        """A method around an in-memory network: a `VDN`, or any module with its `preprocess` and outputs."""
+        method = cls.__new__(cls)
+        method.checkpoint = None
+        method._setup(model, config, {}, device, batch_size, precision, threshold, min_distance)
+        return method
+
+    def _setup(self, model, config, meta, device, batch_size, precision, threshold, min_distance) -> None:
+        if precision not in PRECISIONS:
+            raise ValueError(f"precision must be one of {', '.join(PRECISIONS)}, not {precision!r}")
+        if not isinstance(batch_size, int) or batch_size < 1:
+            raise ValueError(f"batch_size must be a positive integer, not {batch_size!r}")
+        self.device = torch.device(device)
+        if self.device.type == "cuda" and not torch.cuda.is_available():
+            raise ValueError(f"device {device!r}: CUDA is not available here")
+        self.config, self.meta = config, meta
+        self.name = config.name.replace("_", "-")
+        self.input_size = config.input_size
+        self.batch_size = batch_size
+        self.threshold = config.peak_threshold if threshold is None else float(threshold)
+        self.min_distance = config.peak_min_distance if min_distance is None else int(min_distance)
+        self.precision = precision
+        self.bf16 = bf16_for(self.device, precision)
+        self.model = model.to(self.device, memory_format=torch.channels_last).eval()
+
+    def autocast(self):
+        """bf16 autocast on the method's device when enabled, else nothing (fp32)."""
+        if not self.bf16:
+            return contextlib.nullcontext()
+        return torch.autocast(self.device.type, dtype=torch.bfloat16)
+
+    @torch.inference_mode()
+    def forward(self, patches: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
+        """Heatmap N×1×h×w and scalar map N×2×h×w (fp32, on the CPU) of a uint8 BGR batch, `batch_size` at a time."""
+        patches = self._check(patches)
+        heatmaps, scalars = [], []
+        for start in range(0, len(patches), self.batch_size):
+            x = torch.from_numpy(np.ascontiguousarray(patches[start:start + self.batch_size])).to(self.device)
+            x = self.model.preprocess(x)
+            with self.autocast():
+                heatmap, scalar = self.model(x)
+            heatmaps.append(heatmap.float().cpu())
+            scalars.append(scalar.float().cpu())
+        return torch.cat(heatmaps), torch.cat(scalars)
+
+    def predict_patches(self, patches: np.ndarray) -> list[list[PointerEstimate]]:
+        """For an N × S × S × 3 uint8 BGR batch, the pointers of each patch in patch pixels, strongest first."""
+        if len(patches) == 0:
+            return []
+        heatmap, scalar = self.forward(patches)
+        stride = patches.shape[1] / heatmap.shape[-1]
+        peaks = extract_peaks(heatmap, scalar, self.threshold, self.min_distance)
+        return [[PointerEstimate(tip, direction, score) for tip, direction, score in
+                 peaks_to_image(patch_peaks, stride, IDENTITY)] for patch_peaks in peaks]
+
+    def model_size_mb(self) -> float:
+        """Parameters and buffers at 4 bytes each, in MiB (Table II's "Size (MB)": 59 for ResNet-18)."""
+        count = sum(t.numel() for t in self.model.state_dict().values() if t.is_floating_point())
+        return count * 4 / 2 ** 20
+
+    def _check(self, patches: np.ndarray) -> np.ndarray:
+        patches = np.asarray(patches)
+        if patches.ndim != 4 or patches.shape[3] != 3 or patches.shape[1] != patches.shape[2]:
+            raise ValueError(f"patches must be N × S × S × 3 BGR, got shape {patches.shape}")
+        if patches.dtype != np.uint8:
+            raise ValueError(f"patches must be uint8, got {patches.dtype}")
+        if patches.shape[1] % 32:
+            raise ValueError(f"patch side {patches.shape[1]} is not a multiple of 32 (the backbone's stride)")
+        if patches.shape[1] != self.input_size:
+            log.warning("patch side %d differs from the model's input size %d", patches.shape[1], self.input_size)
+        return patches
+

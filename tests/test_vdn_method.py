@@ -1,0 +1,216 @@
+"""VDNMethod (the patch interface around a trained VDN) and the fp16 export of the shipped checkpoint."""
+
+import numpy as np
+import pytest
+import torch
+from torch import nn
+
+from baselines.vdn import method as vdn_method
+from baselines.vdn.checkpoint import load_model, make_checkpoint, read_checkpoint, save_checkpoint
+from baselines.vdn.configs import VDNConfig, get_config
+from baselines.vdn.data import MeterPatches
+from baselines.vdn.export import export_checkpoint, main as export_main
+from baselines.vdn.method import VDNMethod
+from baselines.vdn.model import VDN
+from baselines.vdn.targets import make_targets
+from baselines.vdn.train import train_step
+from benchmark.method import load_method
+from vdn_tiny_dataset import make_tiny_dataset
+
+TINY = VDNConfig("vdn_tiny", "resnet18", input_size=64, deconv_filters=16)
+
+
+@pytest.fixture(autouse=True, scope="module")
+def one_thread():
+    """One intra-op thread: on the shared 2-core machine, spinning OpenMP threads make steps 10× slower."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
+def lively_model(config: VDNConfig = TINY, seed: int = 0) -> VDN:
+    """A random VDN whose heads are large enough to give heatmap peaks above the threshold."""
+    torch.manual_seed(seed)
+    model = VDN.from_config(config)
+    for head in (model.heatmap_head, model.scalar_head):
+        nn.init.normal_(head.weight, std=0.3)
+    nn.init.constant_(model.heatmap_head.bias, 0.3)
+    return model.eval()
+
+
+@pytest.fixture(scope="module")
+def checkpoint(tmp_path_factory):
+    path = tmp_path_factory.mktemp("ckpt") / "tiny.pt"
+    save_checkpoint(make_checkpoint(TINY, lively_model(), {"epochs": 1}), path)
+    return path
+
+
+@pytest.fixture(scope="module")
+def patches():
+    rng = np.random.default_rng(0)
+    return rng.integers(0, 256, (3, 64, 64, 3), dtype=np.uint8)
+
+
+class MapsNetwork(nn.Module):
+    """Stands in for a VDN: patch k (all pixels = k) gets the k-th of the given heatmap/scalar maps."""
+
+    def __init__(self, heatmaps: torch.Tensor, scalars: torch.Tensor):
+        super().__init__()
+        self.heatmaps, self.scalars = heatmaps, scalars
+
+    def preprocess(self, patches: torch.Tensor) -> torch.Tensor:
+        return patches.permute(0, 3, 1, 2).float()
+
+    def forward(self, x: torch.Tensor):
+        index = x[:, 0, 0, 0].long()
+        return self.heatmaps[index], self.scalars[index]
+
+
+def test_builtin_name_loads_the_checkpoint_with_runner_options(checkpoint):
+    method = load_method("vdn", checkpoint=checkpoint, device="cpu", batch_size=4)
+    assert isinstance(method, VDNMethod)
+    assert (method.name, method.input_size, method.batch_size) == ("vdn-tiny", 64, 4)
+    assert method.threshold == TINY.peak_threshold and method.min_distance == TINY.peak_min_distance
+    assert next(method.model.parameters()).dtype == torch.float32 and not method.model.training
+
+
+def test_missing_checkpoint_says_how_to_get_one(tmp_path, monkeypatch):
+    with pytest.raises(ValueError, match=r"python -m baselines\.vdn\.train .*--checkpoint"):
+        VDNMethod(checkpoint=tmp_path / "none.pt")
+    monkeypatch.setattr(vdn_method, "DEFAULT_CHECKPOINT", tmp_path / "weights" / "vdn_r18_256_synth.pt")
+    with pytest.raises(ValueError, match="vdn_r18_256_synth.pt: no VDN checkpoint.*shipped model"):
+        VDNMethod()
+
+
+def test_tips_come_back_in_patch_pixels_exactly():
+    # Heatmap-pixel tips of three patches; the last has no pointer.
+    pointers = [[((5.3, 9.8), (1.0, -2.0))], [((3.5, 3.5), (0.0, 1.0)), ((11.2, 12.6), (-1.0, 0.0))], []]
+    maps = [make_targets([t for t, _ in p], [d for _, d in p], 16) if p else
+            (np.zeros((16, 16), np.float32), np.zeros((2, 16, 16), np.float32)) for p in pointers]
+    network = MapsNetwork(torch.stack([torch.from_numpy(h)[None] for h, _ in maps]),
+                          torch.stack([torch.from_numpy(v) for _, v in maps]))
+    method = VDNMethod.from_model(network, TINY, batch_size=2, precision="fp32")
+    batch = np.stack([np.full((64, 64, 3), k, np.uint8) for k in range(3)])
+    answers = method.predict_patches(batch)
+    assert [len(a) for a in answers] == [1, 2, 0]
+    for estimates, truth in zip(answers, pointers):
+        got = sorted(estimates, key=lambda e: e.tip)
+        for estimate, (tip, direction) in zip(got, sorted(truth)):
+            assert estimate.tip == pytest.approx((4 * tip[0], 4 * tip[1]), abs=2e-3)
+            unit = np.asarray(direction) / np.hypot(*direction)
+            assert np.asarray(estimate.direction) / np.hypot(*estimate.direction) == pytest.approx(unit, abs=1e-5)
+            assert 0.9 < estimate.score <= 1
+    assert answers[1][0].score >= answers[1][1].score
+    assert method.predict_patches(np.zeros((0, 64, 64, 3), np.uint8)) == []
+
+
+def test_batching_does_not_change_the_outputs(checkpoint, patches):
+    one = VDNMethod(checkpoint, batch_size=1, precision="fp32").forward(patches)
+    three = VDNMethod(checkpoint, batch_size=3, precision="fp32").forward(patches)
+    for a, b in zip(one, three):
+        assert a.shape == b.shape and torch.allclose(a, b, atol=1e-5)
+
+
+def test_bf16_outputs_match_fp32(checkpoint, patches):
+    fp32 = VDNMethod(checkpoint, precision="fp32")
+    bf16 = VDNMethod(checkpoint, precision="bf16")
+    assert not fp32.bf16 and bf16.bf16
+    (h32, v32), (h16, v16) = fp32.forward(patches), bf16.forward(patches)
+    assert h16.dtype == torch.float32
+    assert (h16 - h32).abs().max() < 0.05 * h32.abs().max()
+    assert (v16 - v32).abs().max() < 0.05
+
+
+@pytest.mark.slow
+def test_fitted_model_reads_the_same_in_bf16_fp32_and_after_fp16_export(tmp_path):
+    """A VDN overfitted on a few tiny-dataset patches: same pointers in fp32, bf16 and from the fp16 export."""
+    root = make_tiny_dataset(tmp_path / "data", images_per_split=(4, 1, 1))
+    data = MeterPatches.from_split(root, "train", 64, 16)
+    batch = torch.utils.data.default_collate([data[i] for i in range(len(data))])
+    torch.manual_seed(0)
+    model = VDN.from_config(TINY).train()
+    optimizer = torch.optim.Adam(model.parameters(), lr=2e-3)
+    for _ in range(100):
+        train_step(model, optimizer, batch, 1.0, bf16=False)
+    save_checkpoint(make_checkpoint(TINY, model, {}), tmp_path / "fitted.pt")
+    export_checkpoint(tmp_path / "fitted.pt", tmp_path / "fitted16.pt")
+    patches = batch["image"].numpy()
+    reference = VDNMethod(tmp_path / "fitted.pt", precision="fp32").predict_patches(patches)
+    # Every patch's strongest answer lies on one of its true tips (4 patch px = one heatmap px).
+    for answers, (tips, _) in zip(reference, (data.patch(i)[2:] for i in range(len(data)))):
+        assert answers and min(np.hypot(*(np.asarray(answers[0].tip) - tip)) for tip in tips) < 4
+    for other in (VDNMethod(tmp_path / "fitted.pt", precision="bf16"), VDNMethod(tmp_path / "fitted16.pt")):
+        for a, b in zip(reference, other.predict_patches(patches)):
+            assert np.hypot(*(np.asarray(a[0].tip) - b[0].tip)) < 0.5
+            assert abs(a[0].score - b[0].score) < 0.05
+            cosine = np.dot(a[0].direction, b[0].direction) / np.hypot(*a[0].direction) / np.hypot(*b[0].direction)
+            assert cosine > np.cos(np.deg2rad(2))
+
+
+def test_auto_precision_follows_the_cpu(checkpoint, monkeypatch):
+    from baselines.vdn import train
+    for flag in (True, False):
+        monkeypatch.setattr(train, "_has_bf16_flag", lambda: flag)
+        assert VDNMethod(checkpoint, precision="auto").bf16 is flag
+
+
+def test_bad_options_and_inputs_are_refused(checkpoint, patches):
+    with pytest.raises(ValueError, match="precision"):
+        VDNMethod(checkpoint, precision="fp8")
+    with pytest.raises(ValueError, match="batch_size"):
+        VDNMethod(checkpoint, batch_size=0)
+    method = VDNMethod(checkpoint, precision="fp32")
+    with pytest.raises(ValueError, match="uint8"):
+        method.predict_patches(patches.astype(np.float32))
+    with pytest.raises(ValueError, match="N × S × S × 3"):
+        method.predict_patches(patches[:, :, :32])
+    with pytest.raises(ValueError, match="multiple of 32"):
+        method.predict_patches(patches[:, :40, :40])
+
+
+def test_model_size_is_table_two_megabytes():
+    config = get_config("vdn_r18_256")
+    method = VDNMethod.from_model(VDN.from_config(config), config)
+    # The paper's Table II gives 59 MB for the ResNet-18 VDN: fp32 parameters and BN statistics in MiB.
+    assert method.model_size_mb() == pytest.approx(59, abs=0.5)
+
+
+def test_fp16_export_round_trip_keeps_predictions(checkpoint, patches, tmp_path):
+    out = tmp_path / "shipped.pt"
+    export_checkpoint(checkpoint, out)
+    raw = torch.load(out, weights_only=True)
+    assert set(raw) == {"config", "state_dict", "meta"} and raw["meta"]["weights_dtype"] == "float16"
+    state = raw["state_dict"]
+    assert state["deconv.0.weight"].dtype == torch.float16 and state["heatmap_head.bias"].dtype == torch.float16
+    assert state["backbone.bn1.running_var"].dtype == torch.float32
+    assert state["backbone.bn1.num_batches_tracked"].dtype == torch.int64
+    model, config, _ = load_model(out)
+    assert config == TINY and all(p.dtype == torch.float32 for p in model.parameters())
+    before = VDNMethod(checkpoint, precision="fp32")
+    after = VDNMethod(out, precision="fp32")
+    (h0, v0), (h1, v1) = before.forward(patches), after.forward(patches)
+    # Pointers of a trained model survive the export: test_fitted_model_reads_the_same_… (slow).
+    assert (h1 - h0).abs().max() < 0.01 * h0.abs().max() and (v1 - v0).abs().max() < 0.01
+
+
+def test_export_of_a_training_run_is_small_and_drops_training_state(tmp_path):
+    config = get_config("vdn_r18_256")
+    model = VDN.from_config(config)
+    source = tmp_path / "last.pt"
+    save_checkpoint(make_checkpoint(config, model, {"epochs": 12}, train={"epoch": 12, "step": 0}), source)
+    out = tmp_path / "weights" / "vdn_r18_256_synth.pt"
+    assert export_main(["--checkpoint", str(source), "--out", str(out)]) == 0
+    assert out.stat().st_size <= 35e6 < source.stat().st_size
+    assert "train" not in read_checkpoint(out) and read_checkpoint(out)["meta"]["epochs"] == 12
+
+
+def test_export_refuses_to_overwrite(checkpoint, tmp_path, capsys):
+    out = tmp_path / "x.pt"
+    out.write_bytes(b"keep")
+    assert export_main(["--checkpoint", str(checkpoint), "--out", str(out)]) == 2
+    assert "--force" in capsys.readouterr().err and out.read_bytes() == b"keep"
+    assert export_main(["--checkpoint", str(checkpoint), "--out", str(out), "--force"]) == 0
+    with pytest.raises(SystemExit) as e:
+        export_main(["--help"])
+    assert e.value.code == 0
