@@ -155,3 +155,27 @@ class EpochSampler(Sampler):
 
     def __len__(self) -> int:
         return max(self.n - self.start, 0)
+
+
+class ShardedEpochSampler(EpochSampler):
+    """Rank `rank`'s share of epoch `epoch`'s permutation for `world_size` DDP processes, from position `start`.
+
+    Every `world_size`-th key of the permutation, as `DistributedSampler` deals a dataset, with the
+    tail dropped so that all ranks take the same number of steps; the ranks' shares are disjoint.
+    """
+
+    def __init__(self, n: int, seed: int, epoch: int, rank: int, world_size: int, start: int = 0,
+                 shuffle: bool = True):
+        if not 0 <= rank < world_size:
+            raise ValueError(f"rank {rank} is not in [0, {world_size})")
+        super().__init__(n, seed, epoch, start, shuffle)
+        self.rank, self.world_size = rank, world_size
+
+    def shard(self) -> list[int]:
+        return self.order()[self.rank::self.world_size][:self.n // self.world_size]
+
+    def __iter__(self) -> Iterator[tuple[int, int]]:
+        return iter([(self.epoch, i) for i in self.shard()[self.start:]])
+
+    def __len__(self) -> int:
+        return max(self.n // self.world_size - self.start, 0)

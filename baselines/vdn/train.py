@@ -5,6 +5,11 @@ Outputs in `--out`: `last.pt` (full training state, written every epoch and ever
 `log.csv` and `curves.png`. `--resume` continues from `last.pt` and ends exactly where an
 uninterrupted run would: batches are keyed by (seed, epoch, position) and the model, optimiser,
 scheduler, RNG and running-loss state are all restored.
+
+Multi-process: `torchrun --nproc_per_node=N -m baselines.vdn.train …` trains one DistributedDataParallel
+replica per process (gloo on CPU, nccl with `--device cuda`); each epoch's permutation is dealt out
+to the ranks as `DistributedSampler` would (so the global batch is N × batch size), and only rank 0
+validates, logs and writes checkpoints. Without torchrun (WORLD_SIZE unset or 1) nothing changes.
 """
 
 from __future__ import annotations
@@ -13,6 +18,7 @@ import argparse
 import contextlib
 import hashlib
 import logging
+import os
 import subprocess
 import sys
 import time
@@ -22,7 +28,9 @@ from typing import Any
 
 import pandas as pd
 import torch
+import torch.distributed as dist
 import torch.nn.functional as F
+from torch.nn.parallel import DistributedDataParallel
 from torch.utils.data import DataLoader
 from tqdm import tqdm
 
@@ -32,7 +40,7 @@ from pointer10k.groundtruth import read_json
 from .backbones import load_pretrained
 from .checkpoint import atomic_write, load_state, make_checkpoint, read_checkpoint, save_checkpoint
 from .configs import CONFIGS, VDNConfig, get_config
-from .data import EpochSampler, MeterPatches, worker_init
+from .data import EpochSampler, MeterPatches, ShardedEpochSampler, worker_init
 from .inference import extract_peaks, peaks_to_image
 from .model import VDN
 
@@ -57,6 +65,7 @@ class TrainOptions:
     pretrained: Path | None = None
     progress: bool = True
     stop_after_steps: int | None = None  # end (as a kill would, after a checkpoint) once this many steps are done
+    device: str = "cpu"  # cpu | cuda (under torchrun: cuda:LOCAL_RANK)
     extra_meta: dict[str, Any] = field(default_factory=dict)
 
 
@@ -69,6 +78,14 @@ def use_bf16(precision: str) -> bool:
     return precision == "bf16"
 
 
+def bf16_for(device: torch.device, precision: str) -> bool:
+    """`use_bf16` for `device`: on CUDA, auto means the GPU supports bf16."""
+    if torch.device(device).type == "cuda":
+        use_bf16(precision)  # validates the name
+        return precision == "bf16" or (precision == "auto" and torch.cuda.is_bf16_supported())
+    return use_bf16(precision)
+
+
 def _has_bf16_flag() -> bool:
     try:
         flags = Path("/proc/cpuinfo").read_text()
@@ -77,8 +94,54 @@ def _has_bf16_flag() -> bool:
     return "avx512_bf16" in flags or "amx_bf16" in flags
 
 
-def autocast(enabled: bool):
-    return torch.autocast("cpu", dtype=torch.bfloat16) if enabled else contextlib.nullcontext()
+def autocast(enabled: bool, device_type: str = "cpu"):
+    return torch.autocast(device_type, dtype=torch.bfloat16) if enabled else contextlib.nullcontext()
+
+
+@dataclass(frozen=True)
+class Distributed:
+    """This process's place in a torchrun job: rank, world size, and its device."""
+
+    rank: int = 0
+    world_size: int = 1
+    device: torch.device = torch.device("cpu")
+
+    @property
+    def main(self) -> bool:
+        return self.rank == 0
+
+    def barrier(self) -> None:
+        if self.world_size > 1:
+            dist.barrier()
+
+    def mean(self, values: tuple[float, ...]) -> tuple[float, ...]:
+        """The mean over ranks of each of `values` (the values themselves in a single process)."""
+        if self.world_size == 1:
+            return values
+        t = torch.tensor(values, dtype=torch.float64, device=self.device)
+        dist.all_reduce(t)
+        return tuple((t / self.world_size).tolist())
+
+
+def setup_distributed(device: str = "cpu") -> tuple[Distributed, bool]:
+    """The torchrun environment (RANK, WORLD_SIZE, LOCAL_RANK) as a `Distributed`, joining its process group
+    (gloo on CPU, nccl on CUDA) unless already joined; also whether this call joined it."""
+    world = int(os.environ.get("WORLD_SIZE", "1"))
+    if device not in ("cpu", "cuda"):
+        raise ValueError(f"device must be cpu or cuda, not {device!r}")
+    if device == "cuda" and not torch.cuda.is_available():
+        raise ValueError("device cuda: CUDA is not available here")
+    local = int(os.environ.get("LOCAL_RANK", "0"))
+    where = torch.device("cuda", local) if device == "cuda" else torch.device("cpu")
+    if world == 1:
+        return Distributed(device=where), False
+    joined = False
+    if not dist.is_initialized():
+        if where.type == "cuda":
+            torch.cuda.set_device(where)
+        dist.init_process_group("nccl" if where.type == "cuda" else "gloo")
+        joined = True
+    return Distributed(dist.get_rank(), dist.get_world_size(), where), joined
 
 
 def lr_factor(config: VDNConfig, epoch: int) -> float:
@@ -101,11 +164,17 @@ def vdn_loss(heatmap: torch.Tensor, scalar: torch.Tensor, target_heatmap: torch.
 
 
 def train_step(model: VDN, optimizer: torch.optim.Optimizer, batch: dict[str, torch.Tensor], weight: float,
-               bf16: bool) -> tuple[float, float, float]:
-    """One optimisation step on `batch`; returns the (total, heatmap, scalar) losses."""
+               bf16: bool, network: torch.nn.Module | None = None) -> tuple[float, float, float]:
+    """One optimisation step on `batch`; returns the (total, heatmap, scalar) losses.
+
+    `network` is the module to call when it is not `model` itself (its DistributedDataParallel wrapper).
+    """
+    device = model.mean.device
+    if device.type != "cpu":
+        batch = {k: v.to(device, non_blocking=True) for k, v in batch.items() if k in ("image", "heatmap", "scalar")}
     x = model.preprocess(batch["image"])
-    with autocast(bf16):
-        heatmap, scalar = model(x)
+    with autocast(bf16, device.type):
+        heatmap, scalar = (model if network is None else network)(x)
     loss, lh, lv = vdn_loss(heatmap, scalar, batch["heatmap"], batch["scalar"], weight)
     optimizer.zero_grad(set_to_none=True)
     loss.backward()
@@ -121,10 +190,11 @@ def predict_dataset(model: VDN, dataset: MeterPatches, config: VDNConfig, batch_
     model.eval()
     loader = DataLoader(dataset, batch_size=batch_size, shuffle=False, num_workers=workers, worker_init_fn=worker_init)
     predictions = []
+    device = model.mean.device
     for batch in tqdm(loader, desc="validate", leave=False, disable=not progress):
-        with autocast(bf16):
-            heatmap, scalar = model(model.preprocess(batch["image"]))
-        peaks = extract_peaks(heatmap, scalar, config.peak_threshold, config.peak_min_distance)
+        with autocast(bf16, device.type):
+            heatmap, scalar = model(model.preprocess(batch["image"].to(device)))
+        peaks = extract_peaks(heatmap.cpu(), scalar.cpu(), config.peak_threshold, config.peak_min_distance)
         for index, affine, patch_peaks in zip(batch["index"].tolist(), batch["affine"].numpy(), peaks):
             meter = dataset.meters[index]
             for tip, direction, score in peaks_to_image(patch_peaks, config.stride, affine):
@@ -192,7 +262,19 @@ def write_log(history: list[dict[str, Any]], out: Path) -> None:
 
 
 def train(config: VDNConfig, options: TrainOptions) -> Path:
-    """Train (or resume) `config` on `options.data`; returns the output folder."""
+    """Train (or resume) `config` on `options.data`; returns the output folder.
+
+    Under torchrun (WORLD_SIZE > 1) each process trains one DDP replica on its shard of every epoch.
+    """
+    ctx, joined = setup_distributed(options.device)
+    try:
+        return _train(config, options, ctx)
+    finally:
+        if joined:
+            dist.destroy_process_group()
+
+
+def _train(config: VDNConfig, options: TrainOptions, ctx: Distributed) -> Path:
     out = Path(options.out)
     last = out / "last.pt"
     if options.resume:
@@ -200,13 +282,17 @@ def train(config: VDNConfig, options: TrainOptions) -> Path:
             raise ValueError(f"{last}: nothing to resume (no last.pt in {out})")
     elif out.exists() and any(out.iterdir()) and not options.force:
         raise ValueError(f"{out} already holds a run: pass --resume to continue it or --force to overwrite it")
-    out.mkdir(parents=True, exist_ok=True)
-    bf16 = use_bf16(options.precision)
+    ctx.barrier()  # every rank has checked the folder before rank 0 writes into it
+    if ctx.main:
+        out.mkdir(parents=True, exist_ok=True)
+    bf16 = bf16_for(ctx.device, options.precision)
 
     torch.manual_seed(options.seed)
     model = VDN.from_config(config).to(memory_format=torch.channels_last)
     if options.pretrained:
         load_pretrained(model.backbone, options.pretrained)
+    if ctx.device.type != "cpu":
+        model = model.to(ctx.device)
     optimizer = torch.optim.Adam(model.parameters(), lr=config.lr)
     scheduler = torch.optim.lr_scheduler.LambdaLR(optimizer, lambda e: lr_factor(config, e))
     epoch, step, history, best = 0, 0, [], -1.0
@@ -226,25 +312,37 @@ def train(config: VDNConfig, options: TrainOptions) -> Path:
         sums = list(state["sums"])
         if state["seed"] != options.seed:
             raise ValueError(f"{last}: run used seed {state['seed']}, not {options.seed}")
-        log.info("resumed %s at epoch %d, step %d", out, epoch, step)
+        if state.get("world_size", 1) != ctx.world_size:
+            raise ValueError(f"{last}: run used {state.get('world_size', 1)} processes, not {ctx.world_size}")
+        if ctx.main:
+            log.info("resumed %s at epoch %d, step %d", out, epoch, step)
+    # DDP broadcasts rank 0's weights at construction and all-reduces (averages) gradients in backward.
+    network = None if ctx.world_size == 1 else DistributedDataParallel(
+        model, device_ids=[ctx.device.index] if ctx.device.type == "cuda" else None)
 
     train_set = MeterPatches.from_split(options.data, "train_pointer", config.input_size, config.heatmap_size,
                                         sigma=config.sigma, augment=True, seed=options.seed)
     val_set = MeterPatches.from_split(options.data, "val_pointer", config.input_size, config.heatmap_size,
                                       sigma=config.sigma)
-    steps_per_epoch = len(train_set) // config.batch_size
+    steps_per_epoch = len(train_set) // ctx.world_size // config.batch_size
     if steps_per_epoch == 0:
         raise ValueError(f"{options.data}: {len(train_set)} training meters, fewer than one batch of "
-                         f"{config.batch_size}")
+                         f"{config.batch_size}" + (f" per process for {ctx.world_size}" if ctx.world_size > 1 else ""))
     meta = {"data": str(options.data), "data_hash": data_hash(Path(options.data)), "code_version": code_version(),
             "seed": options.seed, "precision": "bf16" if bf16 else "fp32", **options.extra_meta}
+    if ctx.world_size > 1:
+        meta["world_size"] = ctx.world_size
     log.info("%s: %d train meters, %d val meters, %d steps/epoch, %d epochs, %s", config.name, len(train_set),
              len(val_set), steps_per_epoch, config.epochs, meta["precision"])
 
     def save_last() -> None:
+        if not ctx.main:
+            return
         train_state = {"optimizer": optimizer.state_dict(), "scheduler": scheduler.state_dict(), "epoch": epoch,
                        "step": step, "history": history, "best": best, "sums": sums, "seed": options.seed,
                        "torch_rng": torch.get_rng_state()}
+        if ctx.world_size > 1:
+            train_state["world_size"] = ctx.world_size
         save_checkpoint(make_checkpoint(config, model, {**meta, "epochs_done": epoch}, train=train_state), last)
 
     model.train()
@@ -252,13 +350,17 @@ def train(config: VDNConfig, options: TrainOptions) -> Path:
     while epoch < config.epochs:
         weight = scalar_weight(config, epoch)
         started = time.perf_counter()
-        sampler = EpochSampler(len(train_set), options.seed, epoch, start=step * config.batch_size)
+        if ctx.world_size == 1:
+            sampler = EpochSampler(len(train_set), options.seed, epoch, start=step * config.batch_size)
+        else:
+            sampler = ShardedEpochSampler(len(train_set), options.seed, epoch, ctx.rank, ctx.world_size,
+                                          start=step * config.batch_size)
         loader = DataLoader(train_set, batch_size=config.batch_size, sampler=sampler, drop_last=True,
                             num_workers=options.workers, worker_init_fn=worker_init)
         bar = tqdm(loader, total=steps_per_epoch, initial=step, desc=f"epoch {epoch + 1}/{config.epochs}",
-                   disable=not options.progress, leave=False)
+                   disable=not options.progress or not ctx.main, leave=False)
         for batch in bar:
-            total, lh, lv = train_step(model, optimizer, batch, weight, bf16)
+            total, lh, lv = ctx.mean(train_step(model, optimizer, batch, weight, bf16, network))
             sums = [sums[0] + total, sums[1] + lh, sums[2] + lv, sums[3] + 1]
             step += 1
             steps_done += 1
@@ -274,7 +376,7 @@ def train(config: VDNConfig, options: TrainOptions) -> Path:
                "seconds": time.perf_counter() - started}
         epoch, step, sums = epoch + 1, 0, [0.0, 0.0, 0.0, 0]
         scheduler.step()
-        if epoch % config.val_every == 0 or epoch == config.epochs:
+        if (epoch % config.val_every == 0 or epoch == config.epochs) and ctx.main:
             metrics = validate(model, val_set, config, config.batch_size, bf16, options.workers, options.progress)
             if metrics is not None:
                 row.update(metrics)
@@ -286,9 +388,11 @@ def train(config: VDNConfig, options: TrainOptions) -> Path:
                                     out / "best.pt")
         history.append(row)
         save_last()
-        write_log(history, out)
-        log.info("epoch %d done in %.0f s, loss %.4g", epoch, row["seconds"], row["loss"])
-    if best < 0:  # no validation metric was available: the final model is the one to keep
+        if ctx.main:
+            write_log(history, out)
+            log.info("epoch %d done in %.0f s, loss %.4g", epoch, row["seconds"], row["loss"])
+        ctx.barrier()  # the other ranks wait for rank 0's validation and checkpoint
+    if best < 0 and ctx.main:  # no validation metric was available: the final model is the one to keep
         save_checkpoint(make_checkpoint(config, model, {**meta, "epochs": epoch, "val": None}), out / "best.pt")
     return out
 
@@ -306,13 +410,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--threads", type=int, help="torch intra-op threads (default: torch's choice)")
     parser.add_argument("--precision", default="auto", choices=["auto", "fp32", "bf16"],
                         help="bf16 autocast (auto: where the CPU has native bf16)")
+    parser.add_argument("--device", default="cpu", choices=["cpu", "cuda"],
+                        help="train on the CPU or a GPU (under torchrun: GPU LOCAL_RANK, nccl)")
     parser.add_argument("--checkpoint-every", type=int, default=100, help="also save last.pt every N steps")
     parser.add_argument("--pretrained", type=Path, help="ImageNet backbone state dict (torchvision names)")
     parser.add_argument("--resume", action="store_true", help="continue the run in --out from last.pt")
     parser.add_argument("--force", action="store_true", help="overwrite an existing run in --out")
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
     args = parser.parse_args(argv)
-    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+    main_rank = int(os.environ.get("RANK", "0")) == 0  # under torchrun, only rank 0 logs progress
+    logging.basicConfig(level=logging.INFO if main_rank else logging.WARNING,
+                        format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     if args.threads:
         torch.set_num_threads(args.threads)
     config = get_config(args.config).with_overrides(epochs=args.epochs, batch_size=args.batch_size,
@@ -320,13 +428,14 @@ def main(argv: list[str] | None = None) -> int:
     options = TrainOptions(data=args.data, out=args.out or Path("runs") / config.name, seed=args.seed,
                            workers=args.workers, precision=args.precision, checkpoint_every=args.checkpoint_every,
                            resume=args.resume, force=args.force, pretrained=args.pretrained,
-                           progress=not args.no_progress)
+                           progress=not args.no_progress, device=args.device)
     try:
         out = train(config, options)
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    print(out)
+    if main_rank:
+        print(out)
     return 0
 
 
