@@ -199,33 +199,34 @@ def run(method: str | ImageMethod | PatchMethod = "vdn", data: str | Path | None
     out_dir = None
     if write:
         out_dir = Path(out) if out is not None else default_out_dir(method_slug(method, model), split, perturbation)
-        if out_dir.exists() and any(out_dir.iterdir()) and not force:
+        if out_dir.exists() and not force and (not out_dir.is_dir() or any(out_dir.iterdir())):
             raise FileExistsError(f"{out_dir} exists; use --force to replace it or --out to choose another folder")
 
     keep = _pick_samples(records, visualize, seed)
     patch_size = exported.patch_size if exported is not None else DEFAULT_PATCH_SIZE
     inference = predict_split(model, records, image_dir, perturbation, batch_size, keep, patch_size, progress)
-    metrics = score_split(records, inference.predictions, exported)
-    table = metrics_table(metrics)
     timing = timing_record(model, inference.clock, inference.unit, batch_size, len(records), inference.seconds)
-    timing["perturbation"] = perturbation.label
-    timing["data"] = str(root)
-    timing["split"] = split
+    timing.update(perturbation=perturbation.label, data=str(root), split=split)
     name = getattr(model, "name", type(model).__name__)
+    if not write:
+        metrics = score_split(records, inference.predictions, exported)
+        return RunResult(None, metrics, timing, metrics_table(metrics), inference.predictions)
 
-    if write:
-        with fileio.atomic_output_dir(out_dir, force=force) as tmp:
-            tmp = Path(tmp)
-            save_predictions(tmp / "predictions.json", inference.predictions, method=name, split=split)
-            fileio.atomic_write_json(tmp / "timing.json", timing)
-            (tmp / "table.md").write_text(table_markdown(table), encoding="utf-8")
-            (tmp / "table.csv").write_text(table_csv(table), encoding="utf-8")
-            if visualize:
-                from .visualize import draw_grid
+    with fileio.atomic_output_dir(out_dir, force=force) as tmp:
+        tmp = Path(tmp)
+        # Saving validates the predictions (DESIGN §5), so nothing invalid is ever scored.
+        save_predictions(tmp / "predictions.json", inference.predictions, method=name, split=split)
+        metrics = score_split(records, inference.predictions, exported)
+        table = metrics_table(metrics)
+        fileio.atomic_write_json(tmp / "timing.json", timing)
+        fileio.atomic_write_text(tmp / "table.md", table_markdown(table))
+        fileio.atomic_write_text(tmp / "table.csv", table_csv(table))
+        if visualize:
+            from .visualize import draw_grid
 
-                draw_grid(records, inference, tmp / "visualize.png")
-            save_metrics(tmp / "metrics.json", metrics)  # last: its presence means a complete run
-        log.debug("wrote %s", out_dir)
+            draw_grid(records, inference, tmp / "visualize.png")
+        save_metrics(tmp / "metrics.json", metrics)  # last: its presence means a complete run
+    log.debug("wrote %s", out_dir)
     return RunResult(out_dir, metrics, timing, table, inference.predictions)
 
 

@@ -236,3 +236,20 @@ def test_default_dataset_is_built_once_into_the_cache(tiny, tmp_path, monkeypatc
     assert defaults.ensure_default_dataset() == root and len(calls) == 1
     result = run(DarkestPixelMethod(64), None, "test", write=False, progress=False)
     assert result.timing["data"] == str(root) and len(calls) == 1
+
+
+class NaNMethod(PatchMethod):
+    name = "nan"
+    input_size = 64
+
+    def predict_patches(self, patches):
+        return [[PointerEstimate(tip=(float("nan"), 1.0), direction=(1.0, 0.0), score=0.5)] for _ in patches]
+
+
+def test_invalid_method_output_is_rejected_before_scoring(tiny, tmp_path):
+    from benchmark.predictions import PredictionError
+
+    out = tmp_path / "nan"
+    with pytest.raises(PredictionError, match="tip"):
+        run(NaNMethod(), tiny, "test", out=out, progress=False)
+    assert not out.exists()
