@@ -253,3 +253,14 @@ def test_invalid_method_output_is_rejected_before_scoring(tiny, tmp_path):
     with pytest.raises(PredictionError, match="tip"):
         run(NaNMethod(), tiny, "test", out=out, progress=False)
     assert not out.exists()
+
+
+@pytest.mark.parametrize("argv", [["--help"]])
+def test_every_cli_has_help(argv, capsys):
+    from benchmark import curves, perturb
+
+    for main in (run_cli.main, curves.main, perturb.main, lambda a: perturb.main(["export", *a])):
+        with pytest.raises(SystemExit) as exit_info:
+            main(argv)
+        assert exit_info.value.code == 0
+    assert "--perturb" in capsys.readouterr().out
