@@ -31,8 +31,8 @@ class HoughParams:
     # Clean-up: connected components smaller than this share of S² are noise.
     min_component_frac: float = 0.0005
     # Probabilistic Hough transform on the skeleton: votes, shortest segment, largest gap.
-    hough_votes_frac: float = 0.08
-    min_line_frac: float = 0.08
+    hough_votes_frac: float = 0.05
+    min_line_frac: float = 0.04
     max_gap_frac: float = 0.02
     # Dial circle (rotation centre): radius range, how far its centre may sit from the patch
     # centre, and the HOUGH_GRADIENT_ALT circle "perfectness" (0–1).
@@ -48,7 +48,7 @@ class HoughParams:
     # does and start within `max_start_frac` of it: a cap may hide the pivot) and reach this far.
     centre_radius_frac: float = 0.1
     max_start_frac: float = 0.25
-    min_reach_frac: float = 0.15
+    min_reach_frac: float = 0.08
     # Skeleton pixels within this distance of a line support it; the tip may grow along the
     # binarised pointer by at most this much past the skeleton's end (thinning shortens ends).
     inlier_frac: float = 0.008
