@@ -324,6 +324,7 @@ class HomographyResult:
 
 
 DETECTORS = ("sift", "orb")
+ROBUST_ESTIMATORS = {"ransac": cv2.RANSAC, "magsac": cv2.USAC_MAGSAC}
 
 
 def _box_to_box(t_affine, template_box: Box, i_affine, image_box: Box, points: np.ndarray) -> np.ndarray:
@@ -362,26 +363,30 @@ def _box_mask(size: int, affine: np.ndarray, bbox: Box, grow: float) -> np.ndarr
 
 @dataclass
 class HomographyMatcher:
-    """Template patch → image patch homography: SIFT (then ORB) keypoints, Lowe's ratio test, RANSAC.
+    """Template patch → image patch homography: SIFT (then ORB) keypoints, Lowe's ratio test, MAGSAC++.
 
     Both meters are cut with the suite's patch protocol (`benchmark.geometry.patch_affine`) at
     `patch_size` pixels and matched only inside their boxes (grown by `box_margin`), so the
     background never votes (Sec. III-A). Matching is guided: a template keypoint may only pair with
     image keypoints within `guide_radius` × patch size of where the box-to-box map puts it (None:
-    unguided); the ratio test then runs among those. A result that folds, mirrors or blows up the
-    template box, or whose view of the template meter fills the image box with an IoU below
-    `min_box_iou` (`box_agreement`), is rejected as degenerate rather than used. Defaults were tuned on Pointer-Synth
-    train meters (docs/sections/reading.md).
+    unguided); the ratio test then runs among those. The robust fit (`ransac`: "magsac" for
+    cv2.USAC_MAGSAC, or "ransac") is sequential: a model that folds, mirrors or blows up the template
+    box, or whose view of the template meter fills the image box with an IoU below `min_box_iou`
+    (`box_agreement`), is set aside with its inliers and the rest tried again, `ransac_rounds` times;
+    if none holds, the meter is reported as degenerate rather than read. Defaults were tuned on
+    Pointer-Synth train and val meters (docs/sections/reading.md).
     """
 
     detector: str = "sift+orb"
     patch_size: int = 384
     max_features: int = 4000
     ratio: float = 0.9
+    ransac: str = "magsac"
     ransac_threshold: float = 3.0
+    ransac_rounds: int = 5
     guide_radius: float | None = 0.15
     contrast_threshold: float = 0.02
-    min_box_iou: float = 0.75
+    min_box_iou: float = 0.6
     min_matches: int = 12
     min_inliers: int = 10
     box_margin: float = 0.05
@@ -390,6 +395,8 @@ class HomographyMatcher:
     _cache: dict = field(default_factory=dict, init=False, repr=False)
 
     def __post_init__(self):
+        if self.ransac not in ROBUST_ESTIMATORS:
+            raise ValueError(f"robust estimator {self.ransac!r}: expected one of {', '.join(ROBUST_ESTIMATORS)}")
         names = self.detector.split("+")
         if not names or any(n not in DETECTORS for n in names):
             raise ValueError(f"keypoint detector {self.detector!r}: expected one of {', '.join(DETECTORS)} "
@@ -454,16 +461,30 @@ class HomographyMatcher:
         n_good = int(keep.sum())
         if n_good < self.min_matches:
             return HomographyResult(None, FEW_MATCHES, n_matches=n_good)
-        h_patch, inliers = cv2.findHomography(t_pts[keep], i_pts[order[keep, 0]], cv2.RANSAC, self.ransac_threshold)
-        n_inliers = int(inliers.sum()) if inliers is not None else 0
-        if h_patch is None or n_inliers < self.min_inliers:
-            return HomographyResult(None, NO_HOMOGRAPHY, n_matches=n_good, n_inliers=n_inliers)
-        full = np.linalg.inv(_as_3x3(i_affine)) @ h_patch @ _as_3x3(t_affine)
-        full = full / full[2, 2]
-        if not plausible_homography(full, template_box, image_box, self.max_area_ratio) or \
-                box_agreement(full, template_box, image_box) < self.min_box_iou:
-            return HomographyResult(None, DEGENERATE_HOMOGRAPHY, n_matches=n_good, n_inliers=n_inliers)
-        return HomographyResult(full, "", n_matches=n_good, n_inliers=n_inliers)
+        src, dst = t_pts[keep], i_pts[order[keep, 0]]
+        result = HomographyResult(None, NO_HOMOGRAPHY, n_matches=n_good)
+        for _ in range(self.ransac_rounds):
+            # Sequential RANSAC: a rejected model's inliers are set aside and the rest tried again, since
+            # a dial's symmetric ticks can outvote the true view.
+            h_patch, inliers = cv2.findHomography(src, dst, ROBUST_ESTIMATORS[self.ransac], self.ransac_threshold)
+            n_inliers = int(inliers.sum()) if inliers is not None else 0
+            if h_patch is None or n_inliers < self.min_inliers:
+                return result if result.reason == DEGENERATE_HOMOGRAPHY else HomographyResult(
+                    None, NO_HOMOGRAPHY, n_matches=n_good, n_inliers=n_inliers)
+            inlier = inliers.ravel() > 0
+            refit, _ = cv2.findHomography(src[inlier], dst[inlier], 0)  # least squares on the inliers
+            if refit is not None:
+                h_patch = refit
+            full = np.linalg.inv(_as_3x3(i_affine)) @ h_patch @ _as_3x3(t_affine)
+            full = full / full[2, 2]
+            if plausible_homography(full, template_box, image_box, self.max_area_ratio) and \
+                    box_agreement(full, template_box, image_box) >= self.min_box_iou:
+                return HomographyResult(full, "", n_matches=n_good, n_inliers=n_inliers)
+            result = HomographyResult(None, DEGENERATE_HOMOGRAPHY, n_matches=n_good, n_inliers=n_inliers)
+            src, dst = src[~inlier], dst[~inlier]
+            if len(src) < self.min_matches:
+                break
+        return result
 
 
 def _iou(a: np.ndarray, b: np.ndarray) -> float:

@@ -499,3 +499,10 @@ def test_pointer_synth_extras_and_templates_read_back_with_both_oracles(tmp_path
         assert arc["error_pct"].abs().max() < 0.5
         matched = read_split(root, split, oracle_pointers=True, progress=False)
         assert set(matched["failure"]) <= {""} | set(FAILURES)
+
+
+def test_unknown_robust_estimator_is_refused():
+    with pytest.raises(ValueError, match="robust estimator 'lmeds'"):
+        HomographyMatcher(ransac="lmeds")
+    assert HomographyMatcher(ransac="ransac").match(_dial_template(), (20.0, 20.0, 360.0, 360.0), _dial_template(),
+                                                    (20.0, 20.0, 360.0, 360.0)).ok
