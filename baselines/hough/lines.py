@@ -151,8 +151,8 @@ def line_segments(skeleton: np.ndarray, grey: np.ndarray, params: HoughParams, p
     """The Hough segments of a skeleton that may be pointers, grown and fitted to its pixels.
 
     Only segments on a line through some centre hypothesis (a pointer's fragment is) are refined,
-    and only lines that stand out from the face on both sides are kept; fragments of one line
-    refine to the same segment, which is kept once.
+    and only lines that stand out from the face on both sides are kept; a fragment of a line
+    fitted already is skipped.
     """
     size = skeleton.shape[0]
     segments = hough_segments(skeleton, params) if segments is None else segments
@@ -164,14 +164,17 @@ def line_segments(skeleton: np.ndarray, grey: np.ndarray, params: HoughParams, p
     tol = max(1.0, params.inlier_frac * size)
     gap = params.max_gap_frac * size
     out: list[LineSegment] = []
+    fitted: list[tuple[np.ndarray, np.ndarray]] = []
     for x0, y0, x1, y1 in segments:
-        refined = refine_segment(np.array([x0, y0]), np.array([x1, y1]), points, tol, gap)
+        p0, p1 = np.array([x0, y0]), np.array([x1, y1])
+        # A fragment lying on a line fitted already would refine to that line again.
+        if any(_segment_distance(p0, a, b) <= tol and _segment_distance(p1, a, b) <= tol for a, b in fitted):
+            continue
+        refined = refine_segment(p0, p1, points, tol, gap)
         if refined is None:
             continue
         a, b, support = refined
-        if any(min(np.hypot(*(a - s.a)) + np.hypot(*(b - s.b)), np.hypot(*(a - s.b)) + np.hypot(*(b - s.a))) < tol
-               for s in out):
-            continue
+        fitted.append((a, b))
         contrast = line_contrast(grey, a, b, polarity, params.contrast_offset_frac * size)
         if contrast <= 0:
             continue
