@@ -829,41 +829,87 @@ class Candidate:
     score: float = 1.0
 
 
-def _homographies(record: ImageRecord, image: np.ndarray | None, truth: Mapping[tuple[int, int], TrueMeter],
-                  templates: Mapping[str, Template], matcher: HomographyMatcher | None,
-                  template_images: dict[str, np.ndarray]) -> dict[int, tuple[TemplateMeter | None, HomographyResult]]:
-    """Per meter of `record`: its template meter and the template → image homography (or why not).
+def template_meters_of(boxes: Sequence[Box], template: Template) -> list[int | None]:
+    """For each image meter box, the index of its template meter (None where none is assigned).
 
     A template with one meter is a model of a meter type and pairs with every meter of that type; a
     template with several (one capture of a checkpoint) is paired box to box by the Hungarian method.
     """
+    if len(template.meters) == 1:
+        return [0] * len(boxes)
+    paired = dict(assign_boxes(boxes, [t.bbox for t in template.meters]))
+    return [paired.get(i) for i in range(len(boxes))]
+
+
+def match_meters(image: np.ndarray, boxes: Sequence[Box], template: Template, matcher: HomographyMatcher,
+                 template_image: np.ndarray | None = None) -> list[tuple[TemplateMeter | None, HomographyResult]]:
+    """Per meter box of `image`: its template meter and the template → image homography, or why there is none."""
+    template_image = template.image() if template_image is None else template_image
+    out = []
+    for box, k in zip(boxes, template_meters_of(boxes, template)):
+        if k is None:
+            out.append((None, HomographyResult(None, NO_TEMPLATE)))
+        else:
+            t_meter = template.meters[k]
+            out.append((t_meter, matcher.match(template_image, t_meter.bbox, image, box,
+                                               template_key=(template.name, k))))
+    return out
+
+
+def read_candidate(t_meter: TemplateMeter, homography: np.ndarray, candidate: Candidate,
+                   interpolation: str = "chord") -> PointerReading:
+    """Read one pointer of an image meter with its template meter and template → image homography.
+
+    "chord": Eq. 1 projects the scale points into the image, Eq. 2 reads there (the paper). "arc": the
+    pointer goes back through M⁻¹ into the frontal template, where round scales are circles.
+    """
+    if interpolation == "arc":
+        return read_pointer(t_meter.dials, *_to_template(homography, candidate), arc=True)
+    dials = [d.project(homography) for d in t_meter.dials]
+    return read_pointer(dials, candidate.tip, candidate.direction, candidate.tail)
+
+
+def read_meters(image: np.ndarray, boxes: Sequence[Box], template: Template,
+                candidates: Sequence[Sequence[Candidate]], matcher: HomographyMatcher | None = None,
+                interpolation: str = "chord") -> list[tuple[HomographyResult, list[PointerReading]]]:
+    """Read the meters of one capture (no ground truth): per box, the homography and one reading per candidate.
+
+    This is the deployment path of Sec. III-A: boxes from a meter detector, `candidates` from a pointer
+    detector (in image pixels), `template` labelled once per meter type or checkpoint. Where there is
+    no homography the readings list is empty and the result says why.
+    """
+    matcher = HomographyMatcher() if matcher is None else matcher
+    out = []
+    for (t_meter, homography), found in zip(match_meters(image, boxes, template, matcher), candidates):
+        readings = [read_candidate(t_meter, homography.homography, c, interpolation) for c in found] \
+            if homography.ok else []
+        out.append((homography, readings))
+    return out
+
+
+def _homographies(record: ImageRecord, image: np.ndarray | None, truth: Mapping[tuple[int, int], TrueMeter],
+                  templates: Mapping[str, Template], matcher: HomographyMatcher | None,
+                  template_images: dict[str, np.ndarray]) -> dict[int, tuple[TemplateMeter | None, HomographyResult]]:
+    """Per meter of `record`: template meter and homography, matched, or the true one where `matcher` is None."""
     out: dict[int, tuple[TemplateMeter | None, HomographyResult]] = {}
     by_template: dict[str, list] = {}
     for meter in record.meters:
-        name = truth[(record.id, meter.id)].template if (record.id, meter.id) in truth else record.meter_type
-        if name is None or name not in templates:
+        name = truth[(record.id, meter.id)].template
+        if name not in templates:
             out[meter.id] = (None, HomographyResult(None, NO_TEMPLATE))
         else:
             by_template.setdefault(name, []).append(meter)
     for name, meters in by_template.items():
-        template = templates[name]
-        if len(template.meters) == 1:
-            pairs = [(i, 0) for i in range(len(meters))]
+        template, boxes = templates[name], [m.bbox for m in meters]
+        if matcher is None:
+            views = [(None, HomographyResult(None, NO_TEMPLATE)) if k is None else
+                     (template.meters[k], HomographyResult(truth[(record.id, m.id)].homography))
+                     for m, k in zip(meters, template_meters_of(boxes, template))]
         else:
-            pairs = assign_boxes([m.bbox for m in meters], [t.bbox for t in template.meters])
-        paired = dict(pairs)
-        for i, meter in enumerate(meters):
-            if i not in paired:
-                out[meter.id] = (None, HomographyResult(None, NO_TEMPLATE))
-                continue
-            t_meter = template.meters[paired[i]]
-            if matcher is None:
-                out[meter.id] = (t_meter, HomographyResult(truth[(record.id, meter.id)].homography))
-                continue
             if name not in template_images:
                 template_images[name] = template.image()
-            out[meter.id] = (t_meter, matcher.match(template_images[name], t_meter.bbox, image, meter.bbox,
-                                                    template_key=name))
+            views = match_meters(image, boxes, template, matcher, template_images[name])
+        out.update({m.id: view for m, view in zip(meters, views)})
     return out
 
 
@@ -905,12 +951,7 @@ def _row(meter: TrueMeter, truth: TruePointer, t_meter: TemplateMeter | None, ho
     if candidate is None:
         row["failure"] = NO_POINTER
         return row
-    if interpolation == "arc":
-        # Read in the frontal template, where round scales are circles: the pointer goes back through M⁻¹.
-        reading = read_pointer(t_meter.dials, *_to_template(homography.homography, candidate), arc=True)
-    else:
-        dials = [d.project(homography.homography) for d in t_meter.dials]  # Eq. 1
-        reading = read_pointer(dials, candidate.tip, candidate.direction, candidate.tail)
+    reading = read_candidate(t_meter, homography.homography, candidate, interpolation)
     row["predicted_dial"] = reading.dial
     lo, hi = true_scale.values.min(), true_scale.values.max()
     true_beyond = "" if true_scale.closed else ("below" if truth.value < lo else "above" if truth.value > hi else "")

@@ -1,6 +1,7 @@
 """The reading pipeline of Sec. III-A: Eq. 2, ray/scale crossings, box assignment, homography recovery."""
 
 import json
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -506,3 +507,33 @@ def test_unknown_robust_estimator_is_refused():
         HomographyMatcher(ransac="lmeds")
     assert HomographyMatcher(ransac="ransac").match(_dial_template(), (20.0, 20.0, 360.0, 360.0), _dial_template(),
                                                     (20.0, 20.0, 360.0, 360.0)).ok
+
+
+def test_read_meters_reads_a_capture_without_ground_truth(dataset):
+    from benchmark.reading import Candidate, read_meters
+
+    (template,) = load_templates(dataset / "templates").values()
+    image = cv2.imread(str(dataset / "images" / "test_pointer" / "000000000001.jpg"))
+    h, values = SCENES[0]
+    corners = project_points(h, [(20, 20), (380, 20), (380, 380), (20, 380)])
+    box = (*corners.min(axis=0), *(corners.max(axis=0) - corners.min(axis=0)))
+    found = []
+    for v in values:
+        tip, tail = project_points(h, _tip_tail(v))
+        found.append(Candidate(tuple(tip), tuple(tip - tail)))  # tip and direction only, as detectors give
+    (homography, readings), = read_meters(image, [box], template, [found])
+    assert homography.ok
+    assert [r.value for r in readings] == pytest.approx(values, abs=0.5)
+    (failed, none), = read_meters(np.full_like(image, 128), [box], template, [found])
+    assert not failed.ok and none == []
+
+
+def test_a_checkpoint_template_pairs_meters_box_to_box():
+    from benchmark.reading import Template, TemplateMeter, template_meters_of
+
+    scale = Scale([(0.0, 0.0), (1.0, 0.0)], [0.0, 1.0])
+    checkpoint = Template("spot-7", Path("unused.jpg"), tuple(
+        TemplateMeter((x, 100.0, 80.0, 80.0), (scale,)) for x in (0.0, 300.0, 600.0)))
+    assert template_meters_of([(610.0, 95.0, 80.0, 80.0), (5.0, 110.0, 70.0, 70.0)], checkpoint) == [2, 0]
+    single = Template("type-a", Path("unused.jpg"), (TemplateMeter((0.0, 0.0, 80.0, 80.0), (scale,)),))
+    assert template_meters_of([(610.0, 95.0, 80.0, 80.0), (5.0, 110.0, 70.0, 70.0)], single) == [0, 0]
