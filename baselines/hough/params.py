@@ -3,7 +3,9 @@
 The paper's point (Sec. II) is that the conventional pipeline needs per-meter tuning; this
 baseline deliberately gets none. Lengths are fractions of the patch side S, so the same
 parameters hold at any input size; under the patch protocol the meter box spans the central
-80% of the patch, so the dial's inscribed circle has radius 0.4·S.
+80% of the patch, so the dial's inscribed circle has radius 0.4·S. The defaults were tuned once, by
+hand, on rendered Pointer-Synth patches and the first 300 images of Pointer-Synth val (never test),
+with `benchmarks/tune_hough.py`.
 """
 
 from __future__ import annotations
