@@ -7,10 +7,10 @@ from torch import nn
 
 from baselines.vdn import method as vdn_method
 from baselines.vdn.checkpoint import load_model, make_checkpoint, read_checkpoint, save_checkpoint
-from baselines.vdn.configs import VDNConfig, get_config
+from baselines.vdn.configs import CONFIGS, VDNConfig, get_config
 from baselines.vdn.data import MeterPatches
 from baselines.vdn.export import export_checkpoint, main as export_main
-from baselines.vdn.method import VDNMethod
+from baselines.vdn.method import InferenceVDN, VDNMethod
 from baselines.vdn.model import VDN
 from baselines.vdn.targets import make_targets
 from baselines.vdn.train import train_step
@@ -103,6 +103,22 @@ def test_tips_come_back_in_patch_pixels_exactly():
             assert 0.9 < estimate.score <= 1
     assert answers[1][0].score >= answers[1][1].score
     assert method.predict_patches(np.zeros((0, 64, 64, 3), np.uint8)) == []
+
+
+@pytest.mark.parametrize("name", sorted(CONFIGS))
+def test_folded_network_equals_the_model_for_every_config(name):
+    torch.manual_seed(0)
+    model = VDN.from_config(get_config(name)).eval()
+    for bn in (m for m in model.modules() if isinstance(m, nn.BatchNorm2d)):  # statistics as training leaves them
+        nn.init.uniform_(bn.running_mean, -0.1, 0.1), nn.init.uniform_(bn.running_var, 0.5, 2.0)
+        nn.init.uniform_(bn.weight, 0.5, 1.5), nn.init.uniform_(bn.bias, -0.1, 0.1)
+    folded = InferenceVDN(model)
+    assert not any(isinstance(m, nn.BatchNorm2d) for m in folded.modules())
+    x = torch.randn(2, 3, 64, 64)
+    with torch.inference_mode():
+        (h0, v0), (h1, v1) = model(x), folded(x)
+    assert h1.shape == h0.shape == (2, 1, 16, 16) and v1.shape == v0.shape == (2, 2, 16, 16)
+    assert (h1 - h0).abs().max() < 1e-4 * h0.abs().max() and (v1 - v0).abs().max() < 1e-5
 
 
 def test_batching_does_not_change_the_outputs(checkpoint, patches):

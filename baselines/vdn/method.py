@@ -2,25 +2,32 @@
 
 The runner cuts the meter patches and maps the answers back to the original image; this class
 only turns N × S × S × 3 uint8 BGR patches into pointers in patch pixels: preprocess, one
-forward pass under `torch.inference_mode` in channels-last (bf16 autocast under `precision`
-auto/bf16), max-pool NMS peaks with sub-pixel refinement and (α, β) read at each peak
-(`baselines.vdn.inference`, the code validation uses too).
+forward pass under `torch.inference_mode` in channels-last, max-pool NMS peaks with sub-pixel
+refinement and (α, β) read at each peak (`baselines.vdn.inference`, the code validation uses too).
+For speed the network is an `InferenceVDN`: BatchNorm folded into the convolutions and, in bf16,
+the body's weights stored in bf16 (what autocast would cast them to on every call).
 """
 
 from __future__ import annotations
 
 import contextlib
+import copy
 import logging
 from pathlib import Path
 
 import numpy as np
 import torch
+import torch.fx as fx
+from torch import Tensor, nn
+from torch.fx.experimental.optimization import matches_module_pattern, replace_node_module
+from torch.nn.utils.fusion import fuse_conv_bn_eval
 
 from benchmark.method import PatchMethod, PointerEstimate
 
 from .checkpoint import load_model
 from .configs import VDNConfig
 from .inference import extract_peaks, peaks_to_image
+from .model import VDN
 from .train import bf16_for
 
 log = logging.getLogger(__name__)
@@ -80,10 +87,14 @@ class VDNMethod(PatchMethod):
         self.precision = precision
         self.bf16 = bf16_for(self.device, precision)
         self.model = model.to(self.device, memory_format=torch.channels_last).eval()
+        if isinstance(model, VDN):
+            self.network = InferenceVDN(self.model, torch.bfloat16 if self.bf16 else torch.float32)
+        else:
+            self.network = self.model
 
     def autocast(self):
-        """bf16 autocast on the method's device when enabled, else nothing (fp32)."""
-        if not self.bf16:
+        """bf16 autocast for a network that is not an `InferenceVDN` (which holds bf16 weights itself), else nothing."""
+        if not self.bf16 or isinstance(self.network, InferenceVDN):
             return contextlib.nullcontext()
         return torch.autocast(self.device.type, dtype=torch.bfloat16)
 
@@ -96,7 +107,7 @@ class VDNMethod(PatchMethod):
             x = torch.from_numpy(np.ascontiguousarray(patches[start:start + self.batch_size])).to(self.device)
             x = self.model.preprocess(x)
             with self.autocast():
-                heatmap, scalar = self.model(x)
+                heatmap, scalar = self.network(x)
             heatmaps.append(heatmap.float().cpu())
             scalars.append(scalar.float().cpu())
         return torch.cat(heatmaps), torch.cat(scalars)
@@ -128,3 +139,44 @@ class VDNMethod(PatchMethod):
             log.warning("patch side %d differs from the model's input size %d", patches.shape[1], self.input_size)
         return patches
 
+
+class InferenceVDN(nn.Module):
+    """A `VDN` (eval mode) for inference: BatchNorm folded into the (de)convolutions before it, the body in
+    `dtype`, the 1×1 heads in fp32 so that the heatmap keeps the digits its sub-pixel refinement reads."""
+
+    def __init__(self, vdn: VDN, dtype: torch.dtype = torch.float32):
+        super().__init__()
+        vdn = copy.deepcopy(vdn).eval()
+        self.body = fold_batchnorm(_Body(vdn.backbone, vdn.deconv)).to(dtype=dtype, memory_format=torch.channels_last)
+        self.heatmap_head, self.scalar_head = vdn.heatmap_head.float(), vdn.scalar_head.float()
+        self.dtype = dtype
+
+    def forward(self, x: Tensor) -> tuple[Tensor, Tensor]:
+        features = self.body(x.to(self.dtype)).float()
+        return self.heatmap_head(features), torch.tanh(self.scalar_head(features))
+
+
+class _Body(nn.Module):
+    def __init__(self, backbone: nn.Module, deconv: nn.Module):
+        super().__init__()
+        self.backbone, self.deconv = backbone, deconv
+
+    def forward(self, x: Tensor) -> Tensor:
+        return self.deconv(self.backbone.forward_features(x))
+
+
+def fold_batchnorm(module: nn.Module) -> fx.GraphModule:
+    """`module` (eval mode) traced with every BatchNorm2d that only follows a Conv2d/ConvTranspose2d folded into it."""
+    traced = fx.symbolic_trace(module)
+    modules = dict(traced.named_modules())
+    for pattern, transpose in (((nn.Conv2d, nn.BatchNorm2d), False), ((nn.ConvTranspose2d, nn.BatchNorm2d), True)):
+        for node in list(traced.graph.nodes):
+            if matches_module_pattern(pattern, node, modules) and len(node.args[0].users) == 1:
+                conv, bn = modules[node.args[0].target], modules[node.target]
+                replace_node_module(node.args[0], modules, fuse_conv_bn_eval(conv, bn, transpose=transpose))
+                node.replace_all_uses_with(node.args[0])
+                traced.graph.erase_node(node)
+    traced.graph.lint()
+    traced.delete_all_unused_submodules()
+    traced.recompile()
+    return traced
