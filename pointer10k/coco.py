@@ -84,7 +84,7 @@ def write(coco: Mapping[str, Any], path: str | Path, force: bool = False) -> Pat
 
 def probe_images(images_dir: str | Path, origins: Mapping[str, str], workers: int | None = None,
                  progress: bool = True) -> dict[str, resize.ImageInfo]:
-    """Header-read every image (file name → the VIA file naming it) under `images_dir`, in a thread pool."""
+    """Read every image's header and check its data decodes (file name → the VIA file naming it), in a thread pool."""
     images_dir = Path(images_dir)
     if not images_dir.is_dir():
         raise DatasetError(f"{images_dir}: image folder not found")
@@ -92,11 +92,13 @@ def probe_images(images_dir: str | Path, origins: Mapping[str, str], workers: in
 
     def probe(name: str) -> resize.ImageInfo:
         try:
-            return resize.probe(images_dir / name)
+            info = resize.probe(images_dir / name)
+            resize.check_decodes(info.path)
+            return info
         except DatasetError as e:
             raise DatasetError(f"{origins[name]}: image '{name}': {e}") from None
 
-    infos = thread_map(probe, names, workers or 4, "reading image headers", progress, leave=False)
+    infos = thread_map(probe, names, workers or 4, "reading images", progress, leave=False)
     return dict(zip(names, infos))
 
 

@@ -51,6 +51,20 @@ def probe(path: str | Path) -> ImageInfo:
     return ImageInfo(path=path, width=width, height=height, format=fmt, orientation=orientation)
 
 
+def check_decodes(path: str | Path) -> None:
+    """Decode the whole image so that a truncated or corrupt file is an error, not a grey-padded dataset image.
+
+    The header alone (`probe`) and OpenCV (which only warns) both accept a truncated JPEG. JPEGs are
+    decoded at 1/8 scale (Pillow's draft mode), which still reads every byte of the compressed data.
+    """
+    try:
+        with Image.open(path) as im:
+            im.draft("RGB", (max(1, im.width // 8), max(1, im.height // 8)))
+            im.load()
+    except (OSError, ValueError, SyntaxError) as e:
+        raise DatasetError(f"{path}: unreadable image: {e}") from None
+
+
 def target_size(width: int, height: int, max_width: int = MAX_IMAGE_WIDTH) -> tuple[int, int]:
     """Output size: width capped at `max_width` with the aspect kept; smaller images unchanged."""
     if width <= max_width:

@@ -46,6 +46,8 @@ CASES = {
                       ["missing.jpg", "not found"]),
     "unreadable image": (lambda p: p["_via_img_metadata"][A_KEY].update(filename="junk.jpg"),
                          ["junk.jpg", "unreadable image"]),
+    "truncated image": (lambda p: p["_via_img_metadata"][A_KEY].update(filename="cut.jpg"),
+                        ["cut.jpg", "unreadable image"]),
     "unknown VIA version": (lambda p: p.update(_via_data_format_version="9.0.0"),
                             ["unknown VIA version"]),
     "point outside the image": (lambda p: _set_regions(p, [
@@ -58,6 +60,8 @@ CASES = {
 def images(tmp_path_factory):
     folder = write_images(tmp_path_factory.mktemp("images"))
     (folder / "junk.jpg").write_bytes(b"\xff\xd8 definitely not a JPEG")
+    whole = (folder / "a.jpg").read_bytes()
+    (folder / "cut.jpg").write_bytes(whole[: len(whole) // 2])
     return folder
 
 

@@ -86,3 +86,14 @@ def test_missing_and_unreadable_images(tmp_path):
     (tmp_path / "junk.jpg").write_bytes(b"this is not an image")
     with pytest.raises(DatasetError, match="junk.jpg: unreadable image"):
         resize.probe(tmp_path / "junk.jpg")
+
+
+def test_truncated_jpeg_is_unreadable(tmp_path):
+    """The header of a truncated JPEG still reads, and OpenCV decodes it grey-padded; check_decodes refuses it."""
+    cv2.imwrite(str(tmp_path / "a.jpg"), np.random.default_rng(0).integers(0, 255, (120, 160, 3), dtype=np.uint8))
+    resize.check_decodes(tmp_path / "a.jpg")
+    data = (tmp_path / "a.jpg").read_bytes()
+    (tmp_path / "cut.jpg").write_bytes(data[: len(data) // 2])
+    assert resize.probe(tmp_path / "cut.jpg").width == 160
+    with pytest.raises(DatasetError, match="cut.jpg: unreadable image"):
+        resize.check_decodes(tmp_path / "cut.jpg")
