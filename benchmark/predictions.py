@@ -154,7 +154,7 @@ def _schema_problems(doc: Any, form: str) -> list[str]:
     if form == "wrapped":
         records = doc.get("predictions")
         head = {**doc, "predictions": []} if isinstance(records, list) else doc
-        problems = [_file_problem(err) for err in _sorted(_validator("wrapped").iter_errors(head))]
+        problems = _unique(_file_problem(err) for err in _sorted(_validator("wrapped").iter_errors(head)))
         if problems or not isinstance(records, list):
             return problems
     else:
@@ -165,7 +165,7 @@ def _schema_problems(doc: Any, form: str) -> list[str]:
         if shape not in verdicts:
             verdicts[shape] = validator.is_valid(record)
         if not verdicts[shape]:
-            problems += [_record_problem(err, k, record) for err in _sorted(validator.iter_errors(record))]
+            problems += _unique(_record_problem(err, k, record) for err in _sorted(validator.iter_errors(record)))
     return problems
 
 
@@ -190,7 +190,7 @@ def _sorted(errors: Iterable[jsonschema.ValidationError]) -> list[jsonschema.Val
 def _file_problem(err: jsonschema.ValidationError) -> str:
     path = list(err.absolute_path)
     if err.validator == "required":
-        return f"missing field {_missing(err)!r}"
+        return _missing(err)
     return f"field {path[0]!r}: {err.message}" if path else err.message
 
 
@@ -200,7 +200,7 @@ def _record_problem(err: jsonschema.ValidationError, index: int, record: Any) ->
     where = _where(index, record)
     if not path:
         if err.validator == "required":
-            return f"{where}: missing field {_missing(err)!r}"
+            return f"{where}: {_missing(err)}"
         if err.validator == "oneOf" and isinstance(record, dict):
             if "direction" in record and "tail" in record:
                 return f"{where}: fields 'direction' and 'tail' both given; give one of them"
@@ -216,8 +216,15 @@ def _where(index: int, record: Any) -> str:
 
 
 def _missing(err: jsonschema.ValidationError) -> str:
+    """'missing field(s) …' naming every required field absent from the object (jsonschema raises one error each)."""
     present = err.instance if isinstance(err.instance, dict) else {}
-    return next((f for f in err.validator_value if f not in present), str(err.validator_value))
+    missing = [f for f in err.validator_value if f not in present] or list(err.validator_value)
+    return f"missing field{'s' if len(missing) > 1 else ''} {', '.join(map(repr, missing))}"
+
+
+def _unique(problems: Iterable[str]) -> list[str]:
+    """The problems in order, each once."""
+    return list(dict.fromkeys(problems))
 
 
 def _semantic_problems(records: list[dict[str, Any]], image_ids: Collection[int] | None) -> list[str]:

@@ -69,6 +69,7 @@ def test_invalid_field_is_named_with_record_and_image(change, field):
     ({k: v for k, v in GOOD.items() if k != "score"}, "missing field 'score'"),
     ({k: v for k, v in GOOD.items() if k != "tip"}, "missing field 'tip'"),
     ({k: v for k, v in GOOD.items() if k != "direction"}, "missing field 'direction' (or 'tail')"),
+    ({"image_id": 17, "direction": [1, 0]}, "record #1 (image_id 17): missing fields 'tip', 'score'"),
     ({**GOOD, "tail": [1, 2]}, "'direction' and 'tail' both given"),
     ({**GOOD, "direction": None, "tail": [412.5, 230.0]}, "record #1"),
     ({"image_id": 17, "tip": [5, 5], "tail": [5, 5], "score": 1}, "field 'tail': equals the tip"),
@@ -83,6 +84,7 @@ def test_structural_problems_are_named(record, words):
     ({**wrapped(GOOD), "format": "coco"}, "field 'format'"),
     ({**wrapped(GOOD), "version": 2}, "field 'version'"),
     ({"format": "pointer10k-predictions", "version": 1}, "missing field 'predictions'"),
+    ({"predictions": []}, "1 problem.*\n  missing fields 'format', 'version'$"),
     (42, "expected a JSON object"),
 ])
 def test_file_level_problems_are_named(doc, words):
