@@ -74,8 +74,9 @@ def refine_segment(a: np.ndarray, b: np.ndarray, points: np.ndarray, tol: float,
         u = (b - a) / length
         n = np.array([-u[1], u[0]])
         rel = points - a
+        along = rel @ u
         near = np.abs(rel @ n) <= tol
-        t = np.sort(rel[near] @ u)
+        t = np.sort(along[near])
         if t.size < 2:
             return None
         # Runs of pixels without gaps longer than `gap`; keep those overlapping the segment.
@@ -86,7 +87,7 @@ def refine_segment(a: np.ndarray, b: np.ndarray, points: np.ndarray, tol: float,
         if not overlapping.any():
             return None
         lo, hi = t[starts[overlapping][0]], t[ends[overlapping][-1]]
-        chosen = points[near][(rel[near] @ u >= lo) & (rel[near] @ u <= hi)]
+        chosen = points[near & (along >= lo) & (along <= hi)]
         if chosen.shape[0] < 2:
             return None
         mean = chosen.mean(axis=0)
@@ -95,7 +96,7 @@ def refine_segment(a: np.ndarray, b: np.ndarray, points: np.ndarray, tol: float,
         theta = 0.5 * np.arctan2(2.0 * (d[:, 0] @ d[:, 1]), d[:, 0] @ d[:, 0] - d[:, 1] @ d[:, 1])
         axis = np.array([np.cos(theta), np.sin(theta)])
         axis = axis if axis @ u >= 0 else -axis
-        s = (chosen - mean) @ axis
+        s = d @ axis
         a, b = mean + s.min() * axis, mean + s.max() * axis
         covered = np.unique(np.floor(s - s.min()).astype(int)).size
         support = min(1.0, covered / max(s.max() - s.min(), 1.0))
