@@ -49,6 +49,13 @@ def _segment_distance(point: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
     return float(np.linalg.norm(point - (a + t * ab)))
 
 
+def _segment_distances(point: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distances of one point from K segments a[k]–b[k] (K × 2 arrays)."""
+    ab = b - a
+    t = np.clip(np.einsum("ij,ij->i", point - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-12), 0.0, 1.0)
+    return np.linalg.norm(point - (a + t[:, None] * ab), axis=1)
+
+
 def _line_distances(points: np.ndarray, segments: np.ndarray) -> np.ndarray:
     """Distances (P × K) of points from the infinite lines through segments (x0, y0, x1, y1)."""
     a, ab = segments[:, :2], segments[:, 2:] - segments[:, :2]
@@ -169,13 +176,14 @@ def line_segments(skeleton: np.ndarray, grey: np.ndarray, params: HoughParams, p
     for x0, y0, x1, y1 in segments:
         p0, p1 = np.array([x0, y0]), np.array([x1, y1])
         # A fragment lying on a line fitted already would refine to that line again.
-        if any(_segment_distance(p0, a, b) <= tol and _segment_distance(p1, a, b) <= tol for a, b in fitted):
+        if fitted and np.any((_segment_distances(p0, *ends) <= tol) & (_segment_distances(p1, *ends) <= tol)):
             continue
         refined = refine_segment(p0, p1, points, tol, gap)
         if refined is None:
             continue
         a, b, support = refined
         fitted.append((a, b))
+        ends = (np.array([f[0] for f in fitted]), np.array([f[1] for f in fitted]))
         contrast = line_contrast(grey, a, b, polarity, params.contrast_offset_frac * size)
         if contrast <= 0:
             continue
