@@ -126,7 +126,7 @@ def register(subparsers) -> None:
     p.add_argument("--images", required=True, metavar="DIR", help="folder the VIA file names are relative to")
     p.add_argument("--out", required=True, metavar="ANN.json", help="COCO file to write")
     p.add_argument("--force", action="store_true", help="replace an existing output file")
-    p.add_argument("--workers", type=int, default=None, help="threads for reading image headers")
+    p.add_argument("--workers", type=int, default=None, help="threads for reading the images")
     p.set_defaults(func=_run_convert)
 
 
