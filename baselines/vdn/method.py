@@ -41,14 +41,14 @@ class VDNMethod(PatchMethod):
     """A trained VDN reading meter patches of its config's input size.
 
     `checkpoint` defaults to the shipped `baselines/vdn/weights/vdn_r18_256_synth.pt`; `precision`
-    is auto (bf16 autocast where the device has native bf16: AMX/AVX512-BF16 CPUs, bf16 GPUs),
-    fp32 or bf16; `threshold` and `min_distance` override the config's peak settings;
-    `batch_size` caps how many patches go through the network at once.
+    is auto (bf16 where the device has it natively: AMX/AVX512-BF16 CPUs, bf16 GPUs), fp32 or
+    bf16; `threshold` and `min_distance` override the config's peak settings; `batch_size` caps
+    how many patches go through the network at once (8 was the fastest on the 2-core AMX CPU).
     """
 
     name = "vdn"
 
-    def __init__(self, checkpoint: str | Path | None = None, device: str = "cpu", batch_size: int = 32,
+    def __init__(self, checkpoint: str | Path | None = None, device: str = "cpu", batch_size: int = 8,
                  precision: str = "auto", threshold: float | None = None, min_distance: int | None = None):
         path = Path(checkpoint) if checkpoint is not None else DEFAULT_CHECKPOINT
         if not path.is_file():
@@ -61,7 +61,7 @@ class VDNMethod(PatchMethod):
         self._setup(model, config, meta, device, batch_size, precision, threshold, min_distance)
 
     @classmethod
-    def from_model(cls, model: torch.nn.Module, config: VDNConfig, device: str = "cpu", batch_size: int = 32,
+    def from_model(cls, model: torch.nn.Module, config: VDNConfig, device: str = "cpu", batch_size: int = 8,
                    precision: str = "auto", threshold: float | None = None,
                    min_distance: int | None = None) -> "VDNMethod":
         """A method around an in-memory network: a `VDN`, or any module with its `preprocess` and outputs."""
