@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
 import sys
 from pathlib import Path
 from typing import Sequence
@@ -70,12 +71,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     except OutputExistsError as e:
         print(f"error: {e}", file=sys.stderr)
         return 1
-    sys.stdout.write(FORMATS[args.format](metrics_table(metrics)))
-    if args.format == "text":
-        sys.stdout.write(errors_line(metrics["errors"]))
-    if args.out is not None:
+    if args.out is not None:  # before the table, so that a closed stdout (`| head`) loses nothing
         save_metrics(args.out, metrics, force=args.force)
         log.info("wrote %s", args.out)
+    try:
+        sys.stdout.write(FORMATS[args.format](metrics_table(metrics)))
+        if args.format == "text":
+            sys.stdout.write(errors_line(metrics["errors"]))
+        sys.stdout.flush()
+    except BrokenPipeError:  # output piped into e.g. `head`: stop quietly (Python docs' recipe)
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
     return 0
 
 

@@ -145,3 +145,14 @@ def test_metrics_json_equals_evaluate_of_the_same_data(tmp_path):
 def test_module_runs_with_help():
     done = subprocess.run([sys.executable, "-m", "benchmark.score", "--help"], capture_output=True, text=True)
     assert done.returncode == 0 and "--pred" in done.stdout and "--gt" in done.stdout
+
+
+def test_closed_stdout_still_writes_metrics_quietly(tmp_path):
+    """`python -m benchmark.score … | head`: metrics.json is written and no traceback is printed."""
+    gt = coco_file(tmp_path / "ann.json")
+    pred = write(tmp_path / "pred.json", PERFECT)
+    out = tmp_path / "m.json"
+    command = f"{sys.executable} -m benchmark.score --pred {pred} --gt {gt} --out {out} | true"
+    done = subprocess.run(["bash", "-o", "pipefail", "-c", command], capture_output=True, text=True)
+    assert "Traceback" not in done.stderr and done.returncode == 0
+    assert json.loads(out.read_text())["oks"]["AP"] == 1.0
