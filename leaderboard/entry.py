@@ -26,8 +26,6 @@ ENTRIES_DIR = Path(__file__).resolve().parent / "entries"
 MAX_NAME_LENGTH = 80
 MAX_NOTES_LENGTH = 2000
 METRIC_FAMILIES = ("oks", "vds", "vector")
-ERROR_KEYS = ("tip_px_median", "tip_rel_median", "angle_deg_median", "angle_within_5deg",
-              "angle_within_10deg", "recall_oks50")
 
 _number = {"type": "number"}
 _stats = {"type": "object", "required": list(STAT_KEYS),

@@ -128,6 +128,7 @@ def test_error_summary_of_known_offsets():
                            gt_area=[100.0, 400.0], n_pointers=4)
     assert errors["tip_px_median"] == pytest.approx(2.5)
     assert errors["tip_rel_median"] == pytest.approx(0.25)
+    assert errors["tip_px_mean"] == pytest.approx(2.5) and errors["tip_rel_mean"] == pytest.approx(0.25)
     assert errors["angle_deg_median"] == pytest.approx(5)
     assert errors["angle_within_5deg"] == 0.5 and errors["angle_within_10deg"] == 1.0
     assert errors["recall_oks50"] == 0.5

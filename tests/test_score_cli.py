@@ -16,7 +16,7 @@ from pointer10k.protocol import STAT_KEYS
 
 METRICS_KEYS = {"oks", "vds", "vector", "errors", "n_images", "n_pointers", "n_predictions", "protocol"}
 ERROR_KEYS = {"tip_px_median", "tip_rel_median", "angle_deg_median", "angle_within_5deg", "angle_within_10deg",
-              "recall_oks50"}
+              "recall_oks50", "tip_px_mean", "tip_rel_mean"}
 
 
 def coco_file(path):

@@ -11,7 +11,7 @@ import numpy as np
 from .vds import included_angle
 
 ERROR_KEYS = ("tip_px_median", "tip_rel_median", "angle_deg_median", "angle_within_5deg",
-              "angle_within_10deg", "recall_oks50")
+              "angle_within_10deg", "recall_oks50", "tip_px_mean", "tip_rel_mean")
 
 
 def error_summary(dt_tip: np.ndarray, dt_direction: np.ndarray, gt_tip: np.ndarray, gt_direction: np.ndarray,
@@ -31,6 +31,9 @@ def error_summary(dt_tip: np.ndarray, dt_direction: np.ndarray, gt_tip: np.ndarr
     def median(values: np.ndarray) -> float | None:
         return float(np.median(values)) if len(values) else None
 
+    def mean(values: np.ndarray) -> float | None:
+        return float(np.mean(values)) if len(values) else None
+
     def share(mask: np.ndarray) -> float | None:
         return float(np.mean(mask)) if matched else None
 
@@ -41,4 +44,6 @@ def error_summary(dt_tip: np.ndarray, dt_direction: np.ndarray, gt_tip: np.ndarr
         "angle_within_5deg": share(angle <= 5),
         "angle_within_10deg": share(angle <= 10),
         "recall_oks50": matched / n_pointers if n_pointers else None,
+        "tip_px_mean": mean(tip_px),  # DESIGN §6 asks for the mean beside the median
+        "tip_rel_mean": mean(tip_rel),
     }
