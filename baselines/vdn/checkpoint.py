@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
-import os
-import tempfile
+import io
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import torch
+
+from pointer10k import fileio
 
 from .configs import VDNConfig
 from .model import VDN
@@ -20,22 +21,10 @@ def make_checkpoint(config: VDNConfig, model: torch.nn.Module, meta: dict[str, A
 
 
 def save_checkpoint(checkpoint: dict[str, Any], path: str | Path) -> None:
-    atomic_write(path, lambda tmp: torch.save(checkpoint, tmp))
-
-
-def atomic_write(path: str | Path, write: Callable[[str], Any]) -> None:
-    """Call `write(temporary path)` in the target's folder, then rename onto `path`: never a half-written file."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; give the file the permissions open() would
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+    """Write `checkpoint` atomically (a killed save never leaves a half-written file)."""
+    buffer = io.BytesIO()
+    torch.save(checkpoint, buffer)
+    fileio.atomic_write_bytes(path, buffer.getvalue(), force=True)
 
 
 def read_checkpoint(path: str | Path) -> dict[str, Any]:
@@ -78,8 +67,3 @@ def load_state(model: torch.nn.Module, state: dict[str, torch.Tensor], source: s
                          f"{len(wrong)} of wrong shape {wrong[:3]}")
     model.load_state_dict({k: v.to(own[k].dtype) for k, v in state.items()})
 
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask

@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import hashlib
+import io
 import logging
 import os
 import subprocess
@@ -35,10 +36,11 @@ from torch.utils.data import DataLoader
 from tqdm import tqdm
 
 from benchmark.predictions import Prediction
+from pointer10k import fileio
 from pointer10k.groundtruth import read_json
 
 from .backbones import load_pretrained
-from .checkpoint import atomic_write, load_state, make_checkpoint, read_checkpoint, save_checkpoint
+from .checkpoint import load_state, make_checkpoint, read_checkpoint, save_checkpoint
 from .configs import CONFIGS, VDNConfig, get_config
 from .data import EpochSampler, MeterPatches, ShardedEpochSampler, worker_init
 from .inference import extract_peaks, peaks_to_image
@@ -242,7 +244,7 @@ def code_version() -> str:
 def write_log(history: list[dict[str, Any]], out: Path) -> None:
     """log.csv and curves.png, each written atomically."""
     frame = pd.DataFrame(history, columns=LOG_COLUMNS)
-    atomic_write(out / "log.csv", lambda p: frame.to_csv(p, index=False, float_format="%.6g"))
+    fileio.atomic_write_text(out / "log.csv", frame.to_csv(index=False, float_format="%.6g"), force=True)
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -257,7 +259,9 @@ def write_log(history: list[dict[str, Any]], out: Path) -> None:
     ax_ap.set(xlabel="epoch", ylabel="AP", ylim=(0, 1), title="validation")
     ax_ap.legend()
     fig.tight_layout()
-    atomic_write(out / "curves.png", lambda p: fig.savefig(p, format="png", dpi=100))
+    png = io.BytesIO()
+    fig.savefig(png, format="png", dpi=100)
+    fileio.atomic_write_bytes(out / "curves.png", png.getvalue(), force=True)
     plt.close(fig)
 
 
