@@ -20,6 +20,7 @@ from typing import Any, Collection, Iterable
 import jsonschema
 
 from pointer10k.fileio import atomic_write_json
+from pointer10k.groundtruth import read_json
 from pointer10k.protocol import MAX_DETS, PREDICTION_FORMAT, PREDICTION_VERSION, SPLIT_ALIASES
 
 log = logging.getLogger(__name__)
@@ -74,7 +75,7 @@ def load_predictions(source: str | Path | Any, image_ids: Collection[int] | None
     an error. Raises PredictionError naming the file, record index, field and image id.
     """
     if isinstance(source, (str, Path)):
-        name, doc = str(source), _read(Path(source))
+        name, doc = str(source), read_json(Path(source), PredictionError)
     else:
         name, doc = "<predictions>", source
 
@@ -113,16 +114,6 @@ def _validate(doc: Any, name: str, image_ids: Collection[int] | None) -> tuple[s
     if problems:
         raise PredictionError(_summary(name, problems))
     return form, records
-
-
-def _read(path: Path) -> Any:
-    try:
-        with open(path, encoding="utf-8-sig") as f:
-            return json.load(f)
-    except FileNotFoundError:
-        raise PredictionError(f"{path}: file not found") from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as e:
-        raise PredictionError(f"{path}: malformed JSON: {e}") from None
 
 
 def _record(p: Prediction) -> dict[str, Any]:

@@ -78,16 +78,16 @@ def image_file_name(image_id: int) -> str:
     return IMAGE_NAME_FORMAT.format(image_id)
 
 
-def read_json(path: str | Path) -> Any:
-    """Read a JSON file (UTF-8, BOM tolerated); raise DatasetError naming the file if it is malformed."""
+def read_json(path: str | Path, error: type[Exception] = DatasetError) -> Any:
+    """Read a JSON file (UTF-8, BOM tolerated); raise `error` naming the file if it is missing or malformed."""
     path = Path(path)
     try:
         with open(path, encoding="utf-8-sig") as f:
             return json.load(f)
     except FileNotFoundError:
-        raise DatasetError(f"{path}: file not found") from None
+        raise error(f"{path}: file not found") from None
     except (json.JSONDecodeError, UnicodeDecodeError) as e:
-        raise DatasetError(f"{path}: malformed JSON: {e}") from None
+        raise error(f"{path}: malformed JSON: {e}") from None
 
 
 def load_coco(source: str | Path | Mapping[str, Any]) -> list[ImageRecord]:
