@@ -18,13 +18,7 @@ from vdn_tiny_dataset import make_tiny_dataset
 TINY = VDNConfig("tiny", "resnet18", input_size=64, deconv_filters=16, epochs=2, batch_size=4, val_every=2)
 
 
-@pytest.fixture(autouse=True, scope="module")
-def one_thread():
-    """One intra-op thread: on the shared 2-core machine, spinning OpenMP threads make steps 10× slower."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+pytestmark = pytest.mark.usefixtures("one_thread")
 
 
 @pytest.mark.parametrize("world", [2, 3])

@@ -14,13 +14,7 @@ FIXTURE = json.loads((Path(__file__).parent / "fixtures" / "resnet_state_dict_ke
 
 
 
-@pytest.fixture(autouse=True, scope="module")
-def one_thread():
-    """One intra-op thread: on the shared 2-core machine, spinning OpenMP threads make steps 10× slower."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+pytestmark = pytest.mark.usefixtures("one_thread")
 
 @pytest.mark.parametrize("name,factory", [("resnet18", resnet18), ("resnet34", resnet34), ("resnet50", resnet50)])
 def test_resnet_state_dict_matches_torchvision(name, factory):
