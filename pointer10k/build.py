@@ -116,11 +116,7 @@ def register(subparsers) -> None:
     p.add_argument("--via", required=True, nargs="+", action="extend", metavar="FILE", help="VIA file(s); repeatable")
     p.add_argument("--images", required=True, metavar="DIR", help="folder the VIA file names are relative to")
     p.add_argument("--out", required=True, metavar="ROOT", help="dataset folder to create")
-    p.add_argument("--seed", type=int, default=0, help="split seed (default 0)")
-    p.add_argument("--hard-fraction", type=float, default=HARD_TEST_FRACTION,
-                   help=f"share of hard images in test (default {HARD_TEST_FRACTION})")
-    p.add_argument("--hard-types", default=None, metavar="A,B",
-                   help="candidate hard types (default: types flagged hard, else all types)")
+    splitting.add_split_arguments(p)
     p.add_argument("--name", default=None, help="dataset name for meta.json (default: the folder name)")
     p.add_argument("--workers", type=int, default=None, help="image writer threads (default: CPU count, ≤ 8)")
     p.add_argument("--force", action="store_true", help="replace an existing non-empty ROOT")

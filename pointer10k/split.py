@@ -203,6 +203,15 @@ def parse_types(text: str | None) -> list[str] | None:
     return None if text is None else [t for t in text.split(",") if t.strip()]
 
 
+def add_split_arguments(p) -> None:
+    """--seed, --hard-fraction and --hard-types, shared by `split` and `build`."""
+    p.add_argument("--seed", type=int, default=0, help="split seed (default 0)")
+    p.add_argument("--hard-fraction", type=float, default=HARD_TEST_FRACTION,
+                   help=f"share of hard images in test (default {HARD_TEST_FRACTION})")
+    p.add_argument("--hard-types", default=None, metavar="A,B",
+                   help="candidate hard types (default: types flagged hard, else all types)")
+
+
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         "split", help="split a COCO pointer file 7:2:1 by meter type, hard types only in test",
@@ -211,11 +220,7 @@ def register(subparsers) -> None:
                     "--hard-fraction of the test images are hard. Writes ann_<split>.json and split.json into DIR.")
     p.add_argument("--ann", required=True, metavar="ANN.json", help="COCO pointer file (e.g. from `convert`)")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
-    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-    p.add_argument("--hard-fraction", type=float, default=HARD_TEST_FRACTION,
-                   help=f"share of hard images in test (default {HARD_TEST_FRACTION})")
-    p.add_argument("--hard-types", default=None, metavar="A,B",
-                   help="candidate hard types (default: types flagged hard, else all types)")
+    add_split_arguments(p)
     p.add_argument("--force", action="store_true", help="replace an existing output folder")
     p.set_defaults(func=_run_split)
 
