@@ -153,7 +153,10 @@ class Perturbation:
         return patch_affine(bbox, size, self.scale)
 
     def apply(self, patch: np.ndarray, tips_patch, tails_patch) -> np.ndarray:
-        """Apply the mask (if any) to a warped patch, given its pointers' tips and tails in patch pixels."""
+        """Finish a patch warped with `self.affine`: zero-pad a shrunk one (s < 1), or mask its pointers'
+        tips or tails (given in patch pixels)."""
+        if self.kind == "scale":
+            return zero_outside_content(patch, self.value)
         if self.kind not in ("mask_tip", "mask_tail"):
             return patch
         centres = tips_patch if self.kind == "mask_tip" else tails_patch

@@ -18,7 +18,7 @@ import numpy as np
 from pointer10k.groundtruth import DatasetError, ImageRecord, Meter, Pointer
 from pointer10k.protocol import PATCH_SCALE
 
-from .geometry import Perturbation, apply_affine, apply_linear, invert_affine, warp_patch, zero_outside_content
+from .geometry import Perturbation, apply_affine, apply_linear, invert_affine, warp_patch
 from .method import PointerEstimate
 from .predictions import Prediction
 
@@ -50,11 +50,9 @@ def meter_patch(image: np.ndarray, image_id: int, meter: Meter, size: int,
     """The (perturbed) `size`×`size` patch of `meter`: warp by the patch affine, zero-pad a shrunk
     patch (s < 1), then mask the tips or tails if asked."""
     affine = perturbation.affine(meter.bbox, size)
-    pixels = zero_outside_content(warp_patch(image, affine, size), perturbation.scale)
-    if meter.pointers:
-        tips = apply_affine(affine, [p.tip for p in meter.pointers])
-        tails = apply_affine(affine, [p.tail for p in meter.pointers])
-        pixels = perturbation.apply(pixels, tips, tails)
+    tips = apply_affine(affine, np.array([p.tip for p in meter.pointers]).reshape(-1, 2))
+    tails = apply_affine(affine, np.array([p.tail for p in meter.pointers]).reshape(-1, 2))
+    pixels = perturbation.apply(warp_patch(image, affine, size), tips, tails)
     return MeterPatch(image_id=image_id, meter_id=meter.id, affine=affine, pixels=pixels)
 
 
