@@ -106,3 +106,21 @@ def test_cli_help_and_error_exit(root, tmp_path, capsys):
     assert e.value.code == 0
     assert main(["--config", "vdn_r18_256", "--data", str(root), "--out", str(tmp_path / "x"), "--resume"]) == 2
     assert "nothing to resume" in capsys.readouterr().err
+
+
+def test_init_from_starts_with_the_checkpoint_weights_and_records_them(root, tmp_path):
+    source = VDN.from_config(TINY)
+    with torch.no_grad():
+        for p in source.parameters():
+            p.add_(0.5)  # far from any fresh initialisation
+    save_checkpoint(make_checkpoint(TINY, source, {"epochs": 7, "data_hash": "abc"}), tmp_path / "init.pt")
+    once = TINY.with_overrides(epochs=1, val_every=1)
+    out = train(once, options(root, tmp_path / "ft", init_from=tmp_path / "init.pt", stop_after_steps=1))
+    started = read_checkpoint(out / "last.pt")
+    for k, v in source.state_dict().items():  # one Adam step (lr 1e-3) away from the source, not a fresh init
+        if v.is_floating_point() and "running" not in k:
+            assert (started["state_dict"][k] - v).abs().max() < 0.01, k
+    assert started["meta"]["init_from"]["epochs"] == 7 and started["meta"]["init_from"]["data_hash"] == "abc"
+    wider = TINY.with_overrides(deconv_filters=32)
+    with pytest.raises(ValueError, match="deconv_filters differ"):
+        train(wider, options(root, tmp_path / "bad", init_from=tmp_path / "init.pt"))

@@ -4,7 +4,9 @@ Outputs in `--out`: `last.pt` (full training state, written every epoch and ever
 `best.pt` (`{config, state_dict, meta}` of the best validation mean of AP^kp and AP^vd),
 `log.csv` and `curves.png`. `--resume` continues from `last.pt` and ends exactly where an
 uninterrupted run would: batches are keyed by (seed, epoch, position) and the model, optimiser,
-scheduler, RNG and running-loss state are all restored.
+scheduler, RNG and running-loss state are all restored. `--init-from CKPT` starts a fresh run (new
+optimiser and schedule) from the weights of a suite checkpoint of the same architecture, and records
+that checkpoint's provenance in `meta["init_from"]`.
 
 Multi-process: `torchrun --nproc_per_node=N -m baselines.vdn.train …` trains one DistributedDataParallel
 replica per process (gloo on CPU, nccl with `--device cuda`); each epoch's permutation is dealt out
@@ -65,6 +67,7 @@ class TrainOptions:
     resume: bool = False
     force: bool = False
     pretrained: Path | None = None
+    init_from: Path | None = None  # a suite VDN checkpoint whose weights start the run (fine-tuning)
     progress: bool = True
     stop_after_steps: int | None = None  # end (as a kill would, after a checkpoint) once this many steps are done
     device: str = "cpu"  # cpu | cuda (under torchrun: cuda:LOCAL_RANK)
@@ -278,6 +281,26 @@ def train(config: VDNConfig, options: TrainOptions) -> Path:
             dist.destroy_process_group()
 
 
+ARCHITECTURE_FIELDS = ("backbone", "input_size", "deconv_filters", "num_deconv")
+
+
+def init_weights(model: VDN, config: VDNConfig, path: Path) -> dict[str, Any]:
+    """Start from the weights of a suite checkpoint of the same architecture; returns its provenance for `meta`.
+
+    Only the weights are taken: the optimiser, schedule and epoch count start afresh (fine-tuning).
+    """
+    ckpt = read_checkpoint(path)
+    stored = VDNConfig.from_dict(ckpt["config"])
+    differ = [f for f in ARCHITECTURE_FIELDS if getattr(stored, f) != getattr(config, f)]
+    if differ:
+        raise ValueError(f"{path}: --init-from checkpoint ({stored.name}) does not fit config {config.name}: "
+                         f"{', '.join(differ)} differ")
+    load_state(model, ckpt["state_dict"], f"{path} (config {stored.name})", stored.name)
+    meta = ckpt["meta"]
+    return {"path": str(path), "config": stored.name, "data_hash": meta.get("data_hash"),
+            "epochs": meta.get("epochs"), "init_from": meta.get("init_from")}
+
+
 def _train(config: VDNConfig, options: TrainOptions, ctx: Distributed) -> Path:
     out = Path(options.out)
     last = out / "last.pt"
@@ -295,6 +318,7 @@ def _train(config: VDNConfig, options: TrainOptions, ctx: Distributed) -> Path:
     model = VDN.from_config(config).to(memory_format=torch.channels_last)
     if options.pretrained:
         load_pretrained(model.backbone, options.pretrained)
+    init_meta = None if options.resume or options.init_from is None else init_weights(model, config, options.init_from)
     if ctx.device.type != "cpu":
         model = model.to(ctx.device)
     optimizer = torch.optim.Adam(model.parameters(), lr=config.lr)
@@ -334,6 +358,8 @@ def _train(config: VDNConfig, options: TrainOptions, ctx: Distributed) -> Path:
                          f"{config.batch_size}" + (f" per process for {ctx.world_size}" if ctx.world_size > 1 else ""))
     meta = {"data": str(options.data), "data_hash": data_hash(Path(options.data)), "code_version": code_version(),
             "seed": options.seed, "precision": "bf16" if bf16 else "fp32", **options.extra_meta}
+    if init_meta is not None:
+        meta["init_from"] = init_meta
     if ctx.world_size > 1:
         meta["world_size"] = ctx.world_size
     log.info("%s: %d train meters, %d val meters, %d steps/epoch, %d epochs, %s", config.name, len(train_set),
@@ -418,6 +444,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="train on the CPU or a GPU (under torchrun: GPU LOCAL_RANK, nccl)")
     parser.add_argument("--checkpoint-every", type=int, default=100, help="also save last.pt every N steps")
     parser.add_argument("--pretrained", type=Path, help="ImageNet backbone state dict (torchvision names)")
+    parser.add_argument("--init-from", type=Path,
+                        help="start from the weights of this VDN checkpoint (same architecture), e.g. to fine-tune")
     parser.add_argument("--resume", action="store_true", help="continue the run in --out from last.pt")
     parser.add_argument("--force", action="store_true", help="overwrite an existing run in --out")
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
@@ -431,7 +459,7 @@ def main(argv: list[str] | None = None) -> int:
                                                     val_every=args.val_every)
     options = TrainOptions(data=args.data, out=args.out or Path("runs") / config.name, seed=args.seed,
                            workers=args.workers, precision=args.precision, checkpoint_every=args.checkpoint_every,
-                           resume=args.resume, force=args.force, pretrained=args.pretrained,
+                           resume=args.resume, force=args.force, pretrained=args.pretrained, init_from=args.init_from,
                            progress=not args.no_progress, device=args.device)
     try:
         out = train(config, options)

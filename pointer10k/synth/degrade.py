@@ -40,8 +40,11 @@ def glass(rng, face: np.ndarray, plate_mask: np.ndarray, centre, radius: float) 
         band = (xx - cx) * np.cos(th) + (yy - cy) * np.sin(th) - off
         add += rng.uniform(30, 120) * np.exp(-(band / (rng.uniform(0.05, 0.25) * r)) ** 2)
     haze = np.zeros((_LOW, _LOW), np.float32)
-    if rng.random() < 0.35:  # dirt, oil smears and condensation reduce contrast towards a murky colour
+    if rng.random() < 0.45:  # dirt, oil smears and condensation reduce contrast towards a murky colour
         haze = np.clip(noise(rng, _LOW, _LOW, int(rng.integers(8, 30)), 3) * rng.uniform(0.5, 1.3) - 0.3, 0, 0.6)
+    if rng.random() < 0.3:  # grime collects along the bezel, where the glass is never wiped
+        rim = np.sqrt((xx - cx) ** 2 + (yy - cy) ** 2) / max(r, 1e-6)
+        haze = np.maximum(haze, np.clip((rim - rng.uniform(0.6, 0.85)) / 0.2, 0, 1) * rng.uniform(0.25, 0.6))
     size = (face.shape[1], face.shape[0])
     out = face.astype(np.float32)
     out *= cv2.resize(gain.astype(np.float32), size, interpolation=cv2.INTER_LINEAR)[..., None]
@@ -64,8 +67,8 @@ def glass(rng, face: np.ndarray, plate_mask: np.ndarray, centre, radius: float) 
 def camera_pipeline() -> A.Compose:
     """Photometric camera effects (no geometry: labels come exactly from the homography)."""
     return A.Compose([
-        A.OneOf([A.RandomBrightnessContrast(brightness_limit=(-0.35, 0.3), contrast_limit=(-0.35, 0.25)),
-                 A.RandomGamma(gamma_limit=(60, 180))], p=0.8),
+        A.OneOf([A.RandomBrightnessContrast(brightness_limit=(-0.25, 0.25), contrast_limit=(-0.3, 0.25)),
+                 A.RandomGamma(gamma_limit=(70, 150))], p=0.8),
         A.OneOf([A.RGBShift(r_shift_limit=25, g_shift_limit=20, b_shift_limit=25),
                  A.HueSaturationValue(hue_shift_limit=8, sat_shift_limit=30, val_shift_limit=15)], p=0.6),
         A.OneOf([A.GaussianBlur(blur_limit=(3, 9)), A.MotionBlur(blur_limit=(3, 13)),
@@ -78,6 +81,6 @@ def camera_pipeline() -> A.Compose:
 def illumination(rng, w: int, h: int) -> np.ndarray:
     """Per-pixel gain (h × w × 1, float32): lens vignetting and an uneven illumination gradient over the frame."""
     yy, xx = np.mgrid[0:24, 0:24].astype(np.float32) / 23 - 0.5
-    g = 1 - rng.uniform(0, 0.6) * (xx ** 2 + yy ** 2) * 2
+    g = 1 - rng.uniform(0, 0.45) * (xx ** 2 + yy ** 2) * 2
     g *= 1 + rng.uniform(-0.3, 0.3) * xx + rng.uniform(-0.3, 0.3) * yy
     return cv2.resize(g.astype(np.float32), (w, h), interpolation=cv2.INTER_LINEAR)[..., None]

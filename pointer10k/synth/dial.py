@@ -147,6 +147,9 @@ def render_layers(type_id: int, meter: MeterType | None = None) -> tuple[np.ndar
         _draw_numerals(draw, dial, ink, m.font)
     d0 = m.dials[0]
     fs = int(max(12, d0.radius * 0.1))
+    if len(m.dials) > 2:  # water meter with sub-dials: the legend sits in the middle of the plate
+        d0 = DialSpec(**{**d0.__dict__, "pivot": m.plate_centre, "radius": m.plate_size[0] * 0.5})
+        fs = int(m.plate_size[0] * 0.07)
     if m.window is not None:
         wx0, wy0, wx1, wy1 = m.window
         draw.text(((wx0 + wx1) / 2, wy1 + 0.35 * fs), m.unit, fill=ink, font=_font(m.font, fs), anchor="mt")
@@ -260,10 +263,12 @@ def _over_circle(over, centre, radius, colour) -> None:
 
 
 def _counter_geometry(m: MeterType) -> tuple[float, float, float, float]:
+    """Centre x, y and size of the digit-counter window: upper half of a water meter's plate, else above the pivot."""
+    if m.family == "water":
+        r = m.plate_size[0]
+        return m.plate_centre[0], m.plate_centre[1] - r * 0.5, r * 0.7, r * 0.16
     d = m.dials[0]
-    w, h = d.radius * 0.9, d.radius * 0.22
-    cy = d.pivot[1] - d.radius * 0.55 if m.family != "water" else m.plate_centre[1] - m.plate_size[0] * 0.5
-    return d.pivot[0], cy, w, h
+    return d.pivot[0], d.pivot[1] - d.radius * 0.55, d.radius * 0.9, d.radius * 0.22
 
 
 def _counter_box(face: np.ndarray, m: MeterType) -> None:

@@ -19,7 +19,7 @@ TEMPLATE_VIA = "via_templates.json"
 
 
 def _r(x) -> float:
-    return round(float(x), 4)
+    return round(float(x), 6)
 
 
 def _pt(p) -> list[float]:

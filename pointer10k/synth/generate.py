@@ -21,7 +21,7 @@ from .. import fileio
 from ..protocol import SPLITS
 from .export import EXTRAS_FORMAT, EXTRAS_VERSION, extras_entry, template_jpeg, via_entry, via_project, write_templates
 from .render import choose_type, render_image
-from .types import FAMILIES, N_TYPES, TEMPLATE_SIZE, MeterType, meter_types
+from .types import FAMILIES, GENERATOR_VERSION, N_TYPES, TEMPLATE_SIZE, MeterType, meter_types
 
 log = logging.getLogger(__name__)
 
@@ -146,7 +146,8 @@ def synthesize(out_dir: str | Path, n_images: int, seed: int, types: str | Seque
         order = sorted(vias)
         fileio.atomic_write_json(tmp / VIA_FILE, via_project([vias[i] for i in order], "pointer-synth"))
         fileio.atomic_write_json(tmp / EXTRAS_FILE, {
-            "format": EXTRAS_FORMAT, "version": EXTRAS_VERSION, "seed": seed, "n_images": n_images,
+            "format": EXTRAS_FORMAT, "version": EXTRAS_VERSION, "generator_version": GENERATOR_VERSION,
+            "seed": seed, "n_images": n_images,
             "template_size": TEMPLATE_SIZE, "coordinates": "continuous image pixels; pixel (i, j) covers [i, i+1)",
             "homography": "template → image, applied to continuous template coordinates (x, y, 1)",
             "images": [extras[i] for i in order]})

@@ -14,7 +14,7 @@ from .dial import fill_circle, fill_poly, layers_at, rounded_rect
 from .scene import IMAGE_SIZE_WEIGHTS, IMAGE_SIZES, background, camera_homography, composite, project
 from .types import TEMPLATE_SIZE, DialSpec, MeterType
 
-MIN_POINTER_GAP = 7.0  # degrees between pointers of one dial, so that one never hides the other's tip
+MIN_POINTER_GAP = 4.0  # degrees between pointers of one dial: a drag pointer may sit right beside the main one
 
 
 @dataclass

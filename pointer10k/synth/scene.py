@@ -25,7 +25,7 @@ def noise(rng, h: int, w: int, cell: int, octaves: int = 3) -> np.ndarray:
     return np.clip(out / total, 0, 1)
 
 
-def _colour(rng, lo=30, hi=220) -> np.ndarray:
+def _colour(rng, lo=45, hi=220) -> np.ndarray:
     """A muted colour, as industrial paint, concrete and cabinets are: a grey level with a small random tint."""
     grey = rng.uniform(lo, hi)
     tint = rng.normal(0, 0.18, 3) * grey

@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+GENERATOR_VERSION = 2  # bumped whenever the same seed renders different images (the dataset name follows it)
 TEMPLATE_SIZE = 640  # side of the square template canvas (dial frame), px
 N_TYPES = 240
 FAMILIES = ("round", "square", "window", "dual", "water")
@@ -14,6 +15,7 @@ POINTER_STYLES = ("needle", "blade", "arrow", "fat")
 PIVOT_STYLES = ("central", "eccentric", "hidden")
 # Hard-type candidates (~8% of images): the build holds out a subset of them so that 40% of test is hard.
 HARD_TYPES_PER_FAMILY = 4
+MAX_SCALE_POINT_GAP = 3.0  # degrees between neighbouring scale points of a template
 _TYPE_SEED = 0x5EED  # fixed: type designs are part of the dataset definition, not of the sampling seed
 
 FACE_COLOURS = {
@@ -78,11 +80,15 @@ class DialSpec:
         """(value, template point) at every major and minor tick, on the scale radius."""
         fracs = self.major_fractions()
         out = []
-        # Non-linear scales get dense points so that interpolating between neighbours (Eq. 2) stays exact.
-        sub = max(self.minor_per_major, 1) if self.exponent == 1.0 else max(self.minor_per_major, 20)
+        # Dense points (every ≤ 3°, ≥ 20 per interval on non-linear scales) so that Eq. 2, which interpolates
+        # along the chord between neighbours, stays exact to well under 0.1 % of the span.
         for i, f in enumerate(fracs):
             out.append((float(self.values[i]), self.point(self.start + self.sweep * f, self.radius)))
             if i + 1 < len(fracs):
+                gap = abs(fracs[i + 1] - f) * self.sweep
+                sub = max(self.minor_per_major, 1, int(np.ceil(gap / MAX_SCALE_POINT_GAP)))
+                if self.exponent != 1.0:
+                    sub = max(sub, 20)
                 for k in range(1, sub):
                     fm = f + (fracs[i + 1] - f) * k / sub
                     out.append((self.value_at(fm), self.point(self.start + self.sweep * fm, self.radius)))
@@ -170,16 +176,20 @@ def _scale_values(rng) -> tuple[tuple[float, ...], int]:
     return values, int(rng.choice([0, 1, 2, 4, 5, 5, 10]))
 
 
-def _pointer(rng, role: str, family: str, scale_radius: float, hidden_pivot: bool) -> PointerSpec:
+def _pointer(rng, role: str, family: str, scale_radius: float, hidden_pivot: bool,
+             dark_ground: bool = False) -> PointerSpec:
+    """One pointer; `dark_ground`: it sweeps over a dark disc, where dark needles are the hard real case."""
     if family == "water" and role == "main":
         style = "fat"
     elif family == "window" or hidden_pivot:
-        style = "needle"
+        style = "needle" if rng.random() < 0.85 else "arrow"
     else:
         style = _choice(rng, ("needle", "blade", "arrow", "fat"), p=(0.35, 0.35, 0.2, 0.1))
     if role == "main":
         colour = POINTER_COLOURS[_choice(rng, ("black", "red", "white", "darkgrey", "orange"),
                                          p=(0.4, 0.15, 0.2, 0.15, 0.1))]
+        if dark_ground and rng.random() < 0.6:
+            colour = POINTER_COLOURS[_choice(rng, ("black", "darkgrey"))]
         if family == "water":
             colour = POINTER_COLOURS["red"]
     else:
@@ -192,8 +202,12 @@ def _pointer(rng, role: str, family: str, scale_radius: float, hidden_pivot: boo
     return PointerSpec(style, colour, float(width), float(length), float(counterweight), role)
 
 
-def _dial(rng, family: str, pivot, radius: float, face, ink, small: bool, half_limit: float = 180.0) -> DialSpec:
-    if family == "window":
+def _dial(rng, family: str, pivot, radius: float, face, ink, small: bool, half_limit: float = 180.0,
+          hidden_pivot: bool = False) -> DialSpec:
+    """One dial; `hidden_pivot`: the pivot lies under an inner disc (eccentric substation gauges)."""
+    if family == "water" and small:  # a water meter's sub-dial: 0-9 all round, one fat red needle, a big hub
+        sweep, start = 360.0, 0.0
+    elif family == "window":
         sweep = float(min(rng.uniform(50, 95), 2 * half_limit))
         start = -sweep / 2
     elif family == "water":
@@ -217,23 +231,31 @@ def _dial(rng, family: str, pivot, radius: float, face, ink, small: bool, half_l
             a = float(rng.uniform(0, 0.8))
             zones.append((a, min(1.0, a + float(rng.uniform(0.08, 0.4))),
                           _choice(rng, {(40, 40, 200): 0, (50, 160, 50): 0, (40, 190, 230): 0})))
-    hidden = family == "window"
-    pivot_style = "hidden" if hidden else ("eccentric" if abs(pivot[1] - TEMPLATE_SIZE / 2) > 25 else "central")
-    roles = ["main"]
-    if not small:
-        k = rng.choice([1, 2, 3], p=(0.5, 0.38, 0.12))
-        roles += ["drag", "max"][: k - 1]
-    elif rng.random() < 0.25:
-        roles.append("drag")
-    pointers = tuple(_pointer(rng, r, family, radius, hidden) for r in roles)
-    cap = 0.0 if hidden else float(radius * rng.uniform(0.05, 0.16)) if rng.random() < 0.8 else 0.0
-    if family == "water":
-        cap = float(radius * rng.uniform(0.18, 0.3))
-    disc_over = (not hidden) and family != "water" and rng.random() < 0.3
-    disc = float(radius * rng.uniform(0.35, 0.65)) if (disc_over or rng.random() < 0.2) and not hidden else 0.0
+    windowed = family == "window"
+    eccentric = abs(pivot[1] - TEMPLATE_SIZE / 2) > 25 and not small
+    pivot_style = "hidden" if windowed or hidden_pivot else ("eccentric" if eccentric else "central")
+    # Inner discs: over the pointers (substation thermometers: only the outer part of each pointer shows,
+    # and the disc hides eccentric pivots) or printed under them (dark needles over dark discs).
+    disc_over = hidden_pivot or ((not windowed) and family != "water" and rng.random() < 0.4)
+    disc = 0.0
+    if disc_over:
+        disc = float(radius * rng.uniform(0.35, 0.75))
+    elif not windowed and family != "water" and rng.random() < 0.3:
+        disc = float(radius * rng.uniform(0.35, 0.7))
     dark = rng.random() < 0.5
     disc_colour = (tuple(int(c) for c in rng.integers(15, 60, 3)) if dark
                    else tuple(int(c) for c in np.clip(np.array(face) * rng.uniform(0.75, 0.95), 0, 255)))
+    roles = ["main"]
+    if not small and family != "water":
+        k = rng.choice([1, 2, 3], p=(0.45, 0.42, 0.13))
+        roles += ["drag", "max"][: k - 1]
+    elif family != "water" and rng.random() < 0.25:
+        roles.append("drag")
+    dark_ground = disc > 0 and not disc_over and dark
+    pointers = tuple(_pointer(rng, r, family, radius, windowed or hidden_pivot, dark_ground) for r in roles)
+    cap = 0.0 if windowed else float(radius * rng.uniform(0.05, 0.16)) if rng.random() < 0.8 else 0.0
+    if family == "water":
+        cap = float(radius * (rng.uniform(0.22, 0.38) if small else rng.uniform(0.18, 0.3)))
     cap_colour = tuple(int(c) for c in (rng.integers(10, 70, 3) if rng.random() < 0.6 else rng.integers(150, 230, 3)))
     return DialSpec(
         pivot=(float(pivot[0]), float(pivot[1])), radius=float(radius), start=start, sweep=sweep, values=values,
@@ -257,23 +279,34 @@ def make_type(type_id: int) -> MeterType:
                     "painted": tuple(int(v) for v in rng.integers(40, 200, 3))}[bezel]
     window = None
     dials: list[DialSpec] = []
-    if family in ("round", "water"):
+    if family == "water" and rng.random() < 0.5:  # a counter and four small sub-dials (×0.1 … ×0.0001)
         plate, r = "circle", float(rng.uniform(250, 275))
         size, corner = (r, r), 0.0
         bezel_width = float(rng.uniform(12, 40))
-        eccentric = family == "round" and rng.random() < 0.15
+        sub_r = r * rng.uniform(0.15, 0.19)
+        for a in np.deg2rad((95.0, 150.0, 210.0, 265.0)):
+            pivot = (c + 0.56 * r * np.sin(a), c - 0.56 * r * np.cos(a))
+            dials.append(_dial(rng, family, pivot, sub_r, face, ink, small=True))
+    elif family in ("round", "water"):
+        plate, r = "circle", float(rng.uniform(250, 275))
+        size, corner = (r, r), 0.0
+        bezel_width = float(rng.uniform(12, 40))
+        eccentric = family == "round" and rng.random() < 0.3
         pivot = (c, c + (r * rng.uniform(0.25, 0.45) if eccentric else 0.0))
         radius = r * (rng.uniform(0.62, 0.8) if family == "water" else rng.uniform(0.72, 0.86))
         if eccentric:
             radius = r * rng.uniform(1.0, 1.15)
-        dials.append(_dial(rng, family, pivot, radius, face, ink, small=family == "water",
-                           half_limit=55.0 if eccentric else 180.0))
+        dials.append(_dial(rng, family, pivot, radius, face, ink, small=False,
+                           half_limit=55.0 if eccentric else 180.0,
+                           hidden_pivot=eccentric and rng.random() < 0.5))
     elif family == "square":
         plate, hw = "rect", float(rng.uniform(240, 270))
         size, corner = (hw, hw), float(rng.uniform(0, 60))
         bezel_width = float(rng.uniform(15, 45))
-        dials.append(_dial(rng, family, (c, c + hw * rng.uniform(0.0, 0.3)), hw * rng.uniform(0.7, 0.85), face, ink,
-                           small=False))
+        pivot_y, radius = c + hw * rng.uniform(0.0, 0.3), hw * rng.uniform(0.7, 0.85)
+        margin = 0.15 * radius  # outward ticks and zone bands
+        half = np.degrees(np.arccos(np.clip((pivot_y - c - hw + margin) / (radius + margin), -1.0, 1.0)))
+        dials.append(_dial(rng, family, (c, pivot_y), radius, face, ink, small=False, half_limit=float(half)))
     elif family == "window":
         plate = "rect"
         hw, hh = float(rng.uniform(210, 270)), float(rng.uniform(230, 275))
