@@ -111,6 +111,16 @@ _T = TEMPLATE_SIZE
 _YY, _XX = np.mgrid[0:_T, 0:_T].astype(np.float32) + 0.5
 _RAD = np.sqrt((_XX - _T / 2) ** 2 + (_YY - _T / 2) ** 2)
 _PHI = np.arctan2(_YY - _T / 2, _XX - _T / 2)
+# Printed faces are never perfectly flat in a photograph: a gentle radial fall-off of the plate colour.
+_FACE_FALLOFF = (1.0 - 0.08 * (_RAD / (_T / 2)) ** 2)[..., None]
+
+
+@lru_cache(maxsize=16)
+def _plain_face(colour: tuple[int, int, int]) -> np.ndarray:
+    """The unprinted plate of one colour with its fall-off (read-only; copied before drawing)."""
+    face = (np.asarray(colour, np.float32) * _FACE_FALLOFF).astype(np.uint8)
+    face.flags.writeable = False
+    return face
 
 
 @lru_cache(maxsize=8)
@@ -130,9 +140,7 @@ def render_layers(type_id: int, meter: MeterType | None = None) -> tuple[np.ndar
     else:
         fill_poly(sil, rounded_rect(c, np.add(m.plate_size, m.bezel_width), m.corner + m.bezel_width), 255)
         fill_poly(plate_mask, rounded_rect(c, m.plate_size, m.corner), 255)
-    # Plate with a gentle radial fall-off (printed faces are never perfectly flat in a photograph).
-    grad = (1.0 - 0.08 * (_RAD / (T / 2)) ** 2)[..., None]
-    face = (np.asarray(m.face, np.float32) * grad).astype(np.uint8)
+    face = _plain_face(tuple(m.face)).copy()
     for dial in m.dials:
         if dial.disc_radius > 0 and not dial.disc_over:
             fill_circle(face, dial.pivot, dial.disc_radius, dial.disc_colour)
@@ -140,7 +148,7 @@ def render_layers(type_id: int, meter: MeterType | None = None) -> tuple[np.ndar
         _draw_scale(face, dial, m.ink)
     if m.counter:
         _counter_box(face, m)
-    pil = Image.fromarray(face[..., ::-1])
+    pil = Image.fromarray(cv2.cvtColor(face, cv2.COLOR_BGR2RGB))
     draw = ImageDraw.Draw(pil)
     ink = tuple(int(v) for v in m.ink[::-1])
     for dial in m.dials:
@@ -160,8 +168,8 @@ def render_layers(type_id: int, meter: MeterType | None = None) -> tuple[np.ndar
                   font=_font("DejaVuSans-Bold.ttf", int(fs * 0.8)), anchor="mm")
     if m.counter:
         _counter_digits(draw, m, rng)
-    face = np.asarray(pil)[..., ::-1].copy()
-    face[plate_mask == 0] = 0
+    face = cv2.cvtColor(np.asarray(pil), cv2.COLOR_RGB2BGR)
+    face = cv2.bitwise_and(face, face, mask=plate_mask)  # nothing outside the plate
     # Over-layer: window housing, inner discs over the pointers, caps, bezel.
     if m.window is not None:
         _housing(over, m, plate_mask, rng, fs)
@@ -241,15 +249,15 @@ def _housing(over: np.ndarray, m: MeterType, plate_mask: np.ndarray, rng, fs: in
     fill_poly(win, rounded_rect(((wx0 + wx1) / 2, (wy0 + wy1) / 2), ((wx1 - wx0) / 2, (wy1 - wy0) / 2), 6), 255)
     housing = cv2.subtract(plate_mask, win)
     hc = np.asarray(m.bezel_colour if m.bezel == "painted" else rng.integers(60, 210, 3), np.float32)
-    shade = (1.0 - 0.12 * (_YY - wy0) / _T)[..., None]
-    colour = np.clip(hc * shade, 0, 255).astype(np.uint8)
-    pil = Image.fromarray(np.ascontiguousarray(colour[..., ::-1]))
+    shade = (1.0 - 0.12 * (_YY[:, :1] - wy0) / _T)[..., None]  # depends on y only
+    colour = np.broadcast_to(np.clip(hc * shade, 0, 255).astype(np.uint8), (_T, _T, 3))
+    pil = Image.fromarray(cv2.cvtColor(colour, cv2.COLOR_BGR2RGB))
     dr = ImageDraw.Draw(pil)
     tc = (235, 235, 235) if hc.mean() < 120 else (25, 25, 25)
     fs2 = int(fs * 0.9)
     dr.text((c[0], wy1 + 2.2 * fs2), m.brand, fill=tc, font=_font("DejaVuSans-Bold.ttf", fs2), anchor="mt")
     dr.text((c[0], wy1 + 3.6 * fs2), f"JCQ-{10 + m.type_id % 7}", fill=tc, font=_font(m.font, fs2), anchor="mt")
-    colour = np.asarray(pil)[..., ::-1]
+    colour = cv2.cvtColor(np.asarray(pil), cv2.COLOR_RGB2BGR)
     keep = housing > 0
     over[..., :3][keep] = colour[keep]
     over[..., 3] = np.maximum(over[..., 3], housing)
