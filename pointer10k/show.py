@@ -116,23 +116,29 @@ def sample(records: Sequence[ImageRecord], n: int, seed: int = 0) -> list[ImageR
 def register(subparsers) -> None:
     p = subparsers.add_parser("show", help="contact sheet of samples with the ground truth drawn",
                               description="Draw meter boxes, tail → tip arrows and tip dots on sample images of "
-                                          "one split and tile them into one PNG.")
+                                          "one split and tile them into one PNG or JPEG.")
     p.add_argument("root", metavar="ROOT", help="dataset root (DESIGN §2 layout)")
     p.add_argument("--split", default="test", help="split (train/val/test or full name; default test)")
     p.add_argument("--n", type=int, default=16, help="number of images (default 16)")
     p.add_argument("--seed", type=int, default=0, help="sampling seed (default 0)")
     p.add_argument("--cell", type=int, default=320, help="cell size in px (default 320)")
-    p.add_argument("--out", required=True, metavar="grid.png", help="PNG to write")
+    p.add_argument("--out", required=True, metavar="grid.png", help="PNG or JPEG (by extension) to write")
     p.add_argument("--force", action="store_true", help="replace an existing output file")
     p.set_defaults(func=_run_show)
 
 
+SHEET_FORMATS = {".png": [], ".jpg": [cv2.IMWRITE_JPEG_QUALITY, 90], ".jpeg": [cv2.IMWRITE_JPEG_QUALITY, 90]}
+
+
 def _run_show(args) -> int:
+    suffix = Path(args.out).suffix.lower()
+    if suffix not in SHEET_FORMATS:
+        raise DatasetError(f"{args.out}: the contact sheet is written as PNG or JPEG; name it .png or .jpg")
     records, image_dir = load_split(args.root, args.split)
     sheet = contact_sheet(sample(records, args.n, args.seed), image_dir, cell=args.cell)
-    ok, png = cv2.imencode(".png", sheet)
+    ok, encoded = cv2.imencode(suffix, sheet, SHEET_FORMATS[suffix])
     if not ok:
-        raise DatasetError(f"{args.out}: PNG encoding failed")
-    fileio.atomic_write_bytes(args.out, png.tobytes(), force=args.force)
+        raise DatasetError(f"{args.out}: {suffix[1:].upper()} encoding failed")
+    fileio.atomic_write_bytes(args.out, encoded.tobytes(), force=args.force)
     print(f"wrote {args.out}: {min(args.n, len(records))} images of {args.split}")
     return 0

@@ -85,3 +85,11 @@ def test_sample_is_deterministic_and_sorted(root):
     many = records * 10
     a, b = show.sample(many, 5, seed=1), show.sample(many, 5, seed=1)
     assert a == b and len(a) == 5
+
+
+def test_show_writes_jpeg_by_extension_and_refuses_unknown_formats(root, tmp_path, capsys):
+    out = tmp_path / "grid.jpg"
+    assert main(["show", str(root), "--split", "train", "--n", "4", "--cell", "120", "--out", str(out)]) == 0
+    assert out.read_bytes()[:2] == b"\xff\xd8"  # a JPEG, not a PNG under a .jpg name
+    assert main(["show", str(root), "--split", "train", "--out", str(tmp_path / "grid.gif")]) == 2
+    assert "PNG or JPEG" in capsys.readouterr().err and not (tmp_path / "grid.gif").exists()
