@@ -121,6 +121,8 @@ def test_init_from_starts_with_the_checkpoint_weights_and_records_them(root, tmp
         if v.is_floating_point() and "running" not in k:
             assert (started["state_dict"][k] - v).abs().max() < 0.01, k
     assert started["meta"]["init_from"]["epochs"] == 7 and started["meta"]["init_from"]["data_hash"] == "abc"
+    resumed = train(once, options(root, tmp_path / "ft", resume=True))
+    assert read_checkpoint(resumed / "best.pt")["meta"]["init_from"]["epochs"] == 7  # kept across --resume
     wider = TINY.with_overrides(deconv_filters=32)
     with pytest.raises(ValueError, match="deconv_filters differ"):
         train(wider, options(root, tmp_path / "bad", init_from=tmp_path / "init.pt"))

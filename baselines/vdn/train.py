@@ -328,6 +328,7 @@ def _train(config: VDNConfig, options: TrainOptions, ctx: Distributed) -> Path:
 
     if options.resume:
         ckpt = read_checkpoint(last)
+        init_meta = ckpt["meta"].get("init_from")  # provenance of the weights the run started from
         stored = VDNConfig.from_dict(ckpt["config"])
         if stored != config:
             raise ValueError(f"{last}: checkpoint was trained with config {stored} which differs from {config}")
