@@ -204,3 +204,36 @@ def test_variety_and_no_crash_over_500_images():
     assert pivots == {"central", "eccentric", "hidden"}
     assert roles == {"main", "drag", "max"}
     assert multi_meter >= 25 and multi_pointer >= 100 and hidden_tail >= 100
+
+
+def _inside_plate(m, points) -> np.ndarray:
+    cx, cy = m.plate_centre
+    if m.plate == "circle":
+        return np.hypot(points[:, 0] - cx, points[:, 1] - cy) <= m.plate_size[0]
+    return (np.abs(points[:, 0] - cx) <= m.plate_size[0]) & (np.abs(points[:, 1] - cy) <= m.plate_size[1])
+
+
+def test_every_types_scale_lies_on_its_plate_with_dense_points():
+    """Scale points (the templates' labels) lie on the dial plate, and neighbours are ≤ 3° apart (Eq. 2 exactness)."""
+    for m in meter_types():
+        for dial in m.dials:
+            points = np.array([p for _, p in dial.scale_points()])
+            assert _inside_plate(m, points).all(), m.name
+            angles = np.degrees(np.arctan2(points[:, 0] - dial.pivot[0], dial.pivot[1] - points[:, 1]))
+            gaps = np.abs((np.diff(angles) + 180) % 360 - 180)
+            assert gaps.max() <= 3.0 + 1e-9, (m.name, gaps.max())
+
+
+def test_substation_and_water_meter_designs_are_present():
+    """The designs real photographs break simple renderers with: sub-dial water meters, hidden eccentric pivots,
+    discs over most of the pointer, dark needles over dark discs."""
+    types = meter_types()
+    water = [m for m in types if m.family == "water"]
+    assert any(len(m.dials) == 4 for m in water) and any(len(m.dials) == 1 for m in water)
+    for m in water:
+        assert all(d.pointers[0].style == "fat" and d.pointers[0].colour == (30, 30, 205) for d in m.dials), m.name
+    dials = [(m, d) for m in types for d in m.dials]
+    assert any(m.family == "round" and d.pivot_style == "hidden" and d.disc_over for m, d in dials)
+    assert max(d.disc_radius / d.radius for _, d in dials if d.disc_over) > 0.65
+    dark = [d for _, d in dials if d.disc_radius > 0 and not d.disc_over and max(d.disc_colour) < 60]
+    assert any(d.pointers[0].colour in ((25, 25, 25), (60, 58, 55)) for d in dark)
