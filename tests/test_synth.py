@@ -237,3 +237,12 @@ def test_substation_and_water_meter_designs_are_present():
     assert max(d.disc_radius / d.radius for _, d in dials if d.disc_over) > 0.65
     dark = [d for _, d in dials if d.disc_radius > 0 and not d.disc_over and max(d.disc_colour) < 60]
     assert any(d.pointers[0].colour in ((25, 25, 25), (60, 58, 55)) for d in dark)
+
+
+def test_every_pointer_stands_out_from_its_face():
+    """No white needle on a white face or black on black: a labelled pointer is always visible at its tip."""
+    from pointer10k.synth.types import MIN_POINTER_CONTRAST
+    for m in meter_types():
+        for dial in m.dials:
+            for p in dial.pointers:
+                assert np.linalg.norm(np.subtract(p.colour, m.face)) >= MIN_POINTER_CONTRAST, (m.name, p.role)

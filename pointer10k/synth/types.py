@@ -15,6 +15,7 @@ POINTER_STYLES = ("needle", "blade", "arrow", "fat")
 PIVOT_STYLES = ("central", "eccentric", "hidden")
 # Hard-type candidates (~8% of images): the build holds out a subset of them so that 40% of test is hard.
 HARD_TYPES_PER_FAMILY = 4
+MIN_POINTER_CONTRAST = 90.0  # least BGR distance between a pointer's colour and the face it points at
 MAX_SCALE_POINT_GAP = 3.0  # degrees between neighbouring scale points of a template
 _TYPE_SEED = 0x5EED  # fixed: type designs are part of the dataset definition, not of the sampling seed
 
@@ -176,9 +177,21 @@ def _scale_values(rng) -> tuple[tuple[float, ...], int]:
     return values, int(rng.choice([0, 1, 2, 4, 5, 5, 10]))
 
 
-def _pointer(rng, role: str, family: str, scale_radius: float, hidden_pivot: bool,
+def _palette(rng, names: tuple[str, ...], p: tuple[float, ...], face) -> tuple[int, int, int]:
+    """A pointer colour from `names` (weights `p`) that stands out from the face its tip lies on.
+
+    Real pointers are always distinguishable from the scale they point at; colours closer than
+    MIN_POINTER_CONTRAST to the face (white on white, black on black) are left out.
+    """
+    keep = [(n, w) for n, w in zip(names, p)
+            if np.linalg.norm(np.subtract(POINTER_COLOURS[n], face)) >= MIN_POINTER_CONTRAST]
+    weights = np.array([w for _, w in keep])
+    return POINTER_COLOURS[keep[int(rng.choice(len(keep), p=weights / weights.sum()))][0]]
+
+
+def _pointer(rng, role: str, family: str, scale_radius: float, hidden_pivot: bool, face,
              dark_ground: bool = False) -> PointerSpec:
-    """One pointer; `dark_ground`: it sweeps over a dark disc, where dark needles are the hard real case."""
+    """One pointer over `face`; `dark_ground`: it sweeps over a dark disc (dark needles there are the hard real case)."""
     if family == "water" and role == "main":
         style = "fat"
     elif family == "window" or hidden_pivot:
@@ -186,14 +199,13 @@ def _pointer(rng, role: str, family: str, scale_radius: float, hidden_pivot: boo
     else:
         style = _choice(rng, ("needle", "blade", "arrow", "fat"), p=(0.35, 0.35, 0.2, 0.1))
     if role == "main":
-        colour = POINTER_COLOURS[_choice(rng, ("black", "red", "white", "darkgrey", "orange"),
-                                         p=(0.4, 0.15, 0.2, 0.15, 0.1))]
-        if dark_ground and rng.random() < 0.6:
-            colour = POINTER_COLOURS[_choice(rng, ("black", "darkgrey"))]
+        colour = _palette(rng, ("black", "red", "white", "darkgrey", "orange"), (0.4, 0.15, 0.2, 0.15, 0.1), face)
+        if dark_ground and float(np.mean(face)) > 120 and rng.random() < 0.6:  # a light face around the dark disc
+            colour = _palette(rng, ("black", "darkgrey"), (0.5, 0.5), face)
         if family == "water":
             colour = POINTER_COLOURS["red"]
     else:
-        colour = POINTER_COLOURS[_choice(rng, ("red", "orange", "yellow", "blue"), p=(0.6, 0.15, 0.15, 0.1))]
+        colour = _palette(rng, ("red", "orange", "yellow", "blue"), (0.6, 0.15, 0.15, 0.1), face)
     px_per_1000 = TEMPLATE_SIZE / 1000.0
     width = {"needle": rng.uniform(1.0, 3.5) * px_per_1000 * 1.6, "blade": rng.uniform(8, 18) * px_per_1000,
              "arrow": rng.uniform(3, 7) * px_per_1000, "fat": scale_radius * rng.uniform(0.14, 0.24)}[style]
@@ -252,7 +264,7 @@ def _dial(rng, family: str, pivot, radius: float, face, ink, small: bool, half_l
     elif family != "water" and rng.random() < 0.25:
         roles.append("drag")
     dark_ground = disc > 0 and not disc_over and dark
-    pointers = tuple(_pointer(rng, r, family, radius, windowed or hidden_pivot, dark_ground) for r in roles)
+    pointers = tuple(_pointer(rng, r, family, radius, windowed or hidden_pivot, face, dark_ground) for r in roles)
     cap = 0.0 if windowed else float(radius * rng.uniform(0.05, 0.16)) if rng.random() < 0.8 else 0.0
     if family == "water":
         cap = float(radius * (rng.uniform(0.22, 0.38) if small else rng.uniform(0.18, 0.3)))
