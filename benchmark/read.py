@@ -10,7 +10,7 @@ from typing import Sequence
 
 from pointer10k.groundtruth import DatasetError
 
-from .reading import metrics_frame, run_reading
+from .reading import REFINEMENTS, metrics_frame, run_reading
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -33,6 +33,10 @@ def build_parser() -> argparse.ArgumentParser:
                              "circle through a round scale's points, in the template frame")
     parser.add_argument("--detector", default="sift+orb", choices=("sift+orb", "sift", "orb"),
                         help="keypoints for matching; sift+orb tries ORB where SIFT fails (default)")
+    parser.add_argument("--refine", default="ecc", choices=REFINEMENTS,
+                        help="dense stage after the keypoints: ecc aligns template and image by intensity (ECC) "
+                             "where keypoint matching fails (default); ecc+polish also polishes keypoint "
+                             "homographies; none: keypoints only")
     parser.add_argument("--checkpoint", type=Path, help="model weights for methods that take them (vdn)")
     parser.add_argument("--device", help="cpu or cuda (methods that use torch)")
     parser.add_argument("--batch-size", type=int, default=16, help="patches per method call (default 16)")
@@ -50,7 +54,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         _, metrics, out_dir = run_reading(
             args.method, args.data, args.split, oracle_pointers=args.oracle_pointers,
             oracle_homography=args.oracle_homography, out=args.out, checkpoint=args.checkpoint, device=args.device,
-            batch_size=args.batch_size, detector=args.detector, interpolation=args.interpolation,
+            batch_size=args.batch_size, detector=args.detector, refine=args.refine, interpolation=args.interpolation,
             limit=args.limit, force=args.force, progress=not args.quiet)
     except (DatasetError, ValueError, FileExistsError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)
@@ -59,6 +63,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     label += f" ({metrics['interpolation']})"
     print(f"data: {metrics['data']} ({metrics['split']})")
     print(metrics_frame(metrics, label).to_string(float_format=lambda v: f"{v:.2f}"))
+    if metrics["homography_stages"]:
+        print("homography: " + ", ".join(f"{k} {v}" for k, v in metrics["homography_stages"].items()))
     if metrics["failures"]:
         print("failures: " + ", ".join(f"{k} {v}" for k, v in metrics["failures"].items()))
     print(f"results: {out_dir}")

@@ -15,7 +15,7 @@ Points are continuous image coordinates (pixel (i, j) covers [i, i+1) × [j, j+1
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
@@ -26,6 +26,7 @@ from scipy.optimize import linear_sum_assignment
 from tqdm import tqdm
 
 from benchmark.geometry import apply_affine, patch_affine, warp_patch
+from pointer10k.protocol import PATCH_SCALE
 from pointer10k.groundtruth import DatasetError, ImageRecord, load_split, read_json
 
 log = logging.getLogger(__name__)
@@ -309,14 +310,27 @@ def assign_boxes(image_boxes: Sequence[Box], template_boxes: Sequence[Box],
 # Template → image homography by keypoint matching
 
 
+# Which stage produced a homography (the `homography_stage` column of readings.csv).
+STAGE_TRUE = "oracle"  # the true homography (--oracle-homography)
+STAGE_ECC = "ecc"      # dense intensity alignment (EccAligner), where keypoints failed
+STAGE_POLISHED = "+ecc"  # suffix: a keypoint homography polished by ECC
+
+
 @dataclass(frozen=True)
 class HomographyResult:
-    """A template → image homography in full-image coordinates, or the reason there is none."""
+    """A template → image homography in full-image coordinates, or the reason there is none.
+
+    `stage` says what produced it: a keypoint detector ("sift", "orb"), "ecc", a keypoint detector
+    polished by ECC ("sift+ecc"), or "oracle" (the true one); empty on a failure. `correlation` is the
+    final ECC coefficient where ECC ran to the accepted homography.
+    """
 
     homography: np.ndarray | None
     reason: str = ""
     n_matches: int = 0
     n_inliers: int = 0
+    stage: str = ""
+    correlation: float | None = None
 
     @property
     def ok(self) -> bool:
@@ -361,6 +375,162 @@ def _box_mask(size: int, affine: np.ndarray, bbox: Box, grow: float) -> np.ndarr
     return mask
 
 
+def _box_to_box_homography(template_box: Box, image_box: Box) -> np.ndarray:
+    """The axis-aligned map of the template box onto the image box (3 × 3): the start of the dense search."""
+    tx, ty, tw, th = template_box
+    ix, iy, iw, ih = image_box
+    sx, sy = iw / tw, ih / th
+    return np.array([[sx, 0.0, ix - sx * tx], [0.0, sy, iy - sy * ty], [0.0, 0.0, 1.0]])
+
+
+def _rotation_about(centre, degrees: float) -> np.ndarray:
+    """3 × 3 rotation by `degrees` (clockwise on screen, y down) about `centre`."""
+    a = np.deg2rad(degrees)
+    c, s = np.cos(a), np.sin(a)
+    cx, cy = centre
+    return np.array([[c, -s, cx - c * cx + s * cy], [s, c, cy - s * cx - c * cy], [0.0, 0.0, 1.0]])
+
+
+# Continuous coordinates (pixel centres at i + 0.5) → OpenCV's (pixel centres at integers).
+_TO_OPENCV = np.array([[1.0, 0.0, -0.5], [0.0, 1.0, -0.5], [0.0, 0.0, 1.0]])
+_FROM_OPENCV = np.linalg.inv(_TO_OPENCV)
+
+
+def _gray_patch(image: np.ndarray, bbox: Box, size: int) -> tuple[np.ndarray, np.ndarray]:
+    """(affine, float32 gray patch) of a meter cut with the patch protocol at `size` px.
+
+    Larger meters are cut at their native resolution and area-averaged down, so a 640 px template seen
+    at 120 px is blurred the way a camera would see it rather than aliased by point sampling.
+    """
+    native = max(int(np.ceil(PATCH_SCALE * max(bbox[2], bbox[3]))), size)
+    patch = warp_patch(image, patch_affine(bbox, native), native)
+    gray = cv2.cvtColor(patch, cv2.COLOR_BGR2GRAY) if patch.ndim == 3 else patch
+    if native > size:
+        gray = cv2.resize(gray, (size, size), interpolation=cv2.INTER_AREA)
+    return patch_affine(bbox, size), gray.astype(np.float32)
+
+
+def _plate_mask(size: int, affine: np.ndarray, bbox: Box, inset: float) -> np.ndarray:
+    """uint8 mask of the ellipse inscribed in the meter box (shrunk by `inset`) in patch pixels.
+
+    It lies on the plate of round and square meters alike, so the template's own background never counts.
+    """
+    x, y, w, h = bbox
+    (cx, cy), = apply_affine(affine, [(x + w / 2.0, y + h / 2.0)])
+    k = float(affine[0][0])
+    yy, xx = np.mgrid[0:size, 0:size] + 0.5
+    inside = ((xx - cx) / (inset * k * w / 2.0)) ** 2 + ((yy - cy) / (inset * k * h / 2.0)) ** 2 <= 1.0
+    return inside.astype(np.uint8) * 255
+
+
+MOTIONS = {"translation": cv2.MOTION_TRANSLATION, "euclidean": cv2.MOTION_EUCLIDEAN, "affine": cv2.MOTION_AFFINE,
+           "homography": cv2.MOTION_HOMOGRAPHY}
+
+
+def _ecc(template: np.ndarray, image: np.ndarray, template_mask: np.ndarray, image_mask: np.ndarray,
+         warp: np.ndarray, motion: str, criteria: tuple, gauss_filt_size: int) -> tuple[float, np.ndarray]:
+    """One ECC fit of `image` to `template` → (correlation, 3 × 3 warp template → image, OpenCV pixels).
+
+    Only the template's masked pixels count (OpenCV ≥ 4.13 has the template mask; older versions
+    count the whole template patch), and only image pixels inside the image.
+    """
+    kind = MOTIONS[motion]
+    start = np.ascontiguousarray(warp if kind == cv2.MOTION_HOMOGRAPHY else warp[:2], dtype=np.float32)
+    if hasattr(cv2, "findTransformECCWithMask"):
+        correlation, fitted = cv2.findTransformECCWithMask(template, image, template_mask, image_mask, start, kind,
+                                                           criteria, gauss_filt_size)
+    else:
+        correlation, fitted = cv2.findTransformECC(template, image, start, kind, criteria, image_mask,
+                                                   gauss_filt_size)
+    if kind != cv2.MOTION_HOMOGRAPHY:
+        fitted = np.vstack([fitted, warp[2:]])
+    return float(correlation), fitted
+
+
+REFINEMENTS = ("none", "ecc", "ecc+polish")
+
+
+@dataclass
+class EccAligner:
+    """Template → image homography by dense intensity alignment (OpenCV's ECC, Evangelidis & Psarakis 2008).
+
+    It works where keypoints cannot (small, blurred or glared meters): both meters are cut with the patch
+    protocol at the image meter's own resolution (between `min_size` and `max_size` px), so the template
+    is rendered down to the scale at which the camera saw the meter, and ECC maximises the correlation of
+    the template's plate (the ellipse inscribed in its box, inset by `plate_inset`) with the image, coarse
+    to fine over `levels` pyramid levels (halving each), from every start homography given and from the
+    box-to-box map turned by each of `rotations` (degrees). `align` returns the converged candidates;
+    the matcher accepts the best one that passes its checks and `min_correlation`.
+    """
+
+    max_size: int = 160
+    min_size: int = 32
+    motions: tuple[str, ...] = ("affine", "affine", "homography")
+    iterations: int = 40
+    epsilon: float = 1e-4
+    gauss_filt_size: int = 5
+    min_correlation: float = 0.6
+    min_box_iou: float = 0.8
+    rotations: tuple[float, ...] = (0.0,)
+    plate_inset: float = 0.95
+
+    def starts(self, template_box: Box, image_box: Box) -> list[np.ndarray]:
+        """Box-to-box starts: per in-plane rotation of the template about its box centre, the rotated plate
+        (round: its inscribed ellipse; square: its corners) is fitted into the image box."""
+        x, y, w, h = template_box
+        out = []
+        for r in self.rotations:
+            rotation = _rotation_about((x + w / 2.0, y + h / 2.0), r)
+            for outline in (_plate_outlines(template_box) if r else _plate_outlines(template_box)[:1]):
+                q = project_points(rotation, outline)
+                fitted = (*q.min(axis=0), *(q.max(axis=0) - q.min(axis=0)))
+                out.append(_box_to_box_homography(fitted, image_box) @ rotation)
+        return out
+
+    def align(self, template_image: np.ndarray, template_box: Box, image: np.ndarray, image_box: Box,
+              starts: Sequence[np.ndarray]) -> list[tuple[float, np.ndarray]]:
+        """(correlation, template → image homography in full-image coordinates) per start that converged,
+        best first."""
+        size = int(np.clip(round(PATCH_SCALE * max(image_box[2], image_box[3])), self.min_size, self.max_size))
+        i_affine, i_gray = _gray_patch(image, image_box, size)
+        t_affine, t_gray = _gray_patch(template_image, template_box, size)
+        t_mask = _plate_mask(size, t_affine, template_box, self.plate_inset)
+        # Pixels of the image patch that lie outside the image (a meter at the border) never count.
+        i_valid = warp_patch(np.full(image.shape[:2], 255, np.uint8), i_affine, size)
+        pyramid = []
+        levels = len(self.motions)
+        for level in range(levels - 1, -1, -1):
+            n = max(int(round(size / 2 ** level)), 8)
+            shrink = np.diag([n / size, n / size, 1.0])
+
+            def resize(a, interpolation, n=n):
+                return a if n == size else cv2.resize(a, (n, n), interpolation=interpolation)
+
+            pyramid.append((self.motions[levels - 1 - level], shrink, resize(t_gray, cv2.INTER_AREA), resize(i_gray, cv2.INTER_AREA),
+                            resize(t_mask, cv2.INTER_NEAREST), resize(i_valid, cv2.INTER_NEAREST)))
+        criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, self.iterations, self.epsilon)
+        to_i, to_t = _as_3x3(i_affine), _as_3x3(t_affine)
+        out = []
+        for start in starts:
+            warp = to_i @ np.asarray(start, dtype=np.float64) @ np.linalg.inv(to_t)  # template patch → image patch
+            correlation = None
+            for motion, shrink, t_level, i_level, t_mask_level, i_valid_level in pyramid:
+                level_warp = _TO_OPENCV @ shrink @ warp @ np.linalg.inv(shrink) @ _FROM_OPENCV
+                level_warp = (level_warp / level_warp[2, 2]).astype(np.float32)
+                try:
+                    correlation, level_warp = _ecc(t_level, i_level, t_mask_level, i_valid_level, level_warp,
+                                                   motion, criteria, self.gauss_filt_size)
+                except cv2.error:
+                    correlation = None  # ECC diverged, or the image has no contrast to align on
+                    break
+                warp = np.linalg.inv(shrink) @ _FROM_OPENCV @ level_warp.astype(np.float64) @ _TO_OPENCV @ shrink
+            if correlation is None or not np.isfinite(correlation) or abs(np.linalg.det(warp)) < 1e-12:
+                continue
+            full = np.linalg.inv(to_i) @ warp @ to_t
+            out.append((float(correlation), full / full[2, 2]))
+        return sorted(out, key=lambda c: -c[0])
+
+
 @dataclass
 class HomographyMatcher:
     """Template patch → image patch homography: SIFT (then ORB) keypoints, Lowe's ratio test, MAGSAC++.
@@ -373,7 +543,11 @@ class HomographyMatcher:
     cv2.USAC_MAGSAC, or "ransac") is sequential: a model that folds, mirrors or blows up the template
     box, or whose view of the template meter fills the image box with an IoU below `min_box_iou`
     (`box_agreement`), is set aside with its inliers and the rest tried again, `ransac_rounds` times;
-    if none holds, the meter is reported as degenerate rather than read. Defaults were tuned on
+    if none holds, the meter is reported as degenerate rather than read. `refine` adds the dense stage
+    (`ecc`, an EccAligner): "ecc" runs it where every keypoint detector failed, from the box-to-box map
+    and from each model the keypoint fit set aside; "ecc+polish" also polishes keypoint homographies
+    with it; "none" is keypoints only. A dense result passes the same checks plus ECC's correlation
+    threshold; where every stage fails, the first detector's reason is reported. Defaults were tuned on
     Pointer-Synth train and val meters (docs/sections/reading.md).
     """
 
@@ -391,12 +565,16 @@ class HomographyMatcher:
     min_inliers: int = 10
     box_margin: float = 0.05
     max_area_ratio: float = 8.0
+    refine: str = "ecc"
+    ecc: EccAligner = field(default_factory=EccAligner)
     _extractors: list = field(default_factory=list, init=False, repr=False)
     _cache: dict = field(default_factory=dict, init=False, repr=False)
 
     def __post_init__(self):
         if self.ransac not in ROBUST_ESTIMATORS:
             raise ValueError(f"robust estimator {self.ransac!r}: expected one of {', '.join(ROBUST_ESTIMATORS)}")
+        if self.refine not in REFINEMENTS:
+            raise ValueError(f"refinement {self.refine!r}: expected one of {', '.join(REFINEMENTS)}")
         names = self.detector.split("+")
         if not names or any(n not in DETECTORS for n in names):
             raise ValueError(f"keypoint detector {self.detector!r}: expected one of {', '.join(DETECTORS)} "
@@ -407,6 +585,13 @@ class HomographyMatcher:
                 self._extractors.append((name, features, cv2.NORM_L2))
             else:
                 self._extractors.append((name, cv2.ORB_create(nfeatures=self.max_features), cv2.NORM_HAMMING))
+
+    def parameters(self) -> dict:
+        """The matcher's settings as plain values (for reading_metrics.json)."""
+        out = {k: v for k, v in vars(self).items() if not k.startswith("_") and k != "ecc"}
+        if self.refine != "none":
+            out["ecc"] = {k: list(v) if isinstance(v, tuple) else v for k, v in vars(self.ecc).items()}
+        return out
 
     def _describe(self, features, image: np.ndarray, bbox: Box):
         affine = patch_affine(bbox, self.patch_size)
@@ -422,11 +607,11 @@ class HomographyMatcher:
               template_key: object = None) -> HomographyResult:
         """The homography mapping template pixels to image pixels of one meter, or a failure reason.
 
-        With a fallback chain ('sift+orb') the next detector is tried when one fails; the reason
-        reported is the first detector's. A hashable `template_key` lets the template's keypoints be
-        computed once and reused.
+        With a fallback chain ('sift+orb') the next detector is tried when one fails, then the dense
+        stage (`refine`); the reason reported is the first detector's. A hashable `template_key` lets
+        the template's keypoints be computed once and reused.
         """
-        first = None
+        first, set_aside = None, []
         for name, features, norm in self._extractors:
             if template_key is None:
                 described = self._describe(features, template_image, template_box)
@@ -435,17 +620,46 @@ class HomographyMatcher:
                 if key not in self._cache:
                     self._cache[key] = self._describe(features, template_image, template_box)
                 described = self._cache[key]
-            result = self._match(described, self._describe(features, image, image_box), norm,
-                                 template_box, image_box)
+            result, rejected = self._match(described, self._describe(features, image, image_box), norm,
+                                           template_box, image_box)
             if result.ok:
+                result = replace(result, stage=name)
+                if self.refine == "ecc+polish":
+                    polished = self._dense(template_image, template_box, image, image_box, [result.homography])
+                    if polished is not None:
+                        return replace(result, homography=polished.homography, stage=name + STAGE_POLISHED,
+                                       correlation=polished.correlation)
                 return result
             first = first or result
-        return first
+            set_aside += rejected
+        if self.refine == "none":
+            return first
+        starts = self.ecc.starts(template_box, image_box) + set_aside
+        dense = self._dense(template_image, template_box, image, image_box, starts)
+        return first if dense is None else replace(dense, n_matches=first.n_matches, n_inliers=first.n_inliers)
 
-    def _match(self, template, image, norm: int, template_box: Box, image_box: Box) -> HomographyResult:
+    def _acceptable(self, homography: np.ndarray, template_box: Box, image_box: Box) -> bool:
+        """A physical view (plausible_homography) whose template meter fills the image box (box_agreement)."""
+        return plausible_homography(homography, template_box, image_box, self.max_area_ratio) and \
+            box_agreement(homography, template_box, image_box) >= self.min_box_iou
+
+    def _dense(self, template_image: np.ndarray, template_box: Box, image: np.ndarray, image_box: Box,
+               starts: Sequence[np.ndarray]) -> HomographyResult | None:
+        """The best ECC alignment from `starts` that passes the checks and the correlation threshold, or None."""
+        for correlation, homography in self.ecc.align(template_image, template_box, image, image_box, starts):
+            if correlation < self.ecc.min_correlation:
+                break
+            if plausible_homography(homography, template_box, image_box, self.max_area_ratio) and \
+                    box_agreement(homography, template_box, image_box) >= max(self.min_box_iou, self.ecc.min_box_iou):
+                return HomographyResult(homography, "", stage=STAGE_ECC, correlation=correlation)
+        return None
+
+    def _match(self, template, image, norm: int, template_box: Box,
+               image_box: Box) -> tuple[HomographyResult, list[np.ndarray]]:
+        """The keypoint homography (or why there is none) and the models the sequential fit set aside."""
         (t_affine, t_pts, t_desc), (i_affine, i_pts, i_desc) = template, image
         if t_desc is None or i_desc is None or len(t_pts) < 2 or len(i_pts) < 2:
-            return HomographyResult(None, FEW_KEYPOINTS)
+            return HomographyResult(None, FEW_KEYPOINTS), []
         distance = _descriptor_distances(t_desc, i_desc, norm)
         if self.guide_radius is not None:
             # The two boxes frame the same dial: a template keypoint may only match image keypoints near
@@ -460,31 +674,33 @@ class HomographyMatcher:
         keep = np.isfinite(best) & (best < self.ratio * second)
         n_good = int(keep.sum())
         if n_good < self.min_matches:
-            return HomographyResult(None, FEW_MATCHES, n_matches=n_good)
+            return HomographyResult(None, FEW_MATCHES, n_matches=n_good), []
         src, dst = t_pts[keep], i_pts[order[keep, 0]]
         result = HomographyResult(None, NO_HOMOGRAPHY, n_matches=n_good)
+        rejected: list[np.ndarray] = []
         for _ in range(self.ransac_rounds):
             # Sequential RANSAC: a rejected model's inliers are set aside and the rest tried again, since
             # a dial's symmetric ticks can outvote the true view.
             h_patch, inliers = cv2.findHomography(src, dst, ROBUST_ESTIMATORS[self.ransac], self.ransac_threshold)
             n_inliers = int(inliers.sum()) if inliers is not None else 0
             if h_patch is None or n_inliers < self.min_inliers:
-                return result if result.reason == DEGENERATE_HOMOGRAPHY else HomographyResult(
-                    None, NO_HOMOGRAPHY, n_matches=n_good, n_inliers=n_inliers)
+                return (result if result.reason == DEGENERATE_HOMOGRAPHY else HomographyResult(
+                    None, NO_HOMOGRAPHY, n_matches=n_good, n_inliers=n_inliers)), rejected
             inlier = inliers.ravel() > 0
             refit, _ = cv2.findHomography(src[inlier], dst[inlier], 0)  # least squares on the inliers
             if refit is not None:
                 h_patch = refit
             full = np.linalg.inv(_as_3x3(i_affine)) @ h_patch @ _as_3x3(t_affine)
             full = full / full[2, 2]
-            if plausible_homography(full, template_box, image_box, self.max_area_ratio) and \
-                    box_agreement(full, template_box, image_box) >= self.min_box_iou:
-                return HomographyResult(full, "", n_matches=n_good, n_inliers=n_inliers)
+            if self._acceptable(full, template_box, image_box):
+                return HomographyResult(full, "", n_matches=n_good, n_inliers=n_inliers), rejected
             result = HomographyResult(None, DEGENERATE_HOMOGRAPHY, n_matches=n_good, n_inliers=n_inliers)
+            if plausible_homography(full, template_box, image_box, self.max_area_ratio):
+                rejected.append(full)  # a physical view off the box: a start for the dense stage
             src, dst = src[~inlier], dst[~inlier]
             if len(src) < self.min_matches:
                 break
-        return result
+        return result, rejected
 
 
 def _iou(a: np.ndarray, b: np.ndarray) -> float:
@@ -496,19 +712,24 @@ def _iou(a: np.ndarray, b: np.ndarray) -> float:
     return float(inter / union) if union > 0 else 0.0
 
 
+def _plate_outlines(box: Box) -> tuple[np.ndarray, np.ndarray]:
+    """The two plate shapes a meter box can frame: the inscribed ellipse (round meters) and the box's corners."""
+    x, y, w, h = box
+    t = np.linspace(0.0, 2.0 * np.pi, 64, endpoint=False)
+    ellipse = np.stack([x + w / 2 * (1 + np.cos(t)), y + h / 2 * (1 + np.sin(t))], axis=1)
+    corners = np.array([(x, y), (x + w, y), (x + w, y + h), (x, y + h)], dtype=np.float64)
+    return ellipse, corners
+
+
 def box_agreement(homography: np.ndarray, template_box: Box, image_box: Box) -> float:
     """How well the template meter, seen through `homography`, fills the image meter box (IoU, 0…1).
 
     The plate is either the template box (square and window meters) or the ellipse inscribed in it
     (round meters); the better of the two projected outlines' boxes is compared with the image box.
     """
-    x, y, w, h = template_box
-    t = np.linspace(0.0, 2.0 * np.pi, 64, endpoint=False)
-    ellipse = np.stack([x + w / 2 * (1 + np.cos(t)), y + h / 2 * (1 + np.sin(t))], axis=1)
-    corners = np.array([(x, y), (x + w, y), (x + w, y + h), (x, y + h)], dtype=np.float64)
     target = np.array([image_box[0], image_box[1], image_box[0] + image_box[2], image_box[1] + image_box[3]])
     best = 0.0
-    for outline in (ellipse, corners):
+    for outline in _plate_outlines(template_box):
         q = project_points(homography, outline)
         best = max(best, _iou(np.r_[q.min(axis=0), q.max(axis=0)], target))
     return best
@@ -816,7 +1037,7 @@ def load_truth(root: str | Path, records: Sequence[ImageRecord]) -> dict[tuple[i
 INTERPOLATIONS = ("chord", "arc")
 READING_THRESHOLDS = (0.5, 1.0, 3.0, 5.0)  # % of span: the acceptance check, and the paper's field figures
 COLUMNS = ("image_id", "meter_id", "pointer_id", "meter_type", "dial", "predicted_dial", "true_value",
-           "predicted_value", "beyond", "span", "error_pct", "failure")
+           "predicted_value", "beyond", "span", "error_pct", "failure", "homography_stage")
 
 
 @dataclass(frozen=True)
@@ -903,7 +1124,7 @@ def _homographies(record: ImageRecord, image: np.ndarray | None, truth: Mapping[
         template, boxes = templates[name], [m.bbox for m in meters]
         if matcher is None:
             views = [(None, HomographyResult(None, NO_TEMPLATE)) if k is None else
-                     (template.meters[k], HomographyResult(truth[(record.id, m.id)].homography))
+                     (template.meters[k], HomographyResult(truth[(record.id, m.id)].homography, stage=STAGE_TRUE))
                      for m, k in zip(meters, template_meters_of(boxes, template))]
         else:
             if name not in template_images:
@@ -939,7 +1160,8 @@ def _row(meter: TrueMeter, truth: TruePointer, t_meter: TemplateMeter | None, ho
     """One readings.csv row: the true reading, the pipeline's reading and its error (or failure)."""
     row = {"image_id": meter.image_id, "meter_id": meter.meter_id, "pointer_id": truth.pointer_id,
            "meter_type": meter.template, "dial": truth.dial, "predicted_dial": None, "true_value": truth.value,
-           "predicted_value": None, "beyond": "", "span": None, "error_pct": None, "failure": ""}
+           "predicted_value": None, "beyond": "", "span": None, "error_pct": None, "failure": "",
+           "homography_stage": homography.stage}
     if t_meter is None or not homography.ok:
         row["failure"] = homography.reason or NO_TEMPLATE
         return row
@@ -1046,6 +1268,7 @@ def reading_metrics(rows: pd.DataFrame) -> dict:
     """
     error = pd.to_numeric(rows["error_pct"], errors="coerce").abs()
     failed = rows["failure"].fillna("") != ""
+    stage = rows["homography_stage"].fillna("") if "homography_stage" in rows else pd.Series("", index=rows.index)
     meters = rows.assign(abs_error=error.fillna(np.inf)).groupby(["image_id", "meter_id"])["abs_error"].max()
     share = lambda mask: float(mask.mean()) if len(mask) else None  # noqa: E731
     return {
@@ -1058,6 +1281,8 @@ def reading_metrics(rows: pd.DataFrame) -> dict:
         "failure_rate": share(failed),
         "failures": {str(k): int(v) for k, v in rows.loc[failed, "failure"].value_counts().sort_index().items()},
         "wrong_dial": int(((rows["predicted_dial"].notna()) & (rows["predicted_dial"] != rows["dial"])).sum()),
+        "homography_stages": {str(k): int(v) for k, v in
+                              rows.loc[stage != "", "homography_stage"].value_counts().sort_index().items()},
     }
 
 
@@ -1075,7 +1300,8 @@ def metrics_frame(metrics: Mapping[str, Any], label: str) -> pd.DataFrame:
 def run_reading(method: str | None = None, data: str | Path | None = None, split: str = "test", *,
                 oracle_pointers: bool = False, oracle_homography: bool = False, out: str | Path | None = None,
                 checkpoint: str | Path | None = None, device: str | None = None, batch_size: int = 16,
-                detector: str = "sift+orb", interpolation: str = "chord", limit: int | None = None,
+                detector: str = "sift+orb", refine: str = "ecc", interpolation: str = "chord",
+                limit: int | None = None,
                 force: bool = False, progress: bool = True) -> tuple[pd.DataFrame, dict, Path]:
     """The reading benchmark of one configuration: rows and metrics, written to `out` atomically."""
     from benchmark.method import load_method
@@ -1096,7 +1322,7 @@ def run_reading(method: str | None = None, data: str | Path | None = None, split
     root = resolve_data(data)
     model = None if oracle_pointers else load_method(method, checkpoint=checkpoint, device=device,
                                                      batch_size=batch_size)
-    matcher = None if oracle_homography else HomographyMatcher(detector=detector)
+    matcher = None if oracle_homography else HomographyMatcher(detector=detector, refine=refine)
     rows = read_split(root, split, model, oracle_pointers=oracle_pointers, oracle_homography=oracle_homography,
                       matcher=matcher, limit=limit, batch_size=batch_size, interpolation=interpolation,
                       progress=progress)
@@ -1104,7 +1330,7 @@ def run_reading(method: str | None = None, data: str | Path | None = None, split
         **reading_metrics(rows),
         "method": label, "split": split, "data": str(root),
         "oracle_pointers": oracle_pointers, "oracle_homography": oracle_homography,
-        "matcher": None if matcher is None else {k: v for k, v in vars(matcher).items() if not k.startswith("_")},
+        "matcher": None if matcher is None else matcher.parameters(),
         "interpolation": interpolation,
         "reading": ("Eq. 2 on the chord between consecutive scale points, in image pixels (Sec. III-A)"
                     if interpolation == "chord" else

@@ -10,9 +10,9 @@ import pytest
 
 from benchmark.method import ImageMethod, PointerEstimate
 from benchmark.reading import (
-    DEGENERATE_HOMOGRAPHY, FEW_KEYPOINTS, NO_POINTER, NO_TEMPLATE, HomographyMatcher, Scale, assign_boxes,
-    eq2_value, fit_circle, load_templates, nearest_dial, plausible_homography, project_points, read_pointer,
-    read_split, reading_error, reading_metrics, scale_crossing,
+    DEGENERATE_HOMOGRAPHY, FEW_KEYPOINTS, NO_POINTER, NO_TEMPLATE, REFINEMENTS, STAGE_ECC, STAGE_TRUE, EccAligner,
+    HomographyMatcher, Scale, assign_boxes, box_agreement, eq2_value, fit_circle, load_templates, nearest_dial,
+    plausible_homography, project_points, read_pointer, read_split, reading_error, reading_metrics, scale_crossing,
 )
 from pointer10k.groundtruth import DatasetError
 
@@ -188,21 +188,67 @@ def test_homography_is_recovered_from_a_known_synthetic_warp(detector):
     assert result.n_inliers >= 20
 
 
+def _small_blurred_view(scale, seed=1, blur=2.5):
+    """The test dial seen at ~`scale` × 360 px, rolled 12°, slightly tilted, defocused and noisy."""
+    a = np.deg2rad(12.0)
+    truth = np.array([[scale * np.cos(a), -scale * np.sin(a), 90.0], [scale * np.sin(a), scale * np.cos(a), 60.0],
+                      [1e-4, -5e-5, 1.0]])
+    rng = np.random.default_rng(seed)
+    scene = cv2.GaussianBlur(rng.integers(0, 255, size=(240, 320, 3), dtype=np.uint8), (0, 0), 3)
+    image = cv2.warpPerspective(_dial_template(), _to_opencv_h(truth), (320, 240), flags=cv2.INTER_AREA,
+                                borderMode=cv2.BORDER_TRANSPARENT, dst=scene)
+    image = cv2.GaussianBlur(image, (0, 0), blur)
+    image = np.clip(image + rng.normal(0.0, 6.0, image.shape), 0, 255).astype(np.uint8)
+    corners = project_points(truth, [(20, 20), (380, 20), (380, 380), (20, 380)])
+    return image, truth, (*corners.min(axis=0), *(corners.max(axis=0) - corners.min(axis=0)))
+
+
+@pytest.mark.parametrize("scale, seed, blur", [(0.22, 3, 2.5), (0.28, 1, 3.0)])
+def test_ecc_recovers_a_small_blurred_meter_where_keypoints_fail(scale, seed, blur):
+    template, t_box = _dial_template(), (20.0, 20.0, 360.0, 360.0)
+    image, truth, box = _small_blurred_view(scale, seed, blur)
+    assert 85.0 < max(box[2:]) < 120.0
+    keypoints = HomographyMatcher(refine="none").match(template, t_box, image, box)
+    assert not keypoints.ok and keypoints.stage == ""  # SIFT and ORB both give up on this view
+    result = HomographyMatcher(refine="ecc").match(template, t_box, image, box)
+    assert result.ok and result.stage == STAGE_ECC and result.correlation >= 0.6
+    scale_points = _arc_scale(np.arange(11), centre=(200.0, 200.0), radius=150.0).points
+    error = np.hypot(*(project_points(result.homography, scale_points) - project_points(truth, scale_points)).T)
+    assert error.max() < 0.02 * max(box[2:]), error
+
+
+def test_ecc_starts_from_the_box_to_box_map_and_its_rotations():
+    t_box, i_box = (20.0, 20.0, 360.0, 360.0), (100.0, 50.0, 90.0, 90.0)
+    (straight, *turned) = EccAligner(rotations=(0.0, 15.0)).starts(t_box, i_box)
+    assert box_agreement(straight, t_box, i_box) == pytest.approx(1.0)
+    np.testing.assert_allclose(project_points(straight, [(200.0, 200.0)]), [(145.0, 95.0)])
+    assert len(turned) == 2  # the turned plate fitted into the box as a disc and as a square
+    for start in turned:
+        np.testing.assert_allclose(project_points(start, [(200.0, 200.0)]), [(145.0, 95.0)], atol=1e-9)
+        (dx, dy), = project_points(start, [(380.0, 200.0)]) - [(145.0, 95.0)]
+        assert np.degrees(np.arctan2(dy, dx)) == pytest.approx(15.0)
+
+
 def test_unknown_detector_is_refused():
     with pytest.raises(ValueError, match="keypoint detector 'surf'"):
         HomographyMatcher(detector="surf")
     with pytest.raises(ValueError):
         HomographyMatcher(detector="sift+")
+    with pytest.raises(ValueError, match="refinement 'lucas-kanade'"):
+        HomographyMatcher(refine="lucas-kanade")
 
 
-def test_homography_failures_are_reported_not_replaced():
+@pytest.mark.parametrize("refine", REFINEMENTS)
+def test_homography_failures_are_reported_not_replaced(refine):
     template = _dial_template()
     blank = np.full((500, 500, 3), 128, np.uint8)
-    result = HomographyMatcher().match(template, (20.0, 20.0, 360.0, 360.0), blank, (50.0, 50.0, 300.0, 300.0))
-    assert not result.ok and result.reason == FEW_KEYPOINTS and result.homography is None
+    result = HomographyMatcher(refine=refine).match(template, (20.0, 20.0, 360.0, 360.0), blank,
+                                                    (50.0, 50.0, 300.0, 300.0))
+    assert not result.ok and result.reason == FEW_KEYPOINTS and result.homography is None and result.stage == ""
     # An unrelated textured image gives matches, but no consistent model.
     noise = cv2.GaussianBlur(np.random.default_rng(3).integers(0, 255, (500, 500, 3), dtype=np.uint8), (0, 0), 1.5)
-    result = HomographyMatcher().match(template, (20.0, 20.0, 360.0, 360.0), noise, (50.0, 50.0, 300.0, 300.0))
+    result = HomographyMatcher(refine=refine).match(template, (20.0, 20.0, 360.0, 360.0), noise,
+                                                    (50.0, 50.0, 300.0, 300.0))
     assert not result.ok and result.reason in {"few_matches", "no_homography", DEGENERATE_HOMOGRAPHY}
 
 
@@ -443,8 +489,15 @@ def test_cli_writes_readings_and_metrics_and_refuses_to_overwrite(dataset, tmp_p
     assert "oracle + true homography" in printed and "±5%" in printed
     csv = pd.read_csv(out / "readings.csv")
     assert list(csv.columns[:3]) == ["image_id", "meter_id", "pointer_id"] and len(csv) == 4
+    assert list(csv["homography_stage"]) == [STAGE_TRUE] * 4
     metrics = json.loads((out / "reading_metrics.json").read_text())
     assert metrics["within_pct"]["5"] == 1.0 and metrics["oracle_homography"] is True
+    assert metrics["homography_stages"] == {STAGE_TRUE: 4}
+    matched = tmp_path / "matched"
+    assert main(["--data", str(dataset), "--oracle-pointers", "--refine", "ecc", "--out", str(matched), "--quiet"]) == 0
+    assert "homography: sift 4" in capsys.readouterr().out
+    assert set(pd.read_csv(matched / "readings.csv")["homography_stage"]) == {"sift"}
+    assert json.loads((matched / "reading_metrics.json").read_text())["matcher"]["ecc"]["min_correlation"] == 0.6
     assert main(["--data", str(dataset), "--oracle-pointers", "--oracle-homography", "--out", str(out), "--quiet"]) == 2
     assert "exists" in capsys.readouterr().err
     assert main(["--data", str(dataset), "--out", str(tmp_path / "x"), "--quiet"]) == 2  # no method, no oracle
