@@ -458,9 +458,12 @@ class EccAligner:
     protocol at the image meter's own resolution (between `min_size` and `max_size` px), so the template
     is rendered down to the scale at which the camera saw the meter, and ECC maximises the correlation of
     the template's plate (the ellipse inscribed in its box, inset by `plate_inset`) with the image, coarse
-    to fine over `levels` pyramid levels (halving each), from every start homography given and from the
-    box-to-box map turned by each of `rotations` (degrees). `align` returns the converged candidates;
-    the matcher accepts the best one that passes its checks and `min_correlation`.
+    to fine over one pyramid level per entry of `motions` (halving each; affine on the coarse levels,
+    where 8 homography parameters on a 40 px image diverge), from every start homography given.
+    `starts` gives the box-to-box map, turned by each of `rotations` (degrees). `align` returns the
+    converged candidates; the matcher accepts the best one with a correlation ≥ `min_correlation` that
+    passes its plausibility check and a box IoU ≥ `min_box_iou` (ECC can slide the template inside the
+    box to a wrong optimum, so this is stricter than the keypoint stage's).
     """
 
     max_size: int = 160
@@ -506,7 +509,8 @@ class EccAligner:
             def resize(a, interpolation, n=n):
                 return a if n == size else cv2.resize(a, (n, n), interpolation=interpolation)
 
-            pyramid.append((self.motions[levels - 1 - level], shrink, resize(t_gray, cv2.INTER_AREA), resize(i_gray, cv2.INTER_AREA),
+            pyramid.append((self.motions[levels - 1 - level], shrink,
+                            resize(t_gray, cv2.INTER_AREA), resize(i_gray, cv2.INTER_AREA),
                             resize(t_mask, cv2.INTER_NEAREST), resize(i_valid, cv2.INTER_NEAREST)))
         criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, self.iterations, self.epsilon)
         to_i, to_t = _as_3x3(i_affine), _as_3x3(t_affine)
