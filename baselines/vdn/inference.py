@@ -37,25 +37,27 @@ def extract_peaks(heatmap: Tensor, scalar: Tensor, threshold: float = 0.1, min_d
     pooled = F.max_pool2d(heatmap, 2 * min_distance + 1, stride=1, padding=min_distance)
     is_peak = (heatmap == pooled) & (heatmap > threshold)
     logh = torch.log(heatmap.clamp_min(1e-6))
-    padded = F.pad(logh, (1, 1, 1, 1), mode="replicate")
+    padded = F.pad(logh, (1, 1, 1, 1), mode="replicate").cpu().numpy()
+    values = scalar.cpu().numpy()  # per-peak reads from numpy: tensor indexing costs microseconds each
     results: list[list[Peak]] = []
     for b in range(n):
         ys, xs = torch.nonzero(is_peak[b, 0], as_tuple=True)
         scores = heatmap[b, 0, ys, xs]
-        order = torch.argsort(scores, descending=True)[:max_peaks]
+        order = torch.argsort(scores, descending=True)[:max_peaks].tolist()
+        ys, xs, scores = ys.tolist(), xs.tolist(), scores.tolist()
+        logb, vb = padded[b, 0], values[b]
         peaks = []
-        for k in order.tolist():
-            y, x = int(ys[k]), int(xs[k])
-            c = padded[b, 0, y + 1, x + 1]
-            dx = _vertex(padded[b, 0, y + 1, x], c, padded[b, 0, y + 1, x + 2])
-            dy = _vertex(padded[b, 0, y, x + 1], c, padded[b, 0, y + 2, x + 1])
-            peaks.append(Peak(x + 0.5 + dx, y + 0.5 + dy, float(scores[k]),
-                              float(scalar[b, 0, y, x]), float(scalar[b, 1, y, x])))
+        for k in order:
+            y, x = ys[k], xs[k]
+            c = logb[y + 1, x + 1]
+            dx = _vertex(logb[y + 1, x], c, logb[y + 1, x + 2])
+            dy = _vertex(logb[y, x + 1], c, logb[y + 2, x + 1])
+            peaks.append(Peak(x + 0.5 + dx, y + 0.5 + dy, scores[k], float(vb[0, y, x]), float(vb[1, y, x])))
         results.append(peaks)
     return results
 
 
-def _vertex(left: Tensor, centre: Tensor, right: Tensor) -> float:
+def _vertex(left: np.float32, centre: np.float32, right: np.float32) -> float:
     """Offset of the vertex of the parabola through (-1, left), (0, centre), (1, right), clamped to ±0.5."""
     curvature = float(left - 2 * centre + right)
     if curvature >= 0:  # flat or not a maximum along this axis
