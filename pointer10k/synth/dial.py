@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from functools import lru_cache
 from pathlib import Path
 
@@ -156,7 +157,7 @@ def render_layers(type_id: int, meter: MeterType | None = None) -> tuple[np.ndar
     d0 = m.dials[0]
     fs = int(max(12, d0.radius * 0.1))
     if len(m.dials) > 2:  # water meter with sub-dials: the legend sits in the middle of the plate
-        d0 = DialSpec(**{**d0.__dict__, "pivot": m.plate_centre, "radius": m.plate_size[0] * 0.5})
+        d0 = dataclasses.replace(d0, pivot=m.plate_centre, radius=m.plate_size[0] * 0.5)
         fs = int(m.plate_size[0] * 0.07)
     if m.window is not None:
         wx0, wy0, wx1, wy1 = m.window
