@@ -9,7 +9,8 @@ from baselines.vdn.checkpoint import load_model, make_checkpoint, read_checkpoin
 from baselines.vdn.configs import VDNConfig, get_config
 from baselines.vdn.data import MeterPatches
 from baselines.vdn.model import VDN
-from baselines.vdn.train import TrainOptions, lr_factor, main, scalar_weight, train, train_step, vdn_loss
+from baselines.vdn.train import (TrainOptions, build_parser, lr_factor, main, run_config, scalar_weight, train,
+                                 train_step, vdn_loss)
 from vdn_tiny_dataset import make_tiny_dataset
 
 TINY = VDNConfig("tiny", "resnet18", input_size=64, deconv_filters=16, epochs=3, batch_size=4, val_every=2)
@@ -106,6 +107,13 @@ def test_cli_help_and_error_exit(root, tmp_path, capsys):
     assert e.value.code == 0
     assert main(["--config", "vdn_r18_256", "--data", str(root), "--out", str(tmp_path / "x"), "--resume"]) == 2
     assert "nothing to resume" in capsys.readouterr().err
+
+
+def test_command_line_overrides_reach_the_config():
+    args = build_parser().parse_args(["--config", "vdn_r18_256", "--data", "d", "--lr", "3e-4", "--epochs", "18"])
+    config = run_config(args)
+    assert (config.lr, config.epochs, config.batch_size) == (3e-4, 18, get_config("vdn_r18_256").batch_size)
+    assert run_config(build_parser().parse_args(["--config", "vdn_r18_256", "--data", "d"])) == get_config("vdn_r18_256")
 
 
 def test_init_from_starts_with_the_checkpoint_weights_and_records_them(root, tmp_path):

@@ -428,13 +428,14 @@ def _train(config: VDNConfig, options: TrainOptions, ctx: Distributed) -> Path:
     return out
 
 
-def main(argv: list[str] | None = None) -> int:
+def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="python -m baselines.vdn.train", description=__doc__.splitlines()[0])
     parser.add_argument("--config", required=True, choices=sorted(CONFIGS), help="named configuration")
     parser.add_argument("--data", required=True, type=Path, help="dataset root in the DESIGN §2 layout")
     parser.add_argument("--out", type=Path, help="output folder (default runs/CONFIG)")
     parser.add_argument("--epochs", type=int, help="override the config's epochs")
     parser.add_argument("--batch-size", type=int, help="override the config's batch size")
+    parser.add_argument("--lr", type=float, help="override the config's initial learning rate (e.g. to fine-tune)")
     parser.add_argument("--val-every", type=int, help="validate every K epochs")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--workers", type=int, default=1, help="data-loading processes")
@@ -450,14 +451,23 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--resume", action="store_true", help="continue the run in --out from last.pt")
     parser.add_argument("--force", action="store_true", help="overwrite an existing run in --out")
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
-    args = parser.parse_args(argv)
+    return parser
+
+
+def run_config(args: argparse.Namespace) -> VDNConfig:
+    """The named configuration with the command line's overrides."""
+    return get_config(args.config).with_overrides(epochs=args.epochs, batch_size=args.batch_size, lr=args.lr,
+                                                  val_every=args.val_every)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
     main_rank = int(os.environ.get("RANK", "0")) == 0  # under torchrun, only rank 0 logs progress
     logging.basicConfig(level=logging.INFO if main_rank else logging.WARNING,
                         format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     if args.threads:
         torch.set_num_threads(args.threads)
-    config = get_config(args.config).with_overrides(epochs=args.epochs, batch_size=args.batch_size,
-                                                    val_every=args.val_every)
+    config = run_config(args)
     options = TrainOptions(data=args.data, out=args.out or Path("runs") / config.name, seed=args.seed,
                            workers=args.workers, precision=args.precision, checkpoint_every=args.checkpoint_every,
                            resume=args.resume, force=args.force, pretrained=args.pretrained, init_from=args.init_from,
