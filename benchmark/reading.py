@@ -427,6 +427,23 @@ MOTIONS = {"translation": cv2.MOTION_TRANSLATION, "euclidean": cv2.MOTION_EUCLID
            "homography": cv2.MOTION_HOMOGRAPHY}
 
 
+def _affine_approximation(homography: np.ndarray, width: int, height: int) -> np.ndarray:
+    """The affine map (3 × 3) closest to `homography` in least squares over a grid on the width × height patch.
+
+    ECC's affine motion keeps only the first two rows of its start; a tilted view's perspective row must
+    be folded into them first, or the start (and the fit put back under that row) is off the true view.
+    """
+    homography = np.asarray(homography, dtype=np.float64)
+    if np.allclose(homography[2], [0.0, 0.0, 1.0]):
+        return homography
+    u, v = np.meshgrid(np.linspace(0.0, width, 5), np.linspace(0.0, height, 5))
+    source = np.stack([u.ravel(), v.ravel()], axis=1)
+    target = project_points(homography, source)
+    design = np.hstack([source, np.ones((len(source), 1))])
+    affine, *_ = np.linalg.lstsq(design, target, rcond=None)
+    return np.vstack([affine.T, [0.0, 0.0, 1.0]])
+
+
 def _ecc(template: np.ndarray, image: np.ndarray, template_mask: np.ndarray, image_mask: np.ndarray,
          warp: np.ndarray, motion: str, criteria: tuple, gauss_filt_size: int) -> tuple[float, np.ndarray]:
     """One ECC fit of `image` to `template` → (correlation, 3 × 3 warp template → image, OpenCV pixels).
@@ -435,6 +452,8 @@ def _ecc(template: np.ndarray, image: np.ndarray, template_mask: np.ndarray, ima
     count the whole template patch), and only image pixels inside the image.
     """
     kind = MOTIONS[motion]
+    if kind != cv2.MOTION_HOMOGRAPHY:
+        warp = _affine_approximation(warp, template.shape[1], template.shape[0])
     start = np.ascontiguousarray(warp if kind == cv2.MOTION_HOMOGRAPHY else warp[:2], dtype=np.float32)
     if hasattr(cv2, "findTransformECCWithMask"):
         correlation, fitted = cv2.findTransformECCWithMask(template, image, template_mask, image_mask, start, kind,
@@ -570,6 +589,8 @@ class HomographyMatcher:
     box_margin: float = 0.05
     max_area_ratio: float = 8.0
     refine: str = "ecc"
+    match_resolution: bool = True
+    resolution_step: int = 16
     ecc: EccAligner = field(default_factory=EccAligner)
     _extractors: list = field(default_factory=list, init=False, repr=False)
     _cache: dict = field(default_factory=dict, init=False, repr=False)
@@ -597,9 +618,25 @@ class HomographyMatcher:
             out["ecc"] = {k: list(v) if isinstance(v, tuple) else v for k, v in vars(self.ecc).items()}
         return out
 
-    def _describe(self, features, image: np.ndarray, bbox: Box):
+    def seen_at(self, image_box: Box) -> int | None:
+        """The patch size at which the camera saw this meter, where that is below `patch_size` (else None),
+        rounded to `resolution_step` px so that template keypoints can be cached per resolution."""
+        if not self.match_resolution:
+            return None
+        native = int(round(PATCH_SCALE * max(image_box[2], image_box[3]) / self.resolution_step)) * self.resolution_step
+        return max(native, self.resolution_step) if native < self.patch_size else None
+
+    def _describe(self, features, image: np.ndarray, bbox: Box, seen_at: int | None = None):
         affine = patch_affine(bbox, self.patch_size)
-        patch = warp_patch(image, affine, self.patch_size)
+        if seen_at is None:
+            patch = warp_patch(image, affine, self.patch_size)
+        else:
+            # A small meter is upsampled into the patch, so the template is first cut at the image meter's
+            # resolution and upsampled the same way: both then carry the same blur, and SIFT sees alike.
+            native = max(int(np.ceil(PATCH_SCALE * max(bbox[2], bbox[3]))), self.patch_size)
+            patch = cv2.resize(warp_patch(image, patch_affine(bbox, native), native), (seen_at, seen_at),
+                               interpolation=cv2.INTER_AREA)
+            patch = cv2.resize(patch, (self.patch_size, self.patch_size), interpolation=cv2.INTER_LINEAR)
         gray = cv2.cvtColor(patch, cv2.COLOR_BGR2GRAY) if patch.ndim == 3 else patch
         mask = _box_mask(self.patch_size, affine, bbox, self.box_margin)
         keypoints, descriptors = features.detectAndCompute(gray, mask)
@@ -616,13 +653,14 @@ class HomographyMatcher:
         the template's keypoints be computed once and reused.
         """
         first, set_aside = None, []
+        seen_at = self.seen_at(image_box)
         for name, features, norm in self._extractors:
             if template_key is None:
-                described = self._describe(features, template_image, template_box)
+                described = self._describe(features, template_image, template_box, seen_at)
             else:
-                key = (name, template_key, tuple(template_box))
+                key = (name, template_key, tuple(template_box), seen_at)
                 if key not in self._cache:
-                    self._cache[key] = self._describe(features, template_image, template_box)
+                    self._cache[key] = self._describe(features, template_image, template_box, seen_at)
                 described = self._cache[key]
             result, rejected = self._match(described, self._describe(features, image, image_box), norm,
                                            template_box, image_box)

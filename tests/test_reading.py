@@ -13,6 +13,7 @@ from benchmark.reading import (
     DEGENERATE_HOMOGRAPHY, FEW_KEYPOINTS, NO_POINTER, NO_TEMPLATE, REFINEMENTS, STAGE_ECC, STAGE_TRUE, EccAligner,
     HomographyMatcher, Scale, assign_boxes, box_agreement, eq2_value, fit_circle, load_templates, nearest_dial,
     plausible_homography, project_points, read_pointer, read_split, reading_error, reading_metrics, scale_crossing,
+    _affine_approximation,
 )
 from pointer10k.groundtruth import DatasetError
 
@@ -212,6 +213,49 @@ def test_ecc_recovers_a_small_blurred_meter_where_keypoints_fail(scale, seed, bl
     assert not keypoints.ok and keypoints.stage == ""  # SIFT and ORB both give up on this view
     result = HomographyMatcher(refine="ecc").match(template, t_box, image, box)
     assert result.ok and result.stage == STAGE_ECC and result.correlation >= 0.6
+    scale_points = _arc_scale(np.arange(11), centre=(200.0, 200.0), radius=150.0).points
+    error = np.hypot(*(project_points(result.homography, scale_points) - project_points(truth, scale_points)).T)
+    assert error.max() < 0.02 * max(box[2:]), error
+
+
+def test_ecc_started_on_a_tilted_view_stays_on_it():
+    """A 40°-tilted meter: ECC's affine pyramid levels must fold the start's perspective in, not drop it."""
+    template, t_box = _dial_template(), (20.0, 20.0, 360.0, 360.0)
+    truth = np.array([[0.5, 0.05, 150.0], [0.02, 0.38, 90.0], [0.0, -8e-4, 1.0]])
+    scene = np.full((480, 640, 3), 90, np.uint8)
+    image = cv2.warpPerspective(template, _to_opencv_h(truth), (640, 480), flags=cv2.INTER_AREA,
+                                borderMode=cv2.BORDER_TRANSPARENT, dst=scene)
+    corners = project_points(truth, [(20, 20), (380, 20), (380, 380), (20, 380)])
+    box = (*corners.min(axis=0), *(corners.max(axis=0) - corners.min(axis=0)))
+    (correlation, fitted), *_ = EccAligner().align(template, t_box, image, box, [truth])
+    scale_points = _arc_scale(np.arange(11), centre=(200.0, 200.0), radius=150.0).points
+    error = np.hypot(*(project_points(fitted, scale_points) - project_points(truth, scale_points)).T)
+    assert correlation > 0.9 and error.max() < 0.01 * max(box[2:]), error
+
+
+def test_affine_approximation_keeps_affine_maps_and_fits_a_homography_over_the_patch():
+    affine = np.array([[0.9, 0.1, 4.0], [-0.2, 1.1, 7.0], [0.0, 0.0, 1.0]])
+    np.testing.assert_array_equal(_affine_approximation(affine, 100, 100), affine)
+    tilted = affine.copy()
+    tilted[2] = (0.0, 2e-3, 1.0)
+    approx = _affine_approximation(tilted, 100, 100)
+    np.testing.assert_array_equal(approx[2], [0.0, 0.0, 1.0])
+    grid = np.stack(np.meshgrid(np.linspace(0, 100, 11), np.linspace(0, 100, 11)), -1).reshape(-1, 2)
+    gap = np.hypot(*(project_points(approx, grid) - project_points(tilted, grid)).T)
+    truncated = np.hypot(*(project_points(np.vstack([tilted[:2], [0, 0, 1]]), grid) - project_points(tilted, grid)).T)
+    assert gap.max() < 0.25 * truncated.max()
+
+
+def test_small_meters_are_matched_against_the_template_at_their_own_resolution():
+    matcher = HomographyMatcher()
+    assert matcher.seen_at((0.0, 0.0, 400.0, 300.0)) is None  # 1.25 × 400 px ≥ the 384 px patch: as is
+    assert matcher.seen_at((0.0, 0.0, 90.0, 60.0)) == 112  # 1.25 × 90 = 112.5 → the nearest 16 px
+    assert HomographyMatcher(match_resolution=False).seen_at((0.0, 0.0, 90.0, 60.0)) is None
+    template, t_box = _dial_template(), (20.0, 20.0, 360.0, 360.0)
+    image, truth, box = _small_blurred_view(0.45, seed=2, blur=1.5)
+    result = matcher.match(template, t_box, image, box, template_key="dial")
+    assert result.ok and result.stage in ("sift", "orb")
+    assert {key[-1] for key in matcher._cache} == {matcher.seen_at(box)}  # template keypoints cached per resolution
     scale_points = _arc_scale(np.arange(11), centre=(200.0, 200.0), radius=150.0).points
     error = np.hypot(*(project_points(result.homography, scale_points) - project_points(truth, scale_points)).T)
     assert error.max() < 0.02 * max(box[2:]), error
