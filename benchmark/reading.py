@@ -493,7 +493,7 @@ class EccAligner:
     gauss_filt_size: int = 5
     min_correlation: float = 0.6
     min_box_iou: float = 0.8
-    rotations: tuple[float, ...] = (0.0,)
+    rotations: tuple[float, ...] = (0.0, -15.0, 15.0)
     plate_inset: float = 0.95
 
     def starts(self, template_box: Box, image_box: Box) -> list[np.ndarray]:
