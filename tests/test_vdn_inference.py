@@ -59,3 +59,20 @@ def test_peaks_are_per_patch_in_a_batch():
 
 def test_peak_without_direction_is_dropped():
     assert peaks_to_image([Peak(1.0, 1.0, 0.9, 0.0, 0.0)], 4, patch_affine((0, 0, 10, 10), 16)) == []
+
+
+def test_direction_is_the_heatmap_weighted_mean_about_the_peak():
+    h = torch.zeros(1, 1, 32, 32)
+    v = torch.zeros(1, 2, 32, 32)
+    h[0, 0, 10, 10], h[0, 0, 10, 11], h[0, 0, 14, 10] = 1.0, 0.5, 0.3  # (14, 10) lies outside radius 1
+    v[0, 0, 10, 10], v[0, 1, 10, 11], v[0, 0, 14, 10] = 1.0, 1.0, -5.0
+    [[peak]] = extract_peaks(h, v, threshold=0.4, direction_radius=0)
+    assert (peak.alpha, peak.beta) == (1.0, 0.0)  # the peak pixel alone: the paper's read-out
+    [[peak]] = extract_peaks(h, v, threshold=0.4, direction_radius=1)
+    assert (peak.alpha, peak.beta) == pytest.approx((1.0 / 1.5, 0.5 / 1.5))
+
+
+def test_direction_read_about_a_peak_at_the_map_border():
+    heatmap, scalar = maps([(0.6, 63.4)], [(1.0, -1.0)])
+    [[peak]] = extract_peaks(heatmap, scalar, direction_radius=2)
+    assert (peak.alpha, peak.beta) == pytest.approx((2 ** -0.5, -(2 ** -0.5)), abs=1e-6)

@@ -23,13 +23,20 @@ class Peak:
     beta: float
 
 
+# (α, β) is the heatmap-weighted mean over the (2r + 1)² pixels about the peak: on v2 val with the
+# shipped model, r = 2 gave AP^vd 0.659 against 0.643 for the peak pixel alone (r = 0, the paper's
+# read-out); docs/sections/vdn.md.
+DIRECTION_RADIUS = 2
+
+
 def extract_peaks(heatmap: Tensor, scalar: Tensor, threshold: float = 0.1, min_distance: int = 3,
-                  max_peaks: int = 20) -> list[list[Peak]]:
+                  max_peaks: int = 20, direction_radius: int = DIRECTION_RADIUS) -> list[list[Peak]]:
     """Local maxima of each N×1×h×w heatmap above `threshold`, at least `min_distance` px (Chebyshev) apart.
 
     Each peak is refined by a parabola through the log-heatmap along x and y (exact for the
     Gaussian the network is trained to produce) and reported at the pixel centre (i + 0.5) plus
-    that offset; (α, β) is read at the peak pixel.
+    that offset; (α, β) is read at the peak, averaged over the pixels within `direction_radius`
+    (Chebyshev) with the heatmap as weights, which damps the scalar map's pixel noise.
     """
     heatmap = heatmap.float()
     scalar = scalar.float()
@@ -39,6 +46,8 @@ def extract_peaks(heatmap: Tensor, scalar: Tensor, threshold: float = 0.1, min_d
     logh = torch.log(heatmap.clamp_min(1e-6))
     padded = F.pad(logh, (1, 1, 1, 1), mode="replicate").cpu().numpy()
     values = scalar.cpu().numpy()  # per-peak reads from numpy: tensor indexing costs microseconds each
+    weights = heatmap.cpu().numpy()
+    r = direction_radius
     results: list[list[Peak]] = []
     for b in range(n):
         ys, xs = torch.nonzero(is_peak[b, 0], as_tuple=True)
@@ -52,7 +61,11 @@ def extract_peaks(heatmap: Tensor, scalar: Tensor, threshold: float = 0.1, min_d
             c = logb[y + 1, x + 1]
             dx = _vertex(logb[y + 1, x], c, logb[y + 1, x + 2])
             dy = _vertex(logb[y, x + 1], c, logb[y + 2, x + 1])
-            peaks.append(Peak(x + 0.5 + dx, y + 0.5 + dy, scores[k], float(vb[0, y, x]), float(vb[1, y, x])))
+            window = np.s_[max(y - r, 0):y + r + 1, max(x - r, 0):x + r + 1]
+            weight = weights[b, 0][window]
+            alpha = float((vb[0][window] * weight).sum() / weight.sum())
+            beta = float((vb[1][window] * weight).sum() / weight.sum())
+            peaks.append(Peak(x + 0.5 + dx, y + 0.5 + dy, scores[k], alpha, beta))
         results.append(peaks)
     return results
 

@@ -190,21 +190,25 @@ def train_step(model: VDN, optimizer: torch.optim.Optimizer, batch: dict[str, to
 @torch.inference_mode()
 def predict_dataset(model: VDN, dataset: MeterPatches, config: VDNConfig, batch_size: int, bf16: bool,
                     workers: int = 0, progress: bool = False) -> list[Prediction]:
-    """Predictions in original image pixels for every meter patch of an un-augmented dataset."""
-    was_training = model.training
-    model.eval()
+    """Predictions in original image pixels for every meter patch of an un-augmented dataset.
+
+    The network runs as the runner runs it (an eval-mode `InferenceVDN`: fp32 heads), so validation
+    scores what `benchmark.run` will: a bf16 heatmap under autocast ties neighbouring pixels, which
+    costs the peak search and its sub-pixel refinement several points of AP.
+    """
+    from .method import InferenceVDN  # method.py imports this module
+
+    network = InferenceVDN(model, torch.bfloat16 if bf16 else torch.float32)
     loader = DataLoader(dataset, batch_size=batch_size, shuffle=False, num_workers=workers, worker_init_fn=worker_init)
     predictions = []
     device = model.mean.device
     for batch in tqdm(loader, desc="validate", leave=False, disable=not progress):
-        with autocast(bf16, device.type):
-            heatmap, scalar = model(model.preprocess(batch["image"].to(device)))
+        heatmap, scalar = network(model.preprocess(batch["image"].to(device)))
         peaks = extract_peaks(heatmap.cpu(), scalar.cpu(), config.peak_threshold, config.peak_min_distance)
         for index, affine, patch_peaks in zip(batch["index"].tolist(), batch["affine"].numpy(), peaks):
             meter = dataset.meters[index]
             for tip, direction, score in peaks_to_image(patch_peaks, config.stride, affine):
                 predictions.append(Prediction(meter.image_id, tip, direction, score, meter.id))
-    model.train(was_training)
     return predictions
 
 
