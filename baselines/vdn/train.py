@@ -193,8 +193,8 @@ def predict_dataset(model: VDN, dataset: MeterPatches, config: VDNConfig, batch_
     """Predictions in original image pixels for every meter patch of an un-augmented dataset.
 
     The network runs as the runner runs it (an eval-mode `InferenceVDN`: fp32 heads), so validation
-    scores what `benchmark.run` will: a bf16 heatmap under autocast ties neighbouring pixels, which
-    costs the peak search and its sub-pixel refinement several points of AP.
+    scores what `benchmark.run` will: under bf16 autocast the heads gave a bf16 heatmap, and v2 val
+    AP^kp fell from 0.916 to 0.865 for the same weights.
     """
     from .method import InferenceVDN  # method.py imports this module
 
