@@ -1339,6 +1339,19 @@ def metrics_frame(metrics: Mapping[str, Any], label: str) -> pd.DataFrame:
     return pd.DataFrame([row], index=pd.Index([label], name="reading"))
 
 
+def default_reading_dir(label: str, split: str, oracle_homography: bool, interpolation: str,
+                        detector: str = "sift+orb", refine: str = "ecc") -> Path:
+    """`results/reading-<method>-<split>[-oracle-h][-<detector>][-refine-<refine>][-arc]`: every setting that
+    changes the numbers names the folder, so that runs with other settings never overwrite each other."""
+    name = f"reading-{label.replace(':', '-').replace('.', '-')}-{split}"
+    if oracle_homography:
+        name += "-oracle-h"
+    else:
+        name += ("" if detector == "sift+orb" else "-" + detector.replace("+", "-")) + \
+            ("" if refine == "ecc" else "-refine-" + refine.replace("+", "-"))
+    return Path("results") / (name + ("-arc" if interpolation == "arc" else ""))
+
+
 def run_reading(method: str | None = None, data: str | Path | None = None, split: str = "test", *,
                 oracle_pointers: bool = False, oracle_homography: bool = False, out: str | Path | None = None,
                 checkpoint: str | Path | None = None, device: str | None = None, batch_size: int = 16,
@@ -1356,9 +1369,8 @@ def run_reading(method: str | None = None, data: str | Path | None = None, split
         raise ValueError("--method is required unless --oracle-pointers is given")
     label = "oracle" if oracle_pointers else str(method)
     short = split.replace("_pointer", "")
-    out_dir = Path(out) if out is not None else Path("results") / (
-        f"reading-{label.replace(':', '-').replace('.', '-')}-{short}" + ("-oracle-h" if oracle_homography else "")
-        + ("-arc" if interpolation == "arc" else ""))
+    out_dir = Path(out) if out is not None else default_reading_dir(label, short, oracle_homography, interpolation,
+                                                                  detector, refine)
     if out_dir.exists() and any(out_dir.iterdir()) and not force:
         raise FileExistsError(f"{out_dir} exists; use --force to replace it or --out to choose another folder")
     root = resolve_data(data)

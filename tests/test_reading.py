@@ -13,7 +13,7 @@ from benchmark.reading import (
     DEGENERATE_HOMOGRAPHY, FEW_KEYPOINTS, NO_POINTER, NO_TEMPLATE, REFINEMENTS, STAGE_ECC, STAGE_TRUE, EccAligner,
     HomographyMatcher, Scale, assign_boxes, box_agreement, eq2_value, fit_circle, load_templates, nearest_dial,
     plausible_homography, project_points, read_pointer, read_split, reading_error, reading_metrics, scale_crossing,
-    _affine_approximation,
+    _affine_approximation, default_reading_dir,
 )
 from pointer10k.groundtruth import DatasetError
 
@@ -634,3 +634,11 @@ def test_a_checkpoint_template_pairs_meters_box_to_box():
     assert template_meters_of([(610.0, 95.0, 80.0, 80.0), (5.0, 110.0, 70.0, 70.0)], checkpoint) == [2, 0]
     single = Template("type-a", Path("unused.jpg"), (TemplateMeter((0.0, 0.0, 80.0, 80.0), (scale,)),))
     assert template_meters_of([(610.0, 95.0, 80.0, 80.0), (5.0, 110.0, 70.0, 70.0)], single) == [0, 0]
+
+
+def test_default_reading_folders_keep_runs_with_other_settings_apart():
+    assert default_reading_dir("oracle", "test", False, "chord") == Path("results/reading-oracle-test")
+    assert default_reading_dir("oracle", "test", False, "chord", detector="sift") == \
+        Path("results/reading-oracle-test-sift")
+    assert default_reading_dir("vdn", "val", False, "arc", refine="none") == Path("results/reading-vdn-val-refine-none-arc")
+    assert default_reading_dir("vdn", "test", True, "chord", detector="orb") == Path("results/reading-vdn-test-oracle-h")
