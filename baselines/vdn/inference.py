@@ -45,9 +45,11 @@ def extract_peaks(heatmap: Tensor, scalar: Tensor, threshold: float = 0.1, min_d
     is_peak = (heatmap == pooled) & (heatmap > threshold)
     logh = torch.log(heatmap.clamp_min(1e-6))
     padded = F.pad(logh, (1, 1, 1, 1), mode="replicate").cpu().numpy()
+    if direction_radius > 0:  # window sums by box filter: the ratio is the weighted mean, clipped at the border
+        side = 2 * direction_radius + 1
+        total = F.avg_pool2d(heatmap, side, stride=1, padding=direction_radius)
+        scalar = F.avg_pool2d(scalar * heatmap, side, stride=1, padding=direction_radius) / total
     values = scalar.cpu().numpy()  # per-peak reads from numpy: tensor indexing costs microseconds each
-    weights = heatmap.cpu().numpy()
-    r = direction_radius
     results: list[list[Peak]] = []
     for b in range(n):
         ys, xs = torch.nonzero(is_peak[b, 0], as_tuple=True)
@@ -61,11 +63,7 @@ def extract_peaks(heatmap: Tensor, scalar: Tensor, threshold: float = 0.1, min_d
             c = logb[y + 1, x + 1]
             dx = _vertex(logb[y + 1, x], c, logb[y + 1, x + 2])
             dy = _vertex(logb[y, x + 1], c, logb[y + 2, x + 1])
-            window = np.s_[max(y - r, 0):y + r + 1, max(x - r, 0):x + r + 1]
-            weight = weights[b, 0][window]
-            alpha = float((vb[0][window] * weight).sum() / weight.sum())
-            beta = float((vb[1][window] * weight).sum() / weight.sum())
-            peaks.append(Peak(x + 0.5 + dx, y + 0.5 + dy, scores[k], alpha, beta))
+            peaks.append(Peak(x + 0.5 + dx, y + 0.5 + dy, scores[k], float(vb[0, y, x]), float(vb[1, y, x])))
         results.append(peaks)
     return results
 
