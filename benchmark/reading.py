@@ -396,16 +396,22 @@ _TO_OPENCV = np.array([[1.0, 0.0, -0.5], [0.0, 1.0, -0.5], [0.0, 0.0, 1.0]])
 _FROM_OPENCV = np.linalg.inv(_TO_OPENCV)
 
 
+def _native_cut(image: np.ndarray, bbox: Box, at_least: int) -> np.ndarray:
+    """A meter cut with the patch protocol at its native resolution (1.25 × its larger side), ≥ `at_least` px:
+    the start for rendering a large template down to the resolution a camera saw, by area averaging."""
+    native = max(int(np.ceil(PATCH_SCALE * max(bbox[2], bbox[3]))), at_least)
+    return warp_patch(image, patch_affine(bbox, native), native)
+
+
 def _gray_patch(image: np.ndarray, bbox: Box, size: int) -> tuple[np.ndarray, np.ndarray]:
     """(affine, float32 gray patch) of a meter cut with the patch protocol at `size` px.
 
     Larger meters are cut at their native resolution and area-averaged down, so a 640 px template seen
     at 120 px is blurred the way a camera would see it rather than aliased by point sampling.
     """
-    native = max(int(np.ceil(PATCH_SCALE * max(bbox[2], bbox[3]))), size)
-    patch = warp_patch(image, patch_affine(bbox, native), native)
+    patch = _native_cut(image, bbox, size)
     gray = cv2.cvtColor(patch, cv2.COLOR_BGR2GRAY) if patch.ndim == 3 else patch
-    if native > size:
+    if patch.shape[0] > size:
         gray = cv2.resize(gray, (size, size), interpolation=cv2.INTER_AREA)
     return patch_affine(bbox, size), gray.astype(np.float32)
 
@@ -633,8 +639,7 @@ class HomographyMatcher:
         else:
             # A small meter is upsampled into the patch, so the template is first cut at the image meter's
             # resolution and upsampled the same way: both then carry the same blur, and SIFT sees alike.
-            native = max(int(np.ceil(PATCH_SCALE * max(bbox[2], bbox[3]))), self.patch_size)
-            patch = cv2.resize(warp_patch(image, patch_affine(bbox, native), native), (seen_at, seen_at),
+            patch = cv2.resize(_native_cut(image, bbox, self.patch_size), (seen_at, seen_at),
                                interpolation=cv2.INTER_AREA)
             patch = cv2.resize(patch, (self.patch_size, self.patch_size), interpolation=cv2.INTER_LINEAR)
         gray = cv2.cvtColor(patch, cv2.COLOR_BGR2GRAY) if patch.ndim == 3 else patch
