@@ -246,3 +246,30 @@ def test_every_pointer_stands_out_from_its_face():
         for dial in m.dials:
             for p in dial.pointers:
                 assert np.linalg.norm(np.subtract(p.colour, m.face)) >= MIN_POINTER_CONTRAST, (m.name, p.role)
+
+
+def test_drag_pointers_mostly_sit_just_ahead_of_the_main_one():
+    """A maximum/drag pointer is left where the main pointer pushed it: most sit 5–25° ahead of it, never < 4° apart."""
+    from pointer10k.synth.render import MIN_POINTER_GAP
+    types = [m for m in meter_types() if any(len(d.pointers) > 1 for d in m.dials)]
+    ahead, gaps = [], []
+    for i in range(300):
+        _, label = render_image(7, i, types)
+        for meter in label.meters:
+            for di, dial in enumerate(meter.meter_type.dials):
+                on_dial = [p for p in meter.pointers if p.dial_index == di]
+                main = next(p for p in on_dial if p.spec.role == "main")
+                for p in on_dial:
+                    if p is not main:
+                        d = (p.angle - main.angle + 180) % 360 - 180
+                        gaps.append(abs(d))
+                        ahead.append(5.0 - 1e-6 <= d * np.sign(dial.sweep) <= 25.0 + 1e-6)
+    assert len(ahead) >= 100
+    assert 0.45 <= np.mean(ahead) <= 0.8
+    assert min(gaps) >= MIN_POINTER_GAP - 1e-6
+
+
+def test_some_hubs_hide_a_large_inner_part_of_the_pointer():
+    """Big hubs (water meters and some process gauges) cover a fifth or more of the scale radius."""
+    big = [d for m in meter_types() if m.family != "water" for d in m.dials if d.cap_radius > 0.2 * d.radius]
+    assert len(big) >= 5

@@ -12,7 +12,7 @@ _LOW = 80  # resolution of the low-frequency glass effects (upsampled to the tem
 
 
 def glass(rng, face: np.ndarray, plate_mask: np.ndarray, centre, radius: float) -> np.ndarray:
-    """Lighting and glass on the dial plate: bezel shadow, vignetting, glare, dust and smears (template frame)."""
+    """Lighting and glass on the dial plate: bezel shadow, fall-off, glare, dust, smears, streaks, drops, scratches."""
     T = face.shape[0]
     s = _LOW / T
     yy, xx = np.mgrid[0:_LOW, 0:_LOW].astype(np.float32) + 0.5
@@ -42,6 +42,10 @@ def glass(rng, face: np.ndarray, plate_mask: np.ndarray, centre, radius: float) 
     haze = np.zeros((_LOW, _LOW), np.float32)
     if rng.random() < 0.45:  # dirt, oil smears and condensation reduce contrast towards a murky colour
         haze = np.clip(noise(rng, _LOW, _LOW, int(rng.integers(8, 30)), 3) * rng.uniform(0.5, 1.3) - 0.3, 0, 0.6)
+    if rng.random() < 0.25:  # dried rain: streaks running down the glass
+        streaks = cv2.resize(rng.random((4, int(rng.integers(6, 20))), dtype=np.float32), (_LOW, _LOW),
+                             interpolation=cv2.INTER_CUBIC)
+        haze = np.maximum(haze, np.clip(streaks * rng.uniform(0.6, 1.2) - 0.35, 0, 0.55))
     if rng.random() < 0.3:  # grime collects along the bezel, where the glass is never wiped
         rim = np.sqrt((xx - cx) ** 2 + (yy - cy) ** 2) / max(r, 1e-6)
         haze = np.maximum(haze, np.clip((rim - rng.uniform(0.6, 0.85)) / 0.2, 0, 1) * rng.uniform(0.25, 0.6))
@@ -59,6 +63,18 @@ def glass(rng, face: np.ndarray, plate_mask: np.ndarray, centre, radius: float) 
             x, y = rng.uniform(0, T, 2)
             v = float(rng.uniform(-60, 90))
             cv2.circle(out, (int(x), int(y)), int(rng.integers(0, 2)), (v + 128, v + 128, v + 128), -1, cv2.LINE_AA)
+    if rng.random() < 0.15:  # condensation or rain drops: small lenses with a dark rim and a bright fleck
+        for _ in range(int(rng.integers(10, 80))):
+            x, y = rng.uniform(0, T, 2)
+            rd = max(1.0, float(rng.uniform(0.004, 0.02)) * T)
+            cv2.circle(out, (int(x), int(y)), int(rd), (60.0, 60.0, 60.0), max(1, int(rd / 4)), cv2.LINE_AA)
+            cv2.circle(out, (int(x - rd / 3), int(y - rd / 3)), max(1, int(rd / 4)), (250.0, 250.0, 250.0), -1,
+                       cv2.LINE_AA)
+    if rng.random() < 0.2:  # scratches on old glass
+        for _ in range(int(rng.integers(2, 12))):
+            a, b = rng.uniform(0, T, 2), rng.uniform(-0.3, 0.3, 2) * T
+            v = float(rng.uniform(170, 240))
+            cv2.line(out, (int(a[0]), int(a[1])), (int(a[0] + b[0]), int(a[1] + b[1])), (v, v, v), 1, cv2.LINE_AA)
     out = np.clip(out, 0, 255).astype(np.uint8)
     keep = plate_mask[..., None] > 0
     return np.where(keep, out, face)
@@ -69,8 +85,8 @@ def camera_pipeline() -> A.Compose:
     return A.Compose([
         A.OneOf([A.RandomBrightnessContrast(brightness_limit=(-0.25, 0.25), contrast_limit=(-0.3, 0.25)),
                  A.RandomGamma(gamma_limit=(70, 150))], p=0.8),
-        A.OneOf([A.RGBShift(r_shift_limit=25, g_shift_limit=20, b_shift_limit=25),
-                 A.HueSaturationValue(hue_shift_limit=8, sat_shift_limit=30, val_shift_limit=15)], p=0.6),
+        A.OneOf([A.RGBShift(r_shift_limit=14, g_shift_limit=10, b_shift_limit=14),
+                 A.HueSaturationValue(hue_shift_limit=6, sat_shift_limit=20, val_shift_limit=15)], p=0.6),
         A.OneOf([A.GaussianBlur(blur_limit=(3, 9)), A.MotionBlur(blur_limit=(3, 13)),
                  A.Defocus(radius=(2, 5), alias_blur=(0.1, 0.3))], p=0.45),
         A.Downscale(scale_range=(0.3, 0.7), p=0.15),

@@ -11,7 +11,7 @@ import matplotlib
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
-from .types import TEMPLATE_SIZE, DialSpec, MeterType, make_type
+from .types import TEMPLATE_SIZE, DialSpec, MeterType, paint, make_type
 
 SHIFT = 4  # OpenCV sub-pixel bits
 _ONE = 1 << SHIFT
@@ -249,7 +249,7 @@ def _housing(over: np.ndarray, m: MeterType, plate_mask: np.ndarray, rng, fs: in
     win = np.zeros_like(plate_mask)
     fill_poly(win, rounded_rect(((wx0 + wx1) / 2, (wy0 + wy1) / 2), ((wx1 - wx0) / 2, (wy1 - wy0) / 2), 6), 255)
     housing = cv2.subtract(plate_mask, win)
-    hc = np.asarray(m.bezel_colour if m.bezel == "painted" else rng.integers(60, 210, 3), np.float32)
+    hc = np.asarray(m.bezel_colour if m.bezel == "painted" else paint(rng), np.float32)
     shade = (1.0 - 0.12 * (_YY[:, :1] - wy0) / _T)[..., None]  # depends on y only
     colour = np.broadcast_to(np.clip(hc * shade, 0, 255).astype(np.uint8), (_T, _T, 3))
     pil = Image.fromarray(cv2.cvtColor(colour, cv2.COLOR_BGR2RGB))

@@ -14,7 +14,6 @@ from .dial import fill_circle, fill_poly, layers_at, rounded_rect
 from .scene import IMAGE_SIZE_WEIGHTS, IMAGE_SIZES, background, camera_homography, composite, project
 from .types import TEMPLATE_SIZE, DialSpec, MeterType
 
-MIN_POINTER_GAP = 4.0  # degrees between pointers of one dial: a drag pointer may sit right beside the main one
 
 
 @dataclass
@@ -41,25 +40,39 @@ def choose_type(seed: int, index: int, types: list[MeterType]) -> MeterType:
     return types[int(rng.integers(len(types)))]
 
 
+DRAG_BESIDE_SHARE = 0.6  # drag/max pointers that sit just ahead of the main one (they are pushed along by it)
+DRAG_BESIDE_GAP = (5.0, 25.0)  # degrees ahead of the main pointer for those
+MIN_POINTER_GAP = 4.0  # degrees between any two pointers of one dial
+
+
+def _reading_fraction(rng, dial: DialSpec) -> float:
+    """An angle fraction of the sweep: anywhere on the scale, sometimes just beyond it (the paper's rare readings)."""
+    if dial.sweep >= 360:
+        return float(rng.uniform(0, 1))
+    if rng.random() < 0.07:
+        return float(rng.choice([rng.uniform(-0.06, 0.0), rng.uniform(1.0, 1.06)]))
+    return float(rng.uniform(0, 1))
+
+
 def _readings(rng, m: MeterType, dial: DialSpec) -> list[tuple[float, float]]:
-    """(reading, angle) per pointer: anywhere in the range, sometimes beyond it; pointers kept apart."""
-    lo, hi = dial.values[0], dial.values[-1]
-    span = hi - lo
+    """(reading, angle) per pointer; drag/max pointers mostly sit a few degrees ahead of the main one.
+
+    A maximum or drag pointer is pushed up the scale by the main pointer and stays where it was left, so in
+    photographs it is usually right beside it: the case real detectors confuse.
+    """
     out: list[tuple[float, float]] = []
     for spec in dial.pointers:
+        beside = spec.role != "main" and bool(out) and rng.random() < DRAG_BESIDE_SHARE
         for _ in range(50):
-            if dial.sweep >= 360:
-                f = rng.uniform(0, 1)
-            elif rng.random() < 0.07:
-                f = rng.choice([rng.uniform(-0.06, 0.0), rng.uniform(1.0, 1.06)])
+            if beside:
+                f = dial.fraction(out[0][0]) + float(rng.uniform(*DRAG_BESIDE_GAP)) / dial.sweep
             else:
-                f = rng.uniform(0, 1)
-            if dial.exponent != 1.0:
-                f = float(np.sign(f) * abs(f) ** dial.exponent)  # f was an angle fraction; make it a value fraction
-            reading = lo + f * span
+                f = _reading_fraction(rng, dial)
+            reading = dial.value_at(f)
             angle = dial.angle(reading)
             _, tip, _ = ptr.place(dial, 0, spec, reading)
             if not ptr.visible(m, dial, tip):
+                beside = False  # no room ahead of the main pointer: anywhere else on the scale
                 continue
             if all(abs((angle - a + 180) % 360 - 180) >= MIN_POINTER_GAP for _, a in out):
                 break

@@ -25,10 +25,18 @@ def noise(rng, h: int, w: int, cell: int, octaves: int = 3) -> np.ndarray:
     return np.clip(out / total, 0, 1)
 
 
+# Common industrial paints (BGR): light and dark grey cabinets, machine green, signal blue, beige, cream, olive.
+PAINTS = ((200, 200, 196), (120, 118, 115), (95, 120, 80), (140, 95, 40), (160, 185, 200), (205, 225, 230),
+          (70, 100, 95), (60, 60, 62))
+
+
 def _colour(rng, lo=45, hi=220) -> np.ndarray:
-    """A muted colour, as industrial paint, concrete and cabinets are: a grey level with a small random tint."""
+    """A muted colour, as industrial paint, concrete and cabinets are: a grey level with a small tint, or a paint."""
+    if rng.random() < 0.35:
+        paint = np.asarray(PAINTS[int(rng.integers(len(PAINTS)))], np.float32)
+        return np.clip(paint * rng.uniform(0.75, 1.1), 0, 255).astype(np.float32)
     grey = rng.uniform(lo, hi)
-    tint = rng.normal(0, 0.18, 3) * grey
+    tint = rng.normal(0, 0.07, 3) * grey
     return np.clip(grey + tint, 0, 255).astype(np.float32)
 
 
@@ -97,7 +105,7 @@ def _clutter(rng, img: np.ndarray, w: int, h: int) -> np.ndarray:
     """Blurred random objects (boxes, discs, cables, labels) in front of the background."""
     layer = img.copy()
     for _ in range(int(rng.integers(0, 6))):
-        c = (_colour(rng, 10, 240) if rng.random() < 0.8 else rng.integers(0, 255, 3).astype(np.float32)).tolist()
+        c = (_colour(rng, 10, 240) if rng.random() < 0.92 else rng.integers(0, 255, 3).astype(np.float32)).tolist()
         k = rng.random()
         x, y = int(rng.integers(0, w)), int(rng.integers(0, h))
         s = int(rng.integers(5, max(6, min(w, h) // 3)))

@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-GENERATOR_VERSION = 2  # bumped whenever the same seed renders different images (the dataset name follows it)
+GENERATOR_VERSION = 3  # bumped whenever the same seed renders different images (the dataset name follows it)
 TEMPLATE_SIZE = 640  # side of the square template canvas (dial frame), px
 N_TYPES = 240
 FAMILIES = ("round", "square", "window", "dual", "water")
@@ -168,6 +168,17 @@ def _choice(rng, items, p=None):
     return keys[rng.choice(len(keys), p=p)]
 
 
+# Housing paints (BGR): greys, RAL 7035, machine green, signal blue, red, beige, black, yellow-orange.
+HOUSING_PAINTS = ((120, 118, 115), (200, 200, 196), (95, 120, 80), (140, 95, 40), (40, 40, 170), (160, 185, 200),
+                  (45, 45, 48), (30, 150, 210), (170, 160, 150))
+
+
+def paint(rng) -> tuple[int, int, int]:
+    """A housing paint with some fading and dirt."""
+    base = np.asarray(HOUSING_PAINTS[int(rng.integers(len(HOUSING_PAINTS)))], float)
+    return tuple(int(v) for v in np.clip(base * rng.uniform(0.75, 1.1) + rng.normal(0, 6, 3), 0, 255))
+
+
 def _scale_values(rng) -> tuple[tuple[float, ...], int]:
     """Major tick values: a start, a step from the usual 1-2-2.5-5 series and a count."""
     n_major = int(rng.integers(4, 11))
@@ -250,8 +261,8 @@ def _dial(rng, family: str, pivot, radius: float, face, ink, small: bool, half_l
     # and the disc hides eccentric pivots) or printed under them (dark needles over dark discs).
     disc_over = hidden_pivot or ((not windowed) and family != "water" and rng.random() < 0.4)
     disc = 0.0
-    if disc_over:
-        disc = float(radius * rng.uniform(0.35, 0.75))
+    if disc_over:  # up to 0.88: only the outer tenth of each pointer shows beside the scale
+        disc = float(radius * rng.uniform(0.35, 0.88))
     elif not windowed and family != "water" and rng.random() < 0.3:
         disc = float(radius * rng.uniform(0.35, 0.7))
     dark = rng.random() < 0.5
@@ -266,6 +277,8 @@ def _dial(rng, family: str, pivot, radius: float, face, ink, small: bool, half_l
     dark_ground = disc > 0 and not disc_over and dark
     pointers = tuple(_pointer(rng, r, family, radius, windowed or hidden_pivot, face, dark_ground) for r in roles)
     cap = 0.0 if windowed else float(radius * rng.uniform(0.05, 0.16)) if rng.random() < 0.8 else 0.0
+    if cap > 0 and rng.random() < 0.15:  # a big hub: the pointer shows only beyond it
+        cap = float(radius * rng.uniform(0.2, 0.4))
     if family == "water":
         cap = float(radius * (rng.uniform(0.22, 0.38) if small else rng.uniform(0.18, 0.3)))
     cap_colour = tuple(int(c) for c in (rng.integers(10, 70, 3) if rng.random() < 0.6 else rng.integers(150, 230, 3)))
@@ -288,7 +301,7 @@ def make_type(type_id: int) -> MeterType:
     ink = (235, 235, 235) if face_name in ("black", "blue", "green") else (20, 20, 20)
     bezel = _choice(rng, ("chrome", "black", "painted", "brass"), p=(0.4, 0.25, 0.25, 0.1))
     bezel_colour = {"chrome": (200, 200, 205), "black": (30, 30, 32), "brass": (60, 150, 190),
-                    "painted": tuple(int(v) for v in rng.integers(40, 200, 3))}[bezel]
+                    "painted": paint(rng)}[bezel]
     window = None
     dials: list[DialSpec] = []
     if family == "water" and rng.random() < 0.5:  # a counter and four small sub-dials (×0.1 … ×0.0001)
@@ -303,14 +316,14 @@ def make_type(type_id: int) -> MeterType:
         plate, r = "circle", float(rng.uniform(250, 275))
         size, corner = (r, r), 0.0
         bezel_width = float(rng.uniform(12, 40))
-        eccentric = family == "round" and rng.random() < 0.3
+        eccentric = family == "round" and rng.random() < 0.4
         pivot = (c, c + (r * rng.uniform(0.25, 0.45) if eccentric else 0.0))
         radius = r * (rng.uniform(0.62, 0.8) if family == "water" else rng.uniform(0.72, 0.86))
         if eccentric:
             radius = r * rng.uniform(1.0, 1.15)
         dials.append(_dial(rng, family, pivot, radius, face, ink, small=False,
                            half_limit=55.0 if eccentric else 180.0,
-                           hidden_pivot=eccentric and rng.random() < 0.5))
+                           hidden_pivot=eccentric and rng.random() < 0.6))
     elif family == "square":
         plate, hw = "rect", float(rng.uniform(240, 270))
         size, corner = (hw, hw), float(rng.uniform(0, 60))
