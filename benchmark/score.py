@@ -17,6 +17,7 @@ from pointer10k.fileio import OutputExistsError
 from pointer10k.groundtruth import DatasetError, ImageRecord, load_coco, split_paths
 from pointer10k.protocol import canonical_split
 
+from .breakdown import GROUPINGS, breakdown, breakdown_table
 from .metrics import evaluate, save_metrics
 from .perturb import load_export, to_source
 from .predictions import PredictionError, load_predictions
@@ -39,6 +40,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--out", type=Path, help="write metrics.json here")
     parser.add_argument("--force", action="store_true", help="replace an existing --out file")
     parser.add_argument("--format", choices=sorted(FORMATS), default="text", help="table style printed (default text)")
+    parser.add_argument("--by", choices=sorted(GROUPINGS),
+                        help="also print scores per subset: hard vs regular types, meter family or meter type")
     return parser
 
 
@@ -65,6 +68,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if exported is not None:  # an exported perturbed patch set: score in the source's original pixels
             images, scored = to_source(scored, exported, image_ids=[im.id for im in images])
         metrics = evaluate(images, scored)
+        subsets = None if args.by is None else breakdown(images, scored, args.by)
     except (PredictionError, DatasetError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
@@ -78,6 +82,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         sys.stdout.write(FORMATS[args.format](metrics_table(metrics)))
         if args.format == "text":
             sys.stdout.write(errors_line(metrics["errors"]))
+        if subsets is not None:
+            sys.stdout.write(("\n" if args.format != "csv" else "") + breakdown_table(subsets, args.format))
         sys.stdout.flush()
     except BrokenPipeError:  # output piped into e.g. `head`: stop quietly (Python docs' recipe)
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())

@@ -24,8 +24,12 @@ def _formatted(df: pd.DataFrame) -> pd.DataFrame:
 
 def table_markdown(df: pd.DataFrame) -> str:
     """A GitHub-flavoured Markdown table, numbers right-aligned."""
-    cells = _formatted(df)
-    header = [df.index.name or "", *cells.columns]
+    return markdown_cells(_formatted(df))
+
+
+def markdown_cells(cells: pd.DataFrame) -> str:
+    """A Markdown table of already formatted cells, the index as the first column, values right-aligned."""
+    header = [cells.index.name or "", *cells.columns]
     lines = ["| " + " | ".join(header) + " |", "|---|" + "---:|" * len(cells.columns)]
     lines += ["| " + " | ".join([str(name), *row]) + " |" for name, row in zip(cells.index, cells.values.tolist())]
     return "\n".join(lines) + "\n"
