@@ -8,7 +8,7 @@ row is exactly what `benchmark.score` would print for a split made of those imag
 from __future__ import annotations
 
 import re
-from typing import Callable, Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 import pandas as pd
 
@@ -34,8 +34,12 @@ GROUPINGS: dict[str, Callable[[ImageRecord], str]] = {
 }
 
 
-def breakdown(images: Sequence[ImageRecord], predictions: Sequence[Prediction], by: str) -> pd.DataFrame:
-    """One row per subset (sorted by name) plus `all`: images, pointers, AP^kp/vd/vec, recall, median angle."""
+def breakdown(images: Sequence[ImageRecord], predictions: Sequence[Prediction], by: str,
+              overall: Mapping[str, Any] | None = None) -> pd.DataFrame:
+    """One row per subset (sorted by name) plus `all`: images, pointers, AP^kp/vd/vec, recall, median angle.
+
+    `overall`: the `evaluate` result for all of `images`, when the caller has it already (the `all` row).
+    """
     if by not in GROUPINGS:
         raise ValueError(f"unknown grouping {by!r}: expected one of {', '.join(GROUPINGS)}")
     key = GROUPINGS[by]
@@ -45,17 +49,16 @@ def breakdown(images: Sequence[ImageRecord], predictions: Sequence[Prediction], 
     by_image: dict[int, list[Prediction]] = {}
     for p in predictions:
         by_image.setdefault(p.image_id, []).append(p)
-    rows = {name: _row(groups[name], by_image) for name in sorted(groups)}
-    rows["all"] = _row(list(images), by_image)
+    rows = {name: _row(evaluate(groups[name], [p for im in groups[name] for p in by_image.get(im.id, [])]))
+            for name in sorted(groups)}
+    rows["all"] = _row(evaluate(images, predictions) if overall is None else overall)
     return pd.DataFrame.from_dict(rows, orient="index").rename_axis(by)
 
 
-def _row(images: list[ImageRecord], by_image: dict[int, list[Prediction]]) -> dict[str, float]:
-    preds = [p for im in images for p in by_image.get(im.id, [])]
-    m = evaluate(images, preds)
+def _row(m: Mapping[str, Any]) -> dict[str, float]:
     errors = m["errors"]
     undefined = float("nan")
-    return {"images": len(images), "pointers": m["n_pointers"], "AP_kp": m["oks"]["AP"], "AP_vd": m["vds"]["AP"],
+    return {"images": m["n_images"], "pointers": m["n_pointers"], "AP_kp": m["oks"]["AP"], "AP_vd": m["vds"]["AP"],
             "AP_vec": m["vector"]["AP"],
             "recall_oks50": undefined if errors["recall_oks50"] is None else errors["recall_oks50"],
             "angle_median_deg": undefined if errors["angle_deg_median"] is None else errors["angle_deg_median"]}

@@ -68,7 +68,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if exported is not None:  # an exported perturbed patch set: score in the source's original pixels
             images, scored = to_source(scored, exported, image_ids=[im.id for im in images])
         metrics = evaluate(images, scored)
-        subsets = None if args.by is None else breakdown(images, scored, args.by)
+        subsets = None if args.by is None else breakdown(images, scored, args.by, overall=metrics)
     except (PredictionError, DatasetError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

@@ -11,7 +11,7 @@ import matplotlib
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
-from .types import TEMPLATE_SIZE, DialSpec, MeterType, paint, make_type
+from .types import TEMPLATE_SIZE, DialSpec, MeterType, make_type, paint
 
 SHIFT = 4  # OpenCV sub-pixel bits
 _ONE = 1 << SHIFT

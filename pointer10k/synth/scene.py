@@ -5,7 +5,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from .types import TEMPLATE_SIZE, MeterType
+from .types import SCENE_PAINTS, TEMPLATE_SIZE, MeterType
 
 IMAGE_SIZES = ((640, 480), (800, 600), (1024, 768), (1280, 720), (1280, 960), (720, 960), (1600, 1200))
 IMAGE_SIZE_WEIGHTS = (0.22, 0.16, 0.18, 0.2, 0.1, 0.08, 0.06)
@@ -25,15 +25,10 @@ def noise(rng, h: int, w: int, cell: int, octaves: int = 3) -> np.ndarray:
     return np.clip(out / total, 0, 1)
 
 
-# Common industrial paints (BGR): light and dark grey cabinets, machine green, signal blue, beige, cream, olive.
-PAINTS = ((200, 200, 196), (120, 118, 115), (95, 120, 80), (140, 95, 40), (160, 185, 200), (205, 225, 230),
-          (70, 100, 95), (60, 60, 62))
-
-
 def _colour(rng, lo=45, hi=220) -> np.ndarray:
     """A muted colour, as industrial paint, concrete and cabinets are: a grey level with a small tint, or a paint."""
     if rng.random() < 0.35:
-        paint = np.asarray(PAINTS[int(rng.integers(len(PAINTS)))], np.float32)
+        paint = np.asarray(SCENE_PAINTS[int(rng.integers(len(SCENE_PAINTS)))], np.float32)
         return np.clip(paint * rng.uniform(0.75, 1.1), 0, 255).astype(np.float32)
     grey = rng.uniform(lo, hi)
     tint = rng.normal(0, 0.07, 3) * grey

@@ -168,7 +168,11 @@ def _choice(rng, items, p=None):
     return keys[rng.choice(len(keys), p=p)]
 
 
-# Housing paints (BGR): greys, RAL 7035, machine green, signal blue, red, beige, black, yellow-orange.
+# The generator's paint palettes (BGR), kept apart because each seed's images depend on their order.
+# Scenes: light and dark grey cabinets, machine green, signal blue, beige, cream, olive, near-black.
+SCENE_PAINTS = ((200, 200, 196), (120, 118, 115), (95, 120, 80), (140, 95, 40), (160, 185, 200), (205, 225, 230),
+                (70, 100, 95), (60, 60, 62))
+# Housings: greys, RAL 7035, machine green, signal blue, red, beige, black, yellow-orange.
 HOUSING_PAINTS = ((120, 118, 115), (200, 200, 196), (95, 120, 80), (140, 95, 40), (40, 40, 170), (160, 185, 200),
                   (45, 45, 48), (30, 150, 210), (170, 160, 150))
 
