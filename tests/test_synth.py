@@ -273,3 +273,13 @@ def test_some_hubs_hide_a_large_inner_part_of_the_pointer():
     """Big hubs (water meters and some process gauges) cover a fifth or more of the scale radius."""
     big = [d for m in meter_types() if m.family != "water" for d in m.dials if d.cap_radius > 0.2 * d.radius]
     assert len(big) >= 5
+
+
+def test_the_parent_of_a_parallel_run_does_not_import_torch():
+    """Only the render workers need albumentations (and the torch it imports); the CLI starts without them."""
+    import subprocess
+    import sys
+
+    code = "import sys, pointer10k.cli; print('torch' in sys.modules, 'albumentations' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.split() == ["False", "False"]

@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
-import albumentations as A
+from typing import TYPE_CHECKING
+
 import cv2
 import numpy as np
 
 from .scene import noise
+
+if TYPE_CHECKING:
+    import albumentations as A
 
 _LOW = 80  # resolution of the low-frequency glass effects (upsampled to the template)
 
@@ -81,7 +85,13 @@ def glass(rng, face: np.ndarray, plate_mask: np.ndarray, centre, radius: float) 
 
 
 def camera_pipeline() -> A.Compose:
-    """Photometric camera effects (no geometry: labels come exactly from the homography)."""
+    """Photometric camera effects (no geometry: labels come exactly from the homography).
+
+    albumentations is imported here, not at module level: it imports torch (about 2 s), which the parent
+    process of a parallel run, which only schedules and writes, never needs.
+    """
+    import albumentations as A
+
     return A.Compose([
         A.OneOf([A.RandomBrightnessContrast(brightness_limit=(-0.25, 0.25), contrast_limit=(-0.3, 0.25)),
                  A.RandomGamma(gamma_limit=(70, 150))], p=0.8),
