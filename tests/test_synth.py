@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import subprocess
+import sys
 
 import cv2
 import numpy as np
@@ -277,9 +279,6 @@ def test_some_hubs_hide_a_large_inner_part_of_the_pointer():
 
 def test_the_parent_of_a_parallel_run_does_not_import_torch():
     """Only the render workers need albumentations (and the torch it imports); the CLI starts without them."""
-    import subprocess
-    import sys
-
     code = "import sys, pointer10k.cli; print('torch' in sys.modules, 'albumentations' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.split() == ["False", "False"]
