@@ -20,6 +20,7 @@ Box = tuple[float, float, float, float]
 
 BUILTIN_METHODS = {
     "vdn": "baselines.vdn.method:VDNMethod",
+    "vdn-tta": "baselines.vdn.method:VDNFlipMethod",
     "hough": "baselines.hough.method:HoughMethod",
 }
 

@@ -10,6 +10,7 @@ from baselines.vdn.checkpoint import load_model, make_checkpoint, read_checkpoin
 from baselines.vdn.configs import CONFIGS, VDNConfig, get_config
 from baselines.vdn.data import MeterPatches
 from baselines.vdn.export import export_checkpoint, main as export_main
+from baselines.vdn.inference import extract_peaks
 from baselines.vdn.method import InferenceVDN, VDNMethod
 from baselines.vdn.model import VDN
 from baselines.vdn.targets import make_targets
@@ -156,6 +157,23 @@ def test_fitted_model_reads_the_same_in_bf16_fp32_and_after_fp16_export(tmp_path
             assert abs(a[0].score - b[0].score) < 0.05
             cosine = np.dot(a[0].direction, b[0].direction) / np.hypot(*a[0].direction) / np.hypot(*b[0].direction)
             assert cosine > np.cos(np.deg2rad(2))
+
+
+def test_flip_tta_method_averages_a_pass_on_the_mirrored_patches(checkpoint, patches):
+    """`vdn-tta` gives the peaks of the mean of the plain maps and the un-mirrored maps of mirrored patches."""
+    method = load_method("vdn-tta", checkpoint=checkpoint, batch_size=2)
+    assert method.name == "vdn-tiny+flip" and method.views == ((0, False), (0, True))
+    plain = VDNMethod(checkpoint, batch_size=2)
+    heatmap, scalar = plain.forward(patches)
+    mirrored_h, mirrored_s = plain.forward(np.ascontiguousarray(patches[:, :, ::-1]))
+    mirrored_h, mirrored_s = mirrored_h.flip(3), mirrored_s.flip(3) * torch.tensor([-1.0, 1.0])[:, None, None]
+    peaks = extract_peaks((heatmap + mirrored_h) / 2, (scalar + mirrored_s) / 2, plain.threshold, plain.min_distance)
+    expected = [[(p.x * 4, p.y * 4) for p in patch] for patch in peaks]
+    got = [[e.tip for e in patch] for patch in method.predict_patches(patches)]
+    assert sum(map(len, expected)) > 0
+    assert [[pytest.approx(t, abs=1e-4) for t in patch] for patch in expected] == got
+    with pytest.raises(ValueError, match="tta"):
+        VDNMethod(checkpoint, tta="rot45")
 
 
 def test_auto_precision_follows_the_cpu(checkpoint, monkeypatch):

@@ -29,6 +29,7 @@ from .configs import VDNConfig
 from .inference import extract_peaks, peaks_to_image
 from .model import VDN
 from .train import bf16_for
+from .tta import VIEW_SETS, averaged_outputs
 
 log = logging.getLogger(__name__)
 
@@ -43,13 +44,16 @@ class VDNMethod(PatchMethod):
     `checkpoint` defaults to the shipped `baselines/vdn/weights/vdn_r18_256_synth.pt`; `precision`
     is auto (bf16 where the device has it natively: AMX/AVX512-BF16 CPUs, bf16 GPUs), fp32 or
     bf16; `threshold` and `min_distance` override the config's peak settings; `batch_size` caps
-    how many patches go through the network at once (8 was the fastest on the 2-core AMX CPU).
+    how many patches go through the network at once (8 was the fastest on the 2-core AMX CPU);
+    `tta` averages the outputs over flipped ("flip", 2 passes) or all dihedral ("dihedral", 8 passes)
+    views of each patch (`baselines.vdn.tta`), "none" is the paper's single pass.
     """
 
     name = "vdn"
 
     def __init__(self, checkpoint: str | Path | None = None, device: str = "cpu", batch_size: int = 8,
-                 precision: str = "auto", threshold: float | None = None, min_distance: int | None = None):
+                 precision: str = "auto", threshold: float | None = None, min_distance: int | None = None,
+                 tta: str = "none"):
         path = Path(checkpoint) if checkpoint is not None else DEFAULT_CHECKPOINT
         if not path.is_file():
             raise ValueError(
@@ -58,28 +62,31 @@ class VDNMethod(PatchMethod):
                 + ("" if checkpoint is not None else ", or put the shipped model at that path"))
         model, config, meta = load_model(path)
         self.checkpoint = path
-        self._setup(model, config, meta, device, batch_size, precision, threshold, min_distance)
+        self._setup(model, config, meta, device, batch_size, precision, threshold, min_distance, tta)
 
     @classmethod
     def from_model(cls, model: torch.nn.Module, config: VDNConfig, device: str = "cpu", batch_size: int = 8,
                    precision: str = "auto", threshold: float | None = None,
-                   min_distance: int | None = None) -> "VDNMethod":
+                   min_distance: int | None = None, tta: str = "none") -> "VDNMethod":
         """A method around an in-memory network: a `VDN`, or any module with its `preprocess` and outputs."""
         method = cls.__new__(cls)
         method.checkpoint = None
-        method._setup(model, config, {}, device, batch_size, precision, threshold, min_distance)
+        method._setup(model, config, {}, device, batch_size, precision, threshold, min_distance, tta)
         return method
 
-    def _setup(self, model, config, meta, device, batch_size, precision, threshold, min_distance) -> None:
+    def _setup(self, model, config, meta, device, batch_size, precision, threshold, min_distance, tta) -> None:
         if precision not in PRECISIONS:
             raise ValueError(f"precision must be one of {', '.join(PRECISIONS)}, not {precision!r}")
+        if tta not in VIEW_SETS:
+            raise ValueError(f"tta must be one of {', '.join(VIEW_SETS)}, not {tta!r}")
         if not isinstance(batch_size, int) or batch_size < 1:
             raise ValueError(f"batch_size must be a positive integer, not {batch_size!r}")
         self.device = torch.device(device)
         if self.device.type == "cuda" and not torch.cuda.is_available():
             raise ValueError(f"device {device!r}: CUDA is not available here")
         self.config, self.meta = config, meta
-        self.name = config.name.replace("_", "-")
+        self.name = config.name.replace("_", "-") + ("" if tta == "none" else f"+{tta}")
+        self.tta, self.views = tta, VIEW_SETS[tta]
         self.input_size = config.input_size
         self.batch_size = batch_size
         self.threshold = config.peak_threshold if threshold is None else float(threshold)
@@ -98,10 +105,13 @@ class VDNMethod(PatchMethod):
             return contextlib.nullcontext()
         return torch.autocast(self.device.type, dtype=torch.bfloat16)
 
-    @torch.inference_mode()
     def forward(self, patches: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
         """Heatmap N×1×h×w and scalar map N×2×h×w (fp32, on the CPU) of a uint8 BGR batch, `batch_size` at a time."""
-        patches = self._check(patches)
+        return self._outputs(self._check(patches))
+
+    @torch.inference_mode()
+    def _outputs(self, patches: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
+        """`forward` on patches already checked: one pass of the network, no test-time augmentation."""
         heatmaps, scalars = [], []
         for start in range(0, len(patches), self.batch_size):
             x = torch.from_numpy(np.ascontiguousarray(patches[start:start + self.batch_size])).to(self.device)
@@ -116,7 +126,11 @@ class VDNMethod(PatchMethod):
         """For an N × S × S × 3 uint8 BGR batch, the pointers of each patch in patch pixels, strongest first."""
         if len(patches) == 0:
             return []
-        heatmap, scalar = self.forward(patches)
+        patches = self._check(patches)
+        if self.tta == "none":
+            heatmap, scalar = self._outputs(patches)
+        else:
+            heatmap, scalar = averaged_outputs(self._outputs, patches, self.views)
         stride = patches.shape[1] / heatmap.shape[-1]
         peaks = extract_peaks(heatmap, scalar, self.threshold, self.min_distance)
         return [[PointerEstimate(tip, direction, score) for tip, direction, score in
@@ -138,6 +152,15 @@ class VDNMethod(PatchMethod):
         if patches.shape[1] != self.input_size:
             log.warning("patch side %d differs from the model's input size %d", patches.shape[1], self.input_size)
         return patches
+
+
+class VDNFlipMethod(VDNMethod):
+    """`--method vdn-tta`: the VDN with flip test-time augmentation, two passes per patch (`tta="flip"`)."""
+
+    def __init__(self, checkpoint: str | Path | None = None, device: str = "cpu", batch_size: int = 8,
+                 precision: str = "auto", threshold: float | None = None, min_distance: int | None = None,
+                 tta: str = "flip"):
+        super().__init__(checkpoint, device, batch_size, precision, threshold, min_distance, tta)
 
 
 class InferenceVDN(nn.Module):
