@@ -61,18 +61,41 @@ def test_peak_without_direction_is_dropped():
     assert peaks_to_image([Peak(1.0, 1.0, 0.9, 0.0, 0.0)], 4, patch_affine((0, 0, 10, 10), 16)) == []
 
 
-def test_direction_is_the_heatmap_weighted_mean_about_the_peak():
+def test_peak_readout_is_the_scalar_map_at_the_peak_pixel():
     h = torch.zeros(1, 1, 32, 32)
     v = torch.zeros(1, 2, 32, 32)
-    h[0, 0, 10, 10], h[0, 0, 10, 11], h[0, 0, 14, 10] = 1.0, 0.5, 0.3  # (14, 10) lies outside radius 1
-    v[0, 0, 10, 10], v[0, 1, 10, 11], v[0, 0, 14, 10] = 1.0, 1.0, -5.0
-    [[peak]] = extract_peaks(h, v, threshold=0.4, direction_radius=0)
-    assert (peak.alpha, peak.beta) == (1.0, 0.0)  # the peak pixel alone: the paper's read-out
-    [[peak]] = extract_peaks(h, v, threshold=0.4, direction_radius=1)
-    assert (peak.alpha, peak.beta) == pytest.approx((1.0 / 1.5, 0.5 / 1.5))
+    h[0, 0, 10, 10], h[0, 0, 10, 11] = 1.0, 0.5
+    v[0, 0, 10, 10], v[0, 1, 10, 11] = 1.0, 1.0
+    [[peak]] = extract_peaks(h, v, threshold=0.4, direction="peak")
+    assert (peak.alpha, peak.beta) == (1.0, 0.0)
+    with pytest.raises(ValueError, match="direction read-out"):
+        extract_peaks(h, v, direction="mean")
+
+
+def test_disk_readout_of_an_isolated_pointer_is_the_disk_mean():
+    h = torch.zeros(1, 1, 32, 32)
+    v = torch.zeros(1, 2, 32, 32)
+    h[0, 0, 10, 10] = 1.0  # peak at (10.5, 10.5)
+    v[0, 0, 10, 10], v[0, 1, 10, 13], v[0, 0, 10, 20] = 1.0, 29.0, -50.0  # (20.5, 10.5) is 10 px away: outside
+    [[peak]] = extract_peaks(h, v, threshold=0.4, disk_radius=3.0)
+    disk_pixels = sum(1 for i in range(32) for j in range(32) if (i + 0.5 - 10.5) ** 2 + (j + 0.5 - 10.5) ** 2 <= 9)
+    assert disk_pixels == 29
+    assert (peak.alpha, peak.beta) == pytest.approx((1.0 / 29, 1.0))
+
+
+def test_disk_readout_separates_overlapping_pointers_the_peak_pixel_mixes():
+    """Tips 7 px apart, directions 120° apart: the target near each tip is their mean, the disk fit undoes it."""
+    directions = [(1.0, 0.0), (np.cos(2.1), np.sin(2.1))]
+    heatmap, scalar = maps([(20.3, 30.6), (27.1, 28.4)], directions)
+    peaks = extract_peaks(heatmap, scalar, direction="peak")[0]
+    mixed = np.degrees(np.arctan2(peaks[0].beta, peaks[0].alpha))
+    assert abs(mixed) > 20  # the peak pixel lies in both disks
+    peaks = extract_peaks(heatmap, scalar)[0]
+    got = sorted([(p.x, p.alpha, p.beta) for p in peaks])
+    assert [(a, b) for _, a, b in got] == [pytest.approx(d, abs=1e-4) for d in directions]
 
 
 def test_direction_read_about_a_peak_at_the_map_border():
     heatmap, scalar = maps([(0.6, 63.4)], [(1.0, -1.0)])
-    [[peak]] = extract_peaks(heatmap, scalar, direction_radius=2)
+    [[peak]] = extract_peaks(heatmap, scalar)
     assert (peak.alpha, peak.beta) == pytest.approx((2 ** -0.5, -(2 ** -0.5)), abs=1e-6)

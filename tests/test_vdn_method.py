@@ -167,7 +167,8 @@ def test_flip_tta_method_averages_a_pass_on_the_mirrored_patches(checkpoint, pat
     heatmap, scalar = plain.forward(patches)
     mirrored_h, mirrored_s = plain.forward(np.ascontiguousarray(patches[:, :, ::-1]))
     mirrored_h, mirrored_s = mirrored_h.flip(3), mirrored_s.flip(3) * torch.tensor([-1.0, 1.0])[:, None, None]
-    peaks = extract_peaks((heatmap + mirrored_h) / 2, (scalar + mirrored_s) / 2, plain.threshold, plain.min_distance)
+    peaks = extract_peaks((heatmap + mirrored_h) / 2, (scalar + mirrored_s) / 2, plain.threshold, plain.min_distance,
+                          disk_radius=3 * TINY.sigma)
     expected = [[(p.x * 4, p.y * 4) for p in patch] for patch in peaks]
     got = [[e.tip for e in patch] for patch in method.predict_patches(patches)]
     assert sum(map(len, expected)) > 0

@@ -23,33 +23,28 @@ class Peak:
     beta: float
 
 
-# (α, β) is the heatmap-weighted mean over the (2r + 1)² pixels about the peak: on v2 val with the
-# shipped model, r = 2 gave AP^vd 0.659 against 0.643 for the peak pixel alone (r = 0, the paper's
-# read-out); docs/sections/vdn.md.
-DIRECTION_RADIUS = 2
+DIRECTION_READOUTS = ("disk", "peak")
 
 
 def extract_peaks(heatmap: Tensor, scalar: Tensor, threshold: float = 0.1, min_distance: int = 3,
-                  max_peaks: int = 20, direction_radius: int = DIRECTION_RADIUS) -> list[list[Peak]]:
+                  max_peaks: int = 20, disk_radius: float = 9.0, direction: str = "disk") -> list[list[Peak]]:
     """Local maxima of each N×1×h×w heatmap above `threshold`, at least `min_distance` px (Chebyshev) apart.
 
     Each peak is refined by a parabola through the log-heatmap along x and y (exact for the
     Gaussian the network is trained to produce) and reported at the pixel centre (i + 0.5) plus
-    that offset; (α, β) is read at the peak, averaged over the pixels within `direction_radius`
-    (Chebyshev) with the heatmap as weights, which damps the scalar map's pixel noise.
+    that offset. (α, β): "disk" (default) inverts the training target, which holds at each pixel
+    the mean unit vector of every pointer whose disk of radius `disk_radius` (3σ) covers it
+    (`disk_directions`); "peak" reads the scalar map at the peak pixel, as the paper does.
     """
+    if direction not in DIRECTION_READOUTS:
+        raise ValueError(f"direction read-out {direction!r}: expected one of {', '.join(DIRECTION_READOUTS)}")
     heatmap = heatmap.float()
-    scalar = scalar.float()
     n, _, h, w = heatmap.shape
     pooled = F.max_pool2d(heatmap, 2 * min_distance + 1, stride=1, padding=min_distance)
     is_peak = (heatmap == pooled) & (heatmap > threshold)
     logh = torch.log(heatmap.clamp_min(1e-6))
     padded = F.pad(logh, (1, 1, 1, 1), mode="replicate").cpu().numpy()
-    if direction_radius > 0:  # window sums by box filter: the ratio is the weighted mean, clipped at the border
-        side = 2 * direction_radius + 1
-        total = F.avg_pool2d(heatmap, side, stride=1, padding=direction_radius)
-        scalar = F.avg_pool2d(scalar * heatmap, side, stride=1, padding=direction_radius) / total
-    values = scalar.cpu().numpy()  # per-peak reads from numpy: tensor indexing costs microseconds each
+    values = scalar.float().cpu().numpy()  # per-peak reads from numpy: tensor indexing costs microseconds each
     results: list[list[Peak]] = []
     for b in range(n):
         ys, xs = torch.nonzero(is_peak[b, 0], as_tuple=True)
@@ -57,15 +52,40 @@ def extract_peaks(heatmap: Tensor, scalar: Tensor, threshold: float = 0.1, min_d
         order = torch.argsort(scores, descending=True)[:max_peaks].tolist()
         ys, xs, scores = ys.tolist(), xs.tolist(), scores.tolist()
         logb, vb = padded[b, 0], values[b]
-        peaks = []
+        refined = []
         for k in order:
             y, x = ys[k], xs[k]
             c = logb[y + 1, x + 1]
             dx = _vertex(logb[y + 1, x], c, logb[y + 1, x + 2])
             dy = _vertex(logb[y, x + 1], c, logb[y + 2, x + 1])
-            peaks.append(Peak(x + 0.5 + dx, y + 0.5 + dy, scores[k], float(vb[0, y, x]), float(vb[1, y, x])))
-        results.append(peaks)
+            refined.append((x + 0.5 + dx, y + 0.5 + dy, scores[k], vb[:, y, x]))
+        if direction == "disk" and refined:
+            vectors = disk_directions(np.array([(px, py) for px, py, _, _ in refined]), vb, disk_radius)
+        else:
+            vectors = [v for _, _, _, v in refined]
+        results.append([Peak(px, py, score, float(v[0]), float(v[1]))
+                        for (px, py, score, _), v in zip(refined, vectors)])
     return results
+
+
+def disk_directions(tips: np.ndarray, scalar: np.ndarray, radius: float) -> np.ndarray:
+    """Per tip (K × 2, heatmap px), the (α, β) whose disk averages best explain a 2×h×w scalar map.
+
+    The target map is, at each pixel, the mean of the unit vectors of the pointers whose disk of
+    `radius` about the tip covers it, so close pointers share mixed values near their tips. With
+    the detected tips standing in for the true ones, that model is linear in the K unknown
+    vectors; its least-squares solution over the union of the disks returns each pointer's own
+    direction (exactly, on a target map), and reduces to the disk mean for an isolated pointer.
+    """
+    _, h, w = scalar.shape
+    d2 = ((np.arange(w) + 0.5)[None, None, :] - tips[:, 0, None, None]) ** 2 + \
+         ((np.arange(h) + 0.5)[None, :, None] - tips[:, 1, None, None]) ** 2
+    cover = d2 <= radius ** 2
+    count = cover.sum(axis=0)
+    inside = count > 0
+    design = (cover[:, inside] / count[inside]).T
+    vectors, *_ = np.linalg.lstsq(design, scalar[:, inside].T.astype(np.float64), rcond=None)
+    return vectors
 
 
 def _vertex(left: np.float32, centre: np.float32, right: np.float32) -> float:

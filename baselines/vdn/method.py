@@ -132,7 +132,7 @@ class VDNMethod(PatchMethod):
         else:
             heatmap, scalar = averaged_outputs(self._outputs, patches, self.views)
         stride = patches.shape[1] / heatmap.shape[-1]
-        peaks = extract_peaks(heatmap, scalar, self.threshold, self.min_distance)
+        peaks = extract_peaks(heatmap, scalar, self.threshold, self.min_distance, disk_radius=3 * self.config.sigma)
         return [[PointerEstimate(tip, direction, score) for tip, direction, score in
                  peaks_to_image(patch_peaks, stride, IDENTITY)] for patch_peaks in peaks]
 
