@@ -21,7 +21,7 @@ from pointer10k.groundtruth import DatasetError, load_coco
 from pointer10k.protocol import canonical_split
 
 from .geometry import Perturbation, paper_perturbations
-from .method import ImageMethod, PatchMethod, load_method
+from .method import ImageMethod, PatchMethod, load_method, parse_method_options
 from .perturb import load_export
 from .predictions import PredictionError, load_predictions, save_predictions
 from .runner import DEFAULT_BATCH_SIZE, predict_split, resolve_data, score_split
@@ -47,7 +47,7 @@ def run_curves(method: str | ImageMethod | PatchMethod = "vdn", data: str | Path
                *, checkpoint: str | Path | None = None, limit: int | None = None,
                batch_size: int = DEFAULT_BATCH_SIZE, device: str | None = None,
                perturbations: Sequence[Perturbation] | None = None, runs_dir: Path | None = None,
-               progress: bool = True) -> tuple[pd.DataFrame, str]:
+               progress: bool = True, method_options: dict | None = None) -> tuple[pd.DataFrame, str]:
     """Score `method` under every perturbation (default: all of the paper's); return (curves, method name).
 
     With `runs_dir`, each perturbation's predictions.json and metrics.json go to runs_dir/<label>/.
@@ -60,7 +60,7 @@ def run_curves(method: str | ImageMethod | PatchMethod = "vdn", data: str | Path
     if limit is not None:
         records = records[:limit]
     model = method if isinstance(method, (ImageMethod, PatchMethod)) else load_method(
-        method, checkpoint=checkpoint, device=device, batch_size=batch_size)
+        method, method_options, checkpoint=checkpoint, device=device, batch_size=batch_size)
     name = getattr(model, "name", type(model).__name__)
     rows = []
     for perturbation in perturbations or paper_perturbations():
@@ -183,6 +183,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--data", type=Path, help="dataset root (default: the embedded Pointer-Synth set)")
     parser.add_argument("--split", default="test", help="train, val or test (default test)")
     parser.add_argument("--checkpoint", type=Path, help="model weights (vdn)")
+    parser.add_argument("--method-option", action="append", metavar="KEY=VALUE",
+                        help="a constructor option of the method, repeatable (vdn: tta=flip, min_distance=1, "
+                             "threshold=0.05, precision=fp32)")
     parser.add_argument("--limit", type=int, help="only the first N images of the split")
     parser.add_argument("--batch-size", type=int, default=DEFAULT_BATCH_SIZE)
     parser.add_argument("--device", help="cpu or cuda")
@@ -206,7 +209,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             else:
                 df, name = run_curves(args.method, args.data, args.split, checkpoint=args.checkpoint,
                                       limit=args.limit, batch_size=args.batch_size, device=args.device,
-                                      runs_dir=Path(tmp) / "runs", progress=not args.quiet)
+                                      runs_dir=Path(tmp) / "runs", progress=not args.quiet,
+                                      method_options=parse_method_options(args.method_option))
             write_curves(df, name, Path(tmp))
     except (DatasetError, PredictionError, ValueError, FileExistsError) as e:
         print(f"error: {e}", file=sys.stderr)

@@ -9,9 +9,11 @@ original image. Neither ever receives ground-truth pointers.
 from __future__ import annotations
 
 import importlib
+import inspect
+import json
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
-from typing import Sequence
+from typing import Any, Sequence
 
 import numpy as np
 
@@ -68,10 +70,26 @@ class PatchMethod(ABC):
         return None
 
 
-def load_method(spec: str, **options) -> ImageMethod | PatchMethod:
-    """Instantiate a built-in method (`vdn`, `hough`) or a plugin given as `package.module:ClassName`.
+def parse_method_options(items: Sequence[str] | None) -> dict[str, Any]:
+    """`KEY=VALUE` strings (the `--method-option` flag) as a dict; VALUE is read as JSON where it parses
+    (numbers, true/false, null), else kept as a string."""
+    options: dict[str, Any] = {}
+    for item in items or ():
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip().isidentifier():
+            raise ValueError(f"--method-option {item!r}: expected KEY=VALUE, e.g. min_distance=1 or tta=flip")
+        try:
+            options[key.strip()] = json.loads(value)
+        except json.JSONDecodeError:
+            options[key.strip()] = value
+    return options
 
-    `options` (e.g. checkpoint, device, batch_size) are passed to the constructor where it accepts them.
+
+def load_method(spec: str, method_options: dict[str, Any] | None = None, **options) -> ImageMethod | PatchMethod:
+    """Instantiate a built-in method (`vdn`, `vdn-tta`, `hough`) or a plugin given as `package.module:ClassName`.
+
+    `options` (the runner's checkpoint, device, batch_size) are passed to the constructor where it
+    accepts them; `method_options` (a user's `--method-option`s) must all be accepted, else ValueError.
     """
     target = BUILTIN_METHODS.get(spec, spec)
     module_name, sep, class_name = target.partition(":")
@@ -83,8 +101,12 @@ def load_method(spec: str, **options) -> ImageMethod | PatchMethod:
         raise ValueError(f"method {spec!r}: cannot load {target}: {e}") from None
     if not (isinstance(cls, type) and issubclass(cls, (ImageMethod, PatchMethod))):
         raise ValueError(f"method {spec!r}: {target} is not an ImageMethod or PatchMethod subclass")
-    import inspect
     params = inspect.signature(cls).parameters
     accepts_any = any(p.kind is p.VAR_KEYWORD for p in params.values())
     kwargs = {k: v for k, v in options.items() if v is not None and (accepts_any or k in params)}
+    unknown = [k for k in (method_options or {}) if not accepts_any and k not in params]
+    if unknown:
+        takes = ", ".join(k for k, p in params.items() if p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD))
+        raise ValueError(f"method {spec!r} takes no option {', '.join(map(repr, unknown))} (it takes: {takes})")
+    kwargs.update(method_options or {})
     return cls(**kwargs)

@@ -10,6 +10,7 @@ from typing import Sequence
 
 from pointer10k.groundtruth import DatasetError
 
+from .method import parse_method_options
 from .reading import REFINEMENTS, metrics_frame, run_reading
 
 
@@ -38,6 +39,9 @@ def build_parser() -> argparse.ArgumentParser:
                              "where keypoint matching fails (default); ecc+polish also polishes keypoint "
                              "homographies; none: keypoints only")
     parser.add_argument("--checkpoint", type=Path, help="model weights for methods that take them (vdn)")
+    parser.add_argument("--method-option", action="append", metavar="KEY=VALUE",
+                        help="a constructor option of the method, repeatable (vdn: tta=flip, min_distance=1, "
+                             "threshold=0.05, precision=fp32)")
     parser.add_argument("--device", help="cpu or cuda (methods that use torch)")
     parser.add_argument("--batch-size", type=int, default=16, help="patches per method call (default 16)")
     parser.add_argument("--limit", type=int, help="only the first N images of the split")
@@ -55,7 +59,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             args.method, args.data, args.split, oracle_pointers=args.oracle_pointers,
             oracle_homography=args.oracle_homography, out=args.out, checkpoint=args.checkpoint, device=args.device,
             batch_size=args.batch_size, detector=args.detector, refine=args.refine, interpolation=args.interpolation,
-            limit=args.limit, force=args.force, progress=not args.quiet)
+            limit=args.limit, force=args.force, progress=not args.quiet,
+            method_options=parse_method_options(args.method_option))
     except (DatasetError, ValueError, FileExistsError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

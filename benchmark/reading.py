@@ -1361,8 +1361,8 @@ def run_reading(method: str | None = None, data: str | Path | None = None, split
                 oracle_pointers: bool = False, oracle_homography: bool = False, out: str | Path | None = None,
                 checkpoint: str | Path | None = None, device: str | None = None, batch_size: int = 16,
                 detector: str = "sift+orb", refine: str = "ecc", interpolation: str = "chord",
-                limit: int | None = None,
-                force: bool = False, progress: bool = True) -> tuple[pd.DataFrame, dict, Path]:
+                limit: int | None = None, force: bool = False, progress: bool = True,
+                method_options: dict | None = None) -> tuple[pd.DataFrame, dict, Path]:
     """The reading benchmark of one configuration: rows and metrics, written to `out` atomically."""
     from benchmark.method import load_method
     from benchmark.runner import resolve_data
@@ -1379,7 +1379,7 @@ def run_reading(method: str | None = None, data: str | Path | None = None, split
     if out_dir.exists() and any(out_dir.iterdir()) and not force:
         raise FileExistsError(f"{out_dir} exists; use --force to replace it or --out to choose another folder")
     root = resolve_data(data)
-    model = None if oracle_pointers else load_method(method, checkpoint=checkpoint, device=device,
+    model = None if oracle_pointers else load_method(method, method_options, checkpoint=checkpoint, device=device,
                                                      batch_size=batch_size)
     matcher = None if oracle_homography else HomographyMatcher(detector=detector, refine=refine)
     rows = read_split(root, split, model, oracle_pointers=oracle_pointers, oracle_homography=oracle_homography,
@@ -1388,6 +1388,7 @@ def run_reading(method: str | None = None, data: str | Path | None = None, split
     metrics = {
         **reading_metrics(rows),
         "method": label, "split": split, "data": str(root),
+        "method_options": method_options or {},
         "oracle_pointers": oracle_pointers, "oracle_homography": oracle_homography,
         "matcher": None if matcher is None else matcher.parameters(),
         "interpolation": interpolation,

@@ -10,6 +10,7 @@ from typing import Sequence
 
 from pointer10k.groundtruth import DatasetError
 
+from .method import parse_method_options
 from .runner import DEFAULT_BATCH_SIZE, run, table_two_line
 
 
@@ -24,6 +25,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help="dataset root (DESIGN §2 layout); default: the embedded Pointer-Synth set, built on first use")
     parser.add_argument("--split", default="test", help="train, val or test (default test)")
     parser.add_argument("--checkpoint", type=Path, help="model weights for methods that take them (vdn)")
+    parser.add_argument("--method-option", action="append", metavar="KEY=VALUE",
+                        help="a constructor option of the method, repeatable (vdn: tta=flip, min_distance=1, "
+                             "threshold=0.05, precision=fp32)")
     parser.add_argument("--perturb", metavar="KIND=V", help="scale=0.5, mask_tip=5 or mask_tail=11 (DESIGN §7)")
     parser.add_argument("--limit", type=int, help="only the first N images of the split")
     parser.add_argument("--batch-size", type=int, default=DEFAULT_BATCH_SIZE,
@@ -50,7 +54,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         result = run(args.method, args.data, args.split, checkpoint=args.checkpoint, perturb=args.perturb,
                      limit=args.limit, batch_size=args.batch_size, device=args.device, out=args.out,
-                     visualize=args.visualize, force=args.force, progress=not args.quiet)
+                     visualize=args.visualize, force=args.force, progress=not args.quiet,
+                     method_options=parse_method_options(args.method_option))
     except (DatasetError, ValueError, FileExistsError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

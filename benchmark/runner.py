@@ -177,7 +177,7 @@ def run(method: str | ImageMethod | PatchMethod = "vdn", data: str | Path | None
         checkpoint: str | Path | None = None, perturb: str | Perturbation | None = None, limit: int | None = None,
         batch_size: int = DEFAULT_BATCH_SIZE, device: str | None = None, out: str | Path | None = None,
         visualize: int = 0, force: bool = False, progress: bool = True, seed: int = 0,
-        write: bool = True) -> RunResult:
+        write: bool = True, method_options: dict | None = None) -> RunResult:
     """Score `method` on `split` of `data` (default: the embedded Pointer-Synth) and write the run folder."""
     from .metrics import save_metrics
     from .tables import metrics_table, table_csv, table_markdown
@@ -192,7 +192,7 @@ def run(method: str | ImageMethod | PatchMethod = "vdn", data: str | Path | None
     if limit is not None:
         records = records[:limit]
     model = method if isinstance(method, (ImageMethod, PatchMethod)) else load_method(
-        method, checkpoint=checkpoint, device=device, batch_size=batch_size)
+        method, method_options, checkpoint=checkpoint, device=device, batch_size=batch_size)
     if exported is not None and isinstance(model, PatchMethod) and model.input_size != exported.patch_size:
         log.warning("method input size %d differs from the exported patch size %d: the patches are resized, "
                     "so the numbers will differ from the in-process run", model.input_size, exported.patch_size)
@@ -206,7 +206,7 @@ def run(method: str | ImageMethod | PatchMethod = "vdn", data: str | Path | None
     patch_size = exported.patch_size if exported is not None else DEFAULT_PATCH_SIZE
     inference = predict_split(model, records, image_dir, perturbation, batch_size, keep, patch_size, progress)
     timing = timing_record(model, inference.clock, inference.unit, batch_size, len(records), inference.seconds)
-    timing.update(perturbation=perturbation.label, data=str(root), split=split)
+    timing.update(perturbation=perturbation.label, data=str(root), split=split, method_options=method_options or {})
     name = getattr(model, "name", type(model).__name__)
     if not write:
         metrics = score_split(records, inference.predictions, exported)

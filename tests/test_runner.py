@@ -16,7 +16,7 @@ import pytest
 
 from benchmark import defaults, run as run_cli
 from benchmark.geometry import Perturbation
-from benchmark.method import ImageMethod, MeterBox, PatchMethod, PointerEstimate
+from benchmark.method import ImageMethod, MeterBox, PatchMethod, PointerEstimate, parse_method_options
 from benchmark.predictions import load_predictions
 from benchmark.runner import default_out_dir, run
 from pointer10k.groundtruth import load_split
@@ -67,6 +67,28 @@ def test_vdn_end_to_end_with_a_tiny_checkpoint(tiny, tmp_path):
     assert result.metrics["n_pointers"] > 0
     assert isinstance(result.metrics["oks"]["AP"], float)
     assert timing["method"] == "vdn-test-tiny"  # the checkpoint's config named the method
+    assert timing["method_options"] == {}
+
+
+def test_method_options_reach_the_constructor_and_the_timing_record(tiny, tmp_path, capsys):
+    checkpoint = _tiny_vdn_checkpoint(tmp_path)
+    out = tmp_path / "vdn-md1"
+    assert run_cli.main(["--method", "vdn", "--data", str(tiny), "--checkpoint", str(checkpoint), "--out", str(out),
+                     "--method-option", "min_distance=1", "--method-option", "tta=flip", "--quiet"]) == 0
+    timing = json.loads((out / "timing.json").read_text())
+    assert timing["method_options"] == {"min_distance": 1, "tta": "flip"} and timing["method"] == "vdn-test-tiny+flip"
+    assert run_cli.main(["--method", "hough", "--data", str(tiny), "--out", str(tmp_path / "h"),
+                     "--method-option", "tta=flip", "--quiet"]) == 2
+    assert "method 'hough' takes no option 'tta'" in capsys.readouterr().err
+    assert run_cli.main(["--method", "hough", "--data", str(tiny), "--out", str(tmp_path / "h"),
+                     "--method-option", "input_size", "--quiet"]) == 2
+    assert "expected KEY=VALUE" in capsys.readouterr().err
+
+
+def test_method_option_values_are_json_where_they_parse():
+    assert parse_method_options(["a=1", "b=0.05", "c=true", "d=flip", "e=null", "f=x=y"]) == {
+        "a": 1, "b": 0.05, "c": True, "d": "flip", "e": None, "f": "x=y"}
+    assert parse_method_options(None) == {}
 
 
 def _tiny_vdn_checkpoint(tmp_path: Path) -> Path:
