@@ -174,7 +174,9 @@ def build_parser() -> argparse.ArgumentParser:
         description="Regenerate the paper's perturbation curves (Figs. 5 and 6): curves.csv, fig5_scale.png, "
                     "fig6_mask.png.")
     source = parser.add_mutually_exclusive_group()
-    source.add_argument("--method", default="vdn", help="vdn, vdn-tta (flip test-time augmentation), hough or package.module:ClassName (default vdn)")
+    source.add_argument("--method", default="vdn",
+                        help="vdn, vdn-tta (flip test-time augmentation), hough or package.module:ClassName "
+                             "(default vdn)")
     source.add_argument("--from-dir", type=Path,
                         help="score predictions made on exported perturbed sets: DIR/<set>/ from "
                              "`benchmark.perturb export`, each with its prediction file")

@@ -20,8 +20,8 @@ def build_parser() -> argparse.ArgumentParser:
         description="Read every labelled pointer of a split through the paper's pipeline (template, homography, "
                     "Eq. 1 projection of the scale points, Eq. 2 reading) and compare with the true readings of "
                     "extras.json. Writes readings.csv and reading_metrics.json to the output folder.")
-    parser.add_argument("--method", help="vdn, vdn-tta (flip test-time augmentation), hough, or a plugin as package.module:ClassName "
-                                         "(not needed with --oracle-pointers)")
+    parser.add_argument("--method", help="vdn, vdn-tta (flip test-time augmentation), hough, or a plugin as "
+                                         "package.module:ClassName (not needed with --oracle-pointers)")
     parser.add_argument("--data", type=Path, help="dataset root with extras.json and templates/ "
                                                   "(default: the embedded Pointer-Synth set)")
     parser.add_argument("--split", default="test", help="train, val or test (default test)")

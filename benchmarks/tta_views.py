@@ -47,7 +47,8 @@ def main() -> int:
     for name, views in candidates.items():
         heatmap = sum(outputs[v][0] for v in views) / len(views)
         scalar = sum(outputs[v][1] for v in views) / len(views)
-        peaks = extract_peaks(heatmap, scalar, method.threshold, method.min_distance, disk_radius=3 * method.config.sigma)
+        peaks = extract_peaks(heatmap, scalar, method.threshold, method.min_distance,
+                              disk_radius=3 * method.config.sigma)
         stride = method.input_size / heatmap.shape[-1]
         predictions = [Prediction(patch.image_id, tip, direction, score, patch.meter_id)
                        for patch, patch_peaks in zip(patches, peaks)
