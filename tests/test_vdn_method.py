@@ -177,6 +177,19 @@ def test_flip_tta_method_averages_a_pass_on_the_mirrored_patches(checkpoint, pat
         VDNMethod(checkpoint, tta="rot45")
 
 
+def test_direction_option_selects_the_readout(checkpoint, patches):
+    """`direction="peak"` reads (α, β) at the peak pixel, the paper's way; the default fits the disks."""
+    heatmap, scalar = VDNMethod(checkpoint).forward(patches)
+    for direction in ("peak", "disk"):
+        method = VDNMethod(checkpoint, direction=direction)
+        peaks = extract_peaks(heatmap, scalar, method.threshold, method.min_distance, disk_radius=3 * TINY.sigma,
+                              direction=direction)
+        got = [[e.direction for e in patch] for patch in method.predict_patches(patches)]
+        assert got == [[pytest.approx((p.alpha, p.beta), abs=1e-6) for p in patch] for patch in peaks]
+    with pytest.raises(ValueError, match="direction"):
+        VDNMethod(checkpoint, direction="mean")
+
+
 def test_auto_precision_follows_the_cpu(checkpoint, monkeypatch):
     from baselines.vdn import train
     for flag in (True, False):

@@ -26,7 +26,7 @@ from benchmark.method import PatchMethod, PointerEstimate
 
 from .checkpoint import load_model
 from .configs import VDNConfig
-from .inference import extract_peaks, peaks_to_image
+from .inference import DIRECTION_READOUTS, extract_peaks, peaks_to_image
 from .model import VDN
 from .train import bf16_for
 from .tta import VIEW_SETS, averaged_outputs
@@ -46,14 +46,15 @@ class VDNMethod(PatchMethod):
     bf16; `threshold` and `min_distance` override the config's peak settings; `batch_size` caps
     how many patches go through the network at once (8 was the fastest on the 2-core AMX CPU);
     `tta` averages the outputs over flipped ("flip", 2 passes) or all dihedral ("dihedral", 8 passes)
-    views of each patch (`baselines.vdn.tta`), "none" is the paper's single pass.
+    views of each patch (`baselines.vdn.tta`), "none" is the paper's single pass; `direction` is the
+    (α, β) read-out of `inference.extract_peaks`: "disk" (default) or the paper's "peak" pixel.
     """
 
     name = "vdn"
 
     def __init__(self, checkpoint: str | Path | None = None, device: str = "cpu", batch_size: int = 8,
                  precision: str = "auto", threshold: float | None = None, min_distance: int | None = None,
-                 tta: str = "none"):
+                 tta: str = "none", direction: str = "disk"):
         path = Path(checkpoint) if checkpoint is not None else DEFAULT_CHECKPOINT
         if not path.is_file():
             raise ValueError(
@@ -62,23 +63,27 @@ class VDNMethod(PatchMethod):
                 + ("" if checkpoint is not None else ", or put the shipped model at that path"))
         model, config, meta = load_model(path)
         self.checkpoint = path
-        self._setup(model, config, meta, device, batch_size, precision, threshold, min_distance, tta)
+        self._setup(model, config, meta, device, batch_size, precision, threshold, min_distance, tta, direction)
 
     @classmethod
     def from_model(cls, model: torch.nn.Module, config: VDNConfig, device: str = "cpu", batch_size: int = 8,
                    precision: str = "auto", threshold: float | None = None,
-                   min_distance: int | None = None, tta: str = "none") -> "VDNMethod":
+                   min_distance: int | None = None, tta: str = "none", direction: str = "disk") -> "VDNMethod":
         """A method around an in-memory network: a `VDN`, or any module with its `preprocess` and outputs."""
         method = cls.__new__(cls)
         method.checkpoint = None
-        method._setup(model, config, {}, device, batch_size, precision, threshold, min_distance, tta)
+        method._setup(model, config, {}, device, batch_size, precision, threshold, min_distance, tta, direction)
         return method
 
-    def _setup(self, model, config, meta, device, batch_size, precision, threshold, min_distance, tta) -> None:
+    def _setup(self, model, config, meta, device, batch_size, precision, threshold, min_distance, tta,
+               direction) -> None:
         if precision not in PRECISIONS:
             raise ValueError(f"precision must be one of {', '.join(PRECISIONS)}, not {precision!r}")
         if tta not in VIEW_SETS:
             raise ValueError(f"tta must be one of {', '.join(VIEW_SETS)}, not {tta!r}")
+        if direction not in DIRECTION_READOUTS:
+            raise ValueError(f"direction must be one of {', '.join(DIRECTION_READOUTS)}, not {direction!r}")
+        self.direction = direction
         if not isinstance(batch_size, int) or batch_size < 1:
             raise ValueError(f"batch_size must be a positive integer, not {batch_size!r}")
         self.device = torch.device(device)
@@ -132,7 +137,8 @@ class VDNMethod(PatchMethod):
         else:
             heatmap, scalar = averaged_outputs(self._outputs, patches, self.views)
         stride = patches.shape[1] / heatmap.shape[-1]
-        peaks = extract_peaks(heatmap, scalar, self.threshold, self.min_distance, disk_radius=3 * self.config.sigma)
+        peaks = extract_peaks(heatmap, scalar, self.threshold, self.min_distance, disk_radius=3 * self.config.sigma,
+                              direction=self.direction)
         return [[PointerEstimate(tip, direction, score) for tip, direction, score in
                  peaks_to_image(patch_peaks, stride, IDENTITY)] for patch_peaks in peaks]
 
@@ -159,8 +165,8 @@ class VDNFlipMethod(VDNMethod):
 
     def __init__(self, checkpoint: str | Path | None = None, device: str = "cpu", batch_size: int = 8,
                  precision: str = "auto", threshold: float | None = None, min_distance: int | None = None,
-                 tta: str = "flip"):
-        super().__init__(checkpoint, device, batch_size, precision, threshold, min_distance, tta)
+                 tta: str = "flip", direction: str = "disk"):
+        super().__init__(checkpoint, device, batch_size, precision, threshold, min_distance, tta, direction)
 
 
 class InferenceVDN(nn.Module):
