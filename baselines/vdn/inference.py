@@ -14,7 +14,7 @@ from benchmark.geometry import apply_affine, apply_linear, invert_affine
 
 @dataclass(frozen=True)
 class Peak:
-    """A heatmap peak in continuous heatmap coordinates, its score and the scalar map (α, β) there."""
+    """A heatmap peak in continuous heatmap coordinates, its score and the (α, β) read out for it."""
 
     x: float
     y: float
