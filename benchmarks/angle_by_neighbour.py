@@ -17,6 +17,7 @@ import numpy as np
 import pandas as pd
 
 from benchmark.geometry import PATCH_SCALE
+from benchmark.metrics.vds import included_angle
 from benchmark.predictions import load_predictions
 from benchmark.runner import resolve_data
 from pointer10k.groundtruth import load_split
@@ -49,10 +50,8 @@ def main() -> int:
                 if len(found):
                     k = int(np.argmin(np.hypot(*(tips_found - tips[i]).T)))
                     if np.hypot(*(tips_found[k] - tips[i])) <= 2 * px:
-                        true = np.subtract(pointer.tip, pointer.tail)
-                        got = np.asarray(found[k].direction, float)
-                        cos = true @ got / (np.linalg.norm(true) * np.linalg.norm(got) + 1e-12)
-                        angle = float(np.degrees(np.arccos(np.clip(cos, -1, 1))))
+                        angle = float(np.degrees(included_angle(np.asarray(pointer.direction, float),
+                                                                np.asarray(found[k].direction, float))))
                 rows.append({"nearest_tip_px": nearest, "angle_deg": angle})
     df = pd.DataFrame(rows)
     df["bin"] = pd.cut(df.nearest_tip_px, BINS, right=True)

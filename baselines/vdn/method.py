@@ -83,7 +83,6 @@ class VDNMethod(PatchMethod):
             raise ValueError(f"tta must be one of {', '.join(VIEW_SETS)}, not {tta!r}")
         if direction not in DIRECTION_READOUTS:
             raise ValueError(f"direction must be one of {', '.join(DIRECTION_READOUTS)}, not {direction!r}")
-        self.direction = direction
         if not isinstance(batch_size, int) or batch_size < 1:
             raise ValueError(f"batch_size must be a positive integer, not {batch_size!r}")
         self.device = torch.device(device)
@@ -91,7 +90,7 @@ class VDNMethod(PatchMethod):
             raise ValueError(f"device {device!r}: CUDA is not available here")
         self.config, self.meta = config, meta
         self.name = config.name.replace("_", "-") + ("" if tta == "none" else f"+{tta}")
-        self.tta, self.views = tta, VIEW_SETS[tta]
+        self.tta, self.views, self.direction = tta, VIEW_SETS[tta], direction
         self.input_size = config.input_size
         self.batch_size = batch_size
         self.threshold = config.peak_threshold if threshold is None else float(threshold)
@@ -132,10 +131,7 @@ class VDNMethod(PatchMethod):
         if len(patches) == 0:
             return []
         patches = self._check(patches)
-        if self.tta == "none":
-            heatmap, scalar = self._outputs(patches)
-        else:
-            heatmap, scalar = averaged_outputs(self._outputs, patches, self.views)
+        heatmap, scalar = averaged_outputs(self._outputs, patches, self.views)
         stride = patches.shape[1] / heatmap.shape[-1]
         peaks = extract_peaks(heatmap, scalar, self.threshold, self.min_distance, disk_radius=3 * self.config.sigma,
                               direction=self.direction)

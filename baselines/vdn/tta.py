@@ -52,6 +52,8 @@ def back_from_view(heatmap: Tensor, scalar: Tensor, view: View) -> tuple[Tensor,
 def averaged_outputs(forward: Callable[[np.ndarray], tuple[Tensor, Tensor]], patches: np.ndarray,
                      views: tuple[View, ...]) -> tuple[Tensor, Tensor]:
     """The mean heatmap and mean (α, β) map of `forward` over `views` of `patches`, in the original frame."""
+    if views == VIEW_SETS["none"]:  # the patch as cut: one plain pass, nothing to map back
+        return forward(patches)
     heatmap_sum = scalar_sum = None
     for view in views:
         heatmap, scalar = back_from_view(*forward(view_of(patches, view)), view)
