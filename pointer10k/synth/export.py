@@ -105,18 +105,10 @@ def _project(h, points) -> np.ndarray:
 def template_image(m: MeterType) -> np.ndarray:
     """The frontal template of a type: face and over-layer without pointers, on white outside the meter."""
     face, over, sil = render_layers(m.type_id, m)
-    alpha = over[..., 3]
-    out = face.copy()
-    opaque = alpha == 255
-    out[opaque] = over[..., :3][opaque]
-    out[sil == 0] = 255
-    # Only pixels with a fractional weight need arithmetic; it is the full-frame float32 blend, pixel for pixel.
-    edge = ((alpha > 0) & ~opaque) | ((sil > 0) & (sil < 255))
-    a = alpha[edge][:, None].astype(np.float32) / 255.0
-    img = face[edge].astype(np.float32) * (1 - a) + over[..., :3][edge].astype(np.float32) * a
-    s = sil[edge][:, None].astype(np.float32) / 255.0
-    out[edge] = (img * s + 255 * (1 - s)).astype(np.uint8)
-    return out
+    a = over[..., 3:4].astype(np.float32) / 255.0
+    img = face.astype(np.float32) * (1 - a) + over[..., :3].astype(np.float32) * a
+    s = sil[..., None].astype(np.float32) / 255.0
+    return (img * s + 255 * (1 - s)).astype(np.uint8)
 
 
 def template_jpeg(m: MeterType) -> bytes:

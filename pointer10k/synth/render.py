@@ -110,19 +110,12 @@ def _render_meter(rng, m: MeterType, side: int) -> tuple[np.ndarray, np.ndarray,
     for spec, tip, pivot, tail in draws:
         ptr.draw(shadow, spec, tip + off, pivot + off, tail + off, colour=255, scale=k)
     shadow = cv2.GaussianBlur(shadow, (0, 0), max(0.8, 2.5 * k))
-    # Both blends below touch only the pixels whose weight is not 0 (or 1): elsewhere they are the identity
-    # (or a copy), so this gives the full-frame float32 result pixel for pixel at a fraction of the cost.
-    shaded = shadow > 0
-    img[shaded] = (img[shaded] * (1 - 0.45 / 255.0 * shadow[shaded][:, None].astype(np.float32))).astype(np.uint8)
+    img = (img * (1 - 0.45 / 255.0 * shadow[..., None].astype(np.float32))).astype(np.uint8)
     for spec, tip, pivot, tail in draws:
         colour = tuple(int(np.clip(c * rng.uniform(0.85, 1.1), 0, 255)) for c in spec.colour)
         ptr.draw(img, spec, tip, pivot, tail, colour, scale=k)
-    alpha = over[..., 3]
-    opaque = alpha == 255
-    img[opaque] = over[..., :3][opaque]
-    part = (alpha > 0) & ~opaque
-    a = alpha[part][:, None].astype(np.float32) * (1 / 255.0)
-    img[part] = (img[part] * (1 - a) + over[..., :3][part] * a).astype(np.uint8)
+    a = over[..., 3:4].astype(np.float32) * (1 / 255.0)
+    img = (img * (1 - a) + over[..., :3] * a).astype(np.uint8)
     plate = _plate_mask(m, side)
     img = glass(rng, img, plate, np.asarray(m.plate_centre) * k, float(max(m.plate_size)) * k)
     return img, sil, placed
