@@ -15,7 +15,7 @@ from pathlib import Path
 import pandas as pd
 import torch
 
-from baselines.vdn.inference import extract_peaks, peaks_to_image
+from baselines.vdn.inference import peaks_to_image
 from baselines.vdn.method import VDNMethod
 from baselines.vdn.tta import VIEW_SETS, back_from_view, view_of
 from benchmark.metrics import evaluate
@@ -47,8 +47,7 @@ def main() -> int:
     for name, views in candidates.items():
         heatmap = sum(outputs[v][0] for v in views) / len(views)
         scalar = sum(outputs[v][1] for v in views) / len(views)
-        peaks = extract_peaks(heatmap, scalar, method.threshold, method.min_distance,
-                              disk_radius=3 * method.config.sigma)
+        peaks = method.peaks(heatmap, scalar)
         stride = method.input_size / heatmap.shape[-1]
         predictions = [Prediction(patch.image_id, tip, direction, score, patch.meter_id)
                        for patch, patch_peaks in zip(patches, peaks)

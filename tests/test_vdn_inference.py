@@ -99,3 +99,24 @@ def test_direction_read_about_a_peak_at_the_map_border():
     heatmap, scalar = maps([(0.6, 63.4)], [(1.0, -1.0)])
     [[peak]] = extract_peaks(heatmap, scalar)
     assert (peak.alpha, peak.beta) == pytest.approx((2 ** -0.5, -(2 ** -0.5)), abs=1e-6)
+
+
+def test_residual_pass_finds_the_tip_merged_into_a_neighbours_peak():
+    """Tips 2.5 px apart make one NMS peak; what it leaves unexplained is the second tip, ranked below it."""
+    directions = [(0.0, -1.0), (np.sin(0.1), -np.cos(0.1))]  # a drag pointer a few degrees off the main one
+    heatmap, scalar = maps([(30.3, 20.6), (32.7, 21.3)], directions)
+    [alone] = extract_peaks(heatmap, scalar)
+    assert len(alone) == 1
+    [both] = extract_peaks(heatmap, scalar, residual_threshold=0.1, sigma=3.0)
+    assert len(both) == 2
+    first, second = both
+    assert first == alone[0] and second.score < first.score  # the first pass's answer is left as it was
+    assert np.hypot(first.x - 30.3, first.y - 20.6) < 0.1
+    # at a pixel centre, pushed off the neighbour by the overlap: still nearer its own tip than the first peak is
+    assert np.hypot(second.x - 32.7, second.y - 21.3) < 2.0 < np.hypot(first.x - 32.7, first.y - 21.3)
+
+
+def test_residual_pass_adds_nothing_to_isolated_gaussians():
+    heatmap, scalar = maps([(10.3, 20.7), (40.6, 35.2)], [(0.0, -1.0), (1.0, 0.0)])
+    plain = extract_peaks(heatmap, scalar)
+    assert extract_peaks(heatmap, scalar, residual_threshold=0.05, sigma=3.0) == plain

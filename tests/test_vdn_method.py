@@ -167,8 +167,7 @@ def test_flip_tta_method_averages_a_pass_on_the_mirrored_patches(checkpoint, pat
     heatmap, scalar = plain.forward(patches)
     mirrored_h, mirrored_s = plain.forward(np.ascontiguousarray(patches[:, :, ::-1]))
     mirrored_h, mirrored_s = mirrored_h.flip(3), mirrored_s.flip(3) * torch.tensor([-1.0, 1.0])[:, None, None]
-    peaks = extract_peaks((heatmap + mirrored_h) / 2, (scalar + mirrored_s) / 2, plain.threshold, plain.min_distance,
-                          disk_radius=3 * TINY.sigma)
+    peaks = plain.peaks((heatmap + mirrored_h) / 2, (scalar + mirrored_s) / 2)
     expected = [[(p.x * 4, p.y * 4) for p in patch] for patch in peaks]
     got = [[e.tip for e in patch] for patch in method.predict_patches(patches)]
     assert sum(map(len, expected)) > 0
@@ -183,7 +182,7 @@ def test_direction_option_selects_the_readout(checkpoint, patches):
     for direction in ("peak", "disk"):
         method = VDNMethod(checkpoint, direction=direction)
         peaks = extract_peaks(heatmap, scalar, method.threshold, method.min_distance, disk_radius=3 * TINY.sigma,
-                              direction=direction)
+                              direction=direction, residual_threshold=method.residual_threshold, sigma=TINY.sigma)
         got = [[e.direction for e in patch] for patch in method.predict_patches(patches)]
         assert got == [[pytest.approx((p.alpha, p.beta), abs=1e-6) for p in patch] for patch in peaks]
     with pytest.raises(ValueError, match="direction"):

@@ -24,16 +24,20 @@ class Peak:
 
 
 DIRECTION_READOUTS = ("disk", "peak")
+RESIDUAL_THRESHOLD = 0.1  # second-pass tips: chosen on v3 val (docs/sections/vdn.md), like the first pass's 0.1
 
 
 def extract_peaks(heatmap: Tensor, scalar: Tensor, threshold: float = 0.1, min_distance: int = 3,
-                  max_peaks: int = 20, disk_radius: float = 9.0, direction: str = "disk") -> list[list[Peak]]:
+                  max_peaks: int = 20, disk_radius: float = 9.0, direction: str = "disk",
+                  residual_threshold: float | None = None, sigma: float = 3.0) -> list[list[Peak]]:
     """Local maxima of each N×1×h×w heatmap above `threshold`, at least `min_distance` px (Chebyshev) apart.
 
     Each peak is refined by a parabola through the log-heatmap along x and y (exact for the
     Gaussian the network is trained to produce) and reported at the pixel centre (i + 0.5) plus
-    that offset. (α, β): "disk" (default) inverts the training target, which holds at each pixel
-    the mean unit vector of every pointer whose disk of radius `disk_radius` (3σ) covers it
+    that offset. With `residual_threshold`, a second pass adds the tips those peaks do not
+    explain (`residual_peaks`): pointers whose tips lie too close to make maxima of their own.
+    It leaves the first pass's peaks as they are; its own (α, β) are solved with them. (α, β): "disk" (default) inverts the training target, which holds at each pixel the mean
+    unit vector of every pointer whose disk of radius `disk_radius` (3σ) covers it
     (`disk_directions`); "peak" reads the scalar map at the peak pixel, as the paper does.
     """
     if direction not in DIRECTION_READOUTS:
@@ -60,12 +64,54 @@ def extract_peaks(heatmap: Tensor, scalar: Tensor, threshold: float = 0.1, min_d
             dy = _vertex(logb[y, x + 1], c, logb[y + 2, x + 1])
             refined.append((x + 0.5 + dx, y + 0.5 + dy, scores[k], vb[:, y, x]))
         if direction == "disk" and refined:
-            vectors = disk_directions(np.array([(px, py) for px, py, _, _ in refined]), vb, disk_radius)
+            vectors = list(disk_directions(np.array([(px, py) for px, py, _, _ in refined]), vb, disk_radius))
         else:
             vectors = [v for _, _, _, v in refined]
+        if residual_threshold is not None and refined:
+            found = np.array([(px, py, score) for px, py, score, _ in refined])
+            extra = residual_peaks(heatmap[b, 0].cpu().numpy(), found, sigma, residual_threshold, disk_radius)
+            extra = [(px, py, score, vb[:, int(py), int(px)]) for px, py, score in extra][:max_peaks - len(refined)]
+            if direction == "disk" and extra:
+                joint = disk_directions(np.array([(px, py) for px, py, _, _ in refined + extra]), vb, disk_radius)
+                vectors += list(joint[len(refined):])
+            else:
+                vectors += [v for _, _, _, v in extra]
+            refined += extra
         results.append([Peak(px, py, score, float(v[0]), float(v[1]))
                         for (px, py, score, _), v in zip(refined, vectors)])
     return results
+
+
+def explained_heatmap(peaks: np.ndarray, sigma: float, h: int, w: int) -> np.ndarray:
+    """The h×w heatmap that K peaks (rows x, y, score; heatmap px) account for: the training target's
+    maximum over tips of a σ-Gaussian, each scaled to its peak's score."""
+    d2 = ((np.arange(w) + 0.5)[None, None, :] - peaks[:, 0, None, None]) ** 2 + \
+         ((np.arange(h) + 0.5)[None, :, None] - peaks[:, 1, None, None]) ** 2
+    return (peaks[:, 2, None, None] * np.exp(-d2 / (2 * sigma ** 2))).max(axis=0)
+
+
+def residual_peaks(heatmap: np.ndarray, peaks: np.ndarray, sigma: float, threshold: float,
+                   reach: float) -> list[tuple[float, float, float]]:
+    """Tips next to the detected `peaks` that they leave unexplained, as (x, y, residual) in heatmap px.
+
+    Two tips a few pixels apart (a drag pointer beside the main one, the hands of a small dial)
+    merge into one maximum of the heatmap, and NMS keeps one of them. Subtracting what the found
+    peaks explain (`explained_heatmap`) leaves the other standing: its local maxima (3×3) above
+    `threshold`, between 1 px and `reach` (3σ) from a found peak, are returned best first, scored
+    by the residual so that they rank below the peaks that explain themselves.
+    """
+    residual = heatmap - explained_heatmap(peaks, sigma, *heatmap.shape)
+    padded = np.pad(residual, 1, constant_values=-np.inf)
+    h, w = residual.shape
+    neighbours = np.max([padded[1 + dy:1 + dy + h, 1 + dx:1 + dx + w]
+                         for dy in (-1, 0, 1) for dx in (-1, 0, 1) if dy or dx], axis=0)
+    ys, xs = np.nonzero((residual >= neighbours) & (residual > threshold))
+    out = []
+    for y, x in zip(ys, xs):
+        distance = np.hypot(peaks[:, 0] - (x + 0.5), peaks[:, 1] - (y + 0.5)).min()
+        if 1.0 <= distance <= reach:
+            out.append((x + 0.5, y + 0.5, float(residual[y, x])))
+    return sorted(out, key=lambda t: -t[2])
 
 
 def disk_directions(tips: np.ndarray, scalar: np.ndarray, radius: float) -> np.ndarray:

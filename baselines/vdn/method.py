@@ -3,7 +3,7 @@
 The runner cuts the meter patches and maps the answers back to the original image; this class
 only turns N × S × S × 3 uint8 BGR patches into pointers in patch pixels: preprocess, one
 forward pass under `torch.inference_mode` in channels-last, max-pool NMS peaks with sub-pixel
-refinement and (α, β) read at each peak (`baselines.vdn.inference`, the code validation uses too).
+refinement, a second pass for tips merged into a neighbour's peak, and (α, β) read at each peak (`baselines.vdn.inference`, the code validation uses too).
 For speed the network is an `InferenceVDN`: BatchNorm folded into the convolutions and, in bf16,
 the body's weights stored in bf16 (what autocast would cast them to on every call).
 """
@@ -26,7 +26,7 @@ from benchmark.method import PatchMethod, PointerEstimate
 
 from .checkpoint import load_model
 from .configs import VDNConfig
-from .inference import DIRECTION_READOUTS, extract_peaks, peaks_to_image
+from .inference import DIRECTION_READOUTS, RESIDUAL_THRESHOLD, Peak, extract_peaks, peaks_to_image
 from .model import VDN
 from .train import bf16_for
 from .tta import VIEW_SETS, averaged_outputs
@@ -47,14 +47,16 @@ class VDNMethod(PatchMethod):
     how many patches go through the network at once (8 was the fastest on the 2-core AMX CPU);
     `tta` averages the outputs over flipped ("flip", 2 passes) or all dihedral ("dihedral", 8 passes)
     views of each patch (`baselines.vdn.tta`), "none" is the paper's single pass; `direction` is the
-    (α, β) read-out of `inference.extract_peaks`: "disk" (default) or the paper's "peak" pixel.
+    (α, β) read-out of `inference.extract_peaks`: "disk" (default) or the paper's "peak" pixel;
+    `residual_threshold` is the second pass that finds tips merged into a neighbour's maximum
+    (`inference.residual_peaks`), None for DESIGN's NMS peaks alone.
     """
 
     name = "vdn"
 
     def __init__(self, checkpoint: str | Path | None = None, device: str = "cpu", batch_size: int = 8,
                  precision: str = "auto", threshold: float | None = None, min_distance: int | None = None,
-                 tta: str = "none", direction: str = "disk"):
+                 tta: str = "none", direction: str = "disk", residual_threshold: float | None = RESIDUAL_THRESHOLD):
         path = Path(checkpoint) if checkpoint is not None else DEFAULT_CHECKPOINT
         if not path.is_file():
             raise ValueError(
@@ -63,20 +65,23 @@ class VDNMethod(PatchMethod):
                 + ("" if checkpoint is not None else ", or put the shipped model at that path"))
         model, config, meta = load_model(path)
         self.checkpoint = path
-        self._setup(model, config, meta, device, batch_size, precision, threshold, min_distance, tta, direction)
+        self._setup(model, config, meta, device, batch_size, precision, threshold, min_distance, tta, direction,
+                    residual_threshold)
 
     @classmethod
     def from_model(cls, model: torch.nn.Module, config: VDNConfig, device: str = "cpu", batch_size: int = 8,
                    precision: str = "auto", threshold: float | None = None,
-                   min_distance: int | None = None, tta: str = "none", direction: str = "disk") -> "VDNMethod":
+                   min_distance: int | None = None, tta: str = "none", direction: str = "disk",
+                   residual_threshold: float | None = RESIDUAL_THRESHOLD) -> "VDNMethod":
         """A method around an in-memory network: a `VDN`, or any module with its `preprocess` and outputs."""
         method = cls.__new__(cls)
         method.checkpoint = None
-        method._setup(model, config, {}, device, batch_size, precision, threshold, min_distance, tta, direction)
+        method._setup(model, config, {}, device, batch_size, precision, threshold, min_distance, tta, direction,
+                      residual_threshold)
         return method
 
     def _setup(self, model, config, meta, device, batch_size, precision, threshold, min_distance, tta,
-               direction) -> None:
+               direction, residual_threshold) -> None:
         if precision not in PRECISIONS:
             raise ValueError(f"precision must be one of {', '.join(PRECISIONS)}, not {precision!r}")
         if tta not in VIEW_SETS:
@@ -95,6 +100,7 @@ class VDNMethod(PatchMethod):
         self.batch_size = batch_size
         self.threshold = config.peak_threshold if threshold is None else float(threshold)
         self.min_distance = config.peak_min_distance if min_distance is None else int(min_distance)
+        self.residual_threshold = None if residual_threshold is None else float(residual_threshold)
         self.precision = precision
         self.bf16 = bf16_for(self.device, precision)
         self.model = model.to(self.device, memory_format=torch.channels_last).eval()
@@ -133,10 +139,14 @@ class VDNMethod(PatchMethod):
         patches = self._check(patches)
         heatmap, scalar = averaged_outputs(self._outputs, patches, self.views)
         stride = patches.shape[1] / heatmap.shape[-1]
-        peaks = extract_peaks(heatmap, scalar, self.threshold, self.min_distance, disk_radius=3 * self.config.sigma,
-                              direction=self.direction)
         return [[PointerEstimate(tip, direction, score) for tip, direction, score in
-                 peaks_to_image(patch_peaks, stride, IDENTITY)] for patch_peaks in peaks]
+                 peaks_to_image(patch_peaks, stride, IDENTITY)] for patch_peaks in self.peaks(heatmap, scalar)]
+
+    def peaks(self, heatmap: Tensor, scalar: Tensor) -> list[list[Peak]]:
+        """This method's read-out of network outputs: its peak settings applied by `inference.extract_peaks`."""
+        return extract_peaks(heatmap, scalar, self.threshold, self.min_distance, disk_radius=3 * self.config.sigma,
+                             direction=self.direction, residual_threshold=self.residual_threshold,
+                             sigma=self.config.sigma)
 
     def model_size_mb(self) -> float:
         """Parameters and buffers at 4 bytes each, in MiB (Table II's "Size (MB)": 59 for ResNet-18)."""
@@ -161,8 +171,9 @@ class VDNFlipMethod(VDNMethod):
 
     def __init__(self, checkpoint: str | Path | None = None, device: str = "cpu", batch_size: int = 8,
                  precision: str = "auto", threshold: float | None = None, min_distance: int | None = None,
-                 tta: str = "flip", direction: str = "disk"):
-        super().__init__(checkpoint, device, batch_size, precision, threshold, min_distance, tta, direction)
+                 tta: str = "flip", direction: str = "disk", residual_threshold: float | None = RESIDUAL_THRESHOLD):
+        super().__init__(checkpoint, device, batch_size, precision, threshold, min_distance, tta, direction,
+                         residual_threshold)
 
 
 class InferenceVDN(nn.Module):

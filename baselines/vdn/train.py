@@ -45,7 +45,7 @@ from .backbones import load_pretrained
 from .checkpoint import load_state, make_checkpoint, read_checkpoint, save_checkpoint
 from .configs import CONFIGS, VDNConfig, get_config
 from .data import EpochSampler, MeterPatches, ShardedEpochSampler, worker_init
-from .inference import extract_peaks, peaks_to_image
+from .inference import RESIDUAL_THRESHOLD, extract_peaks, peaks_to_image
 from .model import VDN
 
 log = logging.getLogger(__name__)
@@ -205,7 +205,7 @@ def predict_dataset(model: VDN, dataset: MeterPatches, config: VDNConfig, batch_
     for batch in tqdm(loader, desc="validate", leave=False, disable=not progress):
         heatmap, scalar = network(model.preprocess(batch["image"].to(device)))
         peaks = extract_peaks(heatmap.cpu(), scalar.cpu(), config.peak_threshold, config.peak_min_distance,
-                              disk_radius=3 * config.sigma)
+                              disk_radius=3 * config.sigma, residual_threshold=RESIDUAL_THRESHOLD, sigma=config.sigma)
         for index, affine, patch_peaks in zip(batch["index"].tolist(), batch["affine"].numpy(), peaks):
             meter = dataset.meters[index]
             for tip, direction, score in peaks_to_image(patch_peaks, config.stride, affine):
