@@ -1,11 +1,13 @@
-"""Direction error of matched pointers against the distance to the nearest other tip of the same meter.
+"""Recall and direction error of pointers against the distance to the nearest other tip of the same meter.
 
     python benchmarks/angle_by_neighbour.py --pred results/leaderboard/vdn-test/predictions.json [--data ROOT]
 
 The distance is in heatmap pixels of the meter's patch (patch side 1.25 × the box's longer side,
 over `--heatmap` pixels, 64 for `vdn_r18_256`), the unit in which the VDN's 3σ = 9 px target
-disks overlap. A ground-truth pointer is matched to the nearest predicted tip of its image within
-2 heatmap px. This is the analysis behind the disk read-out (docs/sections/vdn.md).
+disks overlap. Recall is at OKS ≥ 0.5 under COCO's greedy matching (detections of an image in
+score order, each taking the unmatched pointer it fits best). The angle is taken against the
+nearest predicted tip of the image within 2 heatmap px. This is the analysis behind the disk
+read-out and the second peak pass (docs/sections/vdn.md).
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ import numpy as np
 import pandas as pd
 
 from benchmark.geometry import PATCH_SCALE
+from benchmark.metrics.oks import oks
 from benchmark.metrics.vds import included_angle
 from benchmark.predictions import load_predictions
 from benchmark.runner import resolve_data
@@ -40,6 +43,7 @@ def main() -> int:
     for record in records:
         found = predictions.get(record.id, [])
         tips_found = np.array([p.tip for p in found]).reshape(-1, 2)
+        recalled = greedy_recall(record, found)
         for meter in record.meters:
             px = PATCH_SCALE * max(meter.bbox[2], meter.bbox[3]) / args.heatmap
             tips = np.array([q.tip for q in meter.pointers]).reshape(-1, 2)
@@ -52,16 +56,33 @@ def main() -> int:
                     if np.hypot(*(tips_found[k] - tips[i])) <= 2 * px:
                         angle = float(np.degrees(included_angle(np.asarray(pointer.direction, float),
                                                                 np.asarray(found[k].direction, float))))
-                rows.append({"nearest_tip_px": nearest, "angle_deg": angle})
+                rows.append({"nearest_tip_px": nearest, "recalled": pointer.id in recalled, "angle_deg": angle})
     df = pd.DataFrame(rows)
     df["bin"] = pd.cut(df.nearest_tip_px, BINS, right=True)
     df["beyond_13_5"] = df.angle_deg > 13.5
     table = df.groupby("bin", observed=True).agg(
-        pointers=("angle_deg", "size"), matched=("angle_deg", "count"),
+        pointers=("angle_deg", "size"), recall_oks50=("recalled", "mean"), matched=("angle_deg", "count"),
         angle_median_deg=("angle_deg", "median"), share_beyond_13_5deg=("beyond_13_5", "mean"))
     print(f"{args.pred}: {len(df)} pointers; distance to the nearest other tip of the meter, heatmap px")
     print(table.to_string(float_format=lambda v: f"{v:.3f}"))
     return 0
+
+
+def greedy_recall(record, found) -> set[int]:
+    """Ids of the record's pointers that COCO's greedy matching at OKS ≥ 0.5 pairs with a detection."""
+    pointers = [(q, m.bbox[2] * m.bbox[3]) for m in record.meters for q in m.pointers]
+    if not pointers or not found:
+        return set()
+    gt_tips = np.array([q.tip for q, _ in pointers], dtype=float)
+    areas = np.array([a for _, a in pointers], dtype=float)
+    taken: set[int] = set()
+    for p in sorted(found, key=lambda p: -p.score):
+        similarity = oks(np.asarray(p.tip, dtype=float)[None], gt_tips, areas)
+        similarity[[i for i, (q, _) in enumerate(pointers) if q.id in taken]] = -1
+        best = int(np.argmax(similarity))
+        if similarity[best] >= 0.5:
+            taken.add(pointers[best][0].id)
+    return taken
 
 
 if __name__ == "__main__":
