@@ -17,15 +17,13 @@ from pathlib import Path
 
 import numpy as np
 import torch
-import torch.fx as fx
 from torch import Tensor, nn
-from torch.fx.experimental.optimization import matches_module_pattern, replace_node_module
-from torch.nn.utils.fusion import fuse_conv_bn_eval
 
 from benchmark.method import PatchMethod, PointerEstimate
 
 from .checkpoint import load_model
 from .configs import VDNConfig
+from .fusion import fold_batchnorm, fuse_conv_relu
 from .inference import DIRECTION_READOUTS, RESIDUAL_THRESHOLD, Peak, extract_peaks, peaks_to_image
 from .model import VDN
 from .train import bf16_for
@@ -177,13 +175,15 @@ class VDNFlipMethod(VDNMethod):
 
 
 class InferenceVDN(nn.Module):
-    """A `VDN` (eval mode) for inference: BatchNorm folded into the (de)convolutions before it, the body in
-    `dtype`, the 1×1 heads in fp32 so that the heatmap keeps the digits its sub-pixel refinement reads."""
+    """A `VDN` (eval mode) for inference: BatchNorm folded into the (de)convolutions before it, ReLUs fused
+    into the convolutions they follow (`fusion`), the body in `dtype`, the 1×1 heads in fp32 so that the
+    heatmap keeps the digits its sub-pixel refinement reads."""
 
     def __init__(self, vdn: VDN, dtype: torch.dtype = torch.float32):
         super().__init__()
         vdn = copy.deepcopy(vdn).eval()
-        self.body = fold_batchnorm(_Body(vdn.backbone, vdn.deconv)).to(dtype=dtype, memory_format=torch.channels_last)
+        body = fuse_conv_relu(fold_batchnorm(_Body(vdn.backbone, vdn.deconv)))
+        self.body = body.to(dtype=dtype, memory_format=torch.channels_last)
         self.heatmap_head, self.scalar_head = vdn.heatmap_head.float(), vdn.scalar_head.float()
         self.dtype = dtype
 
@@ -199,20 +199,3 @@ class _Body(nn.Module):
 
     def forward(self, x: Tensor) -> Tensor:
         return self.deconv(self.backbone.forward_features(x))
-
-
-def fold_batchnorm(module: nn.Module) -> fx.GraphModule:
-    """`module` (eval mode) traced with every BatchNorm2d that only follows a Conv2d/ConvTranspose2d folded into it."""
-    traced = fx.symbolic_trace(module)
-    modules = dict(traced.named_modules())
-    for pattern, transpose in (((nn.Conv2d, nn.BatchNorm2d), False), ((nn.ConvTranspose2d, nn.BatchNorm2d), True)):
-        for node in list(traced.graph.nodes):
-            if matches_module_pattern(pattern, node, modules) and len(node.args[0].users) == 1:
-                conv, bn = modules[node.args[0].target], modules[node.target]
-                replace_node_module(node.args[0], modules, fuse_conv_bn_eval(conv, bn, transpose=transpose))
-                node.replace_all_uses_with(node.args[0])
-                traced.graph.erase_node(node)
-    traced.graph.lint()
-    traced.delete_all_unused_submodules()
-    traced.recompile()
-    return traced
