@@ -4,8 +4,8 @@
 
 The distance is in heatmap pixels of the meter's patch (patch side 1.25 × the box's longer side,
 over `--heatmap` pixels, 64 for `vdn_r18_256`), the unit in which the VDN's 3σ = 9 px target
-disks overlap. Recall is at OKS ≥ 0.5 under COCO's greedy matching (detections of an image in
-score order, each taking the unmatched pointer it fits best). The angle is taken against the
+disks overlap. Recall is at OKS ≥ 0.5, from the scorer's own matching (`joint_evaluate`: COCO's
+greedy rule and its 20 detections per image). The angle is taken against the
 nearest predicted tip of the image within 2 heatmap px. This is the analysis behind the disk
 read-out and the second peak pass (docs/sections/vdn.md).
 """
@@ -19,7 +19,8 @@ import numpy as np
 import pandas as pd
 
 from benchmark.geometry import PATCH_SCALE
-from benchmark.metrics.oks import oks
+from benchmark.metrics.joint import joint_evaluate
+from benchmark.metrics.oks import detection_boxes, sorted_images
 from benchmark.metrics.vds import included_angle
 from benchmark.predictions import load_predictions
 from benchmark.runner import resolve_data
@@ -36,14 +37,15 @@ def main() -> int:
     parser.add_argument("--heatmap", type=int, default=64, help="heatmap side of the method (default 64)")
     args = parser.parse_args()
     records, _ = load_split(resolve_data(args.data), args.split)
+    all_predictions = load_predictions(args.pred).predictions
+    recalled = recalled_pointers(records, all_predictions)
     predictions: dict[int, list] = {}
-    for p in load_predictions(args.pred).predictions:
+    for p in all_predictions:
         predictions.setdefault(p.image_id, []).append(p)
     rows = []
     for record in records:
         found = predictions.get(record.id, [])
         tips_found = np.array([p.tip for p in found]).reshape(-1, 2)
-        recalled = greedy_recall(record, found)
         for meter in record.meters:
             px = PATCH_SCALE * max(meter.bbox[2], meter.bbox[3]) / args.heatmap
             tips = np.array([q.tip for q in meter.pointers]).reshape(-1, 2)
@@ -68,21 +70,12 @@ def main() -> int:
     return 0
 
 
-def greedy_recall(record, found) -> set[int]:
-    """Ids of the record's pointers that COCO's greedy matching at OKS ≥ 0.5 pairs with a detection."""
-    pointers = [(q, m.bbox[2] * m.bbox[3]) for m in record.meters for q in m.pointers]
-    if not pointers or not found:
-        return set()
-    gt_tips = np.array([q.tip for q, _ in pointers], dtype=float)
-    areas = np.array([a for _, a in pointers], dtype=float)
-    taken: set[int] = set()
-    for p in sorted(found, key=lambda p: -p.score):
-        similarity = oks(np.asarray(p.tip, dtype=float)[None], gt_tips, areas)
-        similarity[[i for i, (q, _) in enumerate(pointers) if q.id in taken]] = -1
-        best = int(np.argmax(similarity))
-        if similarity[best] >= 0.5:
-            taken.add(pointers[best][0].id)
-    return taken
+def recalled_pointers(records, predictions) -> set[int]:
+    """Ids of the pointers the suite's scorer matches at OKS ≥ 0.5 (`joint_evaluate`, COCO's greedy rule)."""
+    images = sorted_images(records)
+    result = joint_evaluate(images, predictions, detection_boxes(images, predictions))
+    pointers = [q for im in images for m in im.meters for q in m.pointers]  # the scorer's pointer order
+    return {pointers[i].id for i in result.oks50_pairs[1]}
 
 
 if __name__ == "__main__":

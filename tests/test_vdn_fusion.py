@@ -31,14 +31,28 @@ def test_fused_body_matches_the_folded_body(dtype):
     assert (a - b).abs().max() <= (1e-5 if dtype == torch.float32 else 2e-2) * a.abs().max()
 
 
+@pytest.mark.parametrize("name, fused_pairs", [("vdn_r34_384", 20), ("vdn_r50_384", 36), ("vdn_res2net50_384", 68)])
+def test_every_backbone_fuses_each_conv_relu_and_keeps_its_output(name, fused_pairs):
+    plain = folded_body(name)
+    assert not any(isinstance(m, nn.BatchNorm2d) for m in plain.modules())
+    fused = fuse_conv_relu(copy.deepcopy(plain))
+    assert sum(isinstance(m, ConvReLU) for m in fused.modules()) == fused_pairs
+    x = torch.randn(1, 3, 64, 64)
+    with torch.inference_mode():
+        a, b = plain(x), fused(x)
+    assert (a - b).abs().max() <= 1e-5 * a.abs().max()
+
+
 def test_conv_relu_falls_back_to_the_plain_pair(monkeypatch):
     torch.manual_seed(0)
     conv = nn.ConvTranspose2d(4, 3, 4, 2, 1)
     x = torch.randn(1, 4, 5, 5)
-    fused = ConvReLU(conv)(x)
-    monkeypatch.setattr(fusion, "ONEDNN_POINTWISE", False)
-    assert torch.allclose(ConvReLU(conv)(x), torch.relu(conv(x)), atol=1e-6)
-    assert torch.allclose(fused, torch.relu(conv(x)), atol=1e-5)
+    with torch.inference_mode():
+        fused = ConvReLU(conv)(x)
+        monkeypatch.setattr(fusion, "ONEDNN_POINTWISE", False)
+        plain = ConvReLU(conv)(x)
+        assert torch.allclose(plain, torch.relu(conv(x)), atol=1e-6)
+        assert torch.allclose(fused, torch.relu(conv(x)), atol=1e-5)
 
 
 class _Shared(nn.Module):
@@ -59,3 +73,27 @@ def test_a_convolution_with_other_users_is_left_alone():
     assert not any(isinstance(m, ConvReLU) for m in fused.modules())
     x = torch.randn(1, 3, 8, 8)
     assert torch.equal(fused(x), module(x))
+
+
+class _Reflected(nn.Module):
+    def __init__(self):
+        super().__init__()
+        self.conv, self.relu = nn.Conv2d(3, 3, 3, padding=1, padding_mode="reflect"), nn.ReLU()
+
+    def forward(self, x):
+        return self.relu(self.conv(x))
+
+
+def test_a_convolution_that_pads_otherwise_than_with_zeros_is_left_alone():
+    module = _Reflected().eval()
+    fused = fuse_conv_relu(torch.fx.symbolic_trace(module))
+    assert not any(isinstance(m, ConvReLU) for m in fused.modules())
+    x = torch.randn(1, 3, 8, 8)
+    assert torch.equal(fused(x), module(x))
+
+
+def test_conv_relu_runs_the_plain_pair_where_autograd_records():
+    torch.manual_seed(0)
+    conv = nn.Conv2d(3, 4, 3, padding=1)
+    ConvReLU(conv)(torch.randn(1, 3, 8, 8)).sum().backward()
+    assert conv.weight.grad is not None

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import torch
 
-from baselines.vdn.inference import Peak, extract_peaks, peaks_to_image
+from baselines.vdn.inference import Peak, extract_peaks, peaks_to_image, residual_peaks
 from baselines.vdn.targets import make_targets
 from benchmark.geometry import apply_affine, apply_linear, patch_affine
 
@@ -120,3 +120,33 @@ def test_residual_pass_adds_nothing_to_isolated_gaussians():
     heatmap, scalar = maps([(10.3, 20.7), (40.6, 35.2)], [(0.0, -1.0), (1.0, 0.0)])
     plain = extract_peaks(heatmap, scalar)
     assert extract_peaks(heatmap, scalar, residual_threshold=0.05, sigma=3.0) == plain
+
+
+def test_residual_tips_of_a_blob_wider_than_sigma_are_few_and_rank_below_the_peaks():
+    """A σ = 4 blob (wider than the σ = 3 it is explained with) leaves a ring of residual, not a crowd of tips."""
+    yy, xx = np.mgrid[0:64, 0:64] + 0.5
+    wide = torch.from_numpy(np.exp(-((xx - 30.2) ** 2 + (yy - 30.7) ** 2) / 32).astype(np.float32))
+    weak = torch.from_numpy(0.3 * np.exp(-((xx - 50.4) ** 2 + (yy - 10.6) ** 2) / 18).astype(np.float32))
+    heatmap = (wide + weak)[None, None]
+    scalar = torch.zeros(1, 2, 64, 64)
+    scalar[:, 0] = 1.0
+    [peaks] = extract_peaks(heatmap, scalar, residual_threshold=0.1, sigma=3.0)
+    first, extra = peaks[:2], peaks[2:]
+    assert [round(p.score, 1) for p in first] == [1.0, 0.3]
+    assert 0 < len(extra) <= 4  # the residual's maxima, at least min_distance apart
+    assert all(p.score < first[-1].score for p in extra)
+
+
+def test_residual_pass_keeps_the_peak_readout_and_the_peak_cap():
+    directions = [(0.0, -1.0), (np.sin(0.1), -np.cos(0.1))]
+    heatmap, scalar = maps([(30.3, 20.6), (32.7, 21.3)], directions)
+    [peaks] = extract_peaks(heatmap, scalar, residual_threshold=0.1, sigma=3.0, direction="peak")
+    assert len(peaks) == 2
+    second = peaks[1]
+    assert (second.alpha, second.beta) == pytest.approx(tuple(scalar[0, :, int(second.y), int(second.x)].tolist()))
+    [capped] = extract_peaks(heatmap, scalar, max_peaks=1, residual_threshold=0.1, sigma=3.0)
+    assert len(capped) == 1
+
+
+def test_residual_peaks_of_no_peaks_is_empty():
+    assert residual_peaks(np.ones((8, 8)), np.zeros((0, 3)), 3.0, 0.1) == []

@@ -40,7 +40,8 @@ class ConvReLU(nn.Module):
     Eager PyTorch runs that ReLU as a pass of its own over the activation; in bf16 on the 2-core
     AMX machine those passes took about a third of the VDN's forward time. oneDNN applies the ReLU
     while it writes the convolution's output (the op PyTorch's Inductor emits for the same pattern),
-    with identical results. On other devices, or without oneDNN, it is the plain pair.
+    with identical results. The op has no backward, so where autograd is recording, on other
+    devices, or without oneDNN, it is the plain pair: the module is for inference graphs.
     """
 
     def __init__(self, conv: nn.Conv2d | nn.ConvTranspose2d):
@@ -49,7 +50,7 @@ class ConvReLU(nn.Module):
 
     def forward(self, x: Tensor) -> Tensor:
         c = self.conv
-        if not (ONEDNN_POINTWISE and x.device.type == "cpu"):
+        if not (ONEDNN_POINTWISE and x.device.type == "cpu") or torch.is_grad_enabled():
             return F.relu(c(x), inplace=True)
         if isinstance(c, nn.ConvTranspose2d):
             return torch.ops.mkldnn._convolution_transpose_pointwise(

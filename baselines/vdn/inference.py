@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 import torch.nn.functional as F
+from scipy.ndimage import maximum_filter
 from torch import Tensor
 
 from benchmark.geometry import apply_affine, apply_linear, invert_affine
@@ -36,7 +37,8 @@ def extract_peaks(heatmap: Tensor, scalar: Tensor, threshold: float = 0.1, min_d
     Gaussian the network is trained to produce) and reported at the pixel centre (i + 0.5) plus
     that offset. With `residual_threshold`, a second pass adds the tips those peaks do not
     explain (`residual_peaks`): pointers whose tips lie too close to make maxima of their own.
-    It leaves the first pass's peaks as they are; its own (α, β) are solved with them. (α, β): "disk" (default) inverts the training target, which holds at each pixel the mean
+    It leaves the first pass's peaks as they are; its own (α, β) are solved with them.
+    (α, β): "disk" (default) inverts the training target, which holds at each pixel the mean
     unit vector of every pointer whose disk of radius `disk_radius` (3σ) covers it
     (`disk_directions`); "peak" reads the scalar map at the peak pixel, as the paper does.
     """
@@ -69,7 +71,7 @@ def extract_peaks(heatmap: Tensor, scalar: Tensor, threshold: float = 0.1, min_d
             vectors = [v for _, _, _, v in refined]
         if residual_threshold is not None and refined:
             found = np.array([(px, py, score) for px, py, score, _ in refined])
-            extra = residual_peaks(heatmap[b, 0].cpu().numpy(), found, sigma, residual_threshold, disk_radius)
+            extra = residual_peaks(heatmap[b, 0].cpu().numpy(), found, sigma, residual_threshold, min_distance)
             extra = [(px, py, score, vb[:, int(py), int(px)]) for px, py, score in extra][:max_peaks - len(refined)]
             if direction == "disk" and extra:
                 joint = disk_directions(np.array([(px, py) for px, py, _, _ in refined + extra]), vb, disk_radius)
@@ -91,26 +93,27 @@ def explained_heatmap(peaks: np.ndarray, sigma: float, h: int, w: int) -> np.nda
 
 
 def residual_peaks(heatmap: np.ndarray, peaks: np.ndarray, sigma: float, threshold: float,
-                   reach: float) -> list[tuple[float, float, float]]:
-    """Tips next to the detected `peaks` that they leave unexplained, as (x, y, residual) in heatmap px.
+                   min_distance: int = 3) -> list[tuple[float, float, float]]:
+    """Tips next to the detected `peaks` (rows x, y, score) that they leave unexplained, as (x, y, score).
 
     Two tips a few pixels apart (a drag pointer beside the main one, the hands of a small dial)
     merge into one maximum of the heatmap, and NMS keeps one of them. Subtracting what the found
-    peaks explain (`explained_heatmap`) leaves the other standing: its local maxima (3×3) above
-    `threshold`, between 1 px and `reach` (3σ) from a found peak, are returned best first, scored
-    by the residual so that they rank below the peaks that explain themselves.
+    peaks explain (`explained_heatmap`) leaves the other standing. The residual's local maxima,
+    `min_distance` apart as in the first pass, above `threshold` and between 1 px and 3σ from a
+    found peak, are returned best first, at pixel centres. Each is scored by its residual (at most
+    1) times the weakest found peak's score, so it ranks below every peak the first pass found.
     """
+    if len(peaks) == 0:
+        return []
     residual = heatmap - explained_heatmap(peaks, sigma, *heatmap.shape)
-    padded = np.pad(residual, 1, constant_values=-np.inf)
-    h, w = residual.shape
-    neighbours = np.max([padded[1 + dy:1 + dy + h, 1 + dx:1 + dx + w]
-                         for dy in (-1, 0, 1) for dx in (-1, 0, 1) if dy or dx], axis=0)
-    ys, xs = np.nonzero((residual >= neighbours) & (residual > threshold))
+    local_max = maximum_filter(residual, size=2 * min_distance + 1, mode="constant", cval=-np.inf)
+    ys, xs = np.nonzero((residual >= local_max) & (residual > threshold))
+    weakest = float(peaks[:, 2].min())
     out = []
-    for y, x in zip(ys, xs):
+    for y, x in zip(ys.tolist(), xs.tolist()):
         distance = np.hypot(peaks[:, 0] - (x + 0.5), peaks[:, 1] - (y + 0.5)).min()
-        if 1.0 <= distance <= reach:
-            out.append((x + 0.5, y + 0.5, float(residual[y, x])))
+        if 1.0 <= distance <= 3 * sigma:
+            out.append((x + 0.5, y + 0.5, min(float(residual[y, x]), 1.0) * weakest))
     return sorted(out, key=lambda t: -t[2])
 
 

@@ -3,9 +3,10 @@
 The runner cuts the meter patches and maps the answers back to the original image; this class
 only turns N × S × S × 3 uint8 BGR patches into pointers in patch pixels: preprocess, one
 forward pass under `torch.inference_mode` in channels-last, max-pool NMS peaks with sub-pixel
-refinement, a second pass for tips merged into a neighbour's peak, and (α, β) read at each peak (`baselines.vdn.inference`, the code validation uses too).
-For speed the network is an `InferenceVDN`: BatchNorm folded into the convolutions and, in bf16,
-the body's weights stored in bf16 (what autocast would cast them to on every call).
+refinement, a second pass for tips merged into a neighbour's peak, and (α, β) read at each
+peak (`baselines.vdn.inference`, the code validation uses too). For speed the network is an
+`InferenceVDN`: BatchNorm folded into the convolutions, ReLUs fused into them on the CPU, and,
+in bf16, the body's weights stored in bf16 (what autocast would cast them to on every call).
 """
 
 from __future__ import annotations
