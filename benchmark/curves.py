@@ -20,6 +20,7 @@ from pointer10k import fileio
 from pointer10k.groundtruth import DatasetError, load_coco
 from pointer10k.protocol import canonical_split
 
+from .allocator import keep_freed_memory
 from .geometry import Perturbation, paper_perturbations
 from .method import ImageMethod, PatchMethod, load_method, parse_method_options
 from .perturb import load_export
@@ -200,6 +201,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.WARNING if args.quiet else logging.INFO, format="%(message)s")
+    keep_freed_memory()  # every method timed under the same allocator (benchmark.allocator)
     slug = "from-dir" if args.from_dir else args.method.replace(":", "-").replace(".", "-")
     out = args.out or Path("results") / f"curves-{slug}"
     try:

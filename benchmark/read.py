@@ -10,6 +10,7 @@ from typing import Sequence
 
 from pointer10k.groundtruth import DatasetError
 
+from .allocator import keep_freed_memory
 from .method import parse_method_options
 from .reading import REFINEMENTS, metrics_frame, run_reading
 
@@ -54,6 +55,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.WARNING if args.quiet else logging.INFO, format="%(message)s")
+    keep_freed_memory()  # every method timed under the same allocator (benchmark.allocator)
     try:
         _, metrics, out_dir = run_reading(
             args.method, args.data, args.split, oracle_pointers=args.oracle_pointers,

@@ -10,6 +10,7 @@ from typing import Sequence
 
 from pointer10k.groundtruth import DatasetError
 
+from .allocator import keep_freed_memory
 from .method import parse_method_options
 from .runner import DEFAULT_BATCH_SIZE, run, table_two_line
 
@@ -49,6 +50,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.WARNING if args.quiet else logging.INFO, format="%(message)s")
+    keep_freed_memory()  # every method timed under the same allocator (benchmark.allocator)
     if args.submit and (args.limit or args.perturb):
         print("error: --submit needs a full, unperturbed run (no --limit, no --perturb)", file=sys.stderr)
         return 2

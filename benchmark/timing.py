@@ -8,6 +8,8 @@ import time
 from dataclasses import dataclass, field
 from importlib import metadata
 
+from .allocator import keeps_freed_memory
+
 LIBRARIES = ("numpy", "torch", "opencv-python-headless", "pycocotools", "scikit-image", "scipy", "pandas")
 
 
@@ -92,6 +94,7 @@ def timing_record(method, clock: MethodClock, unit: str, batch_size: int, n_imag
         "batch_size": batch_size,
         "device": device_name(method),
         "threads": thread_counts(),
+        "malloc_keeps_freed_memory": keeps_freed_memory(),
         "n_images": n_images,
         "total_seconds": total_seconds,
         "libraries": library_versions(),

@@ -19,6 +19,7 @@ import torch
 
 from baselines.vdn import fusion
 from baselines.vdn.method import VDNMethod
+from benchmark.allocator import keep_freed_memory
 from benchmark.patches import iter_image_patches, stack
 from benchmark.runner import resolve_data
 from pointer10k.groundtruth import load_split
@@ -46,6 +47,7 @@ def main() -> int:
     if not fusion.ONEDNN_POINTWISE:
         raise SystemExit("this torch build has no oneDNN pointwise convolution: nothing to compare")
     torch.set_num_threads(args.threads)
+    keep_freed_memory()  # as the runner does (benchmark.allocator)
     records, image_dir = load_split(resolve_data(args.data), "test")
     method = VDNMethod(batch_size=BATCH)
     patches = []

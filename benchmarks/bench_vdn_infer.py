@@ -23,6 +23,7 @@ import torch
 from torch.utils.flop_counter import FlopCounterMode
 
 from baselines.vdn.configs import get_config
+from benchmark.allocator import keep_freed_memory
 from baselines.vdn.method import VDNMethod
 from baselines.vdn.model import VDN
 
@@ -65,6 +66,7 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     torch.set_num_threads(args.threads)
     torch.manual_seed(0)
+    keep_freed_memory()  # as the runner does (benchmark.allocator)
     if args.checkpoint:
         methods = {p: VDNMethod(args.checkpoint, precision=p, batch_size=max(args.batch)) for p in args.precision}
     else:
