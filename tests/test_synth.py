@@ -278,7 +278,14 @@ def test_some_hubs_hide_a_large_inner_part_of_the_pointer():
 
 
 def test_the_parent_of_a_parallel_run_does_not_import_torch():
-    """Only the render workers need albumentations (and the torch it imports); the CLI starts without them."""
+    """Only the render workers need albumentations; the CLI starts without it."""
     code = "import sys, pointer10k.cli; print('torch' in sys.modules, 'albumentations' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.split() == ["False", "False"]
+
+
+def test_a_render_worker_loads_albumentations_without_torch_and_torch_still_imports_after():
+    code = ("import sys; from pointer10k.synth.degrade import camera_pipeline; camera_pipeline(); "
+            "print('torch' in sys.modules); import torch; print(torch.zeros(1).numel())")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.split() == ["False", "1"]

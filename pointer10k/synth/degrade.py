@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 from typing import TYPE_CHECKING
 
 import cv2
@@ -84,13 +85,31 @@ def glass(rng, face: np.ndarray, plate_mask: np.ndarray, centre, radius: float) 
     return np.where(keep, out, face)
 
 
+def _albumentations():
+    """albumentations, loaded without its PyTorch adapters where this process has not loaded torch.
+
+    albumentations imports `albumentations.pytorch`, and with it torch (1.4 of its 2.5 s here),
+    whenever torch is installed, and skips the adapters when `import torch` fails. The generator
+    only transforms numpy arrays, so each worker keeps torch out while albumentations loads.
+    """
+    if "torch" in sys.modules or "albumentations" in sys.modules:
+        import albumentations
+        return albumentations
+    sys.modules["torch"] = None  # `import torch` raises ImportError while this stands
+    try:
+        import albumentations
+    finally:
+        del sys.modules["torch"]
+    return albumentations
+
+
 def camera_pipeline() -> A.Compose:
     """Photometric camera effects (no geometry: labels come exactly from the homography).
 
-    albumentations is imported here, not at module level: it imports torch (about 2 s), which the parent
-    process of a parallel run, which only schedules and writes, never needs.
+    albumentations is loaded here (`_albumentations`), not at module level, so the parent process of
+    a parallel run, which only schedules and writes, never pays for it.
     """
-    import albumentations as A
+    A = _albumentations()
 
     return A.Compose([
         A.OneOf([A.RandomBrightnessContrast(brightness_limit=(-0.25, 0.25), contrast_limit=(-0.3, 0.25)),
