@@ -67,15 +67,9 @@ class _Shared(nn.Module):
         return self.relu(y) + y
 
 
-def test_a_convolution_with_other_users_is_left_alone():
-    module = _Shared().eval()
-    fused = fuse_conv_relu(torch.fx.symbolic_trace(module))
-    assert not any(isinstance(m, ConvReLU) for m in fused.modules())
-    x = torch.randn(1, 3, 8, 8)
-    assert torch.equal(fused(x), module(x))
-
-
 class _Reflected(nn.Module):
+    """A convolution padded by reflection, which oneDNN's fused op does not do."""
+
     def __init__(self):
         super().__init__()
         self.conv, self.relu = nn.Conv2d(3, 3, 3, padding=1, padding_mode="reflect"), nn.ReLU()
@@ -84,8 +78,9 @@ class _Reflected(nn.Module):
         return self.relu(self.conv(x))
 
 
-def test_a_convolution_that_pads_otherwise_than_with_zeros_is_left_alone():
-    module = _Reflected().eval()
+@pytest.mark.parametrize("module_class", [_Shared, _Reflected])
+def test_a_convolution_the_fused_op_cannot_replace_is_left_alone(module_class):
+    module = module_class().eval()
     fused = fuse_conv_relu(torch.fx.symbolic_trace(module))
     assert not any(isinstance(m, ConvReLU) for m in fused.modules())
     x = torch.randn(1, 3, 8, 8)
