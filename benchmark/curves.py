@@ -22,7 +22,7 @@ from pointer10k.protocol import canonical_split
 
 from .allocator import keep_freed_memory
 from .geometry import Perturbation, paper_perturbations
-from .method import ImageMethod, PatchMethod, load_method, parse_method_options
+from .method import ImageMethod, PatchMethod, add_method_option_argument, load_method, parse_method_options
 from .perturb import load_export
 from .predictions import PredictionError, load_predictions, save_predictions
 from .runner import DEFAULT_BATCH_SIZE, predict_split, resolve_data, score_split
@@ -186,9 +186,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--data", type=Path, help="dataset root (default: the embedded Pointer-Synth set)")
     parser.add_argument("--split", default="test", help="train, val or test (default test)")
     parser.add_argument("--checkpoint", type=Path, help="model weights (vdn)")
-    parser.add_argument("--method-option", action="append", metavar="KEY=VALUE",
-                        help="a constructor option of the method, repeatable (vdn: tta=flip, min_distance=1, "
-                             "threshold=0.05, precision=fp32)")
+    add_method_option_argument(parser)
     parser.add_argument("--limit", type=int, help="only the first N images of the split")
     parser.add_argument("--batch-size", type=int, default=DEFAULT_BATCH_SIZE)
     parser.add_argument("--device", help="cpu or cuda")

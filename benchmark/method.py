@@ -8,6 +8,7 @@ original image. Neither ever receives ground-truth pointers.
 
 from __future__ import annotations
 
+import argparse
 import importlib
 import inspect
 import json
@@ -68,6 +69,13 @@ class PatchMethod(ABC):
     def model_size_mb(self) -> float | None:
         """Size of the method's parameters in MB (Table II), or None where it has none."""
         return None
+
+
+def add_method_option_argument(parser: argparse.ArgumentParser) -> None:
+    """The repeatable `--method-option KEY=VALUE` flag of the CLIs that build a method (run, read, curves)."""
+    parser.add_argument("--method-option", action="append", metavar="KEY=VALUE",
+                        help="a constructor option of the method, repeatable (vdn: tta=flip, min_distance=1, "
+                             "residual_threshold=null, precision=fp32)")
 
 
 def parse_method_options(items: Sequence[str] | None) -> dict[str, Any]:

@@ -11,7 +11,7 @@ from typing import Sequence
 from pointer10k.groundtruth import DatasetError
 
 from .allocator import keep_freed_memory
-from .method import parse_method_options
+from .method import add_method_option_argument, parse_method_options
 from .reading import REFINEMENTS, metrics_frame, run_reading
 
 
@@ -40,9 +40,7 @@ def build_parser() -> argparse.ArgumentParser:
                              "where keypoint matching fails (default); ecc+polish also polishes keypoint "
                              "homographies; none: keypoints only")
     parser.add_argument("--checkpoint", type=Path, help="model weights for methods that take them (vdn)")
-    parser.add_argument("--method-option", action="append", metavar="KEY=VALUE",
-                        help="a constructor option of the method, repeatable (vdn: tta=flip, min_distance=1, "
-                             "threshold=0.05, precision=fp32)")
+    add_method_option_argument(parser)
     parser.add_argument("--device", help="cpu or cuda (methods that use torch)")
     parser.add_argument("--batch-size", type=int, default=16, help="patches per method call (default 16)")
     parser.add_argument("--limit", type=int, help="only the first N images of the split")

@@ -11,7 +11,7 @@ from typing import Sequence
 from pointer10k.groundtruth import DatasetError
 
 from .allocator import keep_freed_memory
-from .method import parse_method_options
+from .method import add_method_option_argument, parse_method_options
 from .runner import DEFAULT_BATCH_SIZE, run, table_two_line
 
 
@@ -27,9 +27,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help="dataset root (DESIGN §2 layout); default: the embedded Pointer-Synth set, built on first use")
     parser.add_argument("--split", default="test", help="train, val or test (default test)")
     parser.add_argument("--checkpoint", type=Path, help="model weights for methods that take them (vdn)")
-    parser.add_argument("--method-option", action="append", metavar="KEY=VALUE",
-                        help="a constructor option of the method, repeatable (vdn: tta=flip, min_distance=1, "
-                             "threshold=0.05, precision=fp32)")
+    add_method_option_argument(parser)
     parser.add_argument("--perturb", metavar="KIND=V", help="scale=0.5, mask_tip=5 or mask_tail=11 (DESIGN §7)")
     parser.add_argument("--limit", type=int, help="only the first N images of the split")
     parser.add_argument("--batch-size", type=int, default=DEFAULT_BATCH_SIZE,

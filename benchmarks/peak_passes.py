@@ -47,8 +47,8 @@ def main() -> int:
     stride = method.input_size / heatmap.shape[-1]
     rows = []
     for min_distance, residual in itertools.product(MIN_DISTANCES, RESIDUAL_THRESHOLDS):
-        peaks = extract_peaks(heatmap, scalar, method.threshold, min_distance, disk_radius=3 * method.config.sigma,
-                              residual_threshold=residual, sigma=method.config.sigma)
+        peaks = extract_peaks(heatmap, scalar, method.threshold, min_distance, residual_threshold=residual,
+                              sigma=method.config.sigma)
         predictions = [Prediction(patch.image_id, tip, direction, score, patch.meter_id)
                        for patch, patch_peaks in zip(patches, peaks)
                        for tip, direction, score in peaks_to_image(patch_peaks, stride, patch.affine)]

@@ -77,7 +77,7 @@ def test_disk_readout_of_an_isolated_pointer_is_the_disk_mean():
     v = torch.zeros(1, 2, 32, 32)
     h[0, 0, 10, 10] = 1.0  # peak at (10.5, 10.5)
     v[0, 0, 10, 10], v[0, 1, 10, 13], v[0, 0, 10, 20] = 1.0, 29.0, -50.0  # (20.5, 10.5) is 10 px away: outside
-    [[peak]] = extract_peaks(h, v, threshold=0.4, disk_radius=3.0)
+    [[peak]] = extract_peaks(h, v, threshold=0.4, sigma=1.0)  # disk radius 3σ = 3 px
     disk_pixels = sum(1 for i in range(32) for j in range(32) if (i + 0.5 - 10.5) ** 2 + (j + 0.5 - 10.5) ** 2 <= 9)
     assert disk_pixels == 29
     assert (peak.alpha, peak.beta) == pytest.approx((1.0 / 29, 1.0))

@@ -181,8 +181,8 @@ def test_direction_option_selects_the_readout(checkpoint, patches):
     heatmap, scalar = VDNMethod(checkpoint).forward(patches)
     for direction in ("peak", "disk"):
         method = VDNMethod(checkpoint, direction=direction)
-        peaks = extract_peaks(heatmap, scalar, method.threshold, method.min_distance, disk_radius=3 * TINY.sigma,
-                              direction=direction, residual_threshold=method.residual_threshold, sigma=TINY.sigma)
+        peaks = extract_peaks(heatmap, scalar, method.threshold, method.min_distance, direction=direction,
+                              residual_threshold=method.residual_threshold, sigma=TINY.sigma)
         got = [[e.direction for e in patch] for patch in method.predict_patches(patches)]
         assert got == [[pytest.approx((p.alpha, p.beta), abs=1e-6) for p in patch] for patch in peaks]
     with pytest.raises(ValueError, match="direction"):

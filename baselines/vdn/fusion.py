@@ -38,7 +38,7 @@ class ConvReLU(nn.Module):
     """A Conv2d or ConvTranspose2d and the ReLU after it, as one oneDNN call on CPU tensors.
 
     Eager PyTorch runs that ReLU as a pass of its own over the activation; in bf16 on the 2-core
-    AMX machine those passes took about a third of the VDN's forward time. oneDNN applies the ReLU
+    AMX machine those passes took about a quarter of the VDN's forward time. oneDNN applies the ReLU
     while it writes the convolution's output (the op PyTorch's Inductor emits for the same pattern),
     with identical results. The op has no backward, so where autograd is recording, on other
     devices, or without oneDNN, it is the plain pair: the module is for inference graphs.

@@ -29,8 +29,8 @@ RESIDUAL_THRESHOLD = 0.1  # second-pass tips: chosen on v3 val (docs/sections/vd
 
 
 def extract_peaks(heatmap: Tensor, scalar: Tensor, threshold: float = 0.1, min_distance: int = 3,
-                  max_peaks: int = 20, disk_radius: float = 9.0, direction: str = "disk",
-                  residual_threshold: float | None = None, sigma: float = 3.0) -> list[list[Peak]]:
+                  max_peaks: int = 20, direction: str = "disk", residual_threshold: float | None = None,
+                  sigma: float = 3.0) -> list[list[Peak]]:
     """Local maxima of each N×1×h×w heatmap above `threshold`, at least `min_distance` px (Chebyshev) apart.
 
     Each peak is refined by a parabola through the log-heatmap along x and y (exact for the
@@ -39,12 +39,13 @@ def extract_peaks(heatmap: Tensor, scalar: Tensor, threshold: float = 0.1, min_d
     explain (`residual_peaks`): pointers whose tips lie too close to make maxima of their own.
     It leaves the first pass's peaks as they are; its own (α, β) are solved with them.
     (α, β): "disk" (default) inverts the training target, which holds at each pixel the mean
-    unit vector of every pointer whose disk of radius `disk_radius` (3σ) covers it
+    unit vector of every pointer whose disk of radius 3σ (the target's `sigma`) covers it
     (`disk_directions`); "peak" reads the scalar map at the peak pixel, as the paper does.
     """
     if direction not in DIRECTION_READOUTS:
         raise ValueError(f"direction read-out {direction!r}: expected one of {', '.join(DIRECTION_READOUTS)}")
     heatmap = heatmap.float()
+    disk_radius = 3 * sigma
     n, _, h, w = heatmap.shape
     pooled = F.max_pool2d(heatmap, 2 * min_distance + 1, stride=1, padding=min_distance)
     is_peak = (heatmap == pooled) & (heatmap > threshold)

@@ -143,9 +143,8 @@ class VDNMethod(PatchMethod):
 
     def peaks(self, heatmap: Tensor, scalar: Tensor) -> list[list[Peak]]:
         """This method's read-out of network outputs: its peak settings applied by `inference.extract_peaks`."""
-        return extract_peaks(heatmap, scalar, self.threshold, self.min_distance, disk_radius=3 * self.config.sigma,
-                             direction=self.direction, residual_threshold=self.residual_threshold,
-                             sigma=self.config.sigma)
+        return extract_peaks(heatmap, scalar, self.threshold, self.min_distance, direction=self.direction,
+                             residual_threshold=self.residual_threshold, sigma=self.config.sigma)
 
     def model_size_mb(self) -> float:
         """Parameters and buffers at 4 bytes each, in MiB (Table II's "Size (MB)": 59 for ResNet-18)."""

@@ -205,7 +205,7 @@ def predict_dataset(model: VDN, dataset: MeterPatches, config: VDNConfig, batch_
     for batch in tqdm(loader, desc="validate", leave=False, disable=not progress):
         heatmap, scalar = network(model.preprocess(batch["image"].to(device)))
         peaks = extract_peaks(heatmap.cpu(), scalar.cpu(), config.peak_threshold, config.peak_min_distance,
-                              disk_radius=3 * config.sigma, residual_threshold=RESIDUAL_THRESHOLD, sigma=config.sigma)
+                              residual_threshold=RESIDUAL_THRESHOLD, sigma=config.sigma)
         for index, affine, patch_peaks in zip(batch["index"].tolist(), batch["affine"].numpy(), peaks):
             meter = dataset.meters[index]
             for tip, direction, score in peaks_to_image(patch_peaks, config.stride, affine):
