@@ -35,7 +35,7 @@ Point = tuple[float, float]
 Box = tuple[float, float, float, float]
 
 # Failure reasons, one per row of readings.csv where no value could be read.
-OUT_OF_RANGE = "out_of_range"          # the pointer's ray misses the scale polyline
+OUT_OF_RANGE = "out_of_range"          # the ray misses the scale, on a full-circle dial or another dial than the truth's
 NO_POINTER = "no_pointer"              # the method found fewer pointers than the meter has
 NO_TEMPLATE = "no_template"            # no template for the meter's type, or no template box assigned
 FEW_KEYPOINTS = "few_keypoints"        # template or image patch has too few keypoints to match
@@ -199,6 +199,18 @@ def reading_error(scale: Scale, predicted: float, true: float) -> float:
     if scale.closed:
         error = (error + scale.span / 2.0) % scale.span - scale.span / 2.0
     return 100.0 * error / scale.span
+
+
+def beyond_error(scale: Scale, side: str, true: float) -> float:
+    """Signed error, as % of span, of the answer "at or beyond the `side` end" ("below" or "above").
+
+    The answer is an interval: 0 where the true value lies in it (a pinned pointer), else the
+    distance from the true value to that end, as if the pipeline had read the end value.
+    """
+    lo, hi = float(scale.values.min()), float(scale.values.max())
+    end = hi if side == "above" else lo
+    inside = true < hi if side == "above" else true > lo
+    return 100.0 * (end - true) / scale.span if inside else 0.0
 
 
 @dataclass(frozen=True)
@@ -1222,12 +1234,10 @@ def _row(meter: TrueMeter, truth: TruePointer, t_meter: TemplateMeter | None, ho
         return row
     reading = read_candidate(t_meter, homography.homography, candidate, interpolation)
     row["predicted_dial"] = reading.dial
-    lo, hi = true_scale.values.min(), true_scale.values.max()
-    true_beyond = "" if true_scale.closed else ("below" if truth.value < lo else "above" if truth.value > hi else "")
     if reading.value is None:
         row["beyond"] = reading.beyond
-        if reading.dial == truth.dial and true_beyond == reading.beyond:
-            row["error_pct"] = 0.0  # "beyond the scale on this side" is the right answer for a pinned pointer
+        if reading.dial == truth.dial and not true_scale.closed:
+            row["error_pct"] = beyond_error(true_scale, reading.beyond, truth.value)
         else:
             row["failure"] = OUT_OF_RANGE
         return row

@@ -11,9 +11,9 @@ import pytest
 from benchmark.method import ImageMethod, PointerEstimate
 from benchmark.reading import (
     DEGENERATE_HOMOGRAPHY, FEW_KEYPOINTS, NO_POINTER, NO_TEMPLATE, REFINEMENTS, STAGE_ECC, STAGE_TRUE, EccAligner,
-    HomographyMatcher, Scale, assign_boxes, box_agreement, eq2_value, fit_circle, load_templates, nearest_dial,
-    plausible_homography, project_points, read_pointer, read_split, reading_error, reading_metrics, scale_crossing,
-    _affine_approximation, default_reading_dir,
+    HomographyMatcher, Scale, assign_boxes, beyond_error, box_agreement, eq2_value, fit_circle, load_templates,
+    nearest_dial, plausible_homography, project_points, read_pointer, read_split, reading_error, reading_metrics,
+    scale_crossing, _affine_approximation, default_reading_dir,
 )
 from pointer10k.groundtruth import DatasetError
 
@@ -404,6 +404,14 @@ def test_a_missed_scale_says_which_end():
     low = read_pointer([scale], pivot + (-10.0, 60.0), (-10.0, 60.0), pivot)   # just past 0, bottom left
     high = read_pointer([scale], pivot + (10.0, 60.0), (10.0, 60.0), pivot)    # just past 100, bottom right
     assert (low.value, low.beyond) == (None, "below") and (high.value, high.beyond) == (None, "above")
+
+
+def test_an_answer_beyond_the_scale_is_scored_as_the_interval_past_its_end():
+    scale = _arc_scale([0, 25, 50, 75, 100])
+    assert beyond_error(scale, "above", 103.0) == 0.0 and beyond_error(scale, "below", -2.0) == 0.0  # pinned
+    assert beyond_error(scale, "above", 99.5) == pytest.approx(0.5)     # reads as 100 where the truth is 99.5
+    assert beyond_error(scale, "below", 1.0) == pytest.approx(-1.0)
+    assert beyond_error(scale, "below", 103.0) == pytest.approx(-103.0)  # the wrong side is a large error
 
 
 # --- the pipeline on a hand-made dataset -------------------------------------------------------------
