@@ -205,12 +205,12 @@ def beyond_error(scale: Scale, side: str, true: float) -> float:
     """Signed error, as % of span, of the answer "at or beyond the `side` end" ("below" or "above").
 
     The answer is an interval: 0 where the true value lies in it (a pinned pointer), else the
-    distance from the true value to that end, as if the pipeline had read the end value.
+    `reading_error` of the end value, as if the pipeline had read it.
     """
     lo, hi = float(scale.values.min()), float(scale.values.max())
     end = hi if side == "above" else lo
     inside = true < hi if side == "above" else true > lo
-    return 100.0 * (end - true) / scale.span if inside else 0.0
+    return reading_error(scale, end, true) if inside else 0.0
 
 
 @dataclass(frozen=True)
