@@ -33,6 +33,8 @@ def test_lr_steps_at_70_and_95_percent():
 def test_scalar_loss_ramp_is_zero_in_the_first_epoch():
     c = get_config("vdn_r18_384")
     assert [scalar_weight(c, e) for e in (0, 1, 100, 199)] == [0.0, 1 / 200, 0.5, 199 / 200]
+    flat = c.with_overrides(mu_ramp=False)
+    assert [scalar_weight(flat, e) for e in (0, 1, 199)] == [1.0, 1.0, 1.0]
     h, v = torch.zeros(1, 1, 2, 2), torch.ones(1, 2, 2, 2)
     total, lh, lv = vdn_loss(h, v, torch.ones(1, 1, 2, 2), torch.zeros(1, 2, 2, 2), weight=0.25)
     assert (float(lh), float(lv), float(total)) == (1.0, 1.0, 1.25)
@@ -114,6 +116,8 @@ def test_command_line_overrides_reach_the_config():
     config = run_config(args)
     assert (config.lr, config.epochs, config.batch_size) == (3e-4, 18, get_config("vdn_r18_256").batch_size)
     assert run_config(build_parser().parse_args(["--config", "vdn_r18_256", "--data", "d"])) == get_config("vdn_r18_256")
+    flat = run_config(build_parser().parse_args(["--config", "vdn_r18_256", "--data", "d", "--no-scalar-ramp"]))
+    assert (flat.mu_ramp, get_config("vdn_r18_256").mu_ramp) == (False, True)
 
 
 def test_init_from_starts_with_the_checkpoint_weights_and_records_them(root, tmp_path):

@@ -22,6 +22,7 @@ class VDNConfig:
     lr_milestones: tuple[float, ...] = (0.7, 0.95)  # fractions of the epochs (paper: 140 and 190 of 200)
     lr_factor: float = 0.1
     mu: float = 1.0  # weight of the scalar-map loss, ramped by ε/E
+    mu_ramp: bool = True  # False: μ from the first epoch (fine-tuning heads that are already trained)
     val_every: int = 10  # epochs
     peak_threshold: float = 0.1
     peak_min_distance: int = 3  # heatmap pixels

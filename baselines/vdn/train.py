@@ -156,8 +156,12 @@ def lr_factor(config: VDNConfig, epoch: int) -> float:
 
 
 def scalar_weight(config: VDNConfig, epoch: int) -> float:
-    """μ·ε/E with ε the 0-based epoch: zero in the first epoch, rising towards μ."""
-    return config.mu * epoch / config.epochs
+    """μ·ε/E with ε the 0-based epoch: zero in the first epoch, rising towards μ; μ throughout without the ramp.
+
+    The paper's ramp lets the heatmap settle before the scalar map pulls on the shared features; a
+    fine-tune from trained weights has no such need, and restarting the ramp would starve the scalar head.
+    """
+    return config.mu * epoch / config.epochs if config.mu_ramp else config.mu
 
 
 def vdn_loss(heatmap: torch.Tensor, scalar: torch.Tensor, target_heatmap: torch.Tensor, target_scalar: torch.Tensor,
@@ -453,6 +457,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--pretrained", type=Path, help="ImageNet backbone state dict (torchvision names)")
     parser.add_argument("--init-from", type=Path,
                         help="start from the weights of this VDN checkpoint (same architecture), e.g. to fine-tune")
+    parser.add_argument("--no-scalar-ramp", action="store_true",
+                        help="full scalar-map loss weight μ from the first epoch (for fine-tuning)")
     parser.add_argument("--resume", action="store_true", help="continue the run in --out from last.pt")
     parser.add_argument("--force", action="store_true", help="overwrite an existing run in --out")
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
@@ -462,7 +468,8 @@ def build_parser() -> argparse.ArgumentParser:
 def run_config(args: argparse.Namespace) -> VDNConfig:
     """The named configuration with the command line's overrides."""
     return get_config(args.config).with_overrides(epochs=args.epochs, batch_size=args.batch_size, lr=args.lr,
-                                                  val_every=args.val_every)
+                                                  val_every=args.val_every,
+                                                  mu_ramp=False if args.no_scalar_ramp else None)
 
 
 def main(argv: list[str] | None = None) -> int:
