@@ -5,13 +5,15 @@ from __future__ import annotations
 import json
 from collections import Counter
 from pathlib import Path
-from typing import Any, Sequence
+from typing import TYPE_CHECKING, Any, Sequence
 
 import numpy as np
-import pandas as pd
 
 from .groundtruth import DatasetError, ImageRecord, load_split, split_paths
 from .protocol import SPLITS
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 # COCO area ranges (DESIGN §6): medium 32²–96², large > 96².
 MEDIUM_AREA, LARGE_AREA = 32 ** 2, 96 ** 2
@@ -84,6 +86,8 @@ def dataset_stats(root: str | Path) -> dict[str, dict[str, Any]]:
 
 def stats_table(stats: dict[str, dict[str, Any]]) -> pd.DataFrame:
     """One row per statistic, one column per split (the nested `types`/`sources` are left to the JSON)."""
+    import pandas as pd  # here, not at module level: every `python -m pointer10k` command would pay for it
+
     rows: dict[str, dict[str, Any]] = {}
     for split, s in stats.items():
         column = {

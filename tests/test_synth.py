@@ -132,9 +132,10 @@ def test_image_labels_inside_boxes_and_frame():
 
 
 def test_synthesize_outputs_and_determinism(tmp_path):
-    a = synthesize(tmp_path / "a", 6, seed=5, workers=1, progress=False)
-    b = synthesize(tmp_path / "b", 6, seed=5, workers=2, progress=False)
+    a = synthesize(tmp_path / "a", 6, seed=5, workers=1, progress=False, templates=True)
+    b = synthesize(tmp_path / "b", 6, seed=5, workers=2, progress=False, templates=True)
     c = synthesize(tmp_path / "c", 6, seed=6, workers=1, progress=False)
+    assert not (c / "templates").exists() and (c / "extras.json").is_file()  # templates only on request
     files_a = sorted(p.relative_to(a) for p in a.rglob("*") if p.is_file())
     assert files_a == sorted(p.relative_to(b) for p in b.rglob("*") if p.is_file())
     assert all((a / f).read_bytes() == (b / f).read_bytes() for f in files_a)

@@ -9,12 +9,15 @@ from .generate import DEFAULT_IMAGES, make_synthetic, synthesize
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
-        "synth", help="render Pointer-Synth images with VIA labels, extras.json and templates/",
+        "synth", help="render Pointer-Synth images with VIA labels and extras.json",
         description="Render procedural analog-meter photographs with exact labels: DIR/images/*.jpg, "
                     "DIR/via_project.json (meter rects, pointer polylines tip → tail), DIR/extras.json (pivots, "
-                    "scale points, readings, true tails, template → image homographies), DIR/templates/.")
+                    "scale points, readings, true tails, template → image homographies); with --templates also "
+                    "DIR/templates/ (each type's frontal template, for benchmark.read).")
     _common(p, "DIR", "output folder to create")
     p.add_argument("--images", type=int, required=True, metavar="N", help="number of images")
+    p.add_argument("--templates", action="store_true",
+                   help="also write templates/ (make-synthetic always does; benchmark.read needs them)")
     p.set_defaults(func=_run_synth)
     q = subparsers.add_parser(
         "make-synthetic", help="synthesize and build the embedded default dataset (DESIGN §2 layout)",
@@ -38,7 +41,7 @@ def _common(p, metavar: str, help_out: str) -> None:
 def _run_synth(args) -> int:
     start = time.perf_counter()
     out = synthesize(args.out, args.images, args.seed, types=args.types, workers=args.workers, force=args.force,
-                     progress=not args.quiet)
+                     progress=not args.quiet, templates=args.templates)
     dt = time.perf_counter() - start
     print(f"synthesized {args.images} images into {out} in {dt:.1f} s ({args.images / dt:.1f} images/s)")
     return 0

@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import cv2
 import numpy as np
 
+from .. import fileio
 from .dial import render_layers
 from .render import ImageLabel
 from .types import TEMPLATE_SIZE, MeterType
@@ -141,7 +141,7 @@ def write_templates(folder: Path, templates: dict[int, tuple[MeterType, bytes]])
         m, data = templates[type_id]
         (folder / f"{m.name}.jpg").write_bytes(data)
         entries.append(template_entry(m, len(data)))
-    (folder / TEMPLATE_VIA).write_text(json.dumps(via_project(entries, "templates"), indent=1) + "\n")
+    (folder / TEMPLATE_VIA).write_bytes(fileio.json_bytes(via_project(entries, "templates")))
 
 
 __all__ = ["via_entry", "via_project", "extras_entry", "write_templates", "template_image", "template_jpeg",

@@ -1,4 +1,4 @@
-"""`synthesize` (images + VIA + extras + templates) and `make_synthetic` (synthesize, then build the COCO dataset)."""
+"""`synthesize` (images + VIA + extras, templates on request) and `make_synthetic` (synthesize, then build the COCO dataset)."""
 
 from __future__ import annotations
 
@@ -93,7 +93,8 @@ def _render_chunk(args: tuple[int, tuple[int, ...], list[int], bool]):
     return out, template
 
 
-def _jobs(seed: int, n_images: int, types: list[MeterType]) -> list[tuple[int, tuple[int, ...], list[int], bool]]:
+def _jobs(seed: int, n_images: int, types: list[MeterType],
+          templates: bool) -> list[tuple[int, tuple[int, ...], list[int], bool]]:
     """Chunks of image indices of one meter type each (so a worker's face cache is hit; output is order-free)."""
     type_ids = tuple(t.type_id for t in types)
     by_type: dict[int, list[int]] = {}
@@ -103,13 +104,17 @@ def _jobs(seed: int, n_images: int, types: list[MeterType]) -> list[tuple[int, t
     for t in sorted(by_type):
         idx = by_type[t]
         for k in range(0, len(idx), _CHUNK):
-            jobs.append((seed, type_ids, idx[k:k + _CHUNK], k == 0))
+            jobs.append((seed, type_ids, idx[k:k + _CHUNK], templates and k == 0))
     return jobs
 
 
 def synthesize(out_dir: str | Path, n_images: int, seed: int, types: str | Sequence[str | int] | None = None,
-               workers: int | None = None, force: bool = False, progress: bool = True) -> Path:
-    """Render `n_images` into `out_dir`: images/*.jpg, via_project.json, extras.json, templates/ (atomically)."""
+               workers: int | None = None, force: bool = False, progress: bool = True, templates: bool = False) -> Path:
+    """Render `n_images` into `out_dir`: images/*.jpg, via_project.json, extras.json (atomically).
+
+    `templates`: also templates/, the frontal template of every type used, which `benchmark.read` needs;
+    `make_synthetic` always writes them, a plain image run only on request (they cost ~25 ms per type).
+    """
     if n_images < 1:
         raise ValueError(f"--images must be ≥ 1, got {n_images}")
     chosen = select_types(types)
@@ -120,9 +125,9 @@ def synthesize(out_dir: str | Path, n_images: int, seed: int, types: str | Seque
     with fileio.atomic_output_dir(out_dir, force=force) as tmp:
         images = tmp / "images"
         images.mkdir()
-        jobs = _jobs(seed, n_images, chosen)
+        jobs = _jobs(seed, n_images, chosen, templates)
         by_id = {t.type_id: t for t in chosen}
-        templates: dict[int, tuple[MeterType, bytes]] = {}
+        rendered: dict[int, tuple[MeterType, bytes]] = {}
         bar = tqdm(total=n_images, desc="rendering", unit="img", disable=not progress)
 
         def take(result) -> None:
@@ -131,7 +136,7 @@ def synthesize(out_dir: str | Path, n_images: int, seed: int, types: str | Seque
                 (images / image_name(i)).write_bytes(data)
                 vias[i], extras[i] = via, extra
             if template is not None:
-                templates[template[0]] = (by_id[template[0]], template[1])
+                rendered[template[0]] = (by_id[template[0]], template[1])
             bar.update(len(results))
 
         if workers == 1:
@@ -151,7 +156,8 @@ def synthesize(out_dir: str | Path, n_images: int, seed: int, types: str | Seque
             "template_size": TEMPLATE_SIZE, "coordinates": "continuous image pixels; pixel (i, j) covers [i, i+1)",
             "homography": "template → image, applied to continuous template coordinates (x, y, 1)",
             "images": [extras[i] for i in order]})
-        write_templates(tmp / TEMPLATES_DIR, templates)
+        if templates:
+            write_templates(tmp / TEMPLATES_DIR, rendered)
     log.info("synthesized %d images into %s", n_images, out_dir)
     return out_dir
 
@@ -167,7 +173,8 @@ def make_synthetic(out_root: str | Path, n_images: int = DEFAULT_IMAGES, seed: i
         raise fileio.OutputExistsError(f"{out_root} exists and is not empty; pass --force to replace it")
     out_root.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=out_root.parent, prefix=f".{out_root.name}.synth.") as tmp:
-        src = synthesize(Path(tmp) / "raw", n_images, seed, types=types, workers=workers, progress=progress)
+        src = synthesize(Path(tmp) / "raw", n_images, seed, types=types, workers=workers, progress=progress,
+                         templates=True)
         build([src / VIA_FILE], src / "images", out_root, seed=seed, force=force, name="pointer-synth",
               workers=workers, progress=progress)
         # Added after the build (whose content hash covers annotations and images only); joined by file_name.
