@@ -15,8 +15,9 @@ from pointer10k.groundtruth import load_split
 from pointer10k.synth import make_synthetic, make_type, meter_types, synthesize
 from pointer10k.synth import pointers as ptr
 from pointer10k.synth.render import render_image
-from pointer10k.synth.scene import camera_homography, composite, project
-from pointer10k.synth.types import TEMPLATE_SIZE, PointerSpec
+from pointer10k.synth.mount import draw_case_side
+from pointer10k.synth.scene import camera_homography, camera_pose, composite, project
+from pointer10k.synth.types import MOUNTS, TEMPLATE_SIZE, PointerSpec
 
 T = TEMPLATE_SIZE
 
@@ -89,6 +90,32 @@ def test_tip_lies_on_pointer_pixels(style, side):
         ys, xs = np.nonzero(mask > 64)
         along = ((np.c_[xs, ys] + 0.5) / k - tip) @ d
         assert along.max() < 1.5 / k
+
+
+@pytest.mark.parametrize("family", ["round", "window", "water"])
+def test_case_side_shows_only_outside_the_dial_and_only_when_tilted(family):
+    """The case's side, which the dial is composited over, shows beyond the dial's outline only when tilted."""
+    m = next(t for t in meter_types() if t.family == family and t.mount != "panel")  # panel meters show little case
+    type_id = m.type_id
+    light = np.array([0.0, -0.6, -0.8])
+    for tilt, expect_side in ((0.0, False), (40.0, True)):
+        rng = np.random.default_rng(type_id)
+        pose = camera_pose(rng, m, (320, 240), 300.0, tilt_max=tilt, roll_max=0.0, image_width=640)
+        if tilt:  # the pose's tilt is drawn, up to tilt_max: force it to the full angle for the test
+            pose = dataclasses.replace(pose, rotation=_tilt(np.deg2rad(tilt)))
+        image = np.zeros((480, 640, 3), np.uint8)
+        draw_case_side(image, m, pose, light, 1.0)
+        painted = image.max(axis=2) > 0
+        front = np.zeros((480, 640), np.uint8)
+        cv2.fillPoly(front, [np.round(pose.project(m.outer_outline(96)) - 0.5).astype(np.int32)], 255)
+        outside = cv2.dilate(front, np.ones((5, 5), np.uint8)) == 0
+        assert (painted & outside).sum() > 500 if expect_side else not (painted & outside).any()
+
+
+def _tilt(angle: float) -> np.ndarray:
+    """Rotation about the x axis by `angle`: the meter's top leans away from the camera."""
+    c, s = np.cos(angle), np.sin(angle)
+    return np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
 
 
 @pytest.mark.parametrize("seed", range(6))
@@ -186,9 +213,9 @@ def test_make_synthetic_round_trip(tmp_path):
 
 @pytest.mark.slow
 def test_variety_and_no_crash_over_500_images():
-    """Every family, pointer style, pivot style, multi-pointer meters and multi-meter scenes appear; nothing crashes."""
+    """Every family, pointer style, pivot style, mount, multi-pointer meters and multi-meter scenes appear; no crash."""
     types = meter_types()
-    families, styles, pivots, roles = set(), set(), set(), set()
+    families, styles, pivots, roles, mounts = set(), set(), set(), set(), set()
     multi_meter = multi_pointer = hidden_tail = 0
     for i in range(500):
         _, label = render_image(123, i, types)
@@ -196,6 +223,7 @@ def test_variety_and_no_crash_over_500_images():
         for meter in label.meters:
             m = meter.meter_type
             families.add(m.family)
+            mounts.add(m.mount)
             pivots.update(d.pivot_style for d in m.dials)
             styles.update(p.spec.style for p in meter.pointers)
             roles.update(p.spec.role for p in meter.pointers)
@@ -206,6 +234,7 @@ def test_variety_and_no_crash_over_500_images():
     assert styles == {"needle", "blade", "arrow", "fat"}
     assert pivots == {"central", "eccentric", "hidden"}
     assert roles == {"main", "drag", "max"}
+    assert mounts == set(MOUNTS)
     assert multi_meter >= 25 and multi_pointer >= 100 and hidden_tail >= 100
 
 

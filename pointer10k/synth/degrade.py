@@ -103,6 +103,45 @@ def _albumentations():
     return albumentations
 
 
+def sensor_noise(image: np.ndarray, std: float, chroma: float, seed: int) -> np.ndarray:
+    """Camera noise on a uint8 BGR image: luminance plus weaker colour noise of `std` × 255, 2 px grain.
+
+    Drawn with OpenCV's generator at half resolution in int16 (seeded per call, so deterministic), since
+    numpy's normal draws and float arithmetic over a full frame cost three times as much here.
+    """
+    h, w = image.shape[:2]
+    half = ((h + 1) // 2, (w + 1) // 2)
+    cv2.setRNGSeed(seed)
+    lum = np.empty(half, np.int16)
+    col = np.empty((*half, 3), np.int16)
+    cv2.randn(lum, 0.0, std * 255 * (1 - chroma))
+    cv2.randn(col, 0.0, std * 255 * chroma)
+    col += lum[..., None]
+    return cv2.add(image, cv2.resize(col, (w, h), interpolation=cv2.INTER_LINEAR), dtype=cv2.CV_8U)
+
+
+def _sensor_noise_transform(A):
+    """`SensorNoise`, an albumentations image-only transform around `sensor_noise` (seeded by the pipeline)."""
+
+    class SensorNoise(A.ImageOnlyTransform):
+        def __init__(self, std_range: tuple[float, float] = (0.01, 0.06), chroma_range=(0.2, 0.5), p: float = 0.5):
+            super().__init__(p=p)
+            self.std_range, self.chroma_range = std_range, chroma_range
+
+        def get_params_dependent_on_data(self, params, data):
+            return {"std": self.py_random.uniform(*self.std_range),
+                    "chroma": self.py_random.uniform(*self.chroma_range),
+                    "seed": int(self.random_generator.integers(2**31 - 1))}
+
+        def apply(self, img, std: float, chroma: float, seed: int, **params):
+            return sensor_noise(img, std, chroma, seed)
+
+        def get_transform_init_args_names(self):
+            return ("std_range", "chroma_range")
+
+    return SensorNoise
+
+
 def camera_pipeline() -> A.Compose:
     """Photometric camera effects (no geometry: labels come exactly from the homography).
 
@@ -110,6 +149,7 @@ def camera_pipeline() -> A.Compose:
     a parallel run, which only schedules and writes, never pays for it.
     """
     A = _albumentations()
+    SensorNoise = _sensor_noise_transform(A)
 
     return A.Compose([
         A.OneOf([A.RandomBrightnessContrast(brightness_limit=(-0.25, 0.25), contrast_limit=(-0.3, 0.25)),
@@ -119,7 +159,7 @@ def camera_pipeline() -> A.Compose:
         A.OneOf([A.GaussianBlur(blur_limit=(3, 9)), A.MotionBlur(blur_limit=(3, 13)),
                  A.Defocus(radius=(2, 5), alias_blur=(0.1, 0.3))], p=0.45),
         A.Downscale(scale_range=(0.3, 0.7), p=0.15),
-        A.GaussNoise(std_range=(0.01, 0.06), noise_scale_factor=0.5, p=0.5),
+        SensorNoise(std_range=(0.01, 0.06), p=0.6),
     ])
 
 

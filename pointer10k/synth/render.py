@@ -11,7 +11,8 @@ import numpy as np
 from . import pointers as ptr
 from .degrade import camera_pipeline, glass, illumination
 from .dial import fill_circle, fill_poly, layers_at, rounded_rect
-from .scene import IMAGE_SIZE_WEIGHTS, IMAGE_SIZES, background, camera_homography, composite, project
+from .mount import body_outline_points, draw_case_side, draw_mount
+from .scene import IMAGE_SIZE_WEIGHTS, IMAGE_SIZES, CameraPose, background, camera_pose, composite, project
 from .types import TEMPLATE_SIZE, DialSpec, MeterType
 
 
@@ -132,8 +133,8 @@ def _plate_mask(m: MeterType, side: int) -> np.ndarray:
     return plate
 
 
-def _poses(rng, m: MeterType, w: int, h: int) -> list[np.ndarray]:
-    """1–3 non-overlapping meter poses (template → image homographies) inside the frame."""
+def _poses(rng, m: MeterType, w: int, h: int) -> list[CameraPose]:
+    """1–3 camera poses of non-overlapping meters (dial, bezel and case) inside the frame."""
     n = int(rng.choice([1, 2, 3], p=(0.78, 0.14, 0.08)))
     boxes: list[np.ndarray] = []
     poses = []
@@ -145,8 +146,9 @@ def _poses(rng, m: MeterType, w: int, h: int) -> list[np.ndarray]:
             if n == 1 and rng.random() < 0.6:  # most photographs are taken to read one meter: it fills the frame
                 size = float(rng.uniform(0.35, 0.95) * min(w, h))
             centre = rng.uniform([size / 2, size / 2], [max(w - size / 2, size / 2 + 1), max(h - size / 2, size / 2 + 1)])
-            hm = camera_homography(rng, m, centre, size, image_width=w)
-            outer = project(hm, m.outer_outline(48))
+            pose = camera_pose(rng, m, centre, size, image_width=w)
+            hm = pose.homography()
+            outer = np.r_[project(hm, m.outer_outline(48)), body_outline_points(m, pose)]
             box = np.r_[outer.min(axis=0), outer.max(axis=0)]
             plate = project(hm, m.plate_outline(48))
             if plate.min() < 1 or plate[:, 0].max() > w - 1 or plate[:, 1].max() > h - 1:
@@ -154,14 +156,18 @@ def _poses(rng, m: MeterType, w: int, h: int) -> list[np.ndarray]:
             if any(not (box[2] < b[0] or b[2] < box[0] or box[3] < b[1] or b[3] < box[1]) for b in boxes):
                 continue
             boxes.append(box)
-            poses.append(hm)
+            poses.append(pose)
             break
         if not poses:  # always one meter: a frontal, centred fallback
-            hm = camera_homography(rng, m, (w / 2, h / 2), 0.6 * min(w, h), tilt_max=0.0, roll_max=0.0,
-                                   image_width=w)
-            boxes.append(np.r_[project(hm, m.outer_outline(48)).min(axis=0), 0, 0])
-            poses.append(hm)
+            pose = camera_pose(rng, m, (w / 2, h / 2), 0.6 * min(w, h), tilt_max=0.0, roll_max=0.0, image_width=w)
+            boxes.append(np.r_[project(pose.homography(), m.outer_outline(48)).min(axis=0), 0, 0])
+            poses.append(pose)
     return poses
+
+
+def _gain_at(gain: np.ndarray, point) -> float:
+    h, w = gain.shape[:2]
+    return float(gain[int(np.clip(point[1], 0, h - 1)), int(np.clip(point[0], 0, w - 1)), 0])
 
 
 _PIPELINE = None
@@ -177,8 +183,15 @@ def render_image(seed: int, index: int, types: list[MeterType]) -> tuple[np.ndar
         w, h = h, w
     gain = illumination(rng, w, h)
     image = background(rng, w, h, gain)
+    poses = _poses(rng, m, w, h)
+    # Everything behind the dials first (mounts, then cases), so that no dial is ever covered.
+    gains = [_gain_at(gain, pose.centre) for pose in poses]
+    lights = [draw_mount(image, m, pose, rng, g, crowded=len(poses) > 1) for pose, g in zip(poses, gains)]
+    for pose, light, g in zip(poses, lights, gains):
+        draw_case_side(image, m, pose, light, g)
     labels = []
-    for hm in _poses(rng, m, w, h):
+    for pose in poses:
+        hm = pose.homography()
         size = float(np.sqrt(cv2.contourArea(project(hm, m.outer_outline(48)).astype(np.float32))))
         side = _level(size)
         rgb, sil, placed = _render_meter(rng, m, side)

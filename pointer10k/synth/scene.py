@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import cv2
 import numpy as np
 
@@ -9,7 +11,7 @@ from .types import SCENE_PAINTS, TEMPLATE_SIZE, MeterType
 
 IMAGE_SIZES = ((640, 480), (800, 600), (1024, 768), (1280, 720), (1280, 960), (720, 960), (1600, 1200))
 IMAGE_SIZE_WEIGHTS = (0.22, 0.16, 0.18, 0.2, 0.1, 0.08, 0.06)
-BACKGROUNDS = ("gradient", "concrete", "painted", "cabinet", "pipes", "sky", "foliage")
+BACKGROUNDS = ("gradient", "concrete", "painted", "cabinet", "pipes", "sky", "foliage", "substation", "tank")
 
 
 def noise(rng, h: int, w: int, cell: int, octaves: int = 3) -> np.ndarray:
@@ -87,13 +89,89 @@ def background(rng, w: int, h: int, gain: np.ndarray) -> np.ndarray:
             for _ in range(int(rng.integers(1, 4))):
                 x = int(rng.integers(0, hw))
                 cv2.line(img, (x, 0), (x + int(rng.integers(-80, 80)), hh), (60, 60, 60), int(rng.integers(3, 12)))
-    else:  # foliage
+    elif kind == "foliage":
         n1, n2 = noise(rng, hh, hw, 24, 4)[..., None], noise(rng, hh, hw, 8, 2)[..., None]
         leaf = np.clip((n1 + n2) - 0.8, 0, 1)
         img = np.array([40, 90, 50], np.float32) * (0.4 + leaf * 1.5) + np.array([10, 20, 30]) * n2 * 2
+    elif kind == "substation":
+        img = _substation(rng, hw, hh, yy)
+    else:  # tank
+        img = _tank(rng, hw, hh, xx, yy)
     img = _clutter(rng, np.ascontiguousarray(img, np.float32), hw, hh)
     img *= cv2.resize(gain, (hw, hh), interpolation=cv2.INTER_AREA)[..., None]
     return cv2.resize(np.clip(img, 0, 255).astype(np.uint8), (w, h), interpolation=cv2.INTER_LINEAR)
+
+
+def _substation(rng, w: int, h: int, yy: np.ndarray) -> np.ndarray:
+    """Outdoor switchyard behind the meter: sky, steel lattice towers and gantries, insulator stacks, conductors."""
+    top = np.array([rng.uniform(170, 230), rng.uniform(130, 190), rng.uniform(80, 140)], np.float32)
+    bottom = np.array([rng.uniform(210, 245)] * 3, np.float32) * np.array([1.0, 0.98, 0.95], np.float32)
+    if rng.random() < 0.3:  # overcast
+        top = bottom = np.full(3, rng.uniform(170, 225), np.float32)
+    img = np.ascontiguousarray(np.broadcast_to(top * (1 - yy) + bottom * yy, (h, w, 3)), np.float32)
+    steel = (rng.uniform(60, 130),) * 3
+    for _ in range(int(rng.integers(1, 4))):  # lattice towers: two legs with zig-zag bracing
+        x = float(rng.uniform(0, w))
+        width, t = float(rng.uniform(0.05, 0.2) * w), int(rng.integers(1, 4))
+        top_y = int(rng.uniform(-0.2, 0.4) * h)
+        legs = [(x, x + width * 0.3), (x + width, x + width * 0.7)]
+        for x0, x1 in legs:
+            cv2.line(img, (int(x0), h), (int(x1), top_y), steel, t + 1, cv2.LINE_AA)
+        n = int(rng.integers(4, 10))
+        ys = np.linspace(h, top_y, n + 1)
+        for k in range(n):
+            f0, f1 = (h - ys[k]) / max(h - top_y, 1), (h - ys[k + 1]) / max(h - top_y, 1)
+            a = (legs[0][0] + (legs[0][1] - legs[0][0]) * f0, ys[k])
+            b = (legs[1][0] + (legs[1][1] - legs[1][0]) * f1, ys[k + 1])
+            cv2.line(img, (int(a[0]), int(a[1])), (int(b[0]), int(b[1])), steel, t, cv2.LINE_AA)
+            c = (legs[1][0] + (legs[1][1] - legs[1][0]) * f0, ys[k])
+            cv2.line(img, (int(a[0]), int(a[1])), (int(c[0]), int(c[1])), steel, t, cv2.LINE_AA)
+    if rng.random() < 0.6:  # a gantry beam with hanging insulator strings
+        y = int(rng.uniform(0.05, 0.4) * h)
+        cv2.line(img, (0, y), (w, y + int(rng.integers(-20, 20))), steel, int(rng.integers(3, 9)), cv2.LINE_AA)
+        colour = (60, 80, 140) if rng.random() < 0.5 else (200, 200, 195)  # brown porcelain or grey composite
+        for _ in range(int(rng.integers(1, 5))):
+            x = int(rng.uniform(0, w))
+            disc = max(3, int(rng.uniform(0.01, 0.03) * w))
+            for k in range(int(rng.integers(5, 14))):
+                cv2.ellipse(img, (x, y + 4 + k * max(2, disc // 2)), (disc, max(1, disc // 3)), 0, 0, 360,
+                            colour, -1, cv2.LINE_AA)
+    for _ in range(int(rng.integers(0, 5))):  # conductors sagging across the frame
+        y0, y1 = rng.uniform(0, h * 0.6, 2)
+        xs = np.linspace(0, w, 24)
+        sag = rng.uniform(0, 0.1 * h) * (1 - (2 * xs / w - 1) ** 2)
+        pts = np.stack([xs, y0 + (y1 - y0) * xs / w + sag], axis=1).astype(np.int32)
+        cv2.polylines(img, [pts], False, (50, 50, 50), int(rng.integers(1, 3)), cv2.LINE_AA)
+    if rng.random() < 0.5:  # gravel ground
+        ground = int(rng.uniform(0.6, 0.95) * h)
+        g = rng.uniform(110, 170)
+        grain = rng.random((h - ground, w), dtype=np.float32)[..., None]
+        img[ground:] = g * (0.8 + 0.4 * grain) * np.array([0.95, 1.0, 1.02], np.float32)
+    return img
+
+
+def _tank(rng, w: int, h: int, xx: np.ndarray, yy: np.ndarray) -> np.ndarray:
+    """A transformer tank or switchgear enclosure: painted steel with cooling fins or stiffeners, bolted flanges."""
+    c = np.asarray(SCENE_PAINTS[int(rng.integers(len(SCENE_PAINTS)))], np.float32) * rng.uniform(0.7, 1.05)
+    pitch = rng.uniform(0.02, 0.08) * w
+    phase = rng.uniform(0, 2 * np.pi)
+    fins = np.cos(2 * np.pi * xx[0, :, 0] * w / pitch + phase)  # shading across the fins
+    light = 0.75 + 0.25 * np.sign(fins) * np.abs(fins) ** 0.5
+    if rng.random() < 0.4:  # a flat wall with stiffener ribs instead of fins
+        light = np.where(np.cos(2 * np.pi * xx[0, :, 0] * w / (pitch * 6) + phase) > 0.95, 0.65, 0.95)
+    img = c * light[None, :, None] * (0.85 + 0.3 * (1 - yy))
+    img = np.ascontiguousarray(img + 10 * (noise(rng, h, w, 64)[..., None] - 0.5), np.float32)
+    for _ in range(int(rng.integers(0, 3))):  # flanges with bolt rows
+        y = int(rng.uniform(0, h))
+        cv2.rectangle(img, (0, y), (w, y + int(rng.integers(4, 12))), (c * 0.7).tolist(), -1)
+        step = int(rng.integers(12, 30))
+        for x in range(int(rng.integers(0, step)), w, step):
+            cv2.circle(img, (x, y + 3), 2, (c * 0.45).tolist(), -1, cv2.LINE_AA)
+    if rng.random() < 0.5:  # rust and dirt streaks running down
+        streaks = cv2.resize(rng.random((2, int(rng.integers(10, 40))), dtype=np.float32), (w, h),
+                             interpolation=cv2.INTER_CUBIC)
+        img *= (1 - 0.25 * np.clip(streaks - 0.5, 0, 1))[..., None]
+    return img
 
 
 def _clutter(rng, img: np.ndarray, w: int, h: int) -> np.ndarray:
@@ -116,13 +194,50 @@ def _clutter(rng, img: np.ndarray, w: int, h: int) -> np.ndarray:
             cv2.rectangle(layer, (x, y), (x + lw, y + lh), (225, 225, 220), -1)
             for k in range(y + 3, y + lh - 2, 5):
                 cv2.line(layer, (x + 3, k), (x + 3 + int(rng.integers(lw // 3, lw)) - 6, k), (40, 40, 40), 1)
-    sigma = float(rng.choice([0.7, 1.5, 3.0, 6.0]))
+    # Depth of field: a meter photographed up close blurs what is behind it, but often the background is sharp too.
+    sigma = float(rng.choice([0.0, 0.7, 1.5, 3.0, 6.0], p=(0.25, 0.25, 0.2, 0.18, 0.12)))
     return cv2.GaussianBlur(layer, (0, 0), sigma) if sigma > 0 else layer
 
 
-def camera_homography(rng, meter: MeterType, centre, size: float, tilt_max: float = 45.0,
-                      roll_max: float = 20.0, image_width: int = 1280) -> np.ndarray:
-    """Template → image homography of a plane seen by a pinhole camera (tilt, in-plane roll, perspective)."""
+@dataclass(frozen=True)
+class CameraPose:
+    """A pinhole view of a meter: template px of the dial plane, or of a plane `depth` template px behind it, → image px.
+
+    The plane's template coordinates (x right, y down) and its depth (away from the camera) form a
+    right-handed frame; `rotation` turns it into the camera's, which looks along +z from `focal` away.
+    """
+
+    rotation: np.ndarray
+    focal: float
+    scale: float  # world units per template px
+    origin: tuple[float, float]  # template point on the optical axis of the meter (its plate centre)
+    centre: tuple[float, float]  # image point of `origin`
+
+    def camera_points(self, points, depth=0.0) -> np.ndarray:
+        """Camera-frame 3-D points (N × 3) of template points at `depth` (a scalar or one per point)."""
+        p = np.asarray(points, float).reshape(-1, 2)
+        z = np.broadcast_to(np.asarray(depth, float), (len(p),))
+        world = np.c_[(p - self.origin) * self.scale, z * self.scale]
+        return world @ self.rotation.T + [0.0, 0.0, self.focal]
+
+    def project(self, points, depth=0.0) -> np.ndarray:
+        cam = self.camera_points(points, depth)
+        return self.focal * cam[:, :2] / cam[:, 2:3] + np.asarray(self.centre, float)
+
+    def homography(self, depth: float = 0.0) -> np.ndarray:
+        """Template → image homography of the plane `depth` template px behind the dial."""
+        corners = np.array([[0, 0], [TEMPLATE_SIZE, 0], [TEMPLATE_SIZE, TEMPLATE_SIZE], [0, TEMPLATE_SIZE]], float)
+        proj = self.project(corners, depth)
+        return cv2.getPerspectiveTransform(corners.astype(np.float32), proj.astype(np.float32)).astype(np.float64)
+
+    def normal(self, template_normal) -> np.ndarray:
+        """A direction given in the template frame (x, y, depth) expressed in the camera frame."""
+        return self.rotation @ np.asarray(template_normal, float)
+
+
+def camera_pose(rng, meter: MeterType, centre, size: float, tilt_max: float = 45.0,
+                roll_max: float = 20.0, image_width: int = 1280) -> CameraPose:
+    """A camera pose that sees `meter` `size` px wide at image point `centre`: tilt, in-plane roll, perspective."""
     outline = meter.outer_outline()
     extent = float(np.max(np.ptp(outline, axis=0)))
     s = size / extent
@@ -133,14 +248,16 @@ def camera_homography(rng, meter: MeterType, centre, size: float, tilt_max: floa
     k = np.array([[0, -ax[2], ax[1]], [ax[2], 0, -ax[0]], [-ax[1], ax[0], 0]])
     r_tilt = np.eye(3) + np.sin(tilt) * k + (1 - np.cos(tilt)) * k @ k
     r_roll = np.array([[np.cos(roll), -np.sin(roll), 0], [np.sin(roll), np.cos(roll), 0], [0, 0, 1]])
-    rot = r_roll @ r_tilt
     f = image_width * rng.uniform(0.7, 2.5)
-    oc = np.asarray(meter.plate_centre, float)
-    corners = np.array([[0, 0], [TEMPLATE_SIZE, 0], [TEMPLATE_SIZE, TEMPLATE_SIZE], [0, TEMPLATE_SIZE]], float)
-    world = np.c_[(corners - oc) * s, np.zeros(4)]
-    cam = world @ rot.T + [0, 0, f]
-    proj = f * cam[:, :2] / cam[:, 2:3] + np.asarray(centre, float)
-    return cv2.getPerspectiveTransform(corners.astype(np.float32), proj.astype(np.float32)).astype(np.float64)
+    oc = meter.plate_centre
+    return CameraPose(r_roll @ r_tilt, float(f), float(s), (float(oc[0]), float(oc[1])),
+                      (float(centre[0]), float(centre[1])))
+
+
+def camera_homography(rng, meter: MeterType, centre, size: float, tilt_max: float = 45.0,
+                      roll_max: float = 20.0, image_width: int = 1280) -> np.ndarray:
+    """Template → image homography of the dial plane of a `camera_pose`."""
+    return camera_pose(rng, meter, centre, size, tilt_max, roll_max, image_width).homography()
 
 
 def project(h: np.ndarray, points) -> np.ndarray:

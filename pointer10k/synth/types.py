@@ -2,17 +2,22 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-GENERATOR_VERSION = 3  # bumped whenever the same seed renders different images (the dataset name follows it)
+GENERATOR_VERSION = 4  # bumped whenever the same seed renders different images (the dataset name follows it)
 TEMPLATE_SIZE = 640  # side of the square template canvas (dial frame), px
 N_TYPES = 240
 FAMILIES = ("round", "square", "window", "dual", "water")
 FAMILY_WEIGHTS = (0.38, 0.14, 0.18, 0.12, 0.18)
 POINTER_STYLES = ("needle", "blade", "arrow", "fat")
 PIVOT_STYLES = ("central", "eccentric", "hidden")
+MOUNTS = ("stem", "pipe", "pole", "panel", "back")  # bottom stem on a pipe, line pipe, pole clamp, panel, wall/back
+# Per family: (mount names, their weights); panel meters show little case, the others a full case.
+_FAMILY_MOUNTS = {"round": (("stem", "panel", "back"), (0.5, 0.2, 0.3)), "water": (("pipe", "back"), (0.85, 0.15)),
+                  "square": (("panel", "back"), (0.6, 0.4)), "window": (("pole", "back"), (0.45, 0.55)),
+                  "dual": (("panel", "back"), (0.5, 0.5))}
 # Hard-type candidates (~8% of images): the build holds out a subset of them so that 40% of test is hard.
 HARD_TYPES_PER_FAMILY = 4
 MIN_POINTER_CONTRAST = 90.0  # least BGR distance between a pointer's colour and the face it points at
@@ -131,6 +136,9 @@ class MeterType:
     counter: bool  # digit-counter window
     font: str
     dials: tuple[DialSpec, ...] = field(default=())
+    mount: str = "back"  # what holds it (MOUNTS): the scene draws it behind the dial
+    case_depth: float = 0.3  # depth of the case behind the dial plane / outer radius
+    case_taper: float = 1.0  # back outline / front outline of the case
 
     @property
     def name(self) -> str:
@@ -360,13 +368,20 @@ def make_type(type_id: int) -> MeterType:
         dr = min(hw / 2 - 12, hh - 10) * rng.uniform(0.8, 0.92)
         for sx in (-1, 1):
             dials.append(_dial(rng, "round", (c + sx * hw / 2, c + hh * 0.08), dr, face, ink, small=True))
-    return MeterType(
+    design = MeterType(
         type_id=type_id, family=family, hard=False, plate=plate, plate_centre=(c, c), plate_size=size,
         corner=corner, face=face, ink=ink, bezel=bezel, bezel_colour=bezel_colour, bezel_width=bezel_width,
         screws=int(rng.choice([0, 0, 3, 4])) if plate == "rect" or bezel == "painted" else 0, window=window,
         unit=_choice(rng, UNITS), brand=_choice(rng, BRANDS),
         counter=(family == "water") or (family == "round" and rng.random() < 0.1),
         font=_choice(rng, FONTS), dials=tuple(dials))
+    # Drawn last, so that the designs of generator 3 keep every earlier field.
+    names, weights = _FAMILY_MOUNTS[family]
+    mount = _choice(rng, names, p=weights)
+    depth = float(rng.uniform(0.05, 0.15) if mount == "panel" else
+                  rng.uniform(0.35, 0.7) if family in ("window", "water") else rng.uniform(0.2, 0.5))
+    taper = float(rng.uniform(0.85, 1.0))
+    return replace(design, mount=mount, case_depth=depth, case_taper=taper)
 
 
 def _hard_ids(n_types: int) -> frozenset[int]:
