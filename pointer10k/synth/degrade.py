@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING
 import cv2
 import numpy as np
 
-from .scene import noise
+from .scene import noise, row_strips
 
 if TYPE_CHECKING:
     import albumentations as A
@@ -55,14 +55,19 @@ def glass(rng, face: np.ndarray, plate_mask: np.ndarray, centre, radius: float) 
         rim = np.sqrt((xx - cx) ** 2 + (yy - cy) ** 2) / max(r, 1e-6)
         haze = np.maximum(haze, np.clip((rim - rng.uniform(0.6, 0.85)) / 0.2, 0, 1) * rng.uniform(0.25, 0.6))
     size = (face.shape[1], face.shape[0])
-    out = face.astype(np.float32)
-    out *= cv2.resize(gain.astype(np.float32), size, interpolation=cv2.INTER_LINEAR)[..., None]
-    out += cv2.resize(add, size, interpolation=cv2.INTER_LINEAR)[..., None]
+    gain_full = cv2.resize(gain.astype(np.float32), size, interpolation=cv2.INTER_LINEAR)[..., None]
+    add_full = cv2.resize(add, size, interpolation=cv2.INTER_LINEAR)[..., None]
+    hz = murk = None
     if haze.any():
         hz = cv2.resize(haze.astype(np.float32), size, interpolation=cv2.INTER_LINEAR)[..., None]
         grey = rng.uniform(70, 170)
         murk = np.array([grey * rng.uniform(0.8, 1.0), grey * rng.uniform(0.9, 1.05), grey], np.float32)
-        out = out * (1 - hz) + murk * hz
+    out = np.empty(face.shape, np.float32)
+    for r in row_strips(*face.shape[:2]):
+        o = face[r].astype(np.float32)
+        o *= gain_full[r]
+        o += add_full[r]
+        out[r] = o if hz is None else o * (1 - hz[r]) + murk * hz[r]
     if rng.random() < 0.5:  # dust specks on the glass
         for _ in range(int(rng.integers(20, 200))):
             x, y = rng.uniform(0, T, 2)
@@ -80,9 +85,11 @@ def glass(rng, face: np.ndarray, plate_mask: np.ndarray, centre, radius: float) 
             a, b = rng.uniform(0, T, 2), rng.uniform(-0.3, 0.3, 2) * T
             v = float(rng.uniform(170, 240))
             cv2.line(out, (int(a[0]), int(a[1])), (int(a[0] + b[0]), int(a[1] + b[1])), (v, v, v), 1, cv2.LINE_AA)
-    out = np.clip(out, 0, 255).astype(np.uint8)
-    keep = plate_mask[..., None] > 0
-    return np.where(keep, out, face)
+    result = np.empty_like(face)
+    for r in row_strips(*face.shape[:2]):
+        keep = plate_mask[r, :, None] > 0
+        result[r] = np.where(keep, np.clip(out[r], 0, 255).astype(np.uint8), face[r])
+    return result
 
 
 def _albumentations():

@@ -11,11 +11,10 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from .dial import rounded_rect
+from .dial import SHIFT, rounded_rect
 from .scene import CameraPose
 from .types import MeterType, paint
 
-SHIFT = 4  # OpenCV sub-pixel bits
 _ONE = 1 << SHIFT
 BODY_COLOURS = {"chrome": (150, 150, 156), "black": (34, 34, 37), "brass": (55, 135, 170)}  # BGR; painted: its paint
 PIPE_PAINTS = ((150, 150, 150), (60, 60, 62), (40, 40, 160), (95, 120, 80), (50, 130, 190), (120, 110, 100))
@@ -199,7 +198,7 @@ def _panel(image: np.ndarray, m: MeterType, pose: CameraPose, rng, light: np.nda
                                             [cx - lw, ly + lh]]), depth), card)
         ink = (255 - card).tolist()
         for k in range(int(rng.integers(1, 3))):
-            yy = ly - lh * 0.35 + k * lh * 0.7 if lh > 0 else ly
+            yy = ly - lh * 0.35 + k * lh * 0.7
             p = pose.project(np.array([[cx - lw * rng.uniform(0.4, 0.8), yy], [cx + lw * rng.uniform(0.4, 0.8), yy]]),
                              depth)
             cv2.line(image, tuple(int(v) for v in p[0]), tuple(int(v) for v in p[1]), ink, 1, cv2.LINE_AA)

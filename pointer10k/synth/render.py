@@ -12,7 +12,8 @@ from . import pointers as ptr
 from .degrade import camera_pipeline, glass, illumination
 from .dial import fill_circle, fill_poly, layers_at, rounded_rect
 from .mount import body_outline_points, draw_case_side, draw_mount
-from .scene import IMAGE_SIZE_WEIGHTS, IMAGE_SIZES, CameraPose, background, camera_pose, composite, project
+from .scene import (IMAGE_SIZE_WEIGHTS, IMAGE_SIZES, CameraPose, background, camera_pose, composite, project,
+                    row_strips)
 from .types import TEMPLATE_SIZE, DialSpec, MeterType
 
 
@@ -111,12 +112,14 @@ def _render_meter(rng, m: MeterType, side: int) -> tuple[np.ndarray, np.ndarray,
     for spec, tip, pivot, tail in draws:
         ptr.draw(shadow, spec, tip + off, pivot + off, tail + off, colour=255, scale=k)
     shadow = cv2.GaussianBlur(shadow, (0, 0), max(0.8, 2.5 * k))
-    img = (img * (1 - 0.45 / 255.0 * shadow[..., None].astype(np.float32))).astype(np.uint8)
+    for r in row_strips(*img.shape[:2]):
+        img[r] = (img[r] * (1 - 0.45 / 255.0 * shadow[r, :, None].astype(np.float32))).astype(np.uint8)
     for spec, tip, pivot, tail in draws:
         colour = tuple(int(np.clip(c * rng.uniform(0.85, 1.1), 0, 255)) for c in spec.colour)
         ptr.draw(img, spec, tip, pivot, tail, colour, scale=k)
-    a = over[..., 3:4].astype(np.float32) * (1 / 255.0)
-    img = (img * (1 - a) + over[..., :3] * a).astype(np.uint8)
+    for r in row_strips(*img.shape[:2]):
+        a = over[r, :, 3:4].astype(np.float32) * (1 / 255.0)
+        img[r] = (img[r] * (1 - a) + over[r, :, :3] * a).astype(np.uint8)
     plate = _plate_mask(m, side)
     img = glass(rng, img, plate, np.asarray(m.plate_centre) * k, float(max(m.plate_size)) * k)
     return img, sil, placed

@@ -9,6 +9,19 @@ import numpy as np
 
 from .types import SCENE_PAINTS, TEMPLATE_SIZE, MeterType
 
+STRIP_BYTES = 256 * 1024  # a row strip of float32 pixels that stays in a core's L2 cache
+
+
+def row_strips(height: int, width: int = 640, channels: int = 3) -> list[slice]:
+    """Row slices for pixel-wise float arithmetic done strip by strip (same values as whole-frame passes).
+
+    The two render workers share the memory bandwidth: a chain of whole-frame float passes is bound by
+    it and a second worker then adds little, while strips that stay in cache keep both cores busy.
+    """
+    rows = max(1, STRIP_BYTES // (4 * channels * max(width, 1)))
+    return [slice(r, min(r + rows, height)) for r in range(0, height, rows)]
+
+
 IMAGE_SIZES = ((640, 480), (800, 600), (1024, 768), (1280, 720), (1280, 960), (720, 960), (1600, 1200))
 IMAGE_SIZE_WEIGHTS = (0.22, 0.16, 0.18, 0.2, 0.1, 0.08, 0.06)
 BACKGROUNDS = ("gradient", "concrete", "painted", "cabinet", "pipes", "sky", "foliage", "substation", "tank")
@@ -299,7 +312,6 @@ def composite(image: np.ndarray, rgb: np.ndarray, alpha: np.ndarray, h: np.ndarr
     size = (x1 - x0, y1 - y0)
     warped = cv2.warpPerspective(rgb, m, size, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
     a = cv2.warpPerspective(alpha, m, size, flags=cv2.INTER_LINEAR).astype(np.float32)[..., None] / 255.0
-    roi = image[y0:y1, x0:x1].astype(np.float32)
     # The soft shadow cast behind the meter, computed at quarter resolution (it is smooth anyway).
     sh_off = rng.normal(0, 0.04, 2) * max(size)
     q = 4 if min(size) >= 64 else 1
@@ -307,6 +319,10 @@ def composite(image: np.ndarray, rgb: np.ndarray, alpha: np.ndarray, h: np.ndarr
     small = cv2.warpAffine(small, np.float32([[1, 0, sh_off[0] / q], [0, 1, sh_off[1] / q]]), small.shape[::-1])
     small = cv2.GaussianBlur(small, (0, 0), max(0.5, 0.03 * max(size) / q))
     sh = cv2.resize(small, size, interpolation=cv2.INTER_LINEAR)[..., None]
-    roi *= 1 - rng.uniform(0.2, 0.6) * sh
-    roi = roi * (1 - a) + warped * (a * gain[y0:y1, x0:x1])
-    image[y0:y1, x0:x1] = np.clip(roi, 0, 255).astype(np.uint8)
+    darkness = rng.uniform(0.2, 0.6)
+    out, g = image[y0:y1, x0:x1], gain[y0:y1, x0:x1]
+    for r in row_strips(*out.shape[:2]):
+        roi = out[r].astype(np.float32)
+        roi *= 1 - darkness * sh[r]
+        roi = roi * (1 - a[r]) + warped[r] * (a[r] * g[r])
+        out[r] = np.clip(roi, 0, 255).astype(np.uint8)
