@@ -9,7 +9,6 @@ import os
 import shutil
 import tempfile
 from concurrent.futures import ProcessPoolExecutor
-from functools import lru_cache
 from pathlib import Path
 from typing import Sequence
 
@@ -60,27 +59,25 @@ def select_types(spec: str | Sequence[str | int] | None) -> list[MeterType]:
     return [chosen[k] for k in sorted(chosen)]
 
 
-@lru_cache(maxsize=4)
-def _types_by_ids(ids: tuple[int, ...]) -> list[MeterType]:
-    by_id = {t.type_id: t for t in meter_types()}
-    return [by_id[i] for i in ids]
+_TYPES: list[MeterType] = []  # the run's meter types, in this process (set per run, or per worker)
 
 
-def _worker_init() -> None:
+def _worker_init(types: list[MeterType]) -> None:
+    """Each worker receives the run's types once (rather than expanding all 240 designs again)."""
     cv2.setNumThreads(1)  # one process per core; OpenCV's own threads would only oversubscribe
+    _TYPES[:] = types
 
 
-def _render_chunk(args: tuple[int, tuple[int, ...], list[int], bool]):
+def _render_chunk(args: tuple[int, list[int], bool]):
     """Worker: render and JPEG-encode a chunk of images of one type (and that type's template if asked).
 
     Returns ([(index, jpeg bytes, VIA entry, extras entry)], (type id, template jpeg) or None).
     """
-    seed, type_ids, indices, with_template = args
-    types = _types_by_ids(type_ids)
+    seed, indices, with_template = args
     out = []
     template = None
     for i in indices:
-        image, label = render_image(seed, i, types)
+        image, label = render_image(seed, i, _TYPES)
         ok, buf = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, label.jpeg_quality])
         if not ok:
             raise RuntimeError(f"JPEG encoding failed for image {i}")
@@ -93,10 +90,8 @@ def _render_chunk(args: tuple[int, tuple[int, ...], list[int], bool]):
     return out, template
 
 
-def _jobs(seed: int, n_images: int, types: list[MeterType],
-          templates: bool) -> list[tuple[int, tuple[int, ...], list[int], bool]]:
+def _jobs(seed: int, n_images: int, types: list[MeterType], templates: bool) -> list[tuple[int, list[int], bool]]:
     """Chunks of image indices of one meter type each (so a worker's face cache is hit; output is order-free)."""
-    type_ids = tuple(t.type_id for t in types)
     by_type: dict[int, list[int]] = {}
     for i in range(n_images):
         by_type.setdefault(choose_type(seed, i, types).type_id, []).append(i)
@@ -104,7 +99,7 @@ def _jobs(seed: int, n_images: int, types: list[MeterType],
     for t in sorted(by_type):
         idx = by_type[t]
         for k in range(0, len(idx), _CHUNK):
-            jobs.append((seed, type_ids, idx[k:k + _CHUNK], templates and k == 0))
+            jobs.append((seed, idx[k:k + _CHUNK], templates and k == 0))
     return jobs
 
 
@@ -140,11 +135,13 @@ def synthesize(out_dir: str | Path, n_images: int, seed: int, types: str | Seque
             bar.update(len(results))
 
         if workers == 1:
+            _TYPES[:] = chosen
             for job in jobs:
                 take(_render_chunk(job))
         else:
             ctx = multiprocessing.get_context("spawn")  # fork after OpenCV has started threads can deadlock
-            with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_worker_init) as pool:
+            with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_worker_init,
+                                     initargs=(chosen,)) as pool:
                 for result in pool.map(_render_chunk, jobs):
                     take(result)
         bar.close()
