@@ -25,7 +25,7 @@ class Peak:
 
 
 DIRECTION_READOUTS = ("disk", "peak")
-RESIDUAL_THRESHOLD = 0.1  # second-pass tips: chosen on v3 val (docs/sections/vdn.md), like the first pass's 0.1
+RESIDUAL_THRESHOLD = 0.1  # second-pass tips: chosen on v3 val, re-checked on v4 val (docs/sections/vdn.md)
 
 
 def extract_peaks(heatmap: Tensor, scalar: Tensor, threshold: float = 0.1, min_distance: int = 3,
