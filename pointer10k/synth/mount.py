@@ -11,19 +11,23 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from .dial import SHIFT, rounded_rect
+from .dial import SHIFT, cv_points, rounded_rect
 from .scene import CameraPose
 from .types import MeterType, paint
 
-_ONE = 1 << SHIFT
 BODY_COLOURS = {"chrome": (150, 150, 156), "black": (34, 34, 37), "brass": (55, 135, 170)}  # BGR; painted: its paint
 PIPE_PAINTS = ((150, 150, 150), (60, 60, 62), (40, 40, 160), (95, 120, 80), (50, 130, 190), (120, 110, 100))
+BRASS = (60, 140, 175)  # BGR of fittings: stems, nuts, unions
 
 
 def _fill(image: np.ndarray, quad: np.ndarray, colour) -> None:
     """A convex polygon in continuous image coordinates, anti-aliased, with sub-pixel vertices."""
-    pts = np.round((quad - 0.5) * _ONE).astype(np.int32)
-    cv2.fillConvexPoly(image, pts, [float(c) for c in colour], cv2.LINE_AA, SHIFT)
+    cv2.fillConvexPoly(image, cv_points(quad), [float(c) for c in colour], cv2.LINE_AA, SHIFT)
+
+
+def _pipe_paint(rng, gain: float) -> np.ndarray:
+    """A pipe's paint under the scene's illumination `gain`."""
+    return np.asarray(PIPE_PAINTS[int(rng.integers(len(PIPE_PAINTS)))], float) * gain
 
 
 def _light(rng) -> np.ndarray:
@@ -128,11 +132,11 @@ def _stem(image: np.ndarray, m: MeterType, pose: CameraPose, rng, light: np.ndar
     r = _radius(m)
     cx, cy = m.plate_centre
     depth = body_depth(m) * 0.5
-    brass = np.asarray((60, 140, 175), float) * gain
+    brass = np.asarray(BRASS, float) * gain
     top = cy + r * 0.9
     nut_y = cy + r * rng.uniform(1.15, 1.35)
     _cylinder(image, pose, (cx, top), (cx, nut_y), r * rng.uniform(0.07, 0.11), depth, brass, light, 0.5)
-    pipe_colour = np.asarray(PIPE_PAINTS[int(rng.integers(len(PIPE_PAINTS)))], float) * gain
+    pipe_colour = _pipe_paint(rng, gain)
     end = nut_y + r * rng.uniform(0.6, 3.0)
     pipe_r = r * rng.uniform(0.14, 0.3)
     _cylinder(image, pose, (cx, nut_y), (cx, end), pipe_r, depth, pipe_colour, light, 0.25)
@@ -149,12 +153,12 @@ def _line_pipe(image: np.ndarray, m: MeterType, pose: CameraPose, rng, light: np
     r = _radius(m)
     cx, cy = m.plate_centre
     depth = body_depth(m) * 0.8
-    colour = np.asarray(PIPE_PAINTS[int(rng.integers(len(PIPE_PAINTS)))], float) * gain
+    colour = _pipe_paint(rng, gain)
     radius = r * rng.uniform(0.25, 0.4)
     y = cy + r * rng.uniform(-0.1, 0.3)
     reach = r * rng.uniform(1.5, 6.0)
     _cylinder(image, pose, (cx - reach, y), (cx + reach, y), radius, depth, colour, light, 0.3)
-    brass = np.asarray((60, 140, 175), float) * gain
+    brass = np.asarray(BRASS, float) * gain
     for sx in (-1, 1):
         _hex_nut(image, pose, (cx + sx * r * 1.1, y), (1.0, 0.0), radius * 2.6, r * 0.22, depth, brass, light)
 
@@ -165,7 +169,7 @@ def _pole(image: np.ndarray, m: MeterType, pose: CameraPose, rng, light: np.ndar
     cx, cy = m.plate_centre
     radius = r * rng.uniform(0.15, 0.35)
     depth = body_depth(m) + radius
-    colour = np.asarray(PIPE_PAINTS[int(rng.integers(len(PIPE_PAINTS)))], float) * gain
+    colour = _pipe_paint(rng, gain)
     x = cx + r * rng.uniform(-0.3, 0.3)
     _cylinder(image, pose, (x, cy - r * rng.uniform(2, 8)), (x, cy + r * rng.uniform(2, 8)), radius, depth, colour,
               light, 0.3)
