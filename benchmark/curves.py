@@ -53,11 +53,15 @@ def run_curves(method: str | ImageMethod | PatchMethod = "vdn", data: str | Path
 
     With `runs_dir`, each perturbation's predictions.json and metrics.json go to runs_dir/<label>/.
     """
-    from pointer10k.groundtruth import load_split
+    from pointer10k.groundtruth import load_split, split_paths
 
     split = canonical_split(split)
     root = resolve_data(data)
     records, image_dir = load_split(root, split)
+    exported = load_export(split_paths(root, split)[0])
+    if exported is not None:
+        raise ValueError(f"{root} is already a perturbed set ({exported.perturbation.label}); curves perturb the "
+                         "source dataset, so give that as --data")
     if limit is not None:
         records = records[:limit]
     model = method if isinstance(method, (ImageMethod, PatchMethod)) else load_method(

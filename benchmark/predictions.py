@@ -218,6 +218,14 @@ def _unique(problems: Iterable[str]) -> list[str]:
     return list(dict.fromkeys(problems))
 
 
+def _finite(value: float) -> bool:
+    """A number that is a finite float; an integer literal too large for a float counts as not finite."""
+    try:
+        return math.isfinite(float(value))
+    except OverflowError:
+        return False
+
+
 def _semantic_problems(records: list[dict[str, Any]], image_ids: Collection[int] | None) -> list[str]:
     """What the schema cannot check: unknown image ids, NaN/inf, a zero direction."""
     known = None if image_ids is None else set(image_ids)
@@ -230,10 +238,14 @@ def _semantic_problems(records: list[dict[str, Any]], image_ids: Collection[int]
         for field in ("tip", "direction", "tail", "score"):
             value = r.get(field)
             numbers = value if isinstance(value, list) else [] if value is None else [value]
-            if not all(math.isfinite(v) for v in numbers):
-                problems.append(f"{where}: field {field!r}: {value} is not finite (NaN or inf)")
+            if not all(_finite(v) for v in numbers):
+                shown = str(value) if len(str(value)) <= 60 else str(value)[:57] + "…"
+                problems.append(f"{where}: field {field!r}: {shown} is not finite (NaN, inf or beyond float range)")
                 finite = False
         if not finite:
+            continue
+        if "tail" in r and not all(_finite(t - q) for t, q in zip(r["tip"], r["tail"])):
+            problems.append(f"{where}: field 'tail': tip − tail overflows, so the direction is not finite")
             continue
         if "direction" in r and r["direction"][0] == 0 and r["direction"][1] == 0:
             problems.append(f"{where}: field 'direction': zero vector has no direction")

@@ -86,7 +86,7 @@ def read_json(path: str | Path, error: type[Exception] = DatasetError) -> Any:
             return json.load(f)
     except FileNotFoundError:
         raise error(f"{path}: file not found") from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+    except (ValueError, RecursionError) as e:  # JSONDecodeError, bad UTF-8, an integer of > 4300 digits
         raise error(f"{path}: malformed JSON: {e}") from None
 
 
@@ -95,14 +95,22 @@ def load_coco(source: str | Path | Mapping[str, Any]) -> list[ImageRecord]:
     name = str(source) if not isinstance(source, Mapping) else "<dict>"
     coco = read_json(source) if not isinstance(source, Mapping) else source
     try:
-        images = {int(im["id"]): im for im in coco["images"]}
+        image_ids = [int(im["id"]) for im in coco["images"]]
         annotations = coco.get("annotations", [])
     except (KeyError, TypeError, ValueError) as e:
         raise DatasetError(f"{name}: not a COCO file ('images' list with ids required): {e}") from None
+    images = dict(zip(image_ids, coco["images"]))
+    if len(images) < len(image_ids):
+        twice = next(i for i in images if image_ids.count(i) > 1)
+        raise DatasetError(f"{name}: image id {twice} appears more than once in 'images'")
 
     meter_boxes: dict[int, dict[int, Box]] = {i: {} for i in images}
+    meter_image: dict[int, int] = {}  # meter id → the image it belongs to (meter ids are unique in a file)
     for m in coco.get("meters", []):
-        meter_boxes.setdefault(int(m["image_id"]), {})[int(m["id"])] = _box(m["bbox"], name, f"meter {m['id']}")
+        meter_id, image_id = int(m["id"]), int(m["image_id"])
+        if meter_image.setdefault(meter_id, image_id) != image_id:
+            raise DatasetError(f"{name}: meter {meter_id}: listed for images {meter_image[meter_id]} and {image_id}")
+        meter_boxes.setdefault(image_id, {})[meter_id] = _box(m["bbox"], name, f"meter {m['id']}")
 
     pointers: dict[int, list[Pointer]] = {}
     next_meter_id = max([mid for boxes in meter_boxes.values() for mid in boxes] + [0]) + 1
@@ -123,6 +131,9 @@ def load_coco(source: str | Path | Mapping[str, Any]) -> list[ImageRecord]:
                 meter_id, next_meter_id = next_meter_id, next_meter_id + 1
                 boxes[meter_id] = box
         meter_id = int(meter_id)
+        if meter_image.setdefault(meter_id, image_id) != image_id:
+            raise DatasetError(f"{name}: {where}: field 'meter_id' {meter_id} names a meter of image "
+                               f"{meter_image[meter_id]}, not of its image {image_id}")
         meter_boxes[image_id].setdefault(meter_id, box)
         pointers.setdefault(meter_id, []).append(
             Pointer(id=int(ann.get("id", k + 1)), meter_id=meter_id,

@@ -46,6 +46,8 @@ def test_curves_from_exported_sets_equal_the_in_process_curves(tiny, tmp_path):
     got, name = curves.curves_from_dir(sets)
     assert name == "darkest-pixel"
     pd.testing.assert_frame_equal(got, expected)
+    with pytest.raises(ValueError, match="already a perturbed set .*give that as --data"):
+        curves.run_curves(DarkestPixelMethod(96), sets / "scale_0.5", "test", perturbations=chosen, progress=False)
 
 
 def test_curves_cli_writes_the_csv_and_figures(tiny, tmp_path, capsys):

@@ -44,6 +44,28 @@ def test_errors_name_the_record(tmp_path):
         read_json(bad)
 
 
+def test_meter_ids_never_join_pointers_of_two_images():
+    images = [{"id": i, "file_name": f"{i}.jpg", "width": 99, "height": 99} for i in (1, 2)]
+    shared = {"images": images, "annotations": [_ann(1, 1, [10, 10], [20, 20], [0, 0, 50, 50], meter_id=1),
+                                                _ann(2, 2, [30, 30], [20, 20], [0, 0, 50, 50], meter_id=1)]}
+    with pytest.raises(DatasetError, match=r"annotation #1 \(id 2\): field 'meter_id' 1 names a meter of image 1"):
+        load_coco(shared)
+    listed = {"images": images, "annotations": [_ann(1, 2, [10, 10], [20, 20], [0, 0, 50, 50], meter_id=7)],
+              "meters": [{"id": 7, "image_id": 1, "bbox": [0, 0, 50, 50]}]}
+    with pytest.raises(DatasetError, match="field 'meter_id' 7 names a meter of image 1, not of its image 2"):
+        load_coco(listed)
+    twice = {"images": images, "annotations": [], "meters": [{"id": 7, "image_id": i, "bbox": [0, 0, 5, 5]}
+                                                             for i in (1, 2)]}
+    with pytest.raises(DatasetError, match="meter 7: listed for images 1 and 2"):
+        load_coco(twice)
+
+
+def test_duplicate_image_ids_are_an_error():
+    image = {"id": 3, "file_name": "a.jpg", "width": 9, "height": 9}
+    with pytest.raises(DatasetError, match="image id 3 appears more than once"):
+        load_coco({"images": [image, image], "annotations": []})
+
+
 def test_bom_is_tolerated(tmp_path):
     path = tmp_path / "bom.json"
     path.write_bytes(b"\xef\xbb\xbf" + json.dumps({"images": [], "annotations": []}).encode())

@@ -101,6 +101,8 @@ def test_vds_at_13_5_degrees_is_one_half():
     assert vds(np.array(unit(13.5)), np.array(unit(0))) == pytest.approx(0.5, abs=0.01)
     assert vds(np.array(unit(8.7)), np.array(unit(0))) == pytest.approx(0.75, abs=0.01)
     assert vds(np.array([5.0, 0.0]), np.array([0.1, 0.0])) == 1.0  # length does not matter
+    assert vds(np.array([1e308, 1e308]), np.array([10.0, 10.0])) == pytest.approx(1.0)  # nor overflow
+    assert vds(np.array([1e-300, 0.0]), np.array(unit(13.5))) == pytest.approx(0.5, abs=0.01)
 
 
 def test_only_the_top_20_detections_of_an_image_count():

@@ -111,6 +111,22 @@ def test_files_nan_literals_bom_and_malformed_json(tmp_path):
         load_predictions(tmp_path / "missing.json")
 
 
+def test_numbers_beyond_float_range_are_named_not_crashed(tmp_path):
+    path = tmp_path / "p.json"
+    path.write_text('[{"image_id": 17, "tip": [1%s, 1], "direction": [1, 0], "score": 1}]' % ("0" * 400))
+    with pytest.raises(PredictionError, match=r"record #0 \(image_id 17\): field 'tip': \[1000.*… is not finite"):
+        load_predictions(path)
+    path.write_text('[{"image_id": 17, "tip": [1%s, 1], "direction": [1, 0], "score": 1}]' % ("0" * 5000))
+    with pytest.raises(PredictionError, match=rf"{path}: malformed JSON"):
+        load_predictions(path)
+
+
+def test_tip_minus_tail_overflow_is_named():
+    record = {"image_id": 17, "tip": [1e308, 1.0], "tail": [-1e308, 1.0], "score": 1}
+    with pytest.raises(PredictionError, match=r"record #1 \(image_id 17\): field 'tail': tip − tail overflows"):
+        load_predictions([GOOD, record])
+
+
 def test_more_than_20_on_one_image_warns(caplog):
     with caplog.at_level(logging.WARNING, logger="benchmark.predictions"):
         load_predictions([GOOD] * 21)

@@ -14,8 +14,18 @@ from pointer10k.protocol import VDS_KAPPA
 from .oks import PointerEval
 
 
+def _unit(v: np.ndarray) -> np.ndarray:
+    length = np.hypot(v[..., 0], v[..., 1])[..., None]
+    return v / np.where(length > 0, length, 1.0)
+
+
 def included_angle(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Angle in [0, π] between 2-D vectors `a` and `b` (broadcasting); atan2 keeps it exact near 0 and π."""
+    """Angle in [0, π] between 2-D vectors `a` and `b` (broadcasting); atan2 keeps it exact near 0 and π.
+
+    Both are first scaled to unit length, so vectors of any finite length (1e-300 or 1e300) give the same
+    angle; a zero vector stays zero, and its angle to anything is 0 (a ground truth with tip = tail).
+    """
+    a, b = _unit(a), _unit(b)
     cross = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
     dot = a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1]
     return np.arctan2(np.abs(cross), dot)
