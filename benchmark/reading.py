@@ -326,6 +326,7 @@ def assign_boxes(image_boxes: Sequence[Box], template_boxes: Sequence[Box],
 STAGE_TRUE = "oracle"  # the true homography (--oracle-homography)
 STAGE_ECC = "ecc"      # dense intensity alignment (EccAligner), where keypoints failed
 STAGE_POLISHED = "+ecc"  # suffix: a keypoint homography polished by ECC
+STAGE_AFFINE = "-affine"  # suffix: an affine model fitted to a detector's matches (no homography was sure)
 
 
 @dataclass(frozen=True)
@@ -573,6 +574,22 @@ class EccAligner:
 
 
 @dataclass
+class KeypointFit:
+    """What one detector's sequential fit found: a sure model, or the weaker ones and why none is sure.
+
+    `weak`: physical models whose box IoU lies between the matcher's `min_box_iou` and `sure_box_iou`,
+    in the order found; `affine`: the affine fallback where it passed its checks; `rejected`: physical
+    models off the box (starts for the dense stage); `failure`: the reason to report if nothing is used.
+    """
+
+    failure: HomographyResult
+    sure: HomographyResult | None = None
+    weak: list[HomographyResult] = field(default_factory=list)
+    affine: HomographyResult | None = None
+    rejected: list[np.ndarray] = field(default_factory=list)
+
+
+@dataclass
 class HomographyMatcher:
     """Template patch → image patch homography: SIFT (then ORB) keypoints, Lowe's ratio test, MAGSAC++.
 
@@ -581,10 +598,15 @@ class HomographyMatcher:
     background never votes (Sec. III-A). Matching is guided: a template keypoint may only pair with
     image keypoints within `guide_radius` × patch size of where the box-to-box map puts it (None:
     unguided); the ratio test then runs among those. The robust fit (`ransac`: "magsac" for
-    cv2.USAC_MAGSAC, or "ransac") is sequential: a model that folds, mirrors or blows up the template
-    box, or whose view of the template meter fills the image box with an IoU below `min_box_iou`
-    (`box_agreement`), is set aside with its inliers and the rest tried again, `ransac_rounds` times;
-    if none holds, the meter is reported as degenerate rather than read. `refine` adds the dense stage
+    cv2.USAC_MAGSAC, or "ransac") is sequential: a model is set aside with its inliers and the rest
+    tried again, `ransac_rounds` times, until one is *sure*: a physical view (it does not fold, mirror
+    or blow up the template box) whose view of the template meter fills the image box with an IoU of
+    at least `sure_box_iou` (`box_agreement`; the true view scores ≈ 1). Where no detector gives a sure
+    model, an affine model fitted to a detector's matches (`affine`; small and distant meters show
+    little perspective, and 3 points pin an affine map where 4 are needed for a homography) is taken
+    if it holds `affine_min_inliers` inliers and an IoU of `affine_box_iou`; else the first physical
+    model with an IoU of at least `min_box_iou`; if none holds, the meter is reported as degenerate
+    rather than read. `refine` adds the dense stage
     (`ecc`, an EccAligner): "ecc" runs it where every keypoint detector failed, from the box-to-box map
     and from each model the keypoint fit set aside; "ecc+polish" also polishes keypoint homographies
     with it; "none" is keypoints only. A dense result passes the same checks plus ECC's correlation
@@ -602,6 +624,10 @@ class HomographyMatcher:
     guide_radius: float | None = 0.15
     contrast_threshold: float = 0.02
     min_box_iou: float = 0.6
+    sure_box_iou: float = 0.93
+    affine: bool = True
+    affine_box_iou: float = 0.9
+    affine_min_inliers: int = 8
     min_matches: int = 12
     min_inliers: int = 10
     box_margin: float = 0.05
@@ -669,7 +695,7 @@ class HomographyMatcher:
         stage (`refine`); the reason reported is the first detector's. A hashable `template_key` lets
         the template's keypoints be computed once and reused.
         """
-        first, set_aside = None, []
+        first, set_aside, affines, weaks = None, [], [], []
         seen_at = self.seen_at(image_box)
         for name, features, norm in self._extractors:
             if template_key is None:
@@ -679,28 +705,34 @@ class HomographyMatcher:
                 if key not in self._cache:
                     self._cache[key] = self._describe(features, template_image, template_box, seen_at)
                 described = self._cache[key]
-            result, rejected = self._match(described, self._describe(features, image, image_box), norm,
-                                           template_box, image_box)
-            if result.ok:
-                result = replace(result, stage=name)
-                if self.refine == "ecc+polish":
-                    polished = self._dense(template_image, template_box, image, image_box, [result.homography])
-                    if polished is not None:
-                        return replace(result, homography=polished.homography, stage=name + STAGE_POLISHED,
-                                       correlation=polished.correlation)
-                return result
-            first = first or result
-            set_aside += rejected
+            fit = self._match(described, self._describe(features, image, image_box), norm, template_box, image_box)
+            if fit.sure is not None:
+                return self._polished(replace(fit.sure, stage=name), template_image, template_box, image, image_box)
+            first = first or fit.failure
+            set_aside += fit.rejected
+            if fit.affine is not None:
+                affines.append(replace(fit.affine, stage=name + STAGE_AFFINE))
+            weaks += [replace(weak, stage=name) for weak in fit.weak]
+        # No detector was sure: an affine model that fills the box, else the first weaker homography.
+        fallback = (affines or weaks or [None])[0]
+        if fallback is not None:
+            return self._polished(fallback, template_image, template_box, image, image_box)
         if self.refine == "none":
             return first
         starts = self.ecc.starts(template_box, image_box) + set_aside
         dense = self._dense(template_image, template_box, image, image_box, starts)
         return first if dense is None else replace(dense, n_matches=first.n_matches, n_inliers=first.n_inliers)
 
-    def _acceptable(self, homography: np.ndarray, template_box: Box, image_box: Box) -> bool:
-        """A physical view (plausible_homography) whose template meter fills the image box (box_agreement)."""
-        return plausible_homography(homography, template_box, image_box, self.max_area_ratio) and \
-            box_agreement(homography, template_box, image_box) >= self.min_box_iou
+    def _polished(self, result: HomographyResult, template_image: np.ndarray, template_box: Box,
+                  image: np.ndarray, image_box: Box) -> HomographyResult:
+        """A keypoint result, polished by ECC where `refine` is "ecc+polish" and the polish passes the checks."""
+        if self.refine != "ecc+polish":
+            return result
+        polished = self._dense(template_image, template_box, image, image_box, [result.homography])
+        if polished is None:
+            return result
+        return replace(result, homography=polished.homography, stage=result.stage + STAGE_POLISHED,
+                       correlation=polished.correlation)
 
     def _dense(self, template_image: np.ndarray, template_box: Box, image: np.ndarray, image_box: Box,
                starts: Sequence[np.ndarray]) -> HomographyResult | None:
@@ -713,12 +745,11 @@ class HomographyMatcher:
                 return HomographyResult(homography, "", stage=STAGE_ECC, correlation=correlation)
         return None
 
-    def _match(self, template, image, norm: int, template_box: Box,
-               image_box: Box) -> tuple[HomographyResult, list[np.ndarray]]:
-        """The keypoint homography (or why there is none) and the models the sequential fit set aside."""
+    def _match(self, template, image, norm: int, template_box: Box, image_box: Box) -> KeypointFit:
+        """Guided matching, the ratio test and the sequential robust fit of one detector's keypoints."""
         (t_affine, t_pts, t_desc), (i_affine, i_pts, i_desc) = template, image
         if t_desc is None or i_desc is None or len(t_pts) < 2 or len(i_pts) < 2:
-            return HomographyResult(None, FEW_KEYPOINTS), []
+            return KeypointFit(HomographyResult(None, FEW_KEYPOINTS))
         distance = _descriptor_distances(t_desc, i_desc, norm)
         if self.guide_radius is not None:
             # The two boxes frame the same dial: a template keypoint may only match image keypoints near
@@ -733,33 +764,57 @@ class HomographyMatcher:
         keep = np.isfinite(best) & (best < self.ratio * second)
         n_good = int(keep.sum())
         if n_good < self.min_matches:
-            return HomographyResult(None, FEW_MATCHES, n_matches=n_good), []
+            return KeypointFit(HomographyResult(None, FEW_MATCHES, n_matches=n_good))
         src, dst = t_pts[keep], i_pts[order[keep, 0]]
-        result = HomographyResult(None, NO_HOMOGRAPHY, n_matches=n_good)
-        rejected: list[np.ndarray] = []
+        to_image = np.linalg.inv(_as_3x3(i_affine))
+
+        def in_image(h_patch: np.ndarray) -> np.ndarray:
+            full = to_image @ h_patch @ _as_3x3(t_affine)
+            return full / full[2, 2]
+
+        fit = KeypointFit(HomographyResult(None, NO_HOMOGRAPHY, n_matches=n_good))
         for _ in range(self.ransac_rounds):
-            # Sequential RANSAC: a rejected model's inliers are set aside and the rest tried again, since
-            # a dial's symmetric ticks can outvote the true view.
+            # Sequential RANSAC: a model that is not sure has its inliers set aside and the rest tried again,
+            # since a dial's symmetric ticks can outvote the true view.
             h_patch, inliers = cv2.findHomography(src, dst, ROBUST_ESTIMATORS[self.ransac], self.ransac_threshold)
             n_inliers = int(inliers.sum()) if inliers is not None else 0
             if h_patch is None or n_inliers < self.min_inliers:
-                return (result if result.reason == DEGENERATE_HOMOGRAPHY else HomographyResult(
-                    None, NO_HOMOGRAPHY, n_matches=n_good, n_inliers=n_inliers)), rejected
+                if fit.failure.reason == NO_HOMOGRAPHY:
+                    fit.failure = HomographyResult(None, NO_HOMOGRAPHY, n_matches=n_good, n_inliers=n_inliers)
+                break
             inlier = inliers.ravel() > 0
             refit, _ = cv2.findHomography(src[inlier], dst[inlier], 0)  # least squares on the inliers
-            if refit is not None:
-                h_patch = refit
-            full = np.linalg.inv(_as_3x3(i_affine)) @ h_patch @ _as_3x3(t_affine)
-            full = full / full[2, 2]
-            if self._acceptable(full, template_box, image_box):
-                return HomographyResult(full, "", n_matches=n_good, n_inliers=n_inliers), rejected
-            result = HomographyResult(None, DEGENERATE_HOMOGRAPHY, n_matches=n_good, n_inliers=n_inliers)
+            full = in_image(h_patch if refit is None else refit)
+            found = HomographyResult(full, "", n_matches=n_good, n_inliers=n_inliers)
+            agreement = box_agreement(full, template_box, image_box)
             if plausible_homography(full, template_box, image_box, self.max_area_ratio):
-                rejected.append(full)  # a physical view off the box: a start for the dense stage
+                if agreement >= self.sure_box_iou:
+                    fit.sure = found
+                    return fit
+                if agreement >= self.min_box_iou:
+                    fit.weak.append(found)
+                else:
+                    fit.rejected.append(full)  # a physical view off the box: a start for the dense stage
+            fit.failure = HomographyResult(None, DEGENERATE_HOMOGRAPHY, n_matches=n_good, n_inliers=n_inliers)
             src, dst = src[~inlier], dst[~inlier]
             if len(src) < self.min_matches:
                 break
-        return result, rejected
+        if self.affine:
+            fit.affine = self._affine(t_pts[keep], i_pts[order[keep, 0]], in_image, template_box, image_box)
+        return fit
+
+    def _affine(self, src: np.ndarray, dst: np.ndarray, in_image, template_box: Box,
+                image_box: Box) -> HomographyResult | None:
+        """An affine model of the matches (RANSAC, then refined on its inliers) if it passes the affine checks."""
+        model, inliers = cv2.estimateAffine2D(src, dst, method=cv2.RANSAC, ransacReprojThreshold=self.ransac_threshold,
+                                              maxIters=5000, confidence=0.999)
+        if model is None or int(inliers.sum()) < self.affine_min_inliers:
+            return None
+        full = in_image(_as_3x3(model))
+        if not plausible_homography(full, template_box, image_box, self.max_area_ratio) or \
+                box_agreement(full, template_box, image_box) < self.affine_box_iou:
+            return None
+        return HomographyResult(full, "", n_matches=len(src), n_inliers=int(inliers.sum()))
 
 
 def _iou(a: np.ndarray, b: np.ndarray) -> float:

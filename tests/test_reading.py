@@ -10,8 +10,8 @@ import pytest
 
 from benchmark.method import ImageMethod, PointerEstimate
 from benchmark.reading import (
-    DEGENERATE_HOMOGRAPHY, FEW_KEYPOINTS, NO_POINTER, NO_TEMPLATE, REFINEMENTS, STAGE_ECC, STAGE_TRUE, EccAligner,
-    HomographyMatcher, Scale, assign_boxes, beyond_error, box_agreement, eq2_value, fit_circle, load_templates,
+    DEGENERATE_HOMOGRAPHY, FEW_KEYPOINTS, NO_POINTER, NO_TEMPLATE, REFINEMENTS, STAGE_AFFINE, STAGE_ECC, STAGE_TRUE,
+    EccAligner, HomographyMatcher, HomographyResult, KeypointFit, Scale, assign_boxes, beyond_error, box_agreement, eq2_value, fit_circle, load_templates,
     nearest_dial, plausible_homography, project_points, read_pointer, read_split, reading_error, reading_metrics,
     scale_crossing, _affine_approximation, default_reading_dir,
 )
@@ -271,6 +271,49 @@ def test_ecc_starts_from_the_box_to_box_map_and_its_rotations():
         np.testing.assert_allclose(project_points(start, [(200.0, 200.0)]), [(145.0, 95.0)], atol=1e-9)
         (dx, dy), = project_points(start, [(380.0, 200.0)]) - [(145.0, 95.0)]
         assert np.degrees(np.arctan2(dy, dx)) == pytest.approx(15.0)
+
+
+def test_affine_fallback_fits_the_matches_and_must_fill_the_box():
+    affine = np.array([[0.21, 0.05, 40.0], [-0.03, 0.17, 25.0], [0.0, 0.0, 1.0]])  # a 75 px meter, rolled, foreshortened
+    rng = np.random.default_rng(5)
+    src = rng.uniform(20, 380, (40, 2))
+    dst = project_points(affine, src) + rng.normal(0, 0.3, (40, 2))
+    dst[:12] = rng.uniform(30, 110, (12, 2))  # 30 % outliers
+    t_box = (20.0, 20.0, 360.0, 360.0)
+    corners = project_points(affine, [(20, 20), (380, 20), (380, 380), (20, 380)])
+    box = (*corners.min(axis=0), *(corners.max(axis=0) - corners.min(axis=0)))
+    matcher = HomographyMatcher()
+    found = matcher._affine(src, dst, lambda h: h, t_box, box)
+    assert found is not None and found.n_inliers >= 28
+    error = np.hypot(*(project_points(found.homography, src[12:]) - project_points(affine, src[12:])).T)
+    assert error.max() < 1.0
+    shifted = (box[0] + 0.3 * box[2], box[1], box[2], box[3])  # the same model, but the box is elsewhere
+    assert matcher._affine(src, dst, lambda h: h, t_box, shifted) is None
+    assert HomographyMatcher(affine_min_inliers=40)._affine(src, dst, lambda h: h, t_box, box) is None
+
+
+@pytest.mark.parametrize("fits, stage", [
+    ({"sift": "weak", "orb": "sure"}, "orb"),           # a sure model of any detector comes first
+    ({"sift": "weak+affine", "orb": "weak"}, "sift" + STAGE_AFFINE),  # then an affine model that fills the box
+    ({"sift": "none", "orb": "weak"}, "orb"),           # then the first weaker homography
+    ({"sift": "none", "orb": "none"}, ""),              # else a failure (refine="none": no dense stage)
+])
+def test_a_sure_homography_beats_the_affine_fallback_which_beats_a_weak_one(monkeypatch, fits, stage):
+    def fit_of(kind, h):
+        ok = HomographyResult(h, n_inliers=20)
+        return KeypointFit(HomographyResult(None, DEGENERATE_HOMOGRAPHY), sure=ok if kind == "sure" else None,
+                           weak=[ok] if "weak" in kind else [], affine=ok if "affine" in kind else None)
+    matcher = HomographyMatcher(refine="none")
+    calls = iter(fits.items())
+
+    def stub(*args):
+        name, kind = next(calls)
+        return fit_of(kind, np.diag([1.0, 1.0, 1.0]) * (1 + len(name)))
+    monkeypatch.setattr(matcher, "_match", stub)
+    image = np.full((64, 64, 3), 128, np.uint8)
+    result = matcher.match(image, (0.0, 0.0, 64.0, 64.0), image, (0.0, 0.0, 64.0, 64.0))
+    assert result.stage == stage and result.ok == bool(stage)
+    assert result.ok or result.reason == DEGENERATE_HOMOGRAPHY
 
 
 def test_unknown_detector_is_refused():
