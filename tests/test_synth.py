@@ -144,6 +144,13 @@ def test_warped_pixels_match_projected_labels(seed):
         assert np.linalg.norm(centroid - expected) < 0.5, (seed, size, centroid, expected)
 
 
+def test_hard_flags_do_not_depend_on_an_earlier_call():
+    default = [t.hard for t in meter_types()]
+    meter_types(40)  # a smaller catalogue picks its own hard types
+    assert [t.hard for t in meter_types()] == default
+    assert sum(default) > 0 and not all(default)
+
+
 def test_image_labels_inside_boxes_and_frame():
     types = meter_types()
     for i in range(12):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
+from typing import Sequence
 
 import numpy as np
 
@@ -384,27 +385,19 @@ def make_type(type_id: int) -> MeterType:
     return replace(design, mount=mount, case_depth=depth, case_taper=taper)
 
 
-def _hard_ids(n_types: int) -> frozenset[int]:
+def _hard_ids(designs: Sequence[MeterType]) -> frozenset[int]:
     """The first HARD_TYPES_PER_FAMILY types of each family (by a fixed shuffle) are hard."""
-    order = np.random.default_rng([_TYPE_SEED, 1_000_000]).permutation(n_types)
+    order = np.random.default_rng([_TYPE_SEED, 1_000_000]).permutation(len(designs))
     picked: dict[str, list[int]] = {f: [] for f in FAMILIES}
     for t in order:
-        fam = make_type(int(t)).family
+        fam = designs[int(t)].family
         if len(picked[fam]) < HARD_TYPES_PER_FAMILY:
             picked[fam].append(int(t))
     return frozenset(i for ids in picked.values() for i in ids)
 
 
-_HARD = None
-
-
 def meter_types(n_types: int = N_TYPES) -> list[MeterType]:
-    """All default meter types with their hard flags."""
-    global _HARD
-    if _HARD is None or n_types != N_TYPES:
-        _HARD = _hard_ids(n_types)
-    out = []
-    for t in range(n_types):
-        m = make_type(t)
-        out.append(MeterType(**{**m.__dict__, "hard": t in _HARD}))
-    return out
+    """All default meter types with their hard flags (each design is made once)."""
+    designs = [make_type(t) for t in range(n_types)]
+    hard = _hard_ids(designs)
+    return [MeterType(**{**m.__dict__, "hard": t in hard}) for t, m in enumerate(designs)]
