@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 import dataclasses
+import importlib.util
 from functools import lru_cache
 from pathlib import Path
 
 import cv2
-import matplotlib
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
@@ -15,7 +15,9 @@ from .types import TEMPLATE_SIZE, DialSpec, MeterType, make_type, paint
 
 SHIFT = 4  # OpenCV sub-pixel bits
 _ONE = 1 << SHIFT
-_FONT_DIR = Path(matplotlib.get_data_path()) / "fonts" / "ttf"
+# The DejaVu fonts that ship with matplotlib (its `get_data_path()`), found without importing matplotlib,
+# which would cost every generator process 0.1–0.3 s.
+_FONT_DIR = Path(importlib.util.find_spec("matplotlib").origin).with_name("mpl-data") / "fonts" / "ttf"
 
 
 def cv_points(points) -> np.ndarray:
