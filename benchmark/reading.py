@@ -605,8 +605,9 @@ class HomographyMatcher:
     model, an affine model fitted to a detector's matches (`affine`; small and distant meters show
     little perspective, and 3 points pin an affine map where 4 are needed for a homography) is taken
     if it holds `affine_min_inliers` inliers and an IoU of `affine_box_iou`; else the first physical
-    model with an IoU of at least `min_box_iou`; if none holds, the meter is reported as degenerate
-    rather than read. `refine` adds the dense stage
+    model with an IoU of at least `min_box_iou`, unless the dense stage, started from it and from the
+    box, passes its checks; if none holds, the meter is reported as degenerate rather than read.
+    `refine` adds the dense stage
     (`ecc`, an EccAligner): "ecc" runs it where every keypoint detector failed, from the box-to-box map
     and from each model the keypoint fit set aside; "ecc+polish" also polishes keypoint homographies
     with it; "none" is keypoints only. A dense result passes the same checks plus ECC's correlation
@@ -713,10 +714,15 @@ class HomographyMatcher:
             if fit.affine is not None:
                 affines.append(replace(fit.affine, stage=name + STAGE_AFFINE))
             weaks += [replace(weak, stage=name) for weak in fit.weak]
-        # No detector was sure: an affine model that fills the box, else the first weaker homography.
-        fallback = (affines or weaks or [None])[0]
-        if fallback is not None:
-            return self._polished(fallback, template_image, template_box, image, image_box)
+        # No detector was sure: an affine model that fills the box, else the first weaker homography,
+        # which the dense stage (started from it and from the box) replaces where it passes its checks.
+        if affines:
+            return self._polished(affines[0], template_image, template_box, image, image_box)
+        if weaks:
+            weak = weaks[0]
+            dense = None if self.refine == "none" else self._dense(
+                template_image, template_box, image, image_box, [weak.homography] + self.ecc.starts(template_box, image_box))
+            return weak if dense is None else replace(dense, n_matches=weak.n_matches, n_inliers=weak.n_inliers)
         if self.refine == "none":
             return first
         starts = self.ecc.starts(template_box, image_box) + set_aside

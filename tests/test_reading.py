@@ -316,6 +316,22 @@ def test_a_sure_homography_beats_the_affine_fallback_which_beats_a_weak_one(monk
     assert result.ok or result.reason == DEGENERATE_HOMOGRAPHY
 
 
+@pytest.mark.parametrize("refine, stage", [("ecc", STAGE_ECC), ("none", "sift")])
+def test_a_weak_homography_gives_way_to_the_dense_stage_where_it_passes(monkeypatch, refine, stage):
+    template, t_box = _dial_template(), (20.0, 20.0, 360.0, 360.0)
+    image, truth, box = _small_blurred_view(0.22, seed=3, blur=2.5)
+    off = np.array([[1.0, 0.0, 0.08 * box[2]], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]) @ truth  # 8 % of the box aside
+    fits = iter([KeypointFit(HomographyResult(None, DEGENERATE_HOMOGRAPHY), weak=[HomographyResult(off, n_inliers=11)]),
+                 KeypointFit(HomographyResult(None, FEW_KEYPOINTS))])
+    matcher = HomographyMatcher(refine=refine)
+    monkeypatch.setattr(matcher, "_match", lambda *args: next(fits))
+    result = matcher.match(template, t_box, image, box)
+    assert result.ok and result.stage == stage
+    scale_points = _arc_scale(np.arange(11), centre=(200.0, 200.0), radius=150.0).points
+    error = np.hypot(*(project_points(result.homography, scale_points) - project_points(truth, scale_points)).T)
+    assert (error.max() < 0.02 * max(box[2:])) == (refine == "ecc"), error
+
+
 def test_unknown_detector_is_refused():
     with pytest.raises(ValueError, match="keypoint detector 'surf'"):
         HomographyMatcher(detector="surf")
