@@ -2,6 +2,7 @@
 
 import contextlib
 import io
+import logging
 import math
 
 import numpy as np
@@ -144,15 +145,17 @@ def test_degenerate_ground_truth_is_scored_and_warned(caplog):
     assert metrics["errors"]["tip_px_median"] == 0 and metrics["errors"]["tip_rel_median"] is None
 
 
-def test_detections_take_the_box_of_their_meter():
+def test_detections_take_the_box_of_their_meter(caplog):
     images = two_meter_image()
     predictions = [Prediction(7, (30.0, 30.0), (1.0, 0.0), 0.5, meter_id=2),  # named meter wins
                    Prediction(7, (30.0, 30.0), (1.0, 0.0), 0.5),              # inside the medium box
                    Prediction(7, (390.0, 120.0), (1.0, 0.0), 0.5),            # nearest: the large box
                    Prediction(7, (30.0, 30.0), (1.0, 0.0), 0.5, meter_id=99)]  # unknown meter: geometry
-    boxes = detection_boxes(images, predictions)
+    with caplog.at_level(logging.WARNING, logger="benchmark.metrics.oks"):
+        boxes = detection_boxes(images, predictions)
     np.testing.assert_array_equal(boxes, [[100, 100, 200, 150], [10, 10, 50, 50], [100, 100, 200, 150],
                                           [10, 10, 50, 50]])
+    assert "1 prediction(s) name a meter_id their image does not have (e.g. image 7, meter_id 99)" in caplog.text
 
 
 # --- pycocotools itself --------------------------------------------------------------------------

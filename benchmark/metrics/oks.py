@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import logging
 from typing import Iterator, Sequence
 
 import numpy as np
@@ -20,6 +21,8 @@ from pointer10k.groundtruth import ImageRecord
 from pointer10k.protocol import CATEGORY, CATEGORY_ID, MAX_DETS, OKS_SIGMA, STAT_KEYS
 
 from ..predictions import Prediction
+
+log = logging.getLogger(__name__)
 
 TIP_CATEGORY = {**CATEGORY, "keypoints": ["tip"], "skeleton": []}
 
@@ -128,9 +131,17 @@ def detection_boxes(images: Sequence[ImageRecord], predictions: Sequence[Predict
         out[lo:lo + 4096][has_meter] = box[has_meter, choice[has_meter]]
 
     named = {(im.id, m.id): m.bbox for im in images for m in im.meters}
+    unknown = []
     for k, p in enumerate(predictions):
-        if p.meter_id is not None and (p.image_id, p.meter_id) in named:
-            out[k] = named[p.image_id, p.meter_id]
+        if p.meter_id is not None:
+            if (p.image_id, p.meter_id) in named:
+                out[k] = named[p.image_id, p.meter_id]
+            else:
+                unknown.append(p)
+    if unknown:
+        log.warning("%d prediction(s) name a meter_id their image does not have (e.g. image %d, meter_id %d); "
+                    "their box comes from the tip's position instead", len(unknown), unknown[0].image_id,
+                    unknown[0].meter_id)
     return out
 
 
