@@ -609,7 +609,7 @@ class HomographyMatcher:
     box, passes its checks; if none holds, the meter is reported as degenerate rather than read.
     `refine` adds the dense stage
     (`ecc`, an EccAligner): "ecc" runs it where every keypoint detector failed, from the box-to-box map
-    and from each model the keypoint fit set aside; "ecc+polish" also polishes keypoint homographies
+    and from each model the keypoint fit set aside, and in place of a weak model where it passes; "ecc+polish" also polishes keypoint homographies
     with it; "none" is keypoints only. A dense result passes the same checks plus ECC's correlation
     threshold; where every stage fails, the first detector's reason is reported. Defaults were tuned on
     Pointer-Synth train and val meters (docs/sections/reading.md).
@@ -720,8 +720,9 @@ class HomographyMatcher:
             return self._polished(affines[0], template_image, template_box, image, image_box)
         if weaks:
             weak = weaks[0]
-            dense = None if self.refine == "none" else self._dense(
-                template_image, template_box, image, image_box, [weak.homography] + self.ecc.starts(template_box, image_box))
+            starts = [weak.homography] + self.ecc.starts(template_box, image_box)
+            dense = None if self.refine == "none" else self._dense(template_image, template_box, image, image_box,
+                                                                     starts)
             return weak if dense is None else replace(dense, n_matches=weak.n_matches, n_inliers=weak.n_inliers)
         if self.refine == "none":
             return first

@@ -11,9 +11,10 @@ import pytest
 from benchmark.method import ImageMethod, PointerEstimate
 from benchmark.reading import (
     DEGENERATE_HOMOGRAPHY, FEW_KEYPOINTS, NO_POINTER, NO_TEMPLATE, REFINEMENTS, STAGE_AFFINE, STAGE_ECC, STAGE_TRUE,
-    EccAligner, HomographyMatcher, HomographyResult, KeypointFit, Scale, assign_boxes, beyond_error, box_agreement, eq2_value, fit_circle, load_templates,
-    nearest_dial, plausible_homography, project_points, read_pointer, read_split, reading_error, reading_metrics,
-    scale_crossing, _affine_approximation, default_reading_dir,
+    EccAligner, HomographyMatcher, HomographyResult, KeypointFit, Scale, assign_boxes, beyond_error,
+    box_agreement, eq2_value, fit_circle, load_templates, nearest_dial, plausible_homography, project_points,
+    read_pointer, read_split, reading_error, reading_metrics, scale_crossing, _affine_approximation,
+    default_reading_dir,
 )
 from pointer10k.groundtruth import DatasetError
 
@@ -274,7 +275,7 @@ def test_ecc_starts_from_the_box_to_box_map_and_its_rotations():
 
 
 def test_affine_fallback_fits_the_matches_and_must_fill_the_box():
-    affine = np.array([[0.21, 0.05, 40.0], [-0.03, 0.17, 25.0], [0.0, 0.0, 1.0]])  # a 75 px meter, rolled, foreshortened
+    affine = np.array([[0.21, 0.05, 40.0], [-0.03, 0.17, 25.0], [0.0, 0.0, 1.0]])  # a 75 px meter, rolled
     rng = np.random.default_rng(5)
     src = rng.uniform(20, 380, (40, 2))
     dst = project_points(affine, src) + rng.normal(0, 0.3, (40, 2))
