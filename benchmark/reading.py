@@ -720,10 +720,12 @@ class HomographyMatcher:
             return self._polished(affines[0], template_image, template_box, image, image_box)
         if weaks:
             weak = weaks[0]
-            starts = [weak.homography] + self.ecc.starts(template_box, image_box)
-            dense = None if self.refine == "none" else self._dense(template_image, template_box, image, image_box,
-                                                                     starts)
-            return weak if dense is None else replace(dense, n_matches=weak.n_matches, n_inliers=weak.n_inliers)
+            if self.refine != "none":
+                starts = [weak.homography] + self.ecc.starts(template_box, image_box)
+                dense = self._dense(template_image, template_box, image, image_box, starts)
+                if dense is not None:
+                    return replace(dense, n_matches=weak.n_matches, n_inliers=weak.n_inliers)
+            return weak
         if self.refine == "none":
             return first
         starts = self.ecc.starts(template_box, image_box) + set_aside
@@ -772,7 +774,8 @@ class HomographyMatcher:
         n_good = int(keep.sum())
         if n_good < self.min_matches:
             return KeypointFit(HomographyResult(None, FEW_MATCHES, n_matches=n_good))
-        src, dst = t_pts[keep], i_pts[order[keep, 0]]
+        matched = t_pts[keep], i_pts[order[keep, 0]]
+        src, dst = matched
         to_image = np.linalg.inv(_as_3x3(i_affine))
 
         def in_image(h_patch: np.ndarray) -> np.ndarray:
@@ -807,7 +810,7 @@ class HomographyMatcher:
             if len(src) < self.min_matches:
                 break
         if self.affine:
-            fit.affine = self._affine(t_pts[keep], i_pts[order[keep, 0]], in_image, template_box, image_box)
+            fit.affine = self._affine(*matched, in_image, template_box, image_box)
         return fit
 
     def _affine(self, src: np.ndarray, dst: np.ndarray, in_image, template_box: Box,
