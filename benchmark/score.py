@@ -13,8 +13,8 @@ import sys
 from pathlib import Path
 from typing import Sequence
 
-from pointer10k.fileio import OutputExistsError
-from pointer10k.groundtruth import DatasetError, ImageRecord, load_coco, split_paths
+from pointer10k.fileio import OutputExistsError, check_output_path
+from pointer10k.groundtruth import DatasetError, load_coco, split_paths
 from pointer10k.protocol import canonical_split
 
 from .breakdown import GROUPINGS, breakdown, breakdown_table
@@ -57,12 +57,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     try:
         gt_path = args.gt if args.gt is not None else split_paths(args.data, args.split)[0]
-        images = _load_ground_truth(gt_path)
+        images = load_coco(gt_path)
         predictions = load_predictions(args.pred, image_ids={im.id for im in images})
         if args.gt is None and predictions.split not in (None, args.split):
             log.warning("%s was made for %s but is scored against %s", args.pred, predictions.split, args.split)
-        if args.out is not None and args.out.exists() and not args.force:
-            raise OutputExistsError(f"{args.out}: output already exists (use --force to replace it)")
+        if args.out is not None:
+            check_output_path(args.out, args.force, inputs=[args.pred, gt_path])  # before the scoring
         scored = predictions.predictions
         exported = load_export(gt_path)
         if exported is not None:  # an exported perturbed patch set: score in the source's original pixels
@@ -76,7 +76,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"error: {e}", file=sys.stderr)
         return 1
     if args.out is not None:  # before the table, so that a closed stdout (`| head`) loses nothing
-        save_metrics(args.out, metrics, force=args.force)
+        save_metrics(args.out, metrics, force=args.force, inputs=[args.pred, gt_path])
         log.info("wrote %s", args.out)
     try:
         sys.stdout.write(FORMATS[args.format](metrics_table(metrics)))
@@ -88,16 +88,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     except BrokenPipeError:  # output piped into e.g. `head`: stop quietly (Python docs' recipe)
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
     return 0
-
-
-def _load_ground_truth(path: Path) -> list[ImageRecord]:
-    """The ground-truth records; a file the reader trips over is reported as invalid input, naming it."""
-    try:
-        return load_coco(path)
-    except DatasetError:
-        raise
-    except (KeyError, TypeError, ValueError, AttributeError) as e:
-        raise DatasetError(f"{path}: not a COCO pointer file: {type(e).__name__}: {e}") from None
 
 
 if __name__ == "__main__":

@@ -16,6 +16,7 @@ from typing import Any, Sequence
 
 from . import __version__, coco, fileio, resize
 from . import split as splitting
+from .argtypes import positive_int
 from .groundtruth import DatasetError, ImageRecord, image_file_name, read_json
 from .parallel import thread_map
 from .protocol import HARD_TEST_FRACTION, MAX_IMAGE_WIDTH, PROTOCOL_VERSION, SPLITS
@@ -32,10 +33,9 @@ def build(via_files: Sequence[str | Path], images_dir: str | Path, out_root: str
     """Build a dataset at `out_root` from VIA files and their image folder; return the meta.json dict."""
     via_files = [Path(p) for p in via_files]
     images_dir, out_root = Path(images_dir), Path(out_root)
-    _refuse_sources_inside(out_root, [*via_files, images_dir])
     workers = workers or min(8, os.cpu_count() or 1)
 
-    with fileio.atomic_output_dir(out_root, force=force) as tmp:
+    with fileio.atomic_output_dir(out_root, force=force, inputs=[*via_files, images_dir]) as tmp:
         records, infos = coco.convert(via_files, images_dir, workers=workers, progress=progress)
         result = splitting.split(records, seed=seed, hard_fraction=hard_fraction, hard_types=hard_types)
         jobs: list[tuple[str, ImageRecord]] = [(s, r) for s in SPLITS for r in result.splits[s]]
@@ -98,15 +98,6 @@ def verify(root: str | Path) -> tuple[bool, str, str]:
     return actual == recorded, recorded, actual
 
 
-def _refuse_sources_inside(out_root: Path, sources: list[Path]) -> None:
-    """Replacing `out_root` must never delete an input: refuse an output folder that holds one."""
-    root = out_root.resolve()
-    for src in sources:
-        path = src.resolve()
-        if path == root or root in path.parents:
-            raise DatasetError(f"{out_root}: the output folder contains the input {src}; choose another --out")
-
-
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         "build", help="VIA files + images → a dataset in the DESIGN §2 layout",
@@ -118,7 +109,7 @@ def register(subparsers) -> None:
     p.add_argument("--out", required=True, metavar="ROOT", help="dataset folder to create")
     splitting.add_split_arguments(p)
     p.add_argument("--name", default=None, help="dataset name for meta.json (default: the folder name)")
-    p.add_argument("--workers", type=int, default=None, help="image writer threads (default: CPU count, ≤ 8)")
+    p.add_argument("--workers", type=positive_int, default=None, help="image writer threads (default: CPU count, ≤ 8)")
     p.add_argument("--force", action="store_true", help="replace an existing non-empty ROOT")
     p.set_defaults(func=_run_build)
 

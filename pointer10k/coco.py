@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
 from . import __version__, fileio, resize, via
+from .argtypes import positive_int
 from .groundtruth import DatasetError, ImageRecord, Meter, Pointer
 from .parallel import thread_map
 from .protocol import CATEGORY, CATEGORY_ID, PROTOCOL_VERSION
@@ -77,9 +78,9 @@ def from_records(records: Iterable[ImageRecord], description: str = "Pointer-10K
     }
 
 
-def write(coco: Mapping[str, Any], path: str | Path, force: bool = False) -> Path:
-    """Write a COCO dict atomically (refusing to replace an existing file unless `force`)."""
-    return fileio.atomic_write_json(path, coco, force=force)
+def write(coco: Mapping[str, Any], path: str | Path, force: bool = False, inputs: Iterable[str | Path] = ()) -> Path:
+    """Write a COCO dict atomically (refusing to replace an existing file unless `force`, or an input ever)."""
+    return fileio.atomic_write_json(path, coco, force=force, inputs=inputs)
 
 
 def probe_images(images_dir: str | Path, origins: Mapping[str, str], workers: int | None = None,
@@ -126,13 +127,13 @@ def register(subparsers) -> None:
     p.add_argument("--images", required=True, metavar="DIR", help="folder the VIA file names are relative to")
     p.add_argument("--out", required=True, metavar="ANN.json", help="COCO file to write")
     p.add_argument("--force", action="store_true", help="replace an existing output file")
-    p.add_argument("--workers", type=int, default=None, help="threads for reading the images")
+    p.add_argument("--workers", type=positive_int, default=None, help="threads for reading the images")
     p.set_defaults(func=_run_convert)
 
 
 def _run_convert(args) -> int:
     records, _ = convert(args.via, args.images, workers=args.workers, progress=not args.quiet)
-    write(from_records(records), args.out, force=args.force)
+    write(from_records(records), args.out, force=args.force, inputs=args.via)
     print(f"wrote {args.out}: {len(records)} images, {sum(len(r.meters) for r in records)} meters, "
           f"{sum(len(r.pointers) for r in records)} pointers")
     return 0

@@ -23,6 +23,42 @@ class OutputExistsError(FileExistsError):
     """The output already exists and `force` was not given."""
 
 
+class OutputPathError(OutputExistsError, ValueError):
+    """The output cannot be written at this path; both an OutputExistsError and a ValueError, so every CLI's
+    existing handler reports it as bad input."""
+
+
+class OutputHoldsInputError(OutputPathError):
+    """The output path is one of the command's inputs, or a folder that holds one: writing it would destroy it."""
+
+
+def refuse_inputs_inside(out: str | Path, inputs: Iterable[str | Path]) -> None:
+    """Writing `out` must never replace or delete an input: refuse an `out` that is an input or holds one."""
+    root = Path(out).resolve()
+    for src in inputs:
+        path = Path(src).resolve()
+        if path == root or root in path.parents:
+            raise OutputHoldsInputError(f"{out}: the output is or contains the input {src}; choose another output path")
+
+
+def check_output_path(path: str | Path, force: bool = False, inputs: Iterable[str | Path] = ()) -> None:
+    """Fail now, before any work, where writing `path` at the end would fail or destroy something.
+
+    Refused: an existing non-empty output without `force`, an output that is or holds an input, and a
+    path below a file or in a folder this process may not write to.
+    """
+    refuse_inputs_inside(path, inputs)
+    path = Path(path).absolute()
+    _refuse_existing(path, force)
+    ancestor = path.parent
+    while not ancestor.exists():
+        ancestor = ancestor.parent
+    if not ancestor.is_dir():
+        raise OutputPathError(f"{path}: cannot be created: {ancestor} is a file, not a folder")
+    if not os.access(ancestor, os.W_OK | os.X_OK):
+        raise OutputPathError(f"{path}: cannot be created: no permission to write in {ancestor}")
+
+
 def _refuse_existing(path: Path, force: bool) -> None:
     if force or not path.exists():
         return
@@ -49,12 +85,12 @@ def _remove_empty(folders: list[Path]) -> None:
             folder.rmdir()
 
 
-def atomic_write_bytes(path: str | Path, data: bytes, force: bool = False) -> Path:
-    """Write `data` to `path` through a temporary sibling file and a rename."""
-    path = Path(path)
+def atomic_write_bytes(path: str | Path, data: bytes, force: bool = False, inputs: Iterable[str | Path] = ()) -> Path:
+    """Write `data` to `path` through a temporary sibling file and a rename; `path` may not be one of `inputs`."""
+    path = Path(path).absolute()  # `Path("x").parent` is ".", but `Path(".").name` is "": work on absolute paths
     if path.is_dir():
         raise OutputExistsError(f"{path}: is a folder, expected a file path")
-    _refuse_existing(path, force)
+    check_output_path(path, force, inputs)
     created = _make_parents(path)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
@@ -79,8 +115,8 @@ def current_umask() -> int:
     return mask
 
 
-def atomic_write_text(path: str | Path, text: str, force: bool = False) -> Path:
-    return atomic_write_bytes(path, text.encode("utf-8"), force)
+def atomic_write_text(path: str | Path, text: str, force: bool = False, inputs: Iterable[str | Path] = ()) -> Path:
+    return atomic_write_bytes(path, text.encode("utf-8"), force, inputs)
 
 
 def json_bytes(obj: Any, indent: int | None = None) -> bytes:
@@ -88,19 +124,20 @@ def json_bytes(obj: Any, indent: int | None = None) -> bytes:
     return (json.dumps(obj, ensure_ascii=False, allow_nan=False, indent=indent) + "\n").encode("utf-8")
 
 
-def atomic_write_json(path: str | Path, obj: Any, force: bool = False, indent: int | None = None) -> Path:
-    return atomic_write_bytes(path, json_bytes(obj, indent), force)
+def atomic_write_json(path: str | Path, obj: Any, force: bool = False, indent: int | None = None,
+                      inputs: Iterable[str | Path] = ()) -> Path:
+    return atomic_write_bytes(path, json_bytes(obj, indent), force, inputs)
 
 
 @contextlib.contextmanager
-def atomic_output_dir(path: str | Path, force: bool = False) -> Iterator[Path]:
+def atomic_output_dir(path: str | Path, force: bool = False, inputs: Iterable[str | Path] = ()) -> Iterator[Path]:
     """Yield a temporary sibling folder to fill; on success it replaces `path`, on any failure it vanishes.
 
     A non-empty existing `path` is refused unless `force`; with `force` it is replaced only once the
-    new content is complete.
+    new content is complete. A `path` that is one of `inputs` or holds one is refused even with `force`.
     """
-    path = Path(path)
-    _refuse_existing(path, force)
+    check_output_path(path, force, inputs)
+    path = Path(path).absolute()
     created = _make_parents(path)
     tmp = Path(tempfile.mkdtemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp"))
     try:

@@ -8,6 +8,7 @@ public Pointer-10K files (without `meters`, `meter_id`, `meter_type`, `hard`, `s
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
@@ -86,42 +87,54 @@ def read_json(path: str | Path, error: type[Exception] = DatasetError) -> Any:
             return json.load(f)
     except FileNotFoundError:
         raise error(f"{path}: file not found") from None
+    except OSError as e:  # a folder, no permission
+        raise error(f"{path}: cannot read: {e.strerror or e}") from None
     except (ValueError, RecursionError) as e:  # JSONDecodeError, bad UTF-8, an integer of > 4300 digits
         raise error(f"{path}: malformed JSON: {e}") from None
 
 
 def load_coco(source: str | Path | Mapping[str, Any]) -> list[ImageRecord]:
-    """Parse a COCO pointer file (path or already-loaded dict) into image records, sorted by image id."""
+    """Parse a COCO pointer file (path or already-loaded dict) into image records, sorted by image id.
+
+    Every malformed record is a DatasetError naming the file, the record and the field.
+    """
     name = str(source) if not isinstance(source, Mapping) else "<dict>"
     coco = read_json(source) if not isinstance(source, Mapping) else source
-    try:
-        image_ids = [int(im["id"]) for im in coco["images"]]
-        annotations = coco.get("annotations", [])
-    except (KeyError, TypeError, ValueError) as e:
-        raise DatasetError(f"{name}: not a COCO file ('images' list with ids required): {e}") from None
-    images = dict(zip(image_ids, coco["images"]))
-    if len(images) < len(image_ids):
-        twice = next(i for i in images if image_ids.count(i) > 1)
-        raise DatasetError(f"{name}: image id {twice} appears more than once in 'images'")
+    if not isinstance(coco, Mapping) or not isinstance(coco.get("images"), list):
+        raise DatasetError(f"{name}: not a COCO file: expected an object with an 'images' list")
+    images: dict[int, Mapping[str, Any]] = {}
+    for k, im in enumerate(coco["images"]):
+        where = f"image #{k}"
+        image_id = _integer(_record(im, name, where).get("id"), name, where, "id")
+        if image_id in images:
+            raise DatasetError(f"{name}: image id {image_id} appears more than once in 'images'")
+        images[image_id] = im
 
     meter_boxes: dict[int, dict[int, Box]] = {i: {} for i in images}
     meter_image: dict[int, int] = {}  # meter id → the image it belongs to (meter ids are unique in a file)
-    for m in coco.get("meters", []):
-        meter_id, image_id = int(m["id"]), int(m["image_id"])
+    for k, m in enumerate(_list(coco, "meters", name)):
+        where = f"meter #{k} (id {m.get('id') if isinstance(m, Mapping) else '?'})"
+        _record(m, name, where)
+        meter_id, image_id = _integer(m.get("id"), name, where, "id"), _integer(m.get("image_id"), name, where,
+                                                                                 "image_id")
+        if image_id not in images:
+            raise DatasetError(f"{name}: {where}: field 'image_id' {image_id} is not in 'images'")
         if meter_image.setdefault(meter_id, image_id) != image_id:
             raise DatasetError(f"{name}: meter {meter_id}: listed for images {meter_image[meter_id]} and {image_id}")
-        meter_boxes.setdefault(image_id, {})[meter_id] = _box(m["bbox"], name, f"meter {m['id']}")
+        meter_boxes[image_id][meter_id] = _box(m.get("bbox"), name, where)
 
     pointers: dict[int, list[Pointer]] = {}
     next_meter_id = max([mid for boxes in meter_boxes.values() for mid in boxes] + [0]) + 1
-    for k, ann in enumerate(annotations):
-        where = f"annotation #{k} (id {ann.get('id')})"
-        image_id = int(ann.get("image_id", -1))
+    for k, ann in enumerate(_list(coco, "annotations", name)):
+        where = f"annotation #{k} (id {ann.get('id') if isinstance(ann, Mapping) else '?'})"
+        _record(ann, name, where)
+        image_id = _integer(ann.get("image_id"), name, where, "image_id")
         if image_id not in images:
             raise DatasetError(f"{name}: {where}: image_id {image_id} is not in 'images'")
         kp = ann.get("keypoints")
         if not isinstance(kp, list) or len(kp) != 9:
             raise DatasetError(f"{name}: {where}: field 'keypoints' must hold 9 numbers (tip, mid, tail)")
+        tip_x, tip_y, tail_x, tail_y = (_number(kp[i], name, where, "keypoints") for i in (0, 1, 6, 7))
         box = _box(ann.get("bbox"), name, where)
         meter_id = ann.get("meter_id")
         if meter_id is None:  # public Pointer-10K: the meter is the distinct box
@@ -130,29 +143,38 @@ def load_coco(source: str | Path | Mapping[str, Any]) -> list[ImageRecord]:
             if meter_id is None:
                 meter_id, next_meter_id = next_meter_id, next_meter_id + 1
                 boxes[meter_id] = box
-        meter_id = int(meter_id)
+        meter_id = _integer(meter_id, name, where, "meter_id")
         if meter_image.setdefault(meter_id, image_id) != image_id:
             raise DatasetError(f"{name}: {where}: field 'meter_id' {meter_id} names a meter of image "
                                f"{meter_image[meter_id]}, not of its image {image_id}")
         meter_boxes[image_id].setdefault(meter_id, box)
+        pointer_id = _integer(ann.get("id", k + 1), name, where, "id")
         pointers.setdefault(meter_id, []).append(
-            Pointer(id=int(ann.get("id", k + 1)), meter_id=meter_id,
-                    tip=(float(kp[0]), float(kp[1])), tail=(float(kp[6]), float(kp[7])))
-        )
+            Pointer(id=pointer_id, meter_id=meter_id, tip=(tip_x, tip_y), tail=(tail_x, tail_y)))
 
     records = []
     for image_id in sorted(images):
-        im = images[image_id]
+        im, where = images[image_id], f"image {image_id}"
         meters = tuple(
             Meter(id=mid, image_id=image_id, bbox=box, pointers=tuple(pointers.get(mid, ())))
             for mid, box in sorted(meter_boxes[image_id].items())
         )
         records.append(ImageRecord(
             id=image_id, file_name=str(im.get("file_name", image_file_name(image_id))),
-            width=int(im["width"]), height=int(im["height"]), meters=meters,
-            meter_type=im.get("meter_type"), hard=bool(im.get("hard", False)), source=im.get("source"),
+            width=_integer(im.get("width"), name, where, "width"), height=_integer(im.get("height"), name, where,
+                                                                                  "height"),
+            meters=meters, meter_type=im.get("meter_type"), hard=bool(im.get("hard", False)), source=im.get("source"),
         ))
     return records
+
+
+def first_images(records: list[ImageRecord], limit: int | None) -> list[ImageRecord]:
+    """The first `limit` records of a split (all of them for None); a limit below 1 is an error, not an empty run."""
+    if limit is None:
+        return records
+    if limit < 1:
+        raise ValueError(f"limit must be at least 1 image, got {limit}")
+    return records[:limit]
 
 
 def load_split(root: str | Path, split: str) -> tuple[list[ImageRecord], Path]:
@@ -161,7 +183,43 @@ def load_split(root: str | Path, split: str) -> tuple[list[ImageRecord], Path]:
     return load_coco(ann), images
 
 
+def _list(coco: Mapping[str, Any], key: str, name: str) -> list:
+    """An optional top-level list of the file (absent: empty)."""
+    value = coco.get(key, [])
+    if not isinstance(value, list):
+        raise DatasetError(f"{name}: field '{key}' must be a list, got {type(value).__name__}")
+    return value
+
+
+def _record(value: Any, name: str, where: str) -> Mapping[str, Any]:
+    if not isinstance(value, Mapping):
+        raise DatasetError(f"{name}: {where}: expected an object, got {type(value).__name__}")
+    return value
+
+
+def _integer(value: Any, name: str, where: str, field: str) -> int:
+    """A JSON integer (an integral number such as 3.0 is accepted too)."""
+    if isinstance(value, int) and not isinstance(value, bool):
+        return value
+    if isinstance(value, float) and value.is_integer():
+        return int(value)
+    got = "missing" if value is None else f"got {value!r}"
+    raise DatasetError(f"{name}: {where}: field '{field}' must be an integer ({got})")
+
+
+def _number(value: Any, name: str, where: str, field: str) -> float:
+    """A finite JSON number (an integer beyond float range is not one)."""
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        try:
+            number = float(value)
+        except OverflowError:
+            number = math.inf
+        if math.isfinite(number):
+            return number
+    raise DatasetError(f"{name}: {where}: field '{field}' must hold finite numbers, got {value!r:.40}")
+
+
 def _box(value: Any, name: str, where: str) -> Box:
     if not isinstance(value, (list, tuple)) or len(value) != 4:
         raise DatasetError(f"{name}: {where}: field 'bbox' must be [x, y, w, h]")
-    return tuple(float(v) for v in value)  # type: ignore[return-value]
+    return tuple(_number(v, name, where, "bbox") for v in value)  # type: ignore[return-value]

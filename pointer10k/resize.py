@@ -23,6 +23,14 @@ JPEG_QUALITY = 95
 _JPEG_FORMATS = ("JPEG", "MPO")  # MPO: camera JPEGs with extra embedded frames; the first frame is the image
 _EXIF_ORIENTATION = 0x0112
 _ROTATED = (5, 6, 7, 8)  # EXIF orientations that swap width and height
+# Pillow's names of the formats OpenCV's imdecode also reads (the build decodes with OpenCV).
+OPENCV_FORMATS = frozenset({"BMP", "DIB", "JPEG", "MPO", "JPEG2000", "PNG", "WEBP", "AVIF", "PPM", "PFM", "SUN",
+                            "TIFF", "GIF"})
+# Dataset images are the user's own files, not untrusted uploads: Pillow's decompression-bomb guard
+# (an error above 179 MP, so a 200 MP phone photo) is raised to OpenCV's own decoding limit of 2^30 pixels.
+OPENCV_MAX_PIXELS = 1 << 30
+if Image.MAX_IMAGE_PIXELS is not None and Image.MAX_IMAGE_PIXELS < OPENCV_MAX_PIXELS // 2:
+    Image.MAX_IMAGE_PIXELS = OPENCV_MAX_PIXELS // 2  # Pillow warns above this and refuses above twice it
 
 
 @dataclass(frozen=True)
@@ -44,8 +52,11 @@ def probe(path: str | Path) -> ImageInfo:
             width, height = im.size
             fmt = im.format or "?"
             orientation = int(im.getexif().get(_EXIF_ORIENTATION, 1) or 1)
-    except (UnidentifiedImageError, OSError, ValueError, SyntaxError) as e:
+    except (UnidentifiedImageError, OSError, ValueError, SyntaxError, Image.DecompressionBombError) as e:
         raise DatasetError(f"{path}: unreadable image: {e}") from None
+    if fmt not in OPENCV_FORMATS:
+        raise DatasetError(f"{path}: unreadable image: {fmt} is not a format OpenCV decodes "
+                           f"({', '.join(sorted(OPENCV_FORMATS))})")
     if orientation in _ROTATED:
         width, height = height, width
     return ImageInfo(path=path, width=width, height=height, format=fmt, orientation=orientation)
@@ -61,7 +72,7 @@ def check_decodes(path: str | Path) -> None:
         with Image.open(path) as im:
             im.draft("RGB", (max(1, im.width // 8), max(1, im.height // 8)))
             im.load()
-    except (OSError, ValueError, SyntaxError) as e:
+    except (OSError, ValueError, SyntaxError, Image.DecompressionBombError) as e:
         raise DatasetError(f"{path}: unreadable image: {e}") from None
 
 

@@ -14,6 +14,7 @@ import cv2
 import numpy as np
 
 from . import fileio
+from .argtypes import int_at_least, positive_int
 from .groundtruth import DatasetError, ImageRecord, Meter, load_split
 from .resize import scale_record
 
@@ -70,6 +71,10 @@ def draw_ground_truth(image_bgr: np.ndarray, meters: Iterable[Meter], thickness:
     return out
 
 
+CAPTION_HEIGHT = 18
+MIN_CELL = 2 * CAPTION_HEIGHT  # the caption strip takes at most half a cell
+
+
 def _cell(image: np.ndarray, record: ImageRecord, size: int, caption: str) -> np.ndarray:
     """Letterbox `image` into a `size` × `size` cell, draw its ground truth at cell scale, add a caption strip."""
     cell = np.full((size, size, 3), 32, np.uint8)
@@ -78,7 +83,7 @@ def _cell(image: np.ndarray, record: ImageRecord, size: int, caption: str) -> np
     x, y = (size - w) // 2, (size - h) // 2
     small = cv2.resize(image, (w, h), interpolation=cv2.INTER_AREA)
     cell[y:y + h, x:x + w] = draw_ground_truth(small, scale_record(record, w, h).meters, thickness=1)
-    cv2.rectangle(cell, (0, size - 18), (size - 1, size - 1), (0, 0, 0), -1)
+    cv2.rectangle(cell, (0, size - CAPTION_HEIGHT), (size - 1, size - 1), (0, 0, 0), -1)
     cv2.putText(cell, caption, (4, size - 5), cv2.FONT_HERSHEY_SIMPLEX, 0.42, (255, 255, 255), 1, cv2.LINE_AA)
     return cell
 
@@ -119,9 +124,10 @@ def register(subparsers) -> None:
                                           "one split and tile them into one PNG or JPEG.")
     p.add_argument("root", metavar="ROOT", help="dataset root (DESIGN §2 layout)")
     p.add_argument("--split", default="test", help="split (train/val/test or full name; default test)")
-    p.add_argument("--n", type=int, default=16, help="number of images (default 16)")
+    p.add_argument("--n", type=positive_int, default=16, help="number of images (default 16)")
     p.add_argument("--seed", type=int, default=0, help="sampling seed (default 0)")
-    p.add_argument("--cell", type=int, default=320, help="cell size in px (default 320)")
+    p.add_argument("--cell", type=int_at_least(MIN_CELL), default=320,
+                   help=f"cell size in px (default 320, at least {MIN_CELL})")
     p.add_argument("--out", required=True, metavar="grid.png", help="PNG or JPEG (by extension) to write")
     p.add_argument("--force", action="store_true", help="replace an existing output file")
     p.set_defaults(func=_run_show)

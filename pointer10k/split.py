@@ -4,8 +4,9 @@ Hard types: the candidates are the `hard_types` given, else the types whose imag
 else every type; a seeded search picks the subset whose image count is closest to
 hard_fraction × test ratio × N. All other groups (a type, or an untyped image on its own) are dealt
 largest first to the split furthest below its target, test's target being the non-hard count that
-makes the hard share exactly `hard_fraction`; single-group moves and swaps then pull the share
-inside the ±2-point band where the group sizes allow it. In the output, `hard` says whether the type was held out.
+makes the hard share exactly `hard_fraction`, capped so that test never takes more than 20 % of the
+images (7:2:1 comes first; hard types holding more than that make up test alone, with a warning);
+single-group moves and swaps then pull the share inside the ±2-point band where the group sizes allow it. In the output, `hard` says whether the type was held out.
 """
 
 from __future__ import annotations
@@ -27,6 +28,8 @@ log = logging.getLogger(__name__)
 TRAIN, VAL, TEST = SPLITS
 _SUBSET_TRIALS = 256
 _MAX_MOVES = 1000
+# The test split may grow past its 10 % to reach the hard share, but never past twice that: 7:2:1 comes first.
+MAX_TEST_SHARE = 2 * SPLIT_RATIOS["test_pointer"]
 
 
 @dataclass(frozen=True)
@@ -79,14 +82,21 @@ def split(records: Sequence[ImageRecord], seed: int = 0, hard_fraction: float = 
 
     rest = [k for k in groups if k not in hard]
     n_rest = n - n_hard
-    test_target = min(n_rest, n_hard * (1 - hard_fraction) / hard_fraction) if n_hard else SPLIT_RATIOS[TEST] * n
+    if n_hard > MAX_TEST_SHARE * n:
+        log.warning("the hard types %s hold %d of %d images, more than the %.0f%% a test split may take: test holds "
+                    "only them, and the split is not 7:2:1 (choose smaller ones with --hard-types, or pass "
+                    "--hard-fraction 0)", ", ".join(chosen), n_hard, n, 100 * MAX_TEST_SHARE)
+    cap = max(0.0, MAX_TEST_SHARE * n - n_hard)  # non-hard images test may take
+    test_target = min(n_hard * (1 - hard_fraction) / hard_fraction, cap) if n_hard else SPLIT_RATIOS[TEST] * n
     train_val = SPLIT_RATIOS[TRAIN] + SPLIT_RATIOS[VAL]
     targets = {TRAIN: (n_rest - test_target) * SPLIT_RATIOS[TRAIN] / train_val,
                VAL: (n_rest - test_target) * SPLIT_RATIOS[VAL] / train_val, TEST: test_target}
     assignment = _deal(rest, groups, targets, rng)
     if n_hard:
         lo = n_hard * (1 - hard_fraction - tolerance) / (hard_fraction + tolerance)
-        hi = n_hard * (1 - hard_fraction + tolerance) / (hard_fraction - tolerance)
+        hi = n_hard * (1 - hard_fraction + tolerance) / (hard_fraction - tolerance) if hard_fraction > tolerance else n
+        hi = min(hi, cap)  # the cap on test wins over the band
+        lo = min(lo, hi)
         _tune_test(assignment, groups, targets, lo, hi)
 
     out: dict[str, list[ImageRecord]] = {name: [] for name in SPLITS}
@@ -190,9 +200,10 @@ def _tune_test(assignment: dict[str, list[str]], groups: dict[str, list[ImageRec
             assignment[target].append(key)
 
 
-def write_split(result: SplitResult, out_dir: str | Path, force: bool = False) -> Path:
+def write_split(result: SplitResult, out_dir: str | Path, force: bool = False,
+                inputs: Sequence[str | Path] = ()) -> Path:
     """Write `ann_<split>.json` for each split plus `split.json` (the summary) into `out_dir`, atomically."""
-    with fileio.atomic_output_dir(out_dir, force=force) as tmp:
+    with fileio.atomic_output_dir(out_dir, force=force, inputs=inputs) as tmp:
         for name, rs in result.splits.items():
             fileio.atomic_write_json(tmp / f"ann_{name}.json", from_records(rs))
         fileio.atomic_write_json(tmp / "split.json", result.summary(), indent=2)
@@ -228,7 +239,7 @@ def register(subparsers) -> None:
 def _run_split(args) -> int:
     result = split(load_coco(args.ann), seed=args.seed, hard_fraction=args.hard_fraction,
                    hard_types=parse_types(args.hard_types))
-    write_split(result, args.out, force=args.force)
+    write_split(result, args.out, force=args.force, inputs=[args.ann])
     s = result.summary()
     counts = ", ".join(f"{name} {c['images']}" for name, c in s["counts"].items())
     print(f"wrote {args.out}: {counts} images; test hard share {100 * result.hard_share:.1f}% "

@@ -205,7 +205,7 @@ def _load_via3(origin: str, data: dict) -> list[LabelledImage]:
         fids = [str(f) for f in (view.get("fid_list") or [])]
         if len(fids) != 1:
             raise ViaError(f"{origin}: view {vid!r} shows {len(fids)} files; only one image per view is supported")
-        if fids[0] not in files or not isinstance(files[fids[0]].get("fname"), str):
+        if not isinstance(files.get(fids[0]), dict) or not isinstance(files[fids[0]].get("fname"), str):
             raise ViaError(f"{origin}: view {vid!r}: file {fids[0]!r} is not in 'file' or has no 'fname'")
         view_file[vid] = files[fids[0]]["fname"]
 
@@ -219,9 +219,13 @@ def _load_via3(origin: str, data: dict) -> list[LabelledImage]:
         ctx = f"{origin}: image '{image}': metadata {mid!r}"
         if m.get("z"):
             raise ViaError(f"{ctx}: temporal (video/audio) annotations are not supported")
+        if not isinstance(m.get("av") or {}, dict):
+            raise ViaError(f"{ctx}: field 'av' must be an object of attribute values")
         av = {names.get(str(k), str(k)): _value(v, options.get(str(k), {}), checkbox.get(str(k), False))
               for k, v in (m.get("av") or {}).items()}
         xy = m.get("xy") or []
+        if not isinstance(xy, list):
+            raise ViaError(f"{ctx}: field 'xy' must be a list: [shape code, coordinates…]")
         if not xy:  # no spatial extent: file-level attributes
             file_attributes[vid].update(av)
             continue
@@ -250,9 +254,10 @@ def _assemble(origin: str, image: str, regions: list[_Region], file_attributes: 
     file_name = _safe_name(origin, image)
     ctx = f"{origin}: image '{image}'"
     boxes: list[tuple[Box, str]] = []
-    pointers: list[LabelledPointer] = []
+    pointers: list[tuple[int, LabelledPointer]] = []  # (index of its first region, pointer): ids follow the file
     pairs: dict[str, dict[str, list[tuple[Point, str]]]] = {}
-    for r in regions:
+    first_region: dict[str, int] = {}
+    for k, r in enumerate(regions):
         here = f"{ctx}: {r.where}"
         if r.shape == "rect":
             (x, y), (w, h) = r.points
@@ -265,7 +270,7 @@ def _assemble(origin: str, image: str, regions: list[_Region], file_attributes: 
                 points.pop()  # a closed polygon repeats its first point; the tail is the last distinct one
             if len(points) < 2:
                 raise ViaError(f"{here}: a pointer needs at least 2 points (tip first, tail last), got {len(points)}")
-            pointers.append(_pointer(points[0], points[-1], r.where, here))
+            pointers.append((k, _pointer(points[0], points[-1], r.where, here)))
         elif r.shape == "point":
             role = r.attributes.get(KEYPOINT_ATTRIBUTE, "").strip().lower()
             if role not in KEYPOINT_ROLES:
@@ -276,6 +281,7 @@ def _assemble(origin: str, image: str, regions: list[_Region], file_attributes: 
                 raise ViaError(f"{here}: a point region needs region attribute '{POINTER_ATTRIBUTE}' "
                                "(an id shared by the tip and the tail of one pointer)")
             pairs.setdefault(pid, {"tip": [], "tail": []})[role].append((r.points[0], r.where))
+            first_region.setdefault(pid, k)
         else:
             raise ViaError(f"{here}: unsupported shape '{r.shape}': a meter is a rect, a pointer a polyline, "
                            "polygon, line or a tip/tail pair of points")
@@ -286,12 +292,12 @@ def _assemble(origin: str, image: str, regions: list[_Region], file_attributes: 
                            f"got {len(roles['tip'])} tip and {len(roles['tail'])} tail")
         (tip, tip_where), (tail, tail_where) = roles["tip"][0], roles["tail"][0]
         where = f"pointer '{pid}' ({tip_where}, {tail_where})"
-        pointers.append(_pointer(tip, tail, where, f"{ctx}: {where}"))
+        pointers.append((first_region[pid], _pointer(tip, tail, where, f"{ctx}: {where}")))
 
     if pointers and not boxes:
         raise ViaError(f"{ctx}: image has {len(pointers)} pointer(s) but no meter box (rect region)")
     owned: list[list[LabelledPointer]] = [[] for _ in boxes]
-    for p in pointers:
+    for _, p in sorted(pointers, key=lambda kp: kp[0]):
         inside = [i for i, (b, _) in enumerate(boxes)
                   if b[0] <= p.tip[0] <= b[0] + b[2] and b[1] <= p.tip[1] <= b[1] + b[3]]
         if not inside:

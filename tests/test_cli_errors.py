@@ -10,6 +10,7 @@ import pytest
 from tooling_helpers import VIA2_PROJECT, via2_project, write_images, write_json
 
 from pointer10k.cli import build_parser, main
+from pointer10k.protocol import SPLITS
 
 A_KEY = "a.jpg1234"
 
@@ -119,3 +120,28 @@ def test_module_entry_point_reports_errors_with_exit_code_2(tmp_path):
                           str(tmp_path), "--out", str(tmp_path / "a.json")], capture_output=True, text=True)
     assert run.returncode == 2
     assert f"error: {missing}: file not found" in run.stderr
+
+
+def test_force_never_lets_an_output_replace_its_own_input(images, tmp_path, capsys):
+    via = tmp_path / "project.json"
+    via.write_bytes(VIA2_PROJECT.read_bytes())
+    ann = tmp_path / "ann.json"
+    assert main(["convert", "--via", str(via), "--images", str(images), "--out", str(ann)]) == 0
+    converted = ann.read_bytes()
+    assert main(["convert", "--via", str(via), "--images", str(images), "--out", str(via), "--force"]) == 2
+    assert "is or contains the input" in capsys.readouterr().err
+    assert via.read_bytes() == VIA2_PROJECT.read_bytes()
+    assert main(["split", "--ann", str(ann), "--out", str(tmp_path), "--force"]) == 2
+    assert "is or contains the input" in capsys.readouterr().err
+    assert ann.read_bytes() == converted and via.is_file()
+
+
+def test_the_current_folder_can_be_the_output(images, tmp_path, monkeypatch):
+    ann = tmp_path / "ann.json"
+    assert main(["convert", "--via", str(VIA2_PROJECT), "--images", str(images), "--out", str(ann)]) == 0
+    here = tmp_path / "here"
+    here.mkdir()
+    monkeypatch.chdir(here)
+    assert main(["split", "--ann", str(ann), "--out", "."]) == 0
+    assert sorted(p.name for p in here.iterdir()) == [*sorted(f"ann_{s}.json" for s in SPLITS), "split.json"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ann.json", "here"]

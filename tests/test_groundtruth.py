@@ -76,3 +76,54 @@ def test_split_aliases():
     assert canonical_split("test") == "test_pointer"
     with pytest.raises(ValueError, match="unknown split"):
         canonical_split("dev")
+
+
+def _one_image_file():
+    return {"images": [{"id": 1, "file_name": "a.jpg", "width": 99, "height": 99}],
+            "annotations": [_ann(1, 1, [10, 10], [20, 20], [0, 0, 50, 50], meter_id=3)],
+            "meters": [{"id": 3, "image_id": 1, "bbox": [0, 0, 50, 50]}]}
+
+
+def _set(path, value):
+    def change(coco):
+        *parents, last = path
+        target = coco
+        for key in parents:
+            target = target[key]
+        if value is KeyError:
+            del target[last]
+        else:
+            target[last] = value
+    return change
+
+
+MALFORMED = {
+    "image without width": (_set(["images", 0, "width"], KeyError), "image 1: field 'width' must be an integer"),
+    "meter without bbox": (_set(["meters", 0, "bbox"], KeyError), r"meter #0 \(id 3\): field 'bbox'"),
+    "annotation not an object": (_set(["annotations", 0], 5), "annotation #0 .*expected an object, got int"),
+    "annotations null": (_set(["annotations"], None), "field 'annotations' must be a list"),
+    "keypoint null": (_set(["annotations", 0, "keypoints", 0], None), "field 'keypoints' must hold finite numbers"),
+    "keypoint text": (_set(["annotations", 0, "keypoints", 1], "x"), "field 'keypoints' must hold finite numbers"),
+    "keypoint NaN": (_set(["annotations", 0, "keypoints", 6], float("nan")), "field 'keypoints'"),
+    "keypoint beyond float": (_set(["annotations", 0, "keypoints", 7], 10 ** 400), "field 'keypoints'"),
+    "image id text": (_set(["annotations", 0, "image_id"], "one"), "field 'image_id' must be an integer"),
+    "meter of no image": (_set(["meters", 0, "image_id"], 7), "meter #0 .*field 'image_id' 7 is not in 'images'"),
+    "images not a list": (_set(["images"], {}), "not a COCO file"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(MALFORMED))
+def test_malformed_records_are_errors_naming_file_record_and_field(case, tmp_path):
+    change, message = MALFORMED[case]
+    coco = _one_image_file()
+    load_coco(coco)  # valid before the change
+    change(coco)
+    path = tmp_path / "ann.json"
+    path.write_text(json.dumps(coco))
+    with pytest.raises(DatasetError, match=f"ann.json: .*{message}"):
+        load_coco(path)
+
+
+def test_a_folder_given_as_the_file_is_an_error_naming_it(tmp_path):
+    with pytest.raises(DatasetError, match=f"{tmp_path}: cannot read"):
+        read_json(tmp_path)

@@ -97,3 +97,21 @@ def test_truncated_jpeg_is_unreadable(tmp_path):
     assert resize.probe(tmp_path / "cut.jpg").width == 160
     with pytest.raises(DatasetError, match="cut.jpg: unreadable image"):
         resize.check_decodes(tmp_path / "cut.jpg")
+
+
+def test_a_200_megapixel_photo_is_probed_not_refused_as_a_decompression_bomb(tmp_path):
+    ok, data = cv2.imencode(".jpg", np.zeros((8, 8, 3), np.uint8))
+    data = bytearray(data.tobytes())
+    sof = data.index(b"\xff\xc0")  # baseline SOF0: length (2 bytes), precision (1), height (2), width (2)
+    data[sof + 5:sof + 9] = (12240).to_bytes(2, "big") + (16320).to_bytes(2, "big")
+    path = tmp_path / "phone.jpg"
+    path.write_bytes(bytes(data))
+    info = resize.probe(path)
+    assert (info.width, info.height) == (16320, 12240)
+
+
+def test_a_format_pillow_reads_but_opencv_does_not_is_refused_at_probe(tmp_path):
+    path = tmp_path / "x.tga"
+    Image.fromarray(np.zeros((8, 8, 3), np.uint8)).save(path)
+    with pytest.raises(DatasetError, match="TGA is not a format OpenCV decodes"):
+        resize.probe(path)

@@ -109,7 +109,7 @@ def test_nan_literal_and_bad_ground_truth_exit_2(tmp_path, capsys):
     assert exit_.value.code == 2 and "unknown split 'dev'" in capsys.readouterr().err
     gt.write_text(json.dumps({"images": [{"id": 1}]}))  # no width/height
     assert main(["--pred", str(pred), "--gt", str(gt)]) == 2
-    assert f"{gt}: not a COCO pointer file" in capsys.readouterr().err
+    assert f"{gt}: image 1: field 'width' must be an integer" in capsys.readouterr().err
 
 
 def test_split_mismatch_is_warned(tmp_path, caplog):

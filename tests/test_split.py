@@ -100,6 +100,30 @@ def test_tiny_dataset_keeps_every_split_non_empty():
     assert [r.meter_type for r in result.splits[TEST]] == ["c"]
 
 
+def _typed(sizes: dict[str, tuple[int, bool]]) -> list[ImageRecord]:
+    """`count` images of each named type, flagged hard or not."""
+    kinds = [(t, hard) for t, (count, hard) in sizes.items() for _ in range(count)]
+    return [ImageRecord(id=i, file_name=f"{i}.jpg", width=10, height=10, meters=(), meter_type=t, hard=hard)
+            for i, (t, hard) in enumerate(kinds, start=1)]
+
+
+@pytest.mark.parametrize("hard_fraction", [0.01, 0.02])
+def test_a_hard_fraction_within_the_tolerance_keeps_test_near_its_share(hard_fraction):
+    records = _typed({f"t{j:02d}": (5, False) for j in range(60)})
+    result = splitting.split(records, seed=0, hard_fraction=hard_fraction)
+    sizes = {s: len(result.splits[s]) for s in SPLITS}
+    assert 0 < sizes[TEST] <= splitting.MAX_TEST_SHARE * len(records)
+    assert sizes[TRAIN] > 2 * sizes[VAL] > 0
+
+
+def test_hard_types_too_big_for_test_make_it_alone_and_leave_train_and_val_their_images(caplog):
+    records = _typed({"big": (100, True), **{f"t{j:02d}": (5, False) for j in range(20)}})
+    result = splitting.split(records, seed=0)
+    assert {r.meter_type for r in result.splits[TEST]} == {"big"}
+    assert len(result.splits[TRAIN]) + len(result.splits[VAL]) == 100 and result.splits[VAL]
+    assert "not 7:2:1" in caplog.text
+
+
 def test_write_split_writes_three_coco_files_and_a_summary(tmp_path):
     result = splitting.split(RECORDS[:400], seed=0)
     splitting.write_split(result, tmp_path / "out")

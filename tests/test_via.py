@@ -149,3 +149,22 @@ def test_checkbox_attributes_map_option_ids(tmp_path):
     v3["metadata"]["1_fa"]["av"]["1"] = "m"
     a = next(im for im in via.load(write_json(tmp_path / "v3.json", v3)) if im.file_name == "a.jpg")
     assert a.meter_type == "manometer"
+
+
+def test_pointers_are_numbered_in_region_order_whatever_their_shape(tmp_path):
+    regions = [RECT, _point(20, 20, keypoint="tip", pointer="p"), _point(50, 50, keypoint="tail", pointer="p"),
+               _line([80, 50], [30, 50])]
+    (image,) = via.load(write_json(tmp_path / "v2.json", _with_regions(regions)))
+    assert [p.tip for p in image.meters[0].pointers] == [(20.0, 20.0), (80.0, 30.0)]
+
+
+@pytest.mark.parametrize("change, message", [
+    (lambda p: p["file"].update({"1": "a.jpg"}), "file '1' is not in 'file' or has no 'fname'"),
+    (lambda p: p["metadata"]["1_p2"].update(xy=5), "metadata '1_p2': field 'xy' must be a list"),
+    (lambda p: p["metadata"]["1_p2"].update(av=["x"]), "metadata '1_p2': field 'av' must be an object"),
+])
+def test_via3_values_of_the_wrong_type_are_errors_naming_the_record(tmp_path, change, message):
+    project = json.loads(VIA3_PROJECT.read_text())
+    change(project)
+    with pytest.raises(via.ViaError, match=message):
+        via.load(write_json(tmp_path / "v3.json", project))

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import time
 
+from ..argtypes import positive_int
 from .generate import DEFAULT_IMAGES, make_synthetic, synthesize
 
 
@@ -15,7 +16,7 @@ def register(subparsers) -> None:
                     "scale points, readings, true tails, template → image homographies); with --templates also "
                     "DIR/templates/ (each type's frontal template, for benchmark.read).")
     _common(p, "DIR", "output folder to create")
-    p.add_argument("--images", type=int, required=True, metavar="N", help="number of images")
+    p.add_argument("--images", type=positive_int, required=True, metavar="N", help="number of images")
     p.add_argument("--templates", action="store_true",
                    help="also write templates/ (make-synthetic always does; benchmark.read needs them)")
     p.set_defaults(func=_run_synth)
@@ -24,7 +25,7 @@ def register(subparsers) -> None:
         description="Synthesize Pointer-Synth images, then build them like real data (VIA → COCO, 7:2:1 split "
                     "with held-out hard types, ≤1280 px) into ROOT, with extras.json and templates/ alongside.")
     _common(q, "ROOT", "dataset folder to create")
-    q.add_argument("--images", type=int, default=DEFAULT_IMAGES, metavar="N",
+    q.add_argument("--images", type=positive_int, default=DEFAULT_IMAGES, metavar="N",
                    help=f"number of images (default {DEFAULT_IMAGES}, like Pointer-10K)")
     q.set_defaults(func=_run_make)
 
@@ -34,7 +35,7 @@ def _common(p, metavar: str, help_out: str) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed (default 0); same seed and arguments, same bytes")
     p.add_argument("--types", default=None, metavar="T,...",
                    help="meter families (round, square, window, dual, water), type ids or names (default: all)")
-    p.add_argument("--workers", type=int, default=None, help="worker processes (default: CPU count)")
+    p.add_argument("--workers", type=positive_int, default=None, help="worker processes (default: CPU count)")
     p.add_argument("--force", action="store_true", help="replace an existing non-empty output folder")
 
 

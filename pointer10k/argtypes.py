@@ -1,0 +1,23 @@
+"""argparse value types shared by the suite's commands, so that a bad number is a usage error, not a silent run."""
+
+from __future__ import annotations
+
+import argparse
+from typing import Callable
+
+
+def int_at_least(minimum: int) -> Callable[[str], int]:
+    """An argparse type: an integer ≥ `minimum`."""
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"must be at least {minimum}, got {value}")
+        return value
+    parse.__name__ = f"integer ≥ {minimum}"  # argparse names the type in its messages
+    return parse
+
+
+positive_int = int_at_least(1)  # image counts, limits, sizes, workers
