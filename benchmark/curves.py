@@ -17,7 +17,8 @@ from typing import Sequence
 import pandas as pd
 
 from pointer10k import fileio
-from pointer10k.groundtruth import DatasetError, load_coco
+from pointer10k.argtypes import positive_int
+from pointer10k.groundtruth import DatasetError, first_images, load_coco
 from pointer10k.protocol import canonical_split
 
 from .allocator import keep_freed_memory
@@ -62,8 +63,7 @@ def run_curves(method: str | ImageMethod | PatchMethod = "vdn", data: str | Path
     if exported is not None:
         raise ValueError(f"{root} is already a perturbed set ({exported.perturbation.label}); curves perturb the "
                          "source dataset, so give that as --data")
-    if limit is not None:
-        records = records[:limit]
+    records = first_images(records, limit)
     model = method if isinstance(method, (ImageMethod, PatchMethod)) else load_method(
         method, method_options, checkpoint=checkpoint, device=device, batch_size=batch_size)
     name = getattr(model, "name", type(model).__name__)
@@ -191,7 +191,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--split", default="test", help="train, val or test (default test)")
     parser.add_argument("--checkpoint", type=Path, help="model weights (vdn)")
     add_method_option_argument(parser)
-    parser.add_argument("--limit", type=int, help="only the first N images of the split")
+    parser.add_argument("--limit", type=positive_int, help="only the first N images of the split")
     parser.add_argument("--batch-size", type=int, default=DEFAULT_BATCH_SIZE)
     parser.add_argument("--device", help="cpu or cuda")
     parser.add_argument("--out", type=Path, help="output folder (default results/curves-<method>)")
@@ -207,9 +207,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     slug = "from-dir" if args.from_dir else args.method.replace(":", "-").replace(".", "-")
     out = args.out or Path("results") / f"curves-{slug}"
     try:
-        if out.exists() and any(out.iterdir()) and not args.force:
-            raise FileExistsError(f"{out} exists; use --force to replace it or --out to choose another folder")
-        with fileio.atomic_output_dir(out, force=args.force) as tmp:
+        inputs = [p for p in (args.data, args.from_dir, args.checkpoint) if p is not None]
+        with fileio.atomic_output_dir(out, force=args.force, inputs=inputs) as tmp:
             if args.from_dir:
                 df, name = curves_from_dir(args.from_dir, args.predictions)
             else:

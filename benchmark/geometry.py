@@ -7,6 +7,7 @@ OpenCV's pixel-centre convention internally, so a point and the pixels under it 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import cv2
@@ -25,6 +26,7 @@ def patch_affine(bbox: Box, size: int, scale: float = 1.0) -> np.ndarray:
     The patch is the square of side PATCH_SCALE·max(w, h) centred on the box; `scale` then
     magnifies its content about the patch centre (the scale perturbation: s > 1 crops, s < 1 pads).
     """
+    _check_size(size)
     x, y, w, h = bbox
     side = PATCH_SCALE * max(w, h)
     if side <= 0:
@@ -32,6 +34,12 @@ def patch_affine(bbox: Box, size: int, scale: float = 1.0) -> np.ndarray:
     k = scale * size / side
     cx, cy = x + w / 2.0, y + h / 2.0
     return np.array([[k, 0.0, size / 2.0 - k * cx], [0.0, k, size / 2.0 - k * cy]])
+
+
+def _check_size(size: int) -> None:
+    """A patch side must be a positive integer (OpenCV reads a (0, 0) output size as "the source's size")."""
+    if isinstance(size, bool) or not isinstance(size, (int, np.integer)) or size < 1:
+        raise ValueError(f"patch size must be a positive integer, got {size!r}")
 
 
 def invert_affine(affine: np.ndarray) -> np.ndarray:
@@ -69,6 +77,7 @@ def to_opencv(affine: np.ndarray) -> np.ndarray:
 
 def warp_patch(image: np.ndarray, affine: np.ndarray, size: int) -> np.ndarray:
     """Warp `image` into a `size`×`size` patch with `affine`; outside the image is zero."""
+    _check_size(size)
     return cv2.warpAffine(image, to_opencv(affine), (size, size), flags=cv2.INTER_LINEAR,
                           borderMode=cv2.BORDER_CONSTANT, borderValue=0)
 
@@ -119,6 +128,8 @@ class Perturbation:
     def __post_init__(self):
         if self.kind not in self.KINDS:
             raise ValueError(f"unknown perturbation {self.kind!r}: expected scale=S, mask_tip=G or mask_tail=G")
+        if not math.isfinite(self.value):
+            raise ValueError(f"perturbation {self.kind}: the value must be a finite number, got {self.value}")
         if self.kind == "scale" and not self.value > 0:
             raise ValueError(f"scale factor must be positive, got {self.value}")
         if self.kind.startswith("mask") and not self.value >= 0:

@@ -24,7 +24,9 @@ import numpy as np
 from tqdm import tqdm
 
 from pointer10k import fileio
-from pointer10k.groundtruth import DatasetError, ImageRecord, load_coco, load_split, read_json, split_paths
+from pointer10k.argtypes import positive_int
+from pointer10k.groundtruth import (DatasetError, ImageRecord, first_images, load_coco, load_split, read_json,
+                                    split_paths)
 from pointer10k.protocol import CATEGORY, CATEGORY_ID, PROTOCOL_VERSION, canonical_split
 
 from .geometry import Perturbation
@@ -92,12 +94,11 @@ def export(data: str | Path, split: str, perturbation: Perturbation | str, out: 
     records, image_dir = load_split(data, split)
     if load_export(split_paths(data, split)[0]) is not None:
         raise DatasetError(f"{data}: split {split} is already an exported perturbed set; export from the source dataset")
-    if limit is not None:
-        records = records[:limit]
+    records = first_images(records, limit)
     box = identity_box(size)
 
     images, meters, annotations, origins = [], [], [], []
-    with fileio.atomic_output_dir(out, force=force) as tmp:
+    with fileio.atomic_output_dir(out, force=force, inputs=[data]) as tmp:
         patch_dir = Path(tmp) / "images" / split
         patch_dir.mkdir(parents=True)
         n_meters = sum(len(r.meters) for r in records)
@@ -244,9 +245,9 @@ def build_parser() -> argparse.ArgumentParser:
     ex.add_argument("--data", required=True, type=Path, help="source dataset root (DESIGN §2 layout)")
     ex.add_argument("--split", default="test", help="train, val or test (default test)")
     ex.add_argument("--out", required=True, type=Path, help="output dataset root (must not exist unless --force)")
-    ex.add_argument("--size", type=int, default=DEFAULT_PATCH_SIZE,
+    ex.add_argument("--size", type=positive_int, default=DEFAULT_PATCH_SIZE,
                     help=f"patch side in pixels: the input size of the methods to run (default {DEFAULT_PATCH_SIZE})")
-    ex.add_argument("--limit", type=int, help="only the first N images of the split")
+    ex.add_argument("--limit", type=positive_int, help="only the first N images of the split")
     ex.add_argument("--force", action="store_true", help="replace an existing output folder")
     ex.add_argument("--quiet", action="store_true", help="no progress bar")
     return parser

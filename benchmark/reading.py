@@ -27,7 +27,7 @@ from tqdm import tqdm
 
 from benchmark.geometry import apply_affine, patch_affine, warp_patch
 from pointer10k.protocol import PATCH_SCALE
-from pointer10k.groundtruth import DatasetError, ImageRecord, load_split, read_json
+from pointer10k.groundtruth import DatasetError, ImageRecord, first_images, load_split, read_json
 
 log = logging.getLogger(__name__)
 
@@ -58,6 +58,33 @@ CIRCLE_TOLERANCE = 0.01
 # Scales, Eq. 1 and Eq. 2
 
 
+def first_crossing(points: np.ndarray) -> tuple[int, int] | None:
+    """The first pair (i, j) of segments of the polyline `points` that cross or run over each other, else None.
+
+    A real scale never does; a polyline through points ordered by mislabelled values does. Segments that
+    only touch at an end (neighbours, or the two ends of a full-circle scale) do not count.
+    """
+    p = np.asarray(points, dtype=np.float64)
+    eps = 1e-9 * max(float(np.ptp(p, axis=0).max()), 1.0) ** 2
+
+    def cross(o, a, b) -> float:
+        return float((a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0]))
+
+    for i in range(len(p) - 1):
+        a, b = p[i], p[i + 1]
+        for j in range(i + 1, len(p) - 1):
+            c, d = p[j], p[j + 1]
+            d1, d2, d3, d4 = cross(a, b, c), cross(a, b, d), cross(c, d, a), cross(c, d, b)
+            if max(abs(d1), abs(d2)) <= eps:  # collinear: do they overlap over a length?
+                u = (b - a) / max(float(np.hypot(*(b - a))), 1e-12)
+                lo, hi = sorted((float(u @ (c - a)), float(u @ (d - a))))
+                if min(hi, float(u @ (b - a))) - max(lo, 0.0) > 1e-9 * max(float(np.hypot(*(b - a))), 1.0):
+                    return i, j
+            elif j > i + 1 and d1 * d2 < -eps * eps and d3 * d4 < -eps * eps:
+                return i, j
+    return None
+
+
 @dataclass(frozen=True)
 class Scale:
     """One dial's scale: e ≥ 2 points in order along the scale and their strictly monotonic values."""
@@ -77,6 +104,12 @@ class Scale:
         steps = np.diff(vals)
         if not ((steps > 0).all() or (steps < 0).all()):
             raise ValueError(f"scale {self.name!r}: values must be strictly monotonic along the scale")
+        crossing = first_crossing(pts)
+        if crossing is not None:
+            i, j = crossing
+            raise ValueError(f"scale {self.name!r}: in value order the scale runs back over itself (segment "
+                             f"{vals[i]:g}–{vals[i + 1]:g} meets {vals[j]:g}–{vals[j + 1]:g}): a point's value is "
+                             "probably mislabelled")
         object.__setattr__(self, "points", pts)
         object.__setattr__(self, "values", vals)
 
@@ -958,17 +991,20 @@ def _via2_entries(path: Path, metadata: Any) -> Iterable[tuple[str, dict, list]]
             raise DatasetError(f"{path}: entry {key!r}: field 'filename' is missing")
         image = entry["filename"]
         regions = []
-        for k, r in enumerate(entry.get("regions") or []):
-            shape = (r.get("shape_attributes") or {}) if isinstance(r, dict) else {}
-            where = f"image '{image}': region #{k} ({shape.get('name', '?')})"
+        for k, r in enumerate(_typed(entry.get("regions") or [], list, path, f"image '{image}'", "regions")):
+            where = f"image '{image}': region #{k}"
+            r = _typed(r, dict, path, where, "(the region)")
+            shape = _typed(r.get("shape_attributes") or {}, dict, path, where, "shape_attributes")
+            attributes = _typed(r.get("region_attributes") or {}, dict, path, where, "region_attributes")
+            where = f"{where} ({shape.get('name', '?')})"
             if shape.get("name") == "rect":
                 coords = [shape.get(f) for f in ("x", "y", "width", "height")]
             elif shape.get("name") == "point":
                 coords = [shape.get("cx"), shape.get("cy")]
             else:
                 continue  # pointers or other shapes in a template project are not part of the template
-            regions.append((where, shape["name"], coords, r.get("region_attributes") or {}))
-        yield image, entry.get("file_attributes") or {}, regions
+            regions.append((where, shape["name"], coords, attributes))
+        yield image, _typed(entry.get("file_attributes") or {}, dict, path, f"image '{image}'", "file_attributes"), regions
 
 
 def _via3_entries(path: Path, data: dict) -> Iterable[tuple[str, dict, list]]:
@@ -980,20 +1016,30 @@ def _via3_entries(path: Path, data: dict) -> Iterable[tuple[str, dict, list]]:
         raise DatasetError(f"{path}: malformed VIA 3 project: 'attribute', 'file' and 'view' must be objects "
                            f"and each view must show a file ({e!r})") from None
     entries: dict[str, tuple[dict, list]] = {v: ({}, []) for v in view_image}
-    for mid, m in data["metadata"].items():
+    for mid, m in _typed(data.get("metadata") or {}, dict, path, "the project", "metadata").items():
+        where = f"metadata {mid!r}"
+        m = _typed(m, dict, path, where, "(the entry)")
         vid = str(m.get("vid"))
         if vid not in entries:
-            raise DatasetError(f"{path}: metadata {mid!r}: view {vid!r} is not in 'view'")
-        attributes = {names.get(str(k), str(k)): v for k, v in (m.get("av") or {}).items()}
-        xy = m.get("xy") or []
+            raise DatasetError(f"{path}: {where}: view {vid!r} is not in 'view'")
+        attributes = {names.get(str(k), str(k)): v for k, v in _typed(m.get("av") or {}, dict, path, where, "av").items()}
+        xy = _typed(m.get("xy") or [], list, path, where, "xy")
         if not xy:
             entries[vid][0].update(attributes)
-        elif xy[0] in _VIA3_SHAPES:
+        elif isinstance(xy[0], (int, str)) and xy[0] in _VIA3_SHAPES:
             shape = _VIA3_SHAPES[xy[0]]
             entries[vid][1].append((f"image '{view_image[vid]}': metadata {mid!r} ({shape})", shape, list(xy[1:]),
                                     attributes))
     for vid, image in view_image.items():
         yield image, *entries[vid]
+
+
+def _typed(value: Any, kind: type, path: Path, where: str, field: str) -> Any:
+    """`value` if it is a `kind` (dict or list), else a DatasetError naming the file, the record and the field."""
+    if not isinstance(value, kind):
+        expected = "an object" if kind is dict else "a list"
+        raise DatasetError(f"{path}: {where}: field {field} must be {expected}, got {type(value).__name__}")
+    return value
 
 
 def _box_gap(box: Box, point: Point) -> float:
@@ -1014,7 +1060,7 @@ def _number(value: Any, ctx: str, field: str) -> float:
 
 def _dial_order(name: str) -> tuple:
     """Dials named 0, 1, 2 … in numeric order (Pointer-Synth's dial indices), other names after, by name."""
-    return (0, int(name), "") if name.isdigit() else (1, 0, name)
+    return (0, int(name), "") if name.isdecimal() else (1, 0, name)
 
 
 def _template(path: Path, image: str, file_attributes: Mapping, regions: list) -> Template:
@@ -1114,7 +1160,8 @@ def load_truth(root: str | Path, records: Sequence[ImageRecord]) -> dict[tuple[i
     entries = extras.get("images") if isinstance(extras, dict) else extras
     if not isinstance(entries, list):
         raise DatasetError(f"{extras_path}: expected a list of image entries (or an object with 'images')")
-    by_id = {int(e["image_id"]): e for e in entries if isinstance(e, dict) and "image_id" in e}
+    by_id = {int(_number(e["image_id"], f"{extras_path}: entry #{k}", "image_id")): e
+             for k, e in enumerate(entries) if isinstance(e, dict) and "image_id" in e}
     if not by_id:  # extras written before the build: join through meta.json's source file names
         by_name = {str(e.get("file_name")): e for e in entries if isinstance(e, dict)}
         sources = read_json(meta_path).get("source_files") or {}
@@ -1129,30 +1176,43 @@ def load_truth(root: str | Path, records: Sequence[ImageRecord]) -> dict[tuple[i
         meters = entry.get("meters") or []
         if len(meters) != len(record.meters):
             raise DatasetError(f"{ctx}: {len(meters)} meters in the extras, {len(record.meters)} in the annotations")
-        sx = record.width / float(entry.get("width", record.width))
-        sy = record.height / float(entry.get("height", record.height))
-        scale = np.diag([sx, sy, 1.0])
+        sx = record.width / _number(entry.get("width", record.width), ctx, "width")
+        sy = record.height / _number(entry.get("height", record.height), ctx, "height")
         for k, (meter, extra) in enumerate(zip(record.meters, meters)):
             where = f"{ctx}: meter #{k}"
-            bbox = np.asarray(extra["bbox"], dtype=np.float64) * [sx, sy, sx, sy]
-            if np.abs(bbox - meter.bbox).max() > _JOIN_TOLERANCE * max(1.0, sx, sy):
-                raise DatasetError(f"{where}: box {bbox.round(2).tolist()} does not match annotation box {meter.bbox}")
-            labelled = []
-            for d, dial in enumerate(extra.get("dials") or []):
-                for q in dial.get("pointers") or []:
-                    if q.get("visible", q.get("tail") is not None):
-                        labelled.append((d, float(q["reading"]), np.asarray(q["tip"], dtype=np.float64) * [sx, sy]))
-            pointers = []
-            for p in meter.pointers:
-                dist = [np.hypot(*(tip - p.tip)) for _, _, tip in labelled]
-                if not dist or min(dist) > _JOIN_TOLERANCE * max(1.0, sx, sy):
-                    raise DatasetError(f"{where}: pointer {p.id} (tip {p.tip}) has no true reading in the extras")
-                d, value, _ = labelled[int(np.argmin(dist))]
-                pointers.append(TruePointer(p.id, d, value, p.tip, p.tail))
-            h = scale @ np.asarray(extra["homography"], dtype=np.float64)
-            truth[(record.id, meter.id)] = TrueMeter(record.id, meter.id, meter.bbox, str(extra["meter_type"]),
-                                                      h / h[2, 2], tuple(pointers))
+            try:
+                truth[(record.id, meter.id)] = _true_meter(record.id, meter, extra, sx, sy, where)
+            except DatasetError:
+                raise
+            except (KeyError, TypeError, ValueError, IndexError, AttributeError) as e:
+                field = f"field {e} is missing" if isinstance(e, KeyError) else f"{type(e).__name__}: {e}"
+                raise DatasetError(f"{where}: malformed extras entry: {field}") from None
     return truth
+
+
+def _true_meter(image_id: int, meter, extra: Mapping[str, Any], sx: float, sy: float, where: str) -> TrueMeter:
+    """One meter's truth from its extras entry, in the annotated image's pixels."""
+    bbox = np.asarray(extra["bbox"], dtype=np.float64) * [sx, sy, sx, sy]
+    if np.abs(bbox - meter.bbox).max() > _JOIN_TOLERANCE * max(1.0, sx, sy):
+        raise DatasetError(f"{where}: box {bbox.round(2).tolist()} does not match annotation box {meter.bbox}")
+    labelled = []
+    for d, dial in enumerate(extra.get("dials") or []):
+        for q in dial.get("pointers") or []:
+            if q.get("visible", q.get("tail") is not None):
+                labelled.append((d, _number(q["reading"], f"{where}: dial {d}", "reading"),
+                                 np.asarray(q["tip"], dtype=np.float64) * [sx, sy]))
+    pointers = []
+    for p in meter.pointers:
+        dist = [np.hypot(*(tip - p.tip)) for _, _, tip in labelled]
+        if not dist or min(dist) > _JOIN_TOLERANCE * max(1.0, sx, sy):
+            raise DatasetError(f"{where}: pointer {p.id} (tip {p.tip}) has no true reading in the extras")
+        d, value, _ = labelled[int(np.argmin(dist))]
+        pointers.append(TruePointer(p.id, d, value, p.tip, p.tail))
+    h = np.asarray(extra["homography"], dtype=np.float64)
+    if h.shape != (3, 3) or not np.isfinite(h).all() or h[2, 2] == 0:
+        raise DatasetError(f"{where}: field 'homography' must be a finite 3 × 3 matrix with h33 ≠ 0")
+    h = np.diag([sx, sy, 1.0]) @ h
+    return TrueMeter(image_id, meter.id, meter.bbox, str(extra["meter_type"]), h / h[2, 2], tuple(pointers))
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -1327,8 +1387,7 @@ def read_split(root: str | Path, split: str = "test", method=None, *, oracle_poi
         raise ValueError(f"interpolation {interpolation!r}: expected one of {', '.join(INTERPOLATIONS)}")
     root = Path(root)
     records, image_dir = load_split(root, split)
-    if limit is not None:
-        records = records[:limit]
+    records = first_images(records, limit)
     truth = load_truth(root, records)
     templates = load_templates(root / TEMPLATES_DIR) if templates is None else templates
     if not oracle_homography and matcher is None:
@@ -1451,9 +1510,8 @@ def run_reading(method: str | None = None, data: str | Path | None = None, split
     short = split.replace("_pointer", "")
     out_dir = Path(out) if out is not None else default_reading_dir(label, short, oracle_homography, interpolation,
                                                                   detector, refine)
-    if out_dir.exists() and any(out_dir.iterdir()) and not force:
-        raise FileExistsError(f"{out_dir} exists; use --force to replace it or --out to choose another folder")
     root = resolve_data(data)
+    fileio.check_output_path(out_dir, force, inputs=[root])  # before the readings, not after them
     model = None if oracle_pointers else load_method(method, method_options, checkpoint=checkpoint, device=device,
                                                      batch_size=batch_size)
     matcher = None if oracle_homography else HomographyMatcher(detector=detector, refine=refine)
@@ -1472,7 +1530,7 @@ def run_reading(method: str | None = None, data: str | Path | None = None, split
                     "by angle between consecutive scale points on the fitted scale circle, in the template frame "
                     "(Eq. 2 on the chord where the points are not concyclic)"),
     }
-    with fileio.atomic_output_dir(out_dir, force=force) as tmp:
+    with fileio.atomic_output_dir(out_dir, force=force, inputs=[root]) as tmp:
         rows.to_csv(Path(tmp) / "readings.csv", index=False, float_format="%.6g")
         fileio.atomic_write_json(Path(tmp) / "reading_metrics.json", metrics, indent=2)
     log.info("wrote %s", out_dir)

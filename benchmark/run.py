@@ -8,9 +8,11 @@ import sys
 from pathlib import Path
 from typing import Sequence
 
+from pointer10k.argtypes import positive_int
 from pointer10k.groundtruth import DatasetError
 
 from .allocator import keep_freed_memory
+from .geometry import Perturbation
 from .method import add_method_option_argument, parse_method_options
 from .runner import DEFAULT_BATCH_SIZE, run, table_two_line
 
@@ -29,7 +31,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--checkpoint", type=Path, help="model weights for methods that take them (vdn)")
     add_method_option_argument(parser)
     parser.add_argument("--perturb", metavar="KIND=V", help="scale=0.5, mask_tip=5 or mask_tail=11 (DESIGN §7)")
-    parser.add_argument("--limit", type=int, help="only the first N images of the split")
+    parser.add_argument("--limit", type=positive_int, help="only the first N images of the split")
     parser.add_argument("--batch-size", type=int, default=DEFAULT_BATCH_SIZE,
                         help=f"patches per method call (default {DEFAULT_BATCH_SIZE})")
     parser.add_argument("--device", help="cpu or cuda (methods that use torch)")
@@ -49,10 +51,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.WARNING if args.quiet else logging.INFO, format="%(message)s")
     keep_freed_memory()  # every method timed under the same allocator (benchmark.allocator)
-    if args.submit and (args.limit or args.perturb):
-        print("error: --submit needs a full, unperturbed run (no --limit, no --perturb)", file=sys.stderr)
-        return 2
     try:
+        if args.submit and (args.limit or Perturbation.parse(args.perturb).kind != "none"):
+            print("error: --submit needs a full, unperturbed run (no --limit, no --perturb)", file=sys.stderr)
+            return 2
         result = run(args.method, args.data, args.split, checkpoint=args.checkpoint, perturb=args.perturb,
                      limit=args.limit, batch_size=args.batch_size, device=args.device, out=args.out,
                      visualize=args.visualize, force=args.force, progress=not args.quiet,

@@ -20,11 +20,11 @@ import pandas as pd
 from tqdm import tqdm
 
 from pointer10k import fileio
-from pointer10k.groundtruth import ImageRecord, load_split, split_paths
+from pointer10k.groundtruth import ImageRecord, first_images, load_split, split_paths
 from pointer10k.protocol import SPLIT_ALIASES, canonical_split
 
 from .geometry import Perturbation
-from .method import BUILTIN_METHODS, ImageMethod, MeterBox, PatchMethod, load_method
+from .method import BUILTIN_METHODS, ImageMethod, MeterBox, PatchMethod, PointerEstimate, load_method
 from .patches import (
     MeterPatch, batched, identity_box, iter_image_patches, meter_patch, read_image, stack, to_original,
 )
@@ -93,7 +93,7 @@ def _predict_patches(method, records, image_dir, perturbation, batch_size, keep,
         if len(answers) != len(batch):
             raise ValueError(f"method {method.name}: predict_patches returned {len(answers)} lists for {len(batch)} patches")
         for patch, estimates in zip(batch, answers):
-            predictions += to_original(estimates, patch.affine, patch.image_id, patch.meter_id)
+            predictions += to_original(_checked(method, estimates), patch.affine, patch.image_id, patch.meter_id)
             if (patch.image_id, patch.meter_id) in keep:
                 kept[(patch.image_id, patch.meter_id)] = patch
         bar.update(len(batch))
@@ -105,11 +105,21 @@ def _predict_patches(method, records, image_dir, perturbation, batch_size, keep,
     return Inference(predictions, clock, "patches", time.perf_counter() - started, kept)
 
 
+def _checked(method, estimates) -> list[PointerEstimate]:
+    """A method's answer for one patch or image: a list of PointerEstimates, or a ValueError naming the method."""
+    estimates = list(estimates)
+    wrong = next((e for e in estimates if not isinstance(e, PointerEstimate)), None)
+    if wrong is not None:
+        raise ValueError(f"method {method.name}: returned a {type(wrong).__name__} ({wrong!r:.60}) where a "
+                         "benchmark.method.PointerEstimate(tip, direction, score) was expected")
+    return estimates
+
+
 def _predict_images(method, records, image_dir, perturbation, keep, patch_size, progress, started):
     clock, predictions, kept = MethodClock(), [], {}
     perturbed = perturbation.kind != "none"
     box = identity_box(patch_size)
-    warm = False
+    warm, last = False, None  # `last`: the arguments of the latest call, to time once more if it was the only one
     for record in tqdm(records, desc=f"{method.name} {perturbation.label}", unit="image", disable=not progress):
         image = read_image(image_dir, record)
         if not perturbed:
@@ -117,8 +127,8 @@ def _predict_images(method, records, image_dir, perturbation, keep, patch_size, 
             clock.start()
             estimates = method.predict(image, meters)
             clock.stop(1, warmup=not warm)
-            warm = True
-            for e in estimates:
+            warm, last = True, (image, meters)
+            for e in _checked(method, estimates):
                 predictions.append(Prediction(record.id, tuple(map(float, e.tip)), tuple(map(float, e.direction)),
                                               float(e.score), e.meter_id))
             for m in record.meters:
@@ -130,10 +140,14 @@ def _predict_images(method, records, image_dir, perturbation, keep, patch_size, 
             clock.start()
             estimates = method.predict(patch.pixels, [MeterBox(m.id, box)])
             clock.stop(1, warmup=not warm)
-            warm = True
-            predictions += to_original(estimates, patch.affine, record.id, m.id)
+            warm, last = True, (patch.pixels, [MeterBox(m.id, box)])
+            predictions += to_original(_checked(method, estimates), patch.affine, record.id, m.id)
             if (record.id, m.id) in keep:
                 kept[(record.id, m.id)] = patch
+    if last is not None and clock.items == 0:  # a single call: time it once more, now warm
+        clock.start()
+        method.predict(*last)
+        clock.stop(1)
     return Inference(predictions, clock, "patches" if perturbed else "images", time.perf_counter() - started, kept)
 
 
@@ -189,8 +203,7 @@ def run(method: str | ImageMethod | PatchMethod = "vdn", data: str | Path | None
     exported = load_export(split_paths(root, split)[0])
     if exported is not None and perturbation.kind != "none":
         raise ValueError(f"{root} is already a perturbed set ({exported.perturbation.label}); run it without --perturb")
-    if limit is not None:
-        records = records[:limit]
+    records = first_images(records, limit)
     model = method if isinstance(method, (ImageMethod, PatchMethod)) else load_method(
         method, method_options, checkpoint=checkpoint, device=device, batch_size=batch_size)
     if exported is not None and isinstance(model, PatchMethod) and model.input_size != exported.patch_size:
@@ -199,8 +212,7 @@ def run(method: str | ImageMethod | PatchMethod = "vdn", data: str | Path | None
     out_dir = None
     if write:
         out_dir = Path(out) if out is not None else default_out_dir(method_slug(method, model), split, perturbation)
-        if out_dir.exists() and not force and (not out_dir.is_dir() or any(out_dir.iterdir())):
-            raise FileExistsError(f"{out_dir} exists; use --force to replace it or --out to choose another folder")
+        fileio.check_output_path(out_dir, force, inputs=[root])  # before the inference, not after it
 
     keep = _pick_samples(records, visualize, seed)
     patch_size = exported.patch_size if exported is not None else DEFAULT_PATCH_SIZE
@@ -212,7 +224,7 @@ def run(method: str | ImageMethod | PatchMethod = "vdn", data: str | Path | None
         metrics = score_split(records, inference.predictions, exported)
         return RunResult(None, metrics, timing, metrics_table(metrics), inference.predictions)
 
-    with fileio.atomic_output_dir(out_dir, force=force) as tmp:
+    with fileio.atomic_output_dir(out_dir, force=force, inputs=[root]) as tmp:
         tmp = Path(tmp)
         # Saving validates the predictions (DESIGN §5), so nothing invalid is ever scored.
         save_predictions(tmp / "predictions.json", inference.predictions, method=name, split=split)

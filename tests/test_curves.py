@@ -59,3 +59,10 @@ def test_curves_cli_writes_the_csv_and_figures(tiny, tmp_path, capsys):
     assert curves.main(["--method", "hough", "--data", str(tiny), "--out", str(out), "--quiet"]) == 2
     assert curves.main(["--from-dir", str(tmp_path / "nothing"), "--out", str(tmp_path / "o2"), "--quiet"]) == 2
     assert not (tmp_path / "o2").exists()
+
+
+def test_curves_cli_refuses_an_output_that_is_a_file(tiny, tmp_path, capsys):
+    blocker = tmp_path / "afile"
+    blocker.write_text("mine")
+    assert curves.main(["--method", "hough", "--data", str(tiny), "--limit", "1", "--out", str(blocker), "--quiet"]) == 2
+    assert "already exists" in capsys.readouterr().err and blocker.read_text() == "mine"

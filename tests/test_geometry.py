@@ -62,3 +62,11 @@ def test_perturbation_parse_and_errors():
         with pytest.raises(ValueError):
             Perturbation.parse(bad)
     assert len(paper_perturbations()) == 13
+
+
+@pytest.mark.parametrize("size", [0, -5, 2.5])
+def test_a_patch_side_must_be_a_positive_integer(size):
+    with pytest.raises(ValueError, match="patch size must be a positive integer"):
+        patch_affine((0.0, 0.0, 10.0, 10.0), size)
+    with pytest.raises(ValueError, match="patch size must be a positive integer"):
+        warp_patch(np.zeros((8, 8, 3), np.uint8), np.eye(2, 3), size)

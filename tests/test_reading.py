@@ -1,6 +1,7 @@
 """The reading pipeline of Sec. III-A: Eq. 2, ray/scale crossings, box assignment, homography recovery."""
 
 import json
+import shutil
 from pathlib import Path
 
 import cv2
@@ -16,7 +17,7 @@ from benchmark.reading import (
     read_pointer, read_split, reading_error, reading_metrics, scale_crossing, _affine_approximation,
     default_reading_dir,
 )
-from pointer10k.groundtruth import DatasetError
+from pointer10k.groundtruth import DatasetError, load_split
 
 
 def _arc_scale(values, start_deg=225.0, sweep_deg=270.0, centre=(100.0, 100.0), radius=80.0, name=""):
@@ -427,10 +428,30 @@ def test_via3_template_is_read_too(tmp_path):
     ([_rect(0, 0, 50, 50), _point(5, 5, 0), _point(10, 5, 0)], "monotonic"),
     ([_rect(0, 0, 50, 50), _point(5, 5, "high"), _point(10, 5, 0)], "field 'value' must be a finite number"),
     ([_point(5, 5, 0)], "no meter box"),
+    ([_rect(0, 0, 50, 50), {"shape_attributes": {"name": "point", "cx": 5, "cy": 5}, "region_attributes": "0"}],
+     "region #1: field region_attributes must be an object, got str"),
+    ([_rect(0, 0, 50, 50), {"shape_attributes": ["point"], "region_attributes": {}}],
+     "region #1: field shape_attributes must be an object, got list"),
+    # Values 1 and 3 swapped on a straight scale: in value order it runs back over itself.
+    ([_rect(0, 0, 50, 50), *(_point(5 + 10 * k, 5, v) for k, v in enumerate([0, 3, 2, 1, 4]))],
+     "runs back over itself .*mislabelled"),
 ])
 def test_template_errors_name_file_image_and_region(tmp_path, regions, message):
     with pytest.raises(DatasetError, match=message):
         load_templates(_via2(tmp_path, regions))
+
+
+def test_a_round_scale_with_two_values_swapped_is_refused_and_a_full_circle_is_not():
+    from benchmark.reading import first_crossing
+
+    t = np.radians(np.linspace(-135, 135, 11))
+    arc = np.c_[np.cos(t), np.sin(t)] * 100
+    assert first_crossing(arc) is None
+    arc[[2, 8]] = arc[[8, 2]]
+    with pytest.raises(ValueError, match="runs back over itself"):
+        Scale(arc, np.arange(11.0))
+    t = np.linspace(0, 2 * np.pi, 11)
+    assert first_crossing(np.c_[np.cos(t), np.sin(t)] * 50) is None  # last point = first: touching only
 
 
 # --- arc interpolation -------------------------------------------------------------------------------
@@ -710,3 +731,33 @@ def test_default_reading_folders_keep_runs_with_other_settings_apart():
         Path("results/reading-oracle-test-sift")
     assert default_reading_dir("vdn", "val", False, "arc", refine="none") == Path("results/reading-vdn-val-refine-none-arc")
     assert default_reading_dir("vdn", "test", True, "chord", detector="orb") == Path("results/reading-vdn-test-oracle-h")
+
+
+@pytest.mark.parametrize("change, message", [
+    (lambda m: m.pop("homography"), "field 'homography' is missing"),
+    (lambda m: m.update(homography=[[1, 0], [0, 1]]), "'homography' must be a finite 3 × 3 matrix"),
+    (lambda m: m["dials"][0]["pointers"][0].update(reading="NaN"), "dial 0: field 'reading' must be a finite"),
+    (lambda m: m["dials"][0]["pointers"][0].pop("reading"), "field 'reading' is missing"),
+    (lambda m: m.update(dials=[None]), "malformed extras entry: AttributeError"),
+])
+def test_malformed_extras_are_errors_naming_image_meter_and_field(dataset, tmp_path, change, message):
+    from benchmark.reading import load_truth
+
+    root = tmp_path / "copy"
+    shutil.copytree(dataset / "annotations", root / "annotations")
+    extras = json.loads((dataset / "extras.json").read_text())
+    change(extras["images"][0]["meters"][0])
+    (root / "extras.json").write_text(json.dumps(extras))
+    records, _ = load_split(root, "test")
+    with pytest.raises(DatasetError, match=f"extras.json: image .*meter #0.*{message}"):
+        load_truth(root, records)
+
+
+def test_read_refuses_an_output_that_is_a_file(dataset, tmp_path, capsys):
+    from benchmark import read
+
+    blocker = tmp_path / "afile"
+    blocker.write_text("mine")
+    argv = ["--oracle-pointers", "--oracle-homography", "--data", str(dataset), "--out", str(blocker), "--quiet"]
+    assert read.main(argv) == 2
+    assert "already exists" in capsys.readouterr().err and blocker.read_text() == "mine"

@@ -176,6 +176,69 @@ def test_bad_inputs_exit_2_with_a_message(tiny, tmp_path, capsys):
     assert "blur" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("limit", ["0", "-1"])
+def test_a_limit_below_one_is_a_usage_error(limit, tiny, tmp_path, capsys):
+    with pytest.raises(SystemExit) as exit_:
+        run_cli.main(["--method", "hough", "--data", str(tiny), "--out", str(tmp_path / "run"), "--limit", limit])
+    assert exit_.value.code == 2 and "must be at least 1" in capsys.readouterr().err
+    assert not (tmp_path / "run").exists()
+    with pytest.raises(ValueError, match="limit must be at least 1"):
+        run("hough", tiny, "test", limit=int(limit), write=False, progress=False)
+
+
+@pytest.mark.parametrize("perturb", ["mask_tip=inf", "scale=nan", "scale=inf"])
+def test_a_perturbation_value_must_be_finite(perturb, tiny, tmp_path, capsys):
+    out = tmp_path / "run"
+    assert run_cli.main(["--method", "hough", "--data", str(tiny), "--out", str(out), "--perturb", perturb]) == 2
+    assert "must be a finite number" in capsys.readouterr().err and not out.exists()
+
+
+def test_an_output_that_cannot_be_created_fails_before_the_inference(tiny, tmp_path, capsys):
+    blocker = tmp_path / "afile"
+    blocker.write_text("x")
+    method = DarkestPixelMethod()
+    with pytest.raises(ValueError, match="is a file, not a folder"):
+        run(method, tiny, "test", out=blocker / "sub", progress=False)
+    assert method.seen_shapes == []
+    assert run_cli.main(["--method", "hough", "--data", str(tiny), "--out", str(blocker / "sub"), "--quiet"]) == 2
+    assert "is a file, not a folder" in capsys.readouterr().err
+    with pytest.raises(ValueError, match="is or contains the input"):
+        run(method, tiny, "test", out=tiny, force=True, progress=False)
+    assert (tiny / "annotations").is_dir()
+
+
+class OneCallImageMethod(ImageMethod):
+    name = "one-call"
+
+    def predict(self, image, meters):
+        return [PointerEstimate(tip=(1.0, 1.0), direction=(0.0, -1.0), score=0.5, meter_id=m.id) for m in meters]
+
+
+def test_a_whole_image_method_on_one_image_still_gets_a_rate(tiny, tmp_path):
+    result = run(OneCallImageMethod(), tiny, "test", limit=1, write=False, progress=False)
+    assert result.timing["timed_items"] == 1 and result.timing["images_per_s"] > 0
+
+
+class TupleMethod(PatchMethod):
+    name = "tuples"
+    input_size = 64
+
+    def predict_patches(self, patches):
+        return [[((1.0, 2.0), (0.0, -1.0), 0.5)] for _ in patches]
+
+
+def test_a_method_answering_tuples_is_told_what_to_return(tiny):
+    with pytest.raises(ValueError, match="method tuples: returned a tuple .*PointerEstimate"):
+        run(TupleMethod(), tiny, "test", write=False, progress=False)
+
+
+def test_perturb_none_is_an_unperturbed_run_for_submit(tiny, tmp_path, capsys):
+    args = ["--method", "hough", "--data", str(tiny), "--out", str(tmp_path / "run"), "--quiet", "--perturb", "none",
+            "--submit", "hough-none", "--entries", str(tmp_path / "entries")]
+    run_cli.main(args)
+    assert "needs a full, unperturbed run" not in capsys.readouterr().err
+
+
 class FailingMethod(PatchMethod):
     name = "failing"
     input_size = 64

@@ -94,9 +94,10 @@ def debug_split(data: str | os.PathLike | None, split: str, out: str | os.PathLi
 
     params = params if params is not None else HoughParams()
     perturbation = Perturbation.parse(perturb)
-    records, image_dir = load_split(resolve_data(data), split)
+    root = resolve_data(data)
+    records, image_dir = load_split(root, split)
     meters = {(r.id, m.id): m for r in records for m in r.meters}
-    with atomic_output_dir(out, force=force) as tmp:
+    with atomic_output_dir(out, force=force, inputs=[root]) as tmp:
         writer = DebugWriter(tmp, limit)
         for _, patches in iter_image_patches(records, image_dir, size, perturbation):
             for patch in patches:

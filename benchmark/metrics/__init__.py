@@ -9,6 +9,7 @@ errors None; nothing is rounded here.
 from __future__ import annotations
 
 import logging
+from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
@@ -65,9 +66,9 @@ def evaluate(images: Sequence[ImageRecord], predictions: Sequence[Prediction], e
             "n_pointers": len(truth), "n_predictions": len(predictions), "protocol": PROTOCOL_VERSION}
 
 
-def save_metrics(path, metrics: dict[str, Any], force: bool = False):
-    """Write `metrics` as metrics.json, atomically; an existing file is kept unless `force`."""
-    return atomic_write_json(path, metrics, force=force, indent=2)
+def save_metrics(path, metrics: dict[str, Any], force: bool = False, inputs: Sequence[str | Path] = ()):
+    """Write `metrics` as metrics.json, atomically; an existing file is kept unless `force`, an input always."""
+    return atomic_write_json(path, metrics, force=force, indent=2, inputs=inputs)
 
 
 def _cocoeval(images: list[ImageRecord], predictions: Sequence[Prediction], boxes: np.ndarray):
