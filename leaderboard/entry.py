@@ -26,6 +26,13 @@ ENTRIES_DIR = Path(__file__).resolve().parent / "entries"
 MAX_NAME_LENGTH = 80
 MAX_NOTES_LENGTH = 2000
 METRIC_FAMILIES = ("oks", "vds", "vector")
+# Characters an entry's url may hold: RFC 3986's unreserved and reserved ones except those that end or break
+# a Markdown link or table cell ( ( ) [ ] ' | ); others must be percent-encoded. A url goes into the
+# README and the page as it is, so nothing else may reach them.
+URL_PATTERN = r"^https?://[A-Za-z0-9._~:/?#@!$&*+,;=%-]+$"
+CONTENT_HASH_PATTERN = "^[0-9a-f]{8,128}$"  # hex digests only: the hash is printed verbatim in both outputs
+PROTOCOL_PATTERN = "^[0-9A-Za-z._-]{1,40}$"
+CURVE_KINDS = ("scale", "mask_tip", "mask_tail")  # benchmark.curves' perturbation kinds
 
 _number = {"type": "number"}
 _stats = {"type": "object", "required": list(STAT_KEYS),
@@ -48,9 +55,9 @@ ENTRY_SCHEMA: dict[str, Any] = {
             "type": "object", "required": ["name", "content_hash"], "additionalProperties": False,
             "properties": {"name": {"type": "string", "minLength": 1},
                            "source": {"type": ["string", "null"]},
-                           "content_hash": {"type": "string", "minLength": 8}},
+                           "content_hash": {"type": "string", "pattern": CONTENT_HASH_PATTERN}},
         },
-        "protocol": {"type": "string"},
+        "protocol": {"type": "string", "pattern": PROTOCOL_PATTERN},
         "metrics": {
             "type": "object", "required": [*METRIC_FAMILIES, "errors", "n_images", "n_pointers", "n_predictions"],
             "properties": {
@@ -69,7 +76,7 @@ ENTRY_SCHEMA: dict[str, Any] = {
                       "additionalProperties": _scalar},
         },
         "date": {"type": "string", "pattern": r"^\d{4}-\d{2}-\d{2}$"},
-        "url": {"type": ["string", "null"], "pattern": r"^https?://[^\s<>\"']+$"},
+        "url": {"type": ["string", "null"], "pattern": URL_PATTERN},
         "notes": {"type": ["string", "null"], "maxLength": MAX_NOTES_LENGTH},
         "predictions_sha256": {"type": "string", "pattern": "^[0-9a-f]{64}$"},
     },
@@ -106,7 +113,8 @@ def slugify(name: str) -> str:
     ascii_name = unicodedata.normalize("NFKD", name).encode("ascii", "ignore").decode("ascii")
     slug = re.sub(r"[^a-z0-9]+", "-", ascii_name.lower()).strip("-")
     if not slug:
-        raise EntryError(f"entry name {name!r}: needs at least one letter or digit")
+        raise EntryError(f"entry name {name!r}: needs at least one ASCII letter or digit (the entry's file "
+                         "name is the name's ASCII slug)")
     return slug
 
 
@@ -125,8 +133,8 @@ def dataset_identity(root: str | Path) -> DatasetIdentity:
         raise EntryError(f"{path}: an exported perturbed set; entries are scored on the source dataset "
                          "(perturbation results go into an entry's --curves)")
     content_hash = meta.get("content_hash")
-    if not isinstance(content_hash, str) or len(content_hash) < 8:
-        raise EntryError(f"{path}: field 'content_hash' is missing or not a hash string")
+    if not isinstance(content_hash, str) or not re.fullmatch(CONTENT_HASH_PATTERN, content_hash):
+        raise EntryError(f"{path}: field 'content_hash' is missing or not a hex digest")
     name = meta.get("name") or meta.get("dataset") or Path(root).resolve().name
     source = meta.get("source")
     if not isinstance(source, str):
@@ -134,24 +142,26 @@ def dataset_identity(root: str | Path) -> DatasetIdentity:
     return DatasetIdentity(name=str(name), source=source, content_hash=content_hash)
 
 
-def verify_content_hash(root: str | Path, identity: DatasetIdentity) -> bool:
+def verify_content_hash(root: str | Path, identity: DatasetIdentity) -> None:
     """Recompute the content hash of the files at `root` (pointer10k.build's method) and refuse a mismatch.
 
-    Returns False, without checking, when meta.json says its hash was made some other way.
+    A meta.json that does not say its hash was made that way is refused too: a hash nobody can
+    recompute would let any files stand for the dataset (`--no-verify-hash` trusts it instead).
     """
     from pointer10k.build import CONTENT_HASH_METHOD
 
     root = Path(root)
     meta = read_json(root / "meta.json")
     if meta.get("content_hash_method") != CONTENT_HASH_METHOD:
-        return False
+        raise EntryError(f"{root / 'meta.json'}: field 'content_hash_method' does not name pointer10k.build's "
+                         "method, so the hash cannot be re-checked; rebuild the dataset with `python -m pointer10k "
+                         "build`, or pass --no-verify-hash to trust meta.json")
     files = sorted((root / "annotations").glob("*.json"))
     files += [p for split in SPLITS for p in sorted((root / "images" / split).glob("*.jpg"))]
     actual = manifest_hash(root, [p.relative_to(root).as_posix() for p in files])
     if actual != identity.content_hash:
         raise EntryError(f"{root}: the files' content hash {actual} does not match {identity.content_hash} in "
                          "meta.json: the dataset changed after it was built; rebuild it")
-    return True
 
 
 def validate_entry(entry: Any, where: str = "<entry>") -> dict[str, Any]:
@@ -165,9 +175,33 @@ def validate_entry(entry: Any, where: str = "<entry>") -> dict[str, Any]:
         if not math.isfinite(value):
             raise EntryError(f"{where}: field {field}: {value} is not a finite number")
     check_timing_numbers(entry["timing"] or {}, where, "timing/")
+    if entry["url"] is not None:
+        check_url(entry["url"], f"{where}: field url")
+    for i, row in enumerate(entry["curves"] or []):
+        check_curve_row(row, f"{where}: field curves/{i}")
     if entry["slug"] != slugify(entry["name"]):
         raise EntryError(f"{where}: field slug: {entry['slug']!r} is not the slug of name {entry['name']!r}")
     return entry
+
+
+def check_url(url: str, where: str) -> str:
+    """An http(s) url of URL_PATTERN's characters only (matched whole: a trailing newline is not allowed either)."""
+    if not isinstance(url, str) or not re.fullmatch(URL_PATTERN, url):
+        raise EntryError(f"{where} {url!r}: must be an http(s) address of letters, digits and "
+                         "-._~:/?#@!$&*+,;=% only (percent-encode anything else, e.g. ( as %28)")
+    return url
+
+
+def check_curve_row(row: Mapping[str, Any], where: str) -> None:
+    """A curves row: one of the suite's perturbation kinds, a number for its value, APs in [0, 1] or absent."""
+    if row.get("kind") not in CURVE_KINDS:
+        raise EntryError(f"{where}: field kind: {row.get('kind')!r} is not one of {', '.join(CURVE_KINDS)}")
+    if isinstance(row.get("value"), bool) or not isinstance(row.get("value"), (int, float)):
+        raise EntryError(f"{where}: field value: {row.get('value')!r} is not a number")
+    for key, value in row.items():
+        if key.startswith(("AP_", "AR_")) and value is not None and (
+                isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 <= value <= 1.0):
+            raise EntryError(f"{where}: field {key}: {value!r} is not a number in [0, 1]")
 
 
 def check_timing_numbers(timing: Mapping[str, Any], where: str, prefix: str = "") -> None:

@@ -171,7 +171,7 @@ def _markdown_table(board: Board) -> list[str]:
 
 # ---------------------------------------------------------------- HTML
 
-CURVE_KINDS = {"scale": "scale factor s", "mask_tip": "tip mask γ", "mask_tail": "tail mask γ"}
+CURVE_AXIS_LABELS = {"scale": "scale factor s", "mask_tip": "tip mask γ", "mask_tail": "tail mask γ"}
 CURVE_METRICS = {"AP_kp": "AP$^{kp}$", "AP_vd": "AP$^{vd}$"}  # columns of benchmark.curves' curves.csv
 
 _CSS = """
@@ -282,7 +282,7 @@ def curves_png(board: Board) -> bytes | None:
     with_curves = [e for e in board.entries if e.get("curves")]
     if not with_curves:
         return None
-    kinds = [k for k in CURVE_KINDS if any(r["kind"] == k for e in with_curves for r in e["curves"])]
+    kinds = [k for k in CURVE_AXIS_LABELS if any(r["kind"] == k for e in with_curves for r in e["curves"])]
     kinds += sorted({r["kind"] for e in with_curves for r in e["curves"]} - set(kinds))
     fig = Figure(figsize=(4.2 * len(kinds), 3.4 + 0.25 * ((2 * len(with_curves) + 3) // 4)), dpi=100,
                  layout="constrained")
@@ -297,7 +297,7 @@ def curves_png(board: Board) -> bytes | None:
                     xs, ys = zip(*points)
                     ax.plot(xs, ys, style, color=colours[i % 10], markersize=4,
                             label=f"{_mathtext_safe(entry['name'])} {CURVE_METRICS[metric]}")
-        ax.set_xlabel(CURVE_KINDS.get(kind, kind))
+        ax.set_xlabel(CURVE_AXIS_LABELS[kind])
         ax.set_ylabel("AP")
         ax.set_ylim(0, 1)
         ax.grid(alpha=0.3)

@@ -24,8 +24,9 @@ from pointer10k.groundtruth import DatasetError, load_split
 from pointer10k.protocol import PROTOCOL_VERSION, canonical_split
 
 from .entry import (
-    ENTRIES_DIR, ENTRY_FORMAT, ENTRY_VERSION, MAX_NOTES_LENGTH, DatasetIdentity, EntryError,
-    check_timing_numbers, dataset_identity, entry_path, load_entries, slugify, validate_entry, verify_content_hash,
+    ENTRIES_DIR, ENTRY_FORMAT, ENTRY_VERSION, MAX_NOTES_LENGTH, DatasetIdentity, EntryError, check_curve_row,
+    check_timing_numbers, check_url, dataset_identity, entry_path, load_entries, slugify, validate_entry,
+    verify_content_hash,
 )
 
 log = logging.getLogger(__name__)
@@ -57,8 +58,8 @@ def submit(predictions: str | Path | Any, name: str, data_root: str | Path | Non
     curve_rows = read_curves(curves) if curves is not None else None
     root = Path(data_root) if data_root is not None else _default_root()
     dataset = dataset_identity(root)
-    if verify_hash and not verify_content_hash(root, dataset):
-        log.warning("%s: content hash not made by pointer10k.build; recorded as given, not re-checked", root)
+    if verify_hash:
+        verify_content_hash(root, dataset)
     if expected_hash is not None and expected_hash != dataset.content_hash:
         raise EntryError(f"{root / 'meta.json'}: dataset content hash {dataset.content_hash} does not match "
                          f"the expected {expected_hash}")
@@ -155,8 +156,7 @@ def read_curves(source: str | Path | pd.DataFrame) -> list[dict[str, Any]]:
             if isinstance(value, float) and not math.isfinite(value):
                 raise EntryError(f"{where}: row {i}, column {key}: {value} is not a finite number")
             row[str(key)] = value
-        if not isinstance(row["kind"], str) or not isinstance(row["value"], (int, float)):
-            raise EntryError(f"{where}: row {i}: 'kind' must be text and 'value' a number")
+        check_curve_row(row, f"{where}: row {i}")
         rows.append(row)
     return rows
 
@@ -167,8 +167,13 @@ def _check_timing_matches(timing: Mapping[str, Any], split: str, n_images: int, 
     if perturbation != "none":
         raise EntryError(f"{where}: field perturbation: the run used {perturbation!r}; entries are scored on the "
                          "unperturbed split (perturbation results belong in --curves)")
-    if timing.get("split") is not None and canonical_split(str(timing["split"])) != split:
-        raise EntryError(f"{where}: field split: timing of {timing['split']!r}, entry for {split!r}")
+    if timing.get("split") is not None:
+        try:
+            timing_split = canonical_split(str(timing["split"]))
+        except ValueError as e:
+            raise EntryError(f"{where}: field split: {e}") from None
+        if timing_split != split:
+            raise EntryError(f"{where}: field split: timing of {timing['split']!r}, entry for {split!r}")
     if timing.get("n_images") is not None and timing["n_images"] != n_images:
         raise EntryError(f"{where}: field n_images: the run read {timing['n_images']} images but {split} has "
                          f"{n_images} (a --limit run cannot be an entry)")
@@ -210,11 +215,7 @@ def _check_same_dataset(dataset: DatasetIdentity, entries_dir: str | Path, slug:
 
 
 def _check_url(url: str | None) -> str | None:
-    if url is None:
-        return None
-    if not (url.startswith("https://") or url.startswith("http://")) or any(c in url for c in " <>\"'"):
-        raise EntryError(f"--url {url!r}: must be an http(s) address without spaces or quotes")
-    return url
+    return None if url is None else check_url(url, "--url")
 
 
 def _check_notes(notes: str | None) -> str | None:

@@ -8,6 +8,7 @@ import re
 
 import cv2
 import numpy as np
+import pandas as pd
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
@@ -349,6 +350,69 @@ def test_other_refusals_name_the_problem(tiny, tmp_path):
     with pytest.raises(EntryError, match="meta.json: not found"):
         lb_submit.submit(_predictions(), "M", tmp_path / "nowhere", entries_dir=entries)
     assert not entries.exists() or not any(entries.iterdir())
+
+
+@pytest.mark.parametrize("url", [
+    "https://a.example/)[CLICK](javascript:alert(1))",  # would close the Markdown link and open another
+    "https://a.example/|**cell**|9.999|",  # would add table cells
+    "https://a.example/\n",  # would break the row
+    "https://a.example/'onmouseover",
+])
+def test_a_url_that_could_break_the_markdown_is_refused_on_submit_and_on_load(tiny, tmp_path, url):
+    entries = tmp_path / "entries"
+    with pytest.raises(EntryError, match="--url .*percent-encode"):
+        lb_submit.submit(_predictions(), "Url", tiny, entries_dir=entries, url=url)
+    assert not entries.exists() or not any(entries.iterdir())
+    with pytest.raises(EntryError, match="field url"):
+        validate_entry({**_entry("x", 0.5, 0.5), "url": url})
+    assert lb_submit.submit(_predictions(), "Ok", tiny, entries_dir=entries, url="https://a.example/p%28q%29?x=1#y")
+
+
+def test_dataset_hash_and_protocol_must_be_plain_tokens():
+    with pytest.raises(EntryError, match="content_hash"):
+        validate_entry(_entry("x", 0.5, 0.5, content_hash="deadbeef`\n<img src=x onerror=alert(1)>"))
+    with pytest.raises(EntryError, match="protocol"):
+        validate_entry({**_entry("x", 0.5, 0.5), "protocol": "v1` <b>"})
+
+
+def test_a_hash_that_cannot_be_rechecked_is_refused_unless_trusted(tiny, tmp_path):
+    entries = tmp_path / "entries"
+    meta = json.loads((tiny / "meta.json").read_text())
+    del meta["content_hash_method"]
+    _write(tiny / "meta.json", meta)
+    with pytest.raises(EntryError, match="content_hash_method.*--no-verify-hash"):
+        lb_submit.submit(_predictions(), "A", tiny, entries_dir=entries)
+    assert lb_submit.submit(_predictions(), "A", tiny, entries_dir=entries, verify_hash=False).is_file()
+    meta["content_hash"] = "not a hex digest"
+    _write(tiny / "meta.json", meta)
+    with pytest.raises(EntryError, match="'content_hash' is missing or not a hex digest"):
+        lb_submit.submit(_predictions(), "B", tiny, entries_dir=entries, verify_hash=False)
+
+
+@pytest.mark.parametrize("row, message", [
+    ({"kind": "$\\undefinedmacro{$", "value": 1.0, "AP_kp": 0.5}, "field kind"),
+    ({"kind": "scale", "value": 1.0, "AP_kp": "high"}, "field AP_kp"),
+    ({"kind": "scale", "value": 1.0, "AP_vd": 1.5}, "field AP_vd"),
+])
+def test_curves_rows_of_unknown_kinds_or_bad_aps_are_refused(tiny, tmp_path, row, message):
+    curves = tmp_path / "curves.csv"
+    pd.DataFrame([row]).to_csv(curves, index=False)
+    with pytest.raises(EntryError, match=f"curves.csv: row 0: {message}"):
+        lb_submit.submit(_predictions(), "C", tiny, entries_dir=tmp_path / "entries", curves=curves)
+
+
+def test_a_timing_split_that_is_no_split_names_the_field(tiny, tmp_path):
+    with pytest.raises(EntryError, match="field split: unknown split 'bogus'"):
+        lb_submit.submit(_predictions(), "T", tiny, entries_dir=tmp_path / "entries", timing={"split": "bogus"})
+
+
+def test_build_refuses_an_output_path_that_is_a_folder_before_writing_either(tmp_path, capsys):
+    entries = tmp_path / "entries"
+    _write_entries(entries, [_entry("a", 0.5, 0.5)])
+    readme, site = tmp_path / "README.md", tmp_path / "site"
+    site.mkdir()
+    assert lb_build.main(["--entries", str(entries), "--readme", str(readme), "--site", str(site)]) == 2
+    assert "is a folder" in capsys.readouterr().err and not readme.exists()
 
 
 def test_method_text_is_stored_as_data_only(tiny, tmp_path):
