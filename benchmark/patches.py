@@ -7,7 +7,7 @@ the mask of a mask perturbation; a method receives nothing but the patch pixels.
 from __future__ import annotations
 
 from collections import deque
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import ThreadPoolExecutor, wait
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterable, Iterator, Sequence
@@ -62,23 +62,48 @@ def image_patches(image_dir: str | Path, record: ImageRecord, size: int,
     return [meter_patch(image, record.id, m, size, perturbation) for m in record.meters]
 
 
+class PatchPrefetcher:
+    """(record, its patches) in the order of `records`, decoded and warped up to `prefetch` images ahead in threads.
+
+    `wait_idle()` blocks until no decoding is under way, so that a timed method call has the CPU to
+    itself: on this 2-core machine the decode threads otherwise ran during the timed calls and took
+    their share of the cores (the runner's rate came out lower than with every patch decoded first).
+    """
+
+    def __init__(self, records: Sequence[ImageRecord], image_dir: str | Path, size: int,
+                 perturbation: Perturbation = Perturbation(), workers: int = 2, prefetch: int = 8):
+        self.records, self.image_dir, self.size, self.perturbation = records, image_dir, size, perturbation
+        self.workers, self.prefetch = max(1, workers), max(1, prefetch)
+        self._pending: deque = deque()
+
+    def __iter__(self) -> Iterator[tuple[ImageRecord, list[MeterPatch]]]:
+        with ThreadPoolExecutor(max_workers=self.workers) as pool:
+            def submit(record: ImageRecord) -> None:
+                self._pending.append((record, pool.submit(image_patches, self.image_dir, record, self.size,
+                                                          self.perturbation)))
+
+            items = iter(self.records)
+            for record in items:
+                submit(record)
+                if len(self._pending) >= self.prefetch:
+                    break
+            while self._pending:
+                record, future = self._pending.popleft()
+                next_record = next(items, None)
+                if next_record is not None:
+                    submit(next_record)
+                yield record, future.result()
+
+    def wait_idle(self) -> None:
+        """Return once every image submitted so far is decoded (or failed: its error surfaces when iterated)."""
+        wait([future for _, future in list(self._pending)])
+
+
 def iter_image_patches(records: Sequence[ImageRecord], image_dir: str | Path, size: int,
                        perturbation: Perturbation = Perturbation(), workers: int = 2,
                        prefetch: int = 8) -> Iterator[tuple[ImageRecord, list[MeterPatch]]]:
     """(record, its patches) in the order of `records`; decoding and warping run ahead in threads."""
-    with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
-        pending: deque = deque()
-        items = iter(records)
-        for record in items:
-            pending.append((record, pool.submit(image_patches, image_dir, record, size, perturbation)))
-            if len(pending) >= prefetch:
-                break
-        while pending:
-            record, future = pending.popleft()
-            next_record = next(items, None)
-            if next_record is not None:
-                pending.append((next_record, pool.submit(image_patches, image_dir, next_record, size, perturbation)))
-            yield record, future.result()
+    return iter(PatchPrefetcher(records, image_dir, size, perturbation, workers, prefetch))
 
 
 def batched(patches: Iterable[MeterPatch], batch_size: int) -> Iterator[list[MeterPatch]]:

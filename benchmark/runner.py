@@ -26,7 +26,7 @@ from pointer10k.protocol import SPLIT_ALIASES, canonical_split
 from .geometry import Perturbation
 from .method import BUILTIN_METHODS, ImageMethod, MeterBox, PatchMethod, PointerEstimate, load_method
 from .patches import (
-    MeterPatch, batched, identity_box, iter_image_patches, meter_patch, read_image, stack, to_original,
+    MeterPatch, PatchPrefetcher, batched, identity_box, meter_patch, read_image, stack, to_original,
 )
 from .perturb import DEFAULT_PATCH_SIZE, ExportedSet, load_export, to_source
 from .predictions import Prediction, save_predictions
@@ -81,10 +81,12 @@ def _predict_patches(method, records, image_dir, perturbation, batch_size, keep,
     clock, predictions, kept = MethodClock(), [], {}
     n_meters = sum(len(r.meters) for r in records)
     bar = tqdm(total=n_meters, desc=f"{method.name} {perturbation.label}", unit="patch", disable=not progress)
-    patches = (p for _, ps in iter_image_patches(records, image_dir, method.input_size, perturbation) for p in ps)
+    prefetcher = PatchPrefetcher(records, image_dir, method.input_size, perturbation)
+    patches = (p for _, ps in prefetcher for p in ps)
     first = None
     for batch in batched(patches, batch_size):
         pixels = stack(batch)
+        prefetcher.wait_idle()  # the timed call gets the CPU to itself: "the method alone"
         clock.start()
         answers = method.predict_patches(pixels)
         clock.stop(len(batch), warmup=first is None)
