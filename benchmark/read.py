@@ -45,7 +45,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--device", help="cpu or cuda (methods that use torch)")
     parser.add_argument("--batch-size", type=int, default=16, help="patches per method call (default 16)")
     parser.add_argument("--limit", type=positive_int, help="only the first N images of the split")
-    parser.add_argument("--out", type=Path, help="output folder (default results/reading-<method>-<split>[-oracle-h])")
+    parser.add_argument("--out", type=Path,
+                        help="output folder (default results/reading-<method>-<split>[-oracle-h][-<detector>]"
+                             "[-refine-<refine>][-arc], each part only where it differs from the default)")
     parser.add_argument("--force", action="store_true", help="replace an existing output folder")
     parser.add_argument("--quiet", action="store_true", help="no progress bars or log lines, only the table")
     return parser

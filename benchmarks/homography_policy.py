@@ -25,7 +25,8 @@ from pointer10k.groundtruth import load_split
 
 
 def candidates(root, split: str, limit: int | None, progress: bool) -> pd.DataFrame:
-    """One row per candidate model (detector, kind, order, box IoU, inliers, error %) plus one per meter."""
+    """One row per candidate model (detector, kind, order, box IoU, inliers, error %) plus one per meter (kind "",
+    with the true homography's box IoU)."""
     records, image_dir = load_split(root, split)
     records = records[:limit] if limit else records
     truth = reading.load_truth(root, records)
@@ -45,7 +46,8 @@ def candidates(root, split: str, limit: int | None, progress: bool) -> pd.DataFr
             points = np.vstack([d.points for d in template.meters[0].dials])
             at = reading.project_points(true.homography, points)
             size = max(box[2], box[3])
-            rows.append({"meter": meter.id, "size": size, "detector": "", "kind": "", "order": -1})
+            rows.append({"meter": meter.id, "size": size, "detector": "", "kind": "", "order": -1,
+                         "iou": reading.box_agreement(true.homography, t_box, box)})  # the true view's IoU
             seen_at = matcher.seen_at(box)
             for d, (name, features, norm) in enumerate(matcher._extractors):
                 fit = matcher._match(matcher._describe(features, template_images[true.template], t_box, seen_at),
@@ -98,6 +100,8 @@ def main() -> int:
     parser.add_argument("--quiet", action="store_true")
     args = parser.parse_args()
     rows = candidates(resolve_data(args.data), args.split, args.limit, not args.quiet)
+    true_iou = rows[rows.kind == ""].iou
+    print(f"the true homography's box IoU: {true_iou.min():.3f}–{true_iou.max():.3f} over {len(true_iou)} meters\n")
     first_found = pd.DataFrame([c for _, g in rows.groupby("meter") if (c := session8(g)) is not None])
     bins = pd.cut(first_found.iou, [0.6, 0.7, 0.8, 0.85, 0.9, 0.93, 0.95, 1.0], include_lowest=True)
     print("first homography with IoU ≥ 0.6, by its box IoU: wrong (error > --good) and right")
