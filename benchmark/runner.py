@@ -259,7 +259,7 @@ def table_two_line(metrics: dict, timing: dict) -> str:
     rate = timing.get(f"{timing['unit']}_per_s")
     size = timing.get("model_size_mb")
     rate_text = f"{rate:.1f} {timing['unit']}/s" if rate else "n/a"
-    size_text = f"{size:.1f} MB" if size is not None else "n/a"
+    size_text = f"{size:.1f} MiB" if size is not None else "n/a"
     return (f"Table II  {timing['method']}: AP^kp {metrics['oks']['AP']:.3f}  AP^vd {metrics['vds']['AP']:.3f}  "
             f"AP^vec {metrics['vector']['AP']:.3f}  rate {rate_text}  size {size_text}  "
             f"(batch {timing['batch_size']}, {timing['device']}, {timing['threads']['torch']} torch threads)")

@@ -73,7 +73,8 @@ COLUMNS = (
     Column("tip", "tip err (px)", "tip err (px)", _error("tip_px_median"), 1,
            "median tip error of pointers matched at OKS ≥ 0.5"),
     Column("fps", "fps", "fps", _rate, 1, "patches per second of the method alone (Table II)"),
-    Column("size", "size (MB)", "size (MB)", _size, 1, "model parameters in MB"),
+    Column("size", "size (MiB)", "size (MiB)", _size, 1,
+           "fp32 parameters and BN statistics in MiB (2^20 bytes), as the paper's Table II counts its 'MB'"),
     Column("date", "date", "date", lambda e: e["date"]),
 )
 
