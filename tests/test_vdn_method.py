@@ -255,3 +255,29 @@ def test_export_refuses_to_overwrite(checkpoint, tmp_path, capsys):
     with pytest.raises(SystemExit) as e:
         export_main(["--help"])
     assert e.value.code == 0
+
+
+@pytest.mark.parametrize("option, message", [
+    ({"threshold": [1]}, "threshold must be a finite number"),
+    ({"threshold": True}, "threshold must be a finite number"),
+    ({"threshold": float("nan")}, "threshold must be a finite number"),
+    ({"residual_threshold": {}}, "residual_threshold must be a finite number"),
+    ({"min_distance": 0}, "min_distance must be an integer ≥ 1"),
+    ({"min_distance": 1.5}, "min_distance must be an integer ≥ 1"),
+    ({"batch_size": True}, "batch_size must be a positive integer"),
+    ({"device": "bogus"}, "device 'bogus'"),
+])
+def test_method_options_of_the_wrong_type_or_range_are_refused_by_name(option, message):
+    with pytest.raises(ValueError, match=message):
+        VDNMethod.from_model(VDN.from_config(TINY), TINY, **option)
+
+
+def test_export_refuses_a_checkpoint_whose_weights_do_not_fit_and_a_folder_as_out(tmp_path):
+    other = VDNConfig("vdn_tiny", "resnet18", input_size=64, deconv_filters=32)
+    save_checkpoint(make_checkpoint(TINY, VDN.from_config(other), {}), tmp_path / "wrong.pt")
+    with pytest.raises(ValueError, match="does not fit config"):
+        export_checkpoint(tmp_path / "wrong.pt", tmp_path / "out.pt")
+    assert not (tmp_path / "out.pt").exists()
+    save_checkpoint(make_checkpoint(TINY, VDN.from_config(TINY), {}), tmp_path / "good.pt")
+    (tmp_path / "folder").mkdir()
+    assert export_main(["--checkpoint", str(tmp_path / "good.pt"), "--out", str(tmp_path / "folder"), "--force"]) == 2

@@ -138,3 +138,62 @@ def test_init_from_starts_with_the_checkpoint_weights_and_records_them(root, tmp
     wider = TINY.with_overrides(deconv_filters=32)
     with pytest.raises(ValueError, match="deconv_filters differ"):
         train(wider, options(root, tmp_path / "bad", init_from=tmp_path / "init.pt"))
+
+
+def test_resume_refuses_another_precision_or_dataset(root, tmp_path):
+    out = tmp_path / "run"
+    train(TINY, options(root, out, stop_after_steps=1))
+    with pytest.raises(ValueError, match="trained in fp32, this one would in bf16"):
+        train(TINY, TrainOptions(data=root, out=out, precision="bf16", workers=0, checkpoint_every=0, progress=False,
+                                 resume=True))
+    other = make_tiny_dataset(tmp_path / "other", images_per_split=(8, 2, 1), seed=5)
+    with pytest.raises(ValueError, match="resume it on the same dataset"):
+        train(TINY, options(other, out, resume=True))
+
+
+def test_force_removes_the_old_runs_files_before_training(root, tmp_path):
+    out = tmp_path / "run"
+    train(TINY, options(root, out))
+    assert (out / "best.pt").is_file()
+    short = VDNConfig("tiny", "resnet18", input_size=64, deconv_filters=16, epochs=3, batch_size=4, val_every=3)
+    train(short, options(root, out, force=True, stop_after_steps=2))  # killed before its first validation
+    assert not (out / "best.pt").exists(), "the old run's best.pt survived --force"
+    assert read_checkpoint(out / "last.pt")["config"]["val_every"] == 3
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--epochs", "0"], "--epochs: must be at least 1"),
+    (["--batch-size", "0"], "--batch-size: must be at least 1"),
+    (["--lr", "0"], "--lr: must be a finite number > 0"),
+    (["--lr", "nan"], "--lr: must be a finite number > 0"),
+    (["--val-every", "0"], "--val-every: must be at least 1"),
+    (["--threads", "-1"], "--threads: must be at least 1"),
+    (["--workers", "-1"], "--workers: must be at least 0"),
+])
+def test_impossible_settings_are_usage_errors_naming_the_flag(argv, message, root, tmp_path, capsys):
+    with pytest.raises(SystemExit) as exit_:
+        main(["--config", "vdn_r18_256", "--data", str(root), "--out", str(tmp_path / "x"), *argv])
+    assert exit_.value.code == 2 and message in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()
+
+
+def test_bad_out_pretrained_and_checkpoint_files_are_errors_naming_them(root, tmp_path, capsys):
+    blocker = tmp_path / "afile"
+    blocker.write_text("x")
+    base = ["--config", "vdn_r18_256", "--data", str(root)]
+    assert main([*base, "--out", str(blocker)]) == 2
+    assert "is a file; --out must be a run folder" in capsys.readouterr().err
+    text = tmp_path / "text.pt"
+    text.write_text("not a torch file")
+    assert main([*base, "--out", str(tmp_path / "p"), "--pretrained", str(text)]) == 2
+    assert f"{text}: not a loadable state dict" in capsys.readouterr().err
+    torch.save(torch.zeros(3), tmp_path / "tensor.pt")
+    assert main([*base, "--out", str(tmp_path / "q"), "--pretrained", str(tmp_path / "tensor.pt")]) == 2
+    assert "not an ImageNet state dict" in capsys.readouterr().err
+    good = make_checkpoint(TINY, VDN.from_config(TINY), {})
+    for name, bad in [("cfgstr.pt", {**good, "config": "tiny"}),
+                      ("sdfloat.pt", {**good, "state_dict": {"w": 1.0}}),
+                      ("cfgbb.pt", {**good, "config": {**good["config"], "backbone": "vgg"}})]:
+        save_checkpoint(bad, tmp_path / name)
+        with pytest.raises(ValueError, match=name):
+            load_model(tmp_path / name)

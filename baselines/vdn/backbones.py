@@ -187,9 +187,15 @@ def load_pretrained(backbone: ResNet, path: str | Path) -> None:
 
     Fails naming the file and the first mismatching keys when the file does not fit the backbone.
     """
-    state = torch.load(path, map_location="cpu", weights_only=True)
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as e:  # missing, a folder, truncated, not a torch file, or non-tensor (pickled code) content
+        raise ValueError(f"{path}: not a loadable state dict: {e}") from None
     if isinstance(state, dict) and "state_dict" in state and isinstance(state["state_dict"], dict):
         state = state["state_dict"]
+    if not isinstance(state, dict) or not all(isinstance(k, str) and isinstance(v, torch.Tensor)
+                                              for k, v in state.items()):
+        raise ValueError(f"{path}: not an ImageNet state dict (expected parameter names mapped to tensors)")
     state = {k.removeprefix("module."): v for k, v in state.items() if not k.split(".")[0] in ("fc", "avgpool")}
     own = backbone.state_dict()
     missing = [k for k in own if k not in state and not k.endswith("num_batches_tracked")]

@@ -38,16 +38,29 @@ def read_checkpoint(path: str | Path) -> dict[str, Any]:
         raise ValueError(f"{path}: not a loadable VDN checkpoint: {e}") from None
     if not isinstance(ckpt, dict) or not {"config", "state_dict", "meta"} <= set(ckpt):
         raise ValueError(f"{path}: not a VDN checkpoint (expected a dict with config, state_dict, meta)")
+    state = ckpt["state_dict"]
+    if not isinstance(state, dict) or not all(isinstance(k, str) and isinstance(v, torch.Tensor)
+                                              for k, v in state.items()):
+        raise ValueError(f"{path}: field state_dict must map parameter names to tensors")
+    if not isinstance(ckpt["meta"], dict):
+        raise ValueError(f"{path}: field meta must be a dict, got {type(ckpt['meta']).__name__}")
     return ckpt
+
+
+def checkpoint_config(path: str | Path, ckpt: dict[str, Any]) -> VDNConfig:
+    """The config stored in a checkpoint read by `read_checkpoint`; a malformed one is a ValueError naming the file."""
+    try:
+        config = VDNConfig.from_dict(ckpt["config"])
+        VDN.from_config(config)  # an unknown backbone or an impossible shape fails here, not at inference
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"{path}: checkpoint config is malformed: {e}") from None
+    return config
 
 
 def load_model(path: str | Path, config: VDNConfig | None = None) -> tuple[VDN, VDNConfig, dict[str, Any]]:
     """Build the model of a checkpoint (or of `config`, which the checkpoint must fit) and load its weights in fp32."""
     ckpt = read_checkpoint(path)
-    try:
-        stored = VDNConfig.from_dict(ckpt["config"])
-    except (TypeError, ValueError) as e:
-        raise ValueError(f"{path}: checkpoint config is malformed: {e}") from None
+    stored = checkpoint_config(path, ckpt)
     config = config or stored
     model = VDN.from_config(config)
     load_state(model, ckpt["state_dict"], f"{path} (config {stored.name})", config.name)

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields, replace
+from dataclasses import MISSING, asdict, dataclass, fields, replace
 from typing import Any
 
 
@@ -27,6 +27,22 @@ class VDNConfig:
     peak_threshold: float = 0.1
     peak_min_distance: int = 3  # heatmap pixels
 
+    def __post_init__(self):
+        """Refuse settings no run can use, naming the field (a CLI override or a checkpoint's config)."""
+        for name in ("input_size", "deconv_filters", "num_deconv", "epochs", "batch_size", "val_every",
+                     "peak_min_distance"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"config {self.name!r}: {name} must be an integer ≥ 1, got {value!r}")
+        for name in ("lr", "sigma"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 < value < float("inf"):
+                raise ValueError(f"config {self.name!r}: {name} must be a positive finite number, got {value!r}")
+        for name in ("lr_factor", "mu", "peak_threshold"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 <= value < float("inf"):
+                raise ValueError(f"config {self.name!r}: {name} must be a finite number ≥ 0, got {value!r}")
+
     @property
     def stride(self) -> int:
         return 2 ** (5 - self.num_deconv)
@@ -42,10 +58,16 @@ class VDNConfig:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "VDNConfig":
+        if not isinstance(d, dict):
+            raise ValueError(f"a config must be a dict of fields, got {type(d).__name__}")
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(d) - known)
         if unknown:
             raise ValueError(f"config {d.get('name')!r}: unknown fields {unknown}")
+        missing = sorted(f.name for f in fields(cls)
+                         if f.name not in d and f.default is MISSING and f.default_factory is MISSING)
+        if missing:
+            raise ValueError(f"config {d.get('name')!r}: missing fields {missing}")
         d = dict(d)
         if "lr_milestones" in d:
             d["lr_milestones"] = tuple(d["lr_milestones"])

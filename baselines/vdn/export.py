@@ -15,7 +15,9 @@ from typing import Any
 
 import torch
 
-from .checkpoint import read_checkpoint, save_checkpoint
+from pointer10k import fileio
+
+from .checkpoint import load_model, read_checkpoint, save_checkpoint
 
 FP32_SUFFIXES = ("running_mean", "running_var")
 
@@ -29,11 +31,13 @@ def half_state(state: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
 def export_checkpoint(source: str | Path, out: str | Path, force: bool = False) -> dict[str, Any]:
     """Write the fp16 shipping checkpoint of `source` to `out` (atomically); returns it."""
     source, out = Path(source), Path(out)
+    if out.is_dir():
+        raise ValueError(f"{out}: is a folder; --out must be the checkpoint file to write")
     if out.exists() and not force:
         raise ValueError(f"{out} exists: pass --force to overwrite it")
-    if out.resolve() == source.resolve():
-        raise ValueError(f"{out}: the export must not overwrite its source checkpoint")
+    fileio.check_output_path(out, force=True, inputs=[source])
     ckpt = read_checkpoint(source)
+    load_model(source)  # only a checkpoint whose weights fit its config is exported (else a ValueError naming it)
     meta = {**ckpt["meta"], "exported_from": source.name, "weights_dtype": "float16"}
     exported = {"config": ckpt["config"], "state_dict": half_state(ckpt["state_dict"]), "meta": meta}
     save_checkpoint(exported, out)

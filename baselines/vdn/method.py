@@ -14,6 +14,7 @@ from __future__ import annotations
 import contextlib
 import copy
 import logging
+import math
 from pathlib import Path
 
 import numpy as np
@@ -87,9 +88,21 @@ class VDNMethod(PatchMethod):
             raise ValueError(f"tta must be one of {', '.join(VIEW_SETS)}, not {tta!r}")
         if direction not in DIRECTION_READOUTS:
             raise ValueError(f"direction must be one of {', '.join(DIRECTION_READOUTS)}, not {direction!r}")
-        if not isinstance(batch_size, int) or batch_size < 1:
+        if isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1:
             raise ValueError(f"batch_size must be a positive integer, not {batch_size!r}")
-        self.device = torch.device(device)
+        for name, value in (("threshold", threshold), ("residual_threshold", residual_threshold)):
+            if value is not None and (isinstance(value, bool) or not isinstance(value, (int, float))
+                                      or not math.isfinite(value) or value < 0):
+                raise ValueError(f"{name} must be a finite number ≥ 0 (or null), not {value!r}")
+        if min_distance is not None and (isinstance(min_distance, bool) or not isinstance(min_distance, int)
+                                         or min_distance < 1):
+            raise ValueError(f"min_distance must be an integer ≥ 1 (heatmap pixels), not {min_distance!r}")
+        try:
+            self.device = torch.device(device)
+        except (RuntimeError, TypeError) as e:
+            raise ValueError(f"device {device!r}: not a torch device ({e})") from None
+        if self.device.type not in ("cpu", "cuda"):
+            raise ValueError(f"device {device!r}: expected cpu or cuda")
         if self.device.type == "cuda" and not torch.cuda.is_available():
             raise ValueError(f"device {device!r}: CUDA is not available here")
         self.config, self.meta = config, meta

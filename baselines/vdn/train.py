@@ -39,10 +39,11 @@ from tqdm import tqdm
 
 from benchmark.predictions import Prediction
 from pointer10k import fileio
+from pointer10k.argtypes import int_at_least, positive_float, positive_int
 from pointer10k.groundtruth import read_json
 
 from .backbones import load_pretrained
-from .checkpoint import load_state, make_checkpoint, read_checkpoint, save_checkpoint
+from .checkpoint import checkpoint_config, load_state, make_checkpoint, read_checkpoint, save_checkpoint
 from .configs import CONFIGS, VDNConfig, get_config
 from .data import EpochSampler, MeterPatches, ShardedEpochSampler, worker_init
 from .inference import RESIDUAL_THRESHOLD, extract_peaks, peaks_to_image
@@ -291,6 +292,7 @@ def train(config: VDNConfig, options: TrainOptions) -> Path:
 
 
 ARCHITECTURE_FIELDS = ("backbone", "input_size", "deconv_filters", "num_deconv")
+RUN_FILES = ("last.pt", "best.pt", "log.csv", "curves.png")  # what a run writes into its folder
 
 
 def init_weights(model: VDN, config: VDNConfig, path: Path) -> dict[str, Any]:
@@ -299,7 +301,7 @@ def init_weights(model: VDN, config: VDNConfig, path: Path) -> dict[str, Any]:
     Only the weights are taken: the optimiser, schedule and epoch count start afresh (fine-tuning).
     """
     ckpt = read_checkpoint(path)
-    stored = VDNConfig.from_dict(ckpt["config"])
+    stored = checkpoint_config(path, ckpt)
     differ = [f for f in ARCHITECTURE_FIELDS if getattr(stored, f) != getattr(config, f)]
     if differ:
         raise ValueError(f"{path}: --init-from checkpoint ({stored.name}) does not fit config {config.name}: "
@@ -313,6 +315,13 @@ def init_weights(model: VDN, config: VDNConfig, path: Path) -> dict[str, Any]:
 def _train(config: VDNConfig, options: TrainOptions, ctx: Distributed) -> Path:
     out = Path(options.out)
     last = out / "last.pt"
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"{out}: is a file; --out must be a run folder")
+    fileio.check_output_path(out, force=True, inputs=[options.data])  # not below a file, not the data
+    if options.force and not options.resume:
+        for source in (options.init_from, options.pretrained):
+            if source is not None and Path(source).resolve().parent == out.resolve() and Path(source).name in RUN_FILES:
+                raise ValueError(f"{source}: --force would delete it with the old run in {out}; copy it elsewhere first")
     if options.resume:
         if not last.is_file():
             raise ValueError(f"{last}: nothing to resume (no last.pt in {out})")
@@ -321,6 +330,9 @@ def _train(config: VDNConfig, options: TrainOptions, ctx: Distributed) -> Path:
     ctx.barrier()  # every rank has checked the folder before rank 0 writes into it
     if ctx.main:
         out.mkdir(parents=True, exist_ok=True)
+        if options.force and not options.resume:  # nothing of the old run may outlive it (an old best.pt above all)
+            for name in RUN_FILES:
+                (out / name).unlink(missing_ok=True)
     bf16 = bf16_for(ctx.device, options.precision)
 
     torch.manual_seed(options.seed)
@@ -334,13 +346,16 @@ def _train(config: VDNConfig, options: TrainOptions, ctx: Distributed) -> Path:
     scheduler = torch.optim.lr_scheduler.LambdaLR(optimizer, lambda e: lr_factor(config, e))
     epoch, step, history, best = 0, 0, [], -1.0
     sums = [0.0, 0.0, 0.0, 0]
+    resumed_data_hash = None
 
     if options.resume:
         ckpt = read_checkpoint(last)
         init_meta = ckpt["meta"].get("init_from")  # provenance of the weights the run started from
-        stored = VDNConfig.from_dict(ckpt["config"])
+        stored = checkpoint_config(last, ckpt)
         if stored != config:
             raise ValueError(f"{last}: checkpoint was trained with config {stored} which differs from {config}")
+        if not isinstance(ckpt.get("train"), dict):
+            raise ValueError(f"{last}: not a run's last.pt (no training state; best.pt cannot be resumed)")
         load_state(model, ckpt["state_dict"], str(last), config.name)
         state = ckpt["train"]
         optimizer.load_state_dict(state["optimizer"])
@@ -352,6 +367,11 @@ def _train(config: VDNConfig, options: TrainOptions, ctx: Distributed) -> Path:
             raise ValueError(f"{last}: run used seed {state['seed']}, not {options.seed}")
         if state.get("world_size", 1) != ctx.world_size:
             raise ValueError(f"{last}: run used {state.get('world_size', 1)} processes, not {ctx.world_size}")
+        precision = "bf16" if bf16 else "fp32"
+        if state.get("precision", precision) != precision:
+            raise ValueError(f"{last}: run trained in {state['precision']}, this one would in {precision} "
+                             "(pass the run's --precision; auto resolves per machine)")
+        resumed_data_hash = state.get("data_hash")
         if ctx.main:
             log.info("resumed %s at epoch %d, step %d", out, epoch, step)
     # DDP broadcasts rank 0's weights at construction and all-reduces (averages) gradients in backward.
@@ -368,6 +388,9 @@ def _train(config: VDNConfig, options: TrainOptions, ctx: Distributed) -> Path:
                          f"{config.batch_size}" + (f" per process for {ctx.world_size}" if ctx.world_size > 1 else ""))
     meta = {"data": str(options.data), "data_hash": data_hash(Path(options.data)), "code_version": code_version(),
             "seed": options.seed, "precision": "bf16" if bf16 else "fp32", **options.extra_meta}
+    if resumed_data_hash is not None and resumed_data_hash != meta["data_hash"]:
+        raise ValueError(f"{last}: run trained on data with hash {resumed_data_hash[:12]}…, {options.data} hashes to "
+                         f"{meta['data_hash'][:12]}…: resume it on the same dataset")
     if init_meta is not None:
         meta["init_from"] = init_meta
     if ctx.world_size > 1:
@@ -380,7 +403,8 @@ def _train(config: VDNConfig, options: TrainOptions, ctx: Distributed) -> Path:
             return
         train_state = {"optimizer": optimizer.state_dict(), "scheduler": scheduler.state_dict(), "epoch": epoch,
                        "step": step, "history": history, "best": best, "sums": sums, "seed": options.seed,
-                       "torch_rng": torch.get_rng_state()}
+                       "torch_rng": torch.get_rng_state(), "precision": meta["precision"],
+                       "data_hash": meta["data_hash"]}
         if ctx.world_size > 1:
             train_state["world_size"] = ctx.world_size
         save_checkpoint(make_checkpoint(config, model, {**meta, "epochs_done": epoch}, train=train_state), last)
@@ -437,23 +461,32 @@ def _train(config: VDNConfig, options: TrainOptions, ctx: Distributed) -> Path:
     return out
 
 
+def error_text(e: BaseException) -> str:
+    """The message of `e`; for an error a DataLoader worker re-raised, the original's message, not its traceback."""
+    text = str(e)
+    if "Original Traceback" in text:
+        last = text.strip().splitlines()[-1]
+        return last.split(": ", 1)[1] if ": " in last else last
+    return text
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="python -m baselines.vdn.train", description=__doc__.splitlines()[0])
     parser.add_argument("--config", required=True, choices=sorted(CONFIGS), help="named configuration")
     parser.add_argument("--data", required=True, type=Path, help="dataset root in the DESIGN §2 layout")
     parser.add_argument("--out", type=Path, help="output folder (default runs/CONFIG)")
-    parser.add_argument("--epochs", type=int, help="override the config's epochs")
-    parser.add_argument("--batch-size", type=int, help="override the config's batch size")
-    parser.add_argument("--lr", type=float, help="override the config's initial learning rate (e.g. to fine-tune)")
-    parser.add_argument("--val-every", type=int, help="validate every K epochs")
+    parser.add_argument("--epochs", type=positive_int, help="override the config's epochs")
+    parser.add_argument("--batch-size", type=positive_int, help="override the config's batch size")
+    parser.add_argument("--lr", type=positive_float, help="override the config's initial learning rate (e.g. to fine-tune)")
+    parser.add_argument("--val-every", type=positive_int, help="validate every K epochs")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--workers", type=int, default=1, help="data-loading processes")
-    parser.add_argument("--threads", type=int, help="torch intra-op threads (default: torch's choice)")
+    parser.add_argument("--workers", type=int_at_least(0), default=1, help="data-loading processes")
+    parser.add_argument("--threads", type=positive_int, help="torch intra-op threads (default: torch's choice)")
     parser.add_argument("--precision", default="auto", choices=["auto", "fp32", "bf16"],
                         help="bf16 autocast (auto: where the CPU has native bf16)")
     parser.add_argument("--device", default="cpu", choices=["cpu", "cuda"],
                         help="train on the CPU or a GPU (under torchrun: GPU LOCAL_RANK, nccl)")
-    parser.add_argument("--checkpoint-every", type=int, default=100, help="also save last.pt every N steps")
+    parser.add_argument("--checkpoint-every", type=int_at_least(0), default=100, help="also save last.pt every N steps")
     parser.add_argument("--pretrained", type=Path, help="ImageNet backbone state dict (torchvision names)")
     parser.add_argument("--init-from", type=Path,
                         help="start from the weights of this VDN checkpoint (same architecture), e.g. to fine-tune")
@@ -479,7 +512,11 @@ def main(argv: list[str] | None = None) -> int:
                         format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     if args.threads:
         torch.set_num_threads(args.threads)
-    config = run_config(args)
+    try:
+        config = run_config(args)
+    except ValueError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
     options = TrainOptions(data=args.data, out=args.out or Path("runs") / config.name, seed=args.seed,
                            workers=args.workers, precision=args.precision, checkpoint_every=args.checkpoint_every,
                            resume=args.resume, force=args.force, pretrained=args.pretrained, init_from=args.init_from,
@@ -487,7 +524,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         out = train(config, options)
     except ValueError as e:
-        print(f"error: {e}", file=sys.stderr)
+        print(f"error: {error_text(e)}", file=sys.stderr)
         return 2
     if main_rank:
         print(out)
