@@ -1,7 +1,7 @@
 """The embedded default dataset: Pointer-Synth v4, generated once (seed 0) into a cache folder and reused.
 
-`default_dataset_root()` names the folder (`$POINTER10K_CACHE/pointer-synth-v4`, default
-`~/.cache/pointer10k/pointer-synth-v4`); `ensure_default_dataset()` builds it when missing. Two
+`default_dataset_root()` names the folder (`$POINTER10K_CACHE/pointer-synth-v5`, default
+`~/.cache/pointer10k/pointer-synth-v5`); `ensure_default_dataset()` builds it when missing. Two
 processes asking at once are serialised by a lock file, and the dataset is generated into a
 temporary folder that is renamed at the end, so nobody ever sees half a dataset.
 """
@@ -17,7 +17,7 @@ from pointer10k import fileio
 
 log = logging.getLogger(__name__)
 
-DEFAULT_DATASET_NAME = "pointer-synth-v4"
+DEFAULT_DATASET_NAME = "pointer-synth-v5"  # follows pointer10k.synth.types.GENERATOR_VERSION
 DEFAULT_N_IMAGES = 5440
 DEFAULT_SEED = 0
 CACHE_ENV = "POINTER10K_CACHE"

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 import subprocess
 import sys
 
@@ -12,6 +13,7 @@ import numpy as np
 import pytest
 
 from pointer10k.groundtruth import load_split
+from pointer10k.portable import numpy_baseline_env, portable_opencv
 from pointer10k.synth import make_synthetic, make_type, meter_types, synthesize
 from pointer10k.synth import pointers as ptr
 from pointer10k.synth.render import render_image
@@ -192,6 +194,36 @@ def test_synthesize_outputs_and_determinism(tmp_path):
         assert (a / "templates" / e["filename"]).is_file()
         points = [r for r in e["regions"] if r["shape_attributes"]["name"] == "point"]
         assert points and all("value" in r["region_attributes"] for r in points)
+
+
+def _synth_bytes(out, env: dict[str, str]) -> dict[str, bytes]:
+    """Run `pointer10k synth` (22 images, seed 4) in a subprocess with `env` added; every output file's bytes."""
+    subprocess.run([sys.executable, "-m", "pointer10k", "synth", "--out", str(out), "--images", "22", "--seed", "4",
+                    "--workers", "2", "--quiet"], check=True, env={**os.environ, **env}, capture_output=True)
+    return {str(f.relative_to(out)): f.read_bytes() for f in sorted(out.rglob("*")) if f.is_file()}
+
+
+def test_images_do_not_depend_on_the_cpus_simd_level(tmp_path):
+    """OpenCV limited to SSE2/SSE3 (as on a CPU without AVX) renders the same bytes as on this CPU.
+
+    Without `pointer10k.portable`, image 21 of this run differs (OpenCV's blur filters round differently
+    with AVX2), and with OpenCV's float Gaussian on its AVX2 path (commit 4d916f5) several more.
+    """
+    here = _synth_bytes(tmp_path / "here", {})
+    older_cpu = _synth_bytes(tmp_path / "sse", {"OPENCV_CPU_DISABLE": "SSE4_1,SSE4_2,POPCNT,AVX,FP16,AVX2,FMA3"})
+    assert here.keys() == older_cpu.keys() and all(here[f] == older_cpu[f] for f in here)
+
+
+def test_portable_opencv_restores_the_settings_and_numpy_env_is_scoped():
+    before = (cv2.useOptimized(), cv2.getNumThreads())
+    with portable_opencv():
+        assert (cv2.useOptimized(), cv2.getNumThreads()) == (False, 1)
+    assert (cv2.useOptimized(), cv2.getNumThreads()) == before
+    key = "NPY_DISABLE_CPU_FEATURES"
+    outside = os.environ.get(key)
+    with numpy_baseline_env():
+        assert "AVX2" in os.environ[key] and "X86_V4" in os.environ[key]
+    assert os.environ.get(key) == outside
 
 
 def test_existing_output_refused(tmp_path):

@@ -17,6 +17,7 @@ import numpy as np
 from tqdm import tqdm
 
 from .. import fileio
+from ..portable import numpy_baseline_env, use_portable_opencv
 from ..protocol import SPLITS
 from .export import EXTRAS_FORMAT, EXTRAS_VERSION, extras_entry, template_jpeg, via_entry, via_project, write_templates
 from .render import choose_type, render_image
@@ -63,8 +64,12 @@ _TYPES: list[MeterType] = []  # the run's meter types, in this process (set per 
 
 
 def _worker_init(types: list[MeterType]) -> None:
-    """Each worker receives the run's types once (rather than expanding all 240 designs again)."""
-    cv2.setNumThreads(1)  # one process per core; OpenCV's own threads would only oversubscribe
+    """Each worker receives the run's types once (rather than expanding all 240 designs again).
+
+    It runs OpenCV's portable code on one thread (one process per core; `pointer10k.portable`), so
+    that its images are the same on every CPU and for any number of workers.
+    """
+    use_portable_opencv()
     _TYPES[:] = types
 
 
@@ -134,16 +139,13 @@ def synthesize(out_dir: str | Path, n_images: int, seed: int, types: str | Seque
                 rendered[template[0]] = (by_id[template[0]], template[1])
             bar.update(len(results))
 
-        if workers == 1:
-            _TYPES[:] = chosen
-            for job in jobs:
-                take(_render_chunk(job))
-        else:
-            ctx = multiprocessing.get_context("spawn")  # fork after OpenCV has started threads can deadlock
-            with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_worker_init,
-                                     initargs=(chosen,)) as pool:
-                for result in pool.map(_render_chunk, jobs):
-                    take(result)
+        # Always in spawned workers, even one: a fresh process can start NumPy on its portable code
+        # paths (`pointer10k.portable`), and fork after OpenCV has started threads can deadlock.
+        ctx = multiprocessing.get_context("spawn")
+        with numpy_baseline_env(), ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
+                                                       initializer=_worker_init, initargs=(chosen,)) as pool:
+            for result in pool.map(_render_chunk, jobs):
+                take(result)
         bar.close()
         order = sorted(vias)
         fileio.atomic_write_json(tmp / VIA_FILE, via_project([vias[i] for i in order], "pointer-synth"))

@@ -7,7 +7,7 @@ from typing import Sequence
 
 import numpy as np
 
-GENERATOR_VERSION = 4  # bumped whenever the same seed renders different images (the dataset name follows it)
+GENERATOR_VERSION = 5  # bumped whenever the same seed renders different images (the dataset name follows it)
 TEMPLATE_SIZE = 640  # side of the square template canvas (dial frame), px
 N_TYPES = 240
 FAMILIES = ("round", "square", "window", "dual", "water")
