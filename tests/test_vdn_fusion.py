@@ -55,6 +55,16 @@ def test_conv_relu_falls_back_to_the_plain_pair(monkeypatch):
         assert torch.allclose(fused, torch.relu(conv(x)), atol=1e-5)
 
 
+def test_bf16_runs_unfused_where_onednn_has_no_bf16_convolution(monkeypatch):
+    """On a CPU without AVX-512 (BW/VL/DQ) or AVX-NE-CONVERT the fused bf16 op raises; the pair runs instead."""
+    torch.manual_seed(0)
+    conv = nn.Conv2d(4, 3, 3, padding=1).to(torch.bfloat16)
+    x = torch.randn(1, 4, 6, 6, dtype=torch.bfloat16)
+    monkeypatch.setattr(fusion, "ONEDNN_BF16", False)
+    with torch.inference_mode():
+        assert torch.equal(ConvReLU(conv)(x), torch.relu(conv(x)))
+
+
 class _Shared(nn.Module):
     """A convolution whose output feeds both a ReLU and a sum: the ReLU must not swallow it."""
 

@@ -15,6 +15,8 @@ from torch.nn.utils.fusion import fuse_conv_bn_eval
 
 ONEDNN_POINTWISE = torch.backends.mkldnn.is_available() and hasattr(torch.ops.mkldnn, "_convolution_pointwise") \
     and hasattr(torch.ops.mkldnn, "_convolution_transpose_pointwise")
+# oneDNN's bf16 convolutions need AVX-512 (BW, VL, DQ) or AVX-NE-CONVERT; elsewhere bf16 runs unfused.
+ONEDNN_BF16 = ONEDNN_POINTWISE and torch.ops.mkldnn._is_mkldnn_bf16_supported()
 
 
 def fold_batchnorm(module: nn.Module) -> fx.GraphModule:
@@ -41,7 +43,8 @@ class ConvReLU(nn.Module):
     AMX machine those passes took about a quarter of the VDN's forward time. oneDNN applies the ReLU
     while it writes the convolution's output (the op PyTorch's Inductor emits for the same pattern),
     with identical results. The op has no backward, so where autograd is recording, on other
-    devices, or without oneDNN, it is the plain pair: the module is for inference graphs.
+    devices, without oneDNN, or for bf16 on a CPU whose oneDNN has no bf16 convolution, it is the
+    plain pair: the module is for inference graphs.
     """
 
     def __init__(self, conv: nn.Conv2d | nn.ConvTranspose2d):
@@ -50,7 +53,8 @@ class ConvReLU(nn.Module):
 
     def forward(self, x: Tensor) -> Tensor:
         c = self.conv
-        if not (ONEDNN_POINTWISE and x.device.type == "cpu") or torch.is_grad_enabled():
+        if not (ONEDNN_POINTWISE and x.device.type == "cpu") or torch.is_grad_enabled() \
+                or (x.dtype == torch.bfloat16 and not ONEDNN_BF16):
             return F.relu(c(x), inplace=True)
         if isinstance(c, nn.ConvTranspose2d):
             return torch.ops.mkldnn._convolution_transpose_pointwise(
