@@ -1,4 +1,4 @@
-"""The embedded default dataset: Pointer-Synth v4, generated once (seed 0) into a cache folder and reused.
+"""The embedded default dataset: Pointer-Synth v5, generated once (seed 0) into a cache folder and reused.
 
 `default_dataset_root()` names the folder (`$POINTER10K_CACHE/pointer-synth-v5`, default
 `~/.cache/pointer10k/pointer-synth-v5`); `ensure_default_dataset()` builds it when missing. Two

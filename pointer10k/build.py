@@ -19,6 +19,7 @@ from . import split as splitting
 from .argtypes import positive_int
 from .groundtruth import DatasetError, ImageRecord, image_file_name, read_json
 from .parallel import thread_map
+from .portable import portable_opencv
 from .protocol import HARD_TEST_FRACTION, MAX_IMAGE_WIDTH, PROTOCOL_VERSION, SPLITS
 
 log = logging.getLogger(__name__)
@@ -46,7 +47,10 @@ def build(via_files: Sequence[str | Path], images_dir: str | Path, out_root: str
             s, r = job
             return resize.export_image(infos[r.file_name], tmp / "images" / s / image_file_name(r.id))
 
-        sizes = thread_map(export, jobs, workers, "writing images", progress)
+        # OpenCV's portable code, set once around all threads (the switch is process-wide): the
+        # resized images come out the same on every CPU.
+        with portable_opencv():
+            sizes = thread_map(export, jobs, workers, "writing images", progress)
 
         out: dict[str, list[ImageRecord]] = {s: [] for s in SPLITS}
         for (s, r), (w, h) in zip(jobs, sizes):

@@ -6,7 +6,8 @@ cosine, OpenCV's float Gaussian, HSV → RGB, separable and DFT filters (the DFT
 their work by thread count). Pointer-Synth images rendered on two machines would then differ in a
 few pixels, and the dataset's content hash with them. The generator therefore renders in worker
 processes started with NumPy's dispatch limited to its baseline (`numpy_baseline_env`) that run
-OpenCV's baseline code on one thread (`use_portable_opencv`); rendering costs about 5 % more here.
+OpenCV's baseline code on one thread (`use_portable_opencv`); on the 2-core AMD EPYC of session 11
+rendering 200 images took up to a tenth longer.
 """
 
 from __future__ import annotations
@@ -31,7 +32,10 @@ def use_portable_opencv() -> None:
 
 @contextmanager
 def portable_opencv() -> Iterator[None]:
-    """`use_portable_opencv` inside the block only (process-wide while it lasts), then the previous settings."""
+    """`use_portable_opencv` inside the block only, then the previous settings.
+
+    The settings are process-wide: enter it once around a pool of threads, never from the threads.
+    """
     was_optimized, was_threads = cv2.useOptimized(), cv2.getNumThreads()
     use_portable_opencv()
     try:

@@ -17,7 +17,6 @@ import numpy as np
 from PIL import Image, UnidentifiedImageError
 
 from .groundtruth import DatasetError, ImageRecord, Pointer
-from .portable import portable_opencv
 from .protocol import MAX_IMAGE_WIDTH
 
 JPEG_QUALITY = 95
@@ -121,8 +120,7 @@ def export_image(info: ImageInfo, dst: str | Path, max_width: int = MAX_IMAGE_WI
                            f"{info.width}x{info.height}")
     width, height = target_size(info.width, info.height, max_width)
     if (width, height) != (info.width, info.height):
-        with portable_opencv():  # the same pixels on every CPU
-            image = cv2.resize(image, (width, height), interpolation=cv2.INTER_AREA)
+        image = cv2.resize(image, (width, height), interpolation=cv2.INTER_AREA)
     ok, encoded = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
     if not ok:
         raise DatasetError(f"{info.path}: JPEG encoding failed")
