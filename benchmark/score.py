@@ -61,8 +61,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         predictions = load_predictions(args.pred, image_ids={im.id for im in images})
         if args.gt is None and predictions.split not in (None, args.split):
             log.warning("%s was made for %s but is scored against %s", args.pred, predictions.split, args.split)
+        # Every file of the dataset is an input when scoring against it (not only this split's).
+        inputs = [args.pred, gt_path] if args.gt is not None else [args.pred, Path(gt_path).parent.parent]
         if args.out is not None:
-            check_output_path(args.out, args.force, inputs=[args.pred, gt_path])  # before the scoring
+            check_output_path(args.out, args.force, inputs=inputs)  # before the scoring
+            if Path(args.out).is_dir():
+                raise OutputExistsError(f"{args.out}: is a folder; --out names the metrics.json file to write")
         scored = predictions.predictions
         exported = load_export(gt_path)
         if exported is not None:  # an exported perturbed patch set: score in the source's original pixels
@@ -76,7 +80,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"error: {e}", file=sys.stderr)
         return 1
     if args.out is not None:  # before the table, so that a closed stdout (`| head`) loses nothing
-        save_metrics(args.out, metrics, force=args.force, inputs=[args.pred, gt_path])
+        save_metrics(args.out, metrics, force=args.force, inputs=inputs)
         log.info("wrote %s", args.out)
     try:
         sys.stdout.write(FORMATS[args.format](metrics_table(metrics)))

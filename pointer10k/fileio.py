@@ -33,12 +33,16 @@ class OutputHoldsInputError(OutputPathError):
 
 
 def refuse_inputs_inside(out: str | Path, inputs: Iterable[str | Path]) -> None:
-    """Writing `out` must never replace or delete an input: refuse an `out` that is an input or holds one."""
+    """Writing `out` must never replace or delete an input: refuse an `out` that is an input, holds one,
+    or lies inside an input folder (a dataset root, an image folder), where it could replace its files."""
     root = Path(out).resolve()
     for src in inputs:
         path = Path(src).resolve()
         if path == root or root in path.parents:
             raise OutputHoldsInputError(f"{out}: the output is or contains the input {src}; choose another output path")
+        if path in root.parents and path.is_dir():
+            raise OutputHoldsInputError(f"{out}: the output lies inside the input folder {src}; "
+                                        "choose a path outside it")
 
 
 def check_output_path(path: str | Path, force: bool = False, inputs: Iterable[str | Path] = ()) -> None:

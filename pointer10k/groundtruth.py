@@ -163,7 +163,8 @@ def load_coco(source: str | Path | Mapping[str, Any]) -> list[ImageRecord]:
             id=image_id, file_name=str(im.get("file_name", image_file_name(image_id))),
             width=_integer(im.get("width"), name, where, "width"), height=_integer(im.get("height"), name, where,
                                                                                   "height"),
-            meters=meters, meter_type=im.get("meter_type"), hard=bool(im.get("hard", False)), source=im.get("source"),
+            meters=meters, meter_type=_text(im.get("meter_type"), name, where, "meter_type"),
+            hard=_flag(im.get("hard", False), name, where, "hard"), source=_text(im.get("source"), name, where, "source"),
         ))
     return records
 
@@ -189,6 +190,20 @@ def _list(coco: Mapping[str, Any], key: str, name: str) -> list:
     if not isinstance(value, list):
         raise DatasetError(f"{name}: field '{key}' must be a list, got {type(value).__name__}")
     return value
+
+
+def _text(value: Any, name: str, where: str, field: str) -> str | None:
+    """An optional JSON string (absent or null: None)."""
+    if value is None or isinstance(value, str):
+        return value
+    raise DatasetError(f"{name}: {where}: field '{field}' must be a string, got {value!r}")
+
+
+def _flag(value: Any, name: str, where: str, field: str) -> bool:
+    """A JSON boolean (the string "false" is not one: it would read as true)."""
+    if isinstance(value, bool):
+        return value
+    raise DatasetError(f"{name}: {where}: field '{field}' must be true or false, got {value!r}")
 
 
 def _record(value: Any, name: str, where: str) -> Mapping[str, Any]:

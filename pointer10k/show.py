@@ -140,11 +140,12 @@ def _run_show(args) -> int:
     suffix = Path(args.out).suffix.lower()
     if suffix not in SHEET_FORMATS:
         raise DatasetError(f"{args.out}: the contact sheet is written as PNG or JPEG; name it .png or .jpg")
+    fileio.check_output_path(args.out, args.force, inputs=[args.root])  # before the drawing
     records, image_dir = load_split(args.root, args.split)
     sheet = contact_sheet(sample(records, args.n, args.seed), image_dir, cell=args.cell)
     ok, encoded = cv2.imencode(suffix, sheet, SHEET_FORMATS[suffix])
     if not ok:
         raise DatasetError(f"{args.out}: {suffix[1:].upper()} encoding failed")
-    fileio.atomic_write_bytes(args.out, encoded.tobytes(), force=args.force)
+    fileio.atomic_write_bytes(args.out, encoded.tobytes(), force=args.force, inputs=[args.root])
     print(f"wrote {args.out}: {min(args.n, len(records))} images of {args.split}")
     return 0

@@ -109,6 +109,9 @@ MALFORMED = {
     "image id text": (_set(["annotations", 0, "image_id"], "one"), "field 'image_id' must be an integer"),
     "meter of no image": (_set(["meters", 0, "image_id"], 7), "meter #0 .*field 'image_id' 7 is not in 'images'"),
     "images not a list": (_set(["images"], {}), "not a COCO file"),
+    "hard as text": (_set(["images", 0, "hard"], "false"), "image 1: field 'hard' must be true or false"),
+    "meter type a number": (_set(["images", 0, "meter_type"], 3), "image 1: field 'meter_type' must be a string"),
+    "source a list": (_set(["images", 0, "source"], ["x"]), "image 1: field 'source' must be a string"),
 }
 
 

@@ -67,6 +67,21 @@ def test_scores_a_file_against_a_dataset_split(tmp_path, capsys):
     assert metrics["protocol"] == "pointer10k-v1" and metrics["vector"]["AP"] == 1.0
 
 
+def test_out_may_be_neither_a_folder_nor_a_file_of_the_dataset(tmp_path, capsys):
+    ann = coco_file(tmp_path / "data" / "annotations" / "ann_test_pointer.json")
+    other = tmp_path / "data" / "annotations" / "ann_train_pointer.json"
+    other.write_bytes(ann.read_bytes())
+    pred = write(tmp_path / "pred.json", PERFECT)
+    folder = tmp_path / "empty"
+    folder.mkdir()
+    args = ["--pred", str(pred), "--data", str(tmp_path / "data"), "--split", "test"]
+    assert main([*args, "--out", str(folder)]) == 1  # output errors exit 1 here, input errors 2
+    assert "is a folder" in capsys.readouterr().err
+    assert main([*args, "--out", str(other), "--force"]) == 1
+    assert "lies inside the input folder" in capsys.readouterr().err
+    assert other.read_bytes() == ann.read_bytes() and folder.is_dir()
+
+
 def test_gt_file_markdown_and_output_protection(tmp_path, capsys):
     gt = coco_file(tmp_path / "ann.json")
     pred = write(tmp_path / "pred.json", [{**PERFECT[0], "tail": [30, 0]}] + PERFECT[1:])

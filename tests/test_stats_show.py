@@ -80,6 +80,14 @@ def test_show_writes_a_contact_sheet_and_refuses_to_overwrite(root, tmp_path, ca
     assert "already exists" in capsys.readouterr().err
 
 
+def test_show_never_writes_into_the_dataset_it_reads(root, capsys):
+    image = next((root / "images" / "train_pointer").iterdir())
+    before = image.read_bytes()
+    assert main(["show", str(root), "--split", "train", "--out", str(image), "--force"]) == 2
+    assert "lies inside the input folder" in capsys.readouterr().err
+    assert image.read_bytes() == before
+
+
 def test_sample_is_deterministic_and_sorted(root):
     records, _ = load_split(root, "train")
     many = records * 10

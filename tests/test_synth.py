@@ -251,6 +251,19 @@ def test_make_synthetic_round_trip(tmp_path):
 
 
 @pytest.mark.slow
+def test_an_interrupted_make_synthetic_leaves_nothing(tmp_path, monkeypatch):
+    """The extras and templates are added before the dataset takes its name, not after."""
+    import pointer10k.synth.generate as generate
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(generate.shutil, "copytree", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        make_synthetic(tmp_path / "R", n_images=3, seed=0, workers=1, progress=False)
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_variety_and_no_crash_over_500_images():
     """Every family, pointer style, pivot style, mount, multi-pointer meters and multi-meter scenes appear; no crash."""
     types = meter_types()

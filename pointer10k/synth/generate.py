@@ -164,23 +164,24 @@ def synthesize(out_dir: str | Path, n_images: int, seed: int, types: str | Seque
 def make_synthetic(out_root: str | Path, n_images: int = DEFAULT_IMAGES, seed: int = 0, workers: int | None = None,
                    force: bool = False, types: str | Sequence[str | int] | None = None,
                    progress: bool = True) -> Path:
-    """Synthesize into a temporary folder, build the DESIGN §2 dataset at `out_root`, add extras.json and templates/."""
+    """Synthesize into a temporary folder, build the DESIGN §2 dataset at `out_root`, add extras.json and templates/.
+
+    All of it is assembled in a temporary sibling of `out_root` that replaces it only when complete,
+    so an interrupted run leaves nothing behind and an existing dataset stays as it was.
+    """
     from ..build import build
 
-    out_root = Path(out_root)
-    if out_root.exists() and any(out_root.iterdir()) and not force:
-        raise fileio.OutputExistsError(f"{out_root} exists and is not empty; pass --force to replace it")
-    out_root.parent.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(dir=out_root.parent, prefix=f".{out_root.name}.synth.") as tmp:
+    with fileio.atomic_output_dir(out_root, force=force) as final, \
+            tempfile.TemporaryDirectory(dir=final.parent, prefix=f"{final.name}.synth.") as tmp:
         src = synthesize(Path(tmp) / "raw", n_images, seed, types=types, workers=workers, progress=progress,
                          templates=True)
-        build([src / VIA_FILE], src / "images", out_root, seed=seed, force=force, name="pointer-synth",
+        build([src / VIA_FILE], src / "images", final, seed=seed, force=True, name="pointer-synth",
               workers=workers, progress=progress)
         # Added after the build (whose content hash covers annotations and images only); joined by file_name.
-        extras = join_extras(json.loads((src / EXTRAS_FILE).read_text()), out_root)
-        fileio.atomic_write_json(out_root / EXTRAS_FILE, extras)
-        shutil.copytree(src / TEMPLATES_DIR, out_root / TEMPLATES_DIR)
-    return out_root
+        extras = join_extras(json.loads((src / EXTRAS_FILE).read_text()), final)
+        fileio.atomic_write_json(final / EXTRAS_FILE, extras)
+        shutil.copytree(src / TEMPLATES_DIR, final / TEMPLATES_DIR)
+    return Path(out_root)
 
 
 def join_extras(extras: dict, out_root: Path) -> dict:
