@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 from typing import Sequence
 
-from pointer10k.argtypes import positive_int
+from pointer10k.argtypes import int_at_least, positive_int
 from pointer10k.groundtruth import DatasetError
 
 from .allocator import keep_freed_memory
@@ -37,7 +37,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--device", help="cpu or cuda (methods that use torch)")
     parser.add_argument("--out", type=Path,
                         help="run folder (default results/<method>-<split>[-<perturbation>])")
-    parser.add_argument("--visualize", type=int, default=0, metavar="K",
+    parser.add_argument("--visualize", type=int_at_least(0), default=0, metavar="K",
                         help="also write visualize.png: K patches with ground truth and detections, failures in red")
     parser.add_argument("--force", action="store_true", help="replace an existing run folder")
     parser.add_argument("--quiet", action="store_true", help="no progress bars or log lines, only the tables")

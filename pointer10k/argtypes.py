@@ -6,8 +6,8 @@ import argparse
 from typing import Callable
 
 
-def int_at_least(minimum: int) -> Callable[[str], int]:
-    """An argparse type: an integer ≥ `minimum`."""
+def int_at_least(minimum: int, maximum: int | None = None) -> Callable[[str], int]:
+    """An argparse type: an integer ≥ `minimum` (and ≤ `maximum` where given)."""
     def parse(text: str) -> int:
         try:
             value = int(text)
@@ -15,8 +15,11 @@ def int_at_least(minimum: int) -> Callable[[str], int]:
             raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
         if value < minimum:
             raise argparse.ArgumentTypeError(f"must be at least {minimum}, got {value}")
+        if maximum is not None and value > maximum:
+            raise argparse.ArgumentTypeError(f"must be at most {maximum}, got {value}")
         return value
-    parse.__name__ = f"integer ≥ {minimum}"  # argparse names the type in its messages
+    # argparse names the type in its messages
+    parse.__name__ = f"integer ≥ {minimum}" if maximum is None else f"integer in {minimum}…{maximum}"
     return parse
 
 

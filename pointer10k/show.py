@@ -73,6 +73,7 @@ def draw_ground_truth(image_bgr: np.ndarray, meters: Iterable[Meter], thickness:
 
 CAPTION_HEIGHT = 18
 MIN_CELL = 2 * CAPTION_HEIGHT  # the caption strip takes at most half a cell
+MAX_CELL = 2048  # a larger cell only upsamples the ≤ 1280 px images (and can exhaust memory)
 
 
 def _cell(image: np.ndarray, record: ImageRecord, size: int, caption: str) -> np.ndarray:
@@ -125,9 +126,9 @@ def register(subparsers) -> None:
     p.add_argument("root", metavar="ROOT", help="dataset root (DESIGN §2 layout)")
     p.add_argument("--split", default="test", help="split (train/val/test or full name; default test)")
     p.add_argument("--n", type=positive_int, default=16, help="number of images (default 16)")
-    p.add_argument("--seed", type=int, default=0, help="sampling seed (default 0)")
-    p.add_argument("--cell", type=int_at_least(MIN_CELL), default=320,
-                   help=f"cell size in px (default 320, at least {MIN_CELL})")
+    p.add_argument("--seed", type=int_at_least(0), default=0, help="sampling seed ≥ 0 (default 0)")
+    p.add_argument("--cell", type=int_at_least(MIN_CELL, MAX_CELL), default=320,
+                   help=f"cell size in px (default 320, {MIN_CELL} to {MAX_CELL})")
     p.add_argument("--out", required=True, metavar="grid.png", help="PNG or JPEG (by extension) to write")
     p.add_argument("--force", action="store_true", help="replace an existing output file")
     p.set_defaults(func=_run_show)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import time
 
-from ..argtypes import positive_int
+from ..argtypes import int_at_least, positive_int
 from .generate import DEFAULT_IMAGES, make_synthetic, synthesize
 
 
@@ -32,7 +32,8 @@ def register(subparsers) -> None:
 
 def _common(p, metavar: str, help_out: str) -> None:
     p.add_argument("--out", required=True, metavar=metavar, help=help_out)
-    p.add_argument("--seed", type=int, default=0, help="seed (default 0); same seed and arguments, same bytes")
+    p.add_argument("--seed", type=int_at_least(0), default=0,
+                   help="seed ≥ 0 (default 0); same seed and arguments, same bytes")
     p.add_argument("--types", default=None, metavar="T,...",
                    help="meter families (round, square, window, dual, water), type ids or names (default: all)")
     p.add_argument("--workers", type=positive_int, default=None, help="worker processes (default: CPU count)")

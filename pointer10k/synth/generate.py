@@ -57,6 +57,8 @@ def select_types(spec: str | Sequence[str | int] | None) -> list[MeterType]:
             raise ValueError(f"unknown meter type {key!r}: expected a family ({', '.join(FAMILIES)}), a type id "
                              f"0–{N_TYPES - 1} or a name like synth-round-007")
         chosen.update({t.type_id: t for t in matched})
+    if not chosen:
+        raise ValueError(f"--types {spec!r} names no meter type: give families, type ids or names, separated by commas")
     return [chosen[k] for k in sorted(chosen)]
 
 
