@@ -7,7 +7,7 @@ their work by thread count). Pointer-Synth images rendered on two machines would
 few pixels, and the dataset's content hash with them. The generator therefore renders in worker
 processes started with NumPy's dispatch limited to its baseline (`numpy_baseline_env`) that run
 OpenCV's baseline code on one thread (`use_portable_opencv`); on the 2-core AMD EPYC of session 11
-rendering 200 images took up to a tenth longer.
+rendering 200 images took about 4 % longer (README, "Pointer-Synth").
 """
 
 from __future__ import annotations
