@@ -26,6 +26,7 @@ from .geometry import Perturbation, paper_perturbations
 from .method import ImageMethod, PatchMethod, add_method_option_argument, load_method, parse_method_options
 from .perturb import load_export
 from .predictions import PredictionError, load_predictions, save_predictions
+from .defaults import default_dataset_root
 from .runner import DEFAULT_BATCH_SIZE, predict_split, resolve_data, score_split
 
 log = logging.getLogger(__name__)
@@ -207,7 +208,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     slug = "from-dir" if args.from_dir else args.method.replace(":", "-").replace(".", "-")
     out = args.out or Path("results") / f"curves-{slug}"
     try:
-        inputs = [p for p in (args.data, args.from_dir, args.checkpoint) if p is not None]
+        data = args.data if args.data is not None or args.from_dir else default_dataset_root()
+        inputs = [p for p in (data, args.from_dir, args.checkpoint) if p is not None]
         with fileio.atomic_output_dir(out, force=args.force, inputs=inputs) as tmp:
             if args.from_dir:
                 df, name = curves_from_dir(args.from_dir, args.predictions)

@@ -1499,7 +1499,7 @@ def run_reading(method: str | None = None, data: str | Path | None = None, split
                 method_options: dict | None = None) -> tuple[pd.DataFrame, dict, Path]:
     """The reading benchmark of one configuration: rows and metrics, written to `out` atomically."""
     from benchmark.method import load_method
-    from benchmark.runner import resolve_data
+    from benchmark.runner import resolve_data, run_inputs
     from pointer10k import fileio
     from pointer10k.protocol import canonical_split
 
@@ -1511,9 +1511,10 @@ def run_reading(method: str | None = None, data: str | Path | None = None, split
     out_dir = Path(out) if out is not None else default_reading_dir(label, short, oracle_homography, interpolation,
                                                                   detector, refine)
     root = resolve_data(data)
-    fileio.check_output_path(out_dir, force, inputs=[root])  # before the readings, not after them
     model = None if oracle_pointers else load_method(method, method_options, checkpoint=checkpoint, device=device,
                                                      batch_size=batch_size)
+    inputs = run_inputs(root, model)
+    fileio.check_output_path(out_dir, force, inputs=inputs)  # before the readings, not after them
     matcher = None if oracle_homography else HomographyMatcher(detector=detector, refine=refine)
     rows = read_split(root, split, model, oracle_pointers=oracle_pointers, oracle_homography=oracle_homography,
                       matcher=matcher, limit=limit, batch_size=batch_size, interpolation=interpolation,
@@ -1530,7 +1531,7 @@ def run_reading(method: str | None = None, data: str | Path | None = None, split
                     "by angle between consecutive scale points on the fitted scale circle, in the template frame "
                     "(Eq. 2 on the chord where the points are not concyclic)"),
     }
-    with fileio.atomic_output_dir(out_dir, force=force, inputs=[root]) as tmp:
+    with fileio.atomic_output_dir(out_dir, force=force, inputs=inputs) as tmp:
         rows.to_csv(Path(tmp) / "readings.csv", index=False, float_format="%.6g")
         fileio.atomic_write_json(Path(tmp) / "reading_metrics.json", metrics, indent=2)
     log.info("wrote %s", out_dir)

@@ -189,6 +189,12 @@ def resolve_data(data: str | Path | None) -> Path:
     return root
 
 
+def run_inputs(root: Path, model: object | None) -> list[Path]:
+    """What a run reads and its output must not replace: the dataset and the method's checkpoint, if it has one."""
+    checkpoint = getattr(model, "checkpoint", None)
+    return [root, *([Path(checkpoint)] if isinstance(checkpoint, (str, Path)) else [])]
+
+
 def run(method: str | ImageMethod | PatchMethod = "vdn", data: str | Path | None = None, split: str = "test", *,
         checkpoint: str | Path | None = None, perturb: str | Perturbation | None = None, limit: int | None = None,
         batch_size: int = DEFAULT_BATCH_SIZE, device: str | None = None, out: str | Path | None = None,
@@ -214,7 +220,7 @@ def run(method: str | ImageMethod | PatchMethod = "vdn", data: str | Path | None
     out_dir = None
     if write:
         out_dir = Path(out) if out is not None else default_out_dir(method_slug(method, model), split, perturbation)
-        fileio.check_output_path(out_dir, force, inputs=[root])  # before the inference, not after it
+        fileio.check_output_path(out_dir, force, inputs=run_inputs(root, model))  # before the inference, not after
 
     keep = _pick_samples(records, visualize, seed)
     patch_size = exported.patch_size if exported is not None else DEFAULT_PATCH_SIZE
@@ -226,7 +232,7 @@ def run(method: str | ImageMethod | PatchMethod = "vdn", data: str | Path | None
         metrics = score_split(records, inference.predictions, exported)
         return RunResult(None, metrics, timing, metrics_table(metrics), inference.predictions)
 
-    with fileio.atomic_output_dir(out_dir, force=force, inputs=[root]) as tmp:
+    with fileio.atomic_output_dir(out_dir, force=force, inputs=run_inputs(root, model)) as tmp:
         tmp = Path(tmp)
         # Saving validates the predictions (DESIGN §5), so nothing invalid is ever scored.
         save_predictions(tmp / "predictions.json", inference.predictions, method=name, split=split)

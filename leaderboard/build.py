@@ -34,6 +34,10 @@ def render(entries_dir: str | Path = ENTRIES_DIR) -> dict[str, str]:
 def build(entries_dir: str | Path = ENTRIES_DIR, readme: str | Path = README, site: str | Path = SITE,
           force: bool = False) -> list[Path]:
     """Write the Markdown table and the HTML page atomically; return the paths written."""
+    if not Path(entries_dir).is_dir():  # a mistyped folder would otherwise empty the board
+        raise EntryError(f"{entries_dir}: no such entries folder")
+    if Path(readme).absolute() == Path(site).absolute():
+        raise EntryError(f"{readme}: the Markdown table and the HTML page need two different paths")
     texts = render(entries_dir)
     targets = [(Path(readme), texts["markdown"]), (Path(site), texts["html"])]
     for path, _ in targets:  # both checked before either is written, so the pair never disagrees

@@ -19,7 +19,7 @@ from typing import Any, Mapping
 
 import pandas as pd
 
-from pointer10k.fileio import atomic_write_json
+from pointer10k.fileio import atomic_write_json, refuse_inputs_inside
 from pointer10k.groundtruth import DatasetError, load_split
 from pointer10k.protocol import PROTOCOL_VERSION, canonical_split
 
@@ -57,6 +57,8 @@ def submit(predictions: str | Path | Any, name: str, data_root: str | Path | Non
     timing_fields = read_timing(timing) if timing is not None else None
     curve_rows = read_curves(curves) if curves is not None else None
     root = Path(data_root) if data_root is not None else _default_root()
+    inputs = [root, *([predictions] if isinstance(predictions, (str, Path)) else [])]
+    refuse_inputs_inside(out, inputs)  # an entries folder inside the dataset, say
     dataset = dataset_identity(root)
     if verify_hash:
         verify_content_hash(root, dataset)
@@ -95,7 +97,7 @@ def submit(predictions: str | Path | Any, name: str, data_root: str | Path | Non
     if raw is not None:
         entry["predictions_sha256"] = hashlib.sha256(raw).hexdigest()
     validate_entry(entry, str(out))
-    atomic_write_json(out, entry, force=replace, indent=1)
+    atomic_write_json(out, entry, force=replace, indent=1, inputs=inputs)
     log.info("wrote %s", out)
     return out
 
@@ -120,6 +122,8 @@ def read_timing(source: str | Path | Mapping) -> dict[str, Any]:
             timing = json.loads(Path(source).read_text(encoding="utf-8-sig"))
         except FileNotFoundError:
             raise EntryError(f"{where}: file not found") from None
+        except IsADirectoryError:
+            raise EntryError(f"{where}: is a folder; give the runner's timing.json") from None
         except (json.JSONDecodeError, UnicodeDecodeError) as e:
             raise EntryError(f"{where}: malformed JSON: {e}") from None
     if not isinstance(timing, Mapping):
@@ -140,6 +144,8 @@ def read_curves(source: str | Path | pd.DataFrame) -> list[dict[str, Any]]:
             df = pd.read_csv(source)
         except FileNotFoundError:
             raise EntryError(f"{where}: file not found") from None
+        except IsADirectoryError:
+            raise EntryError(f"{where}: is a folder; give the runner's curves.csv") from None
         except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as e:
             raise EntryError(f"{where}: not a CSV table: {e}") from None
     missing = [c for c in CURVE_KEY_COLUMNS if c not in df.columns]

@@ -434,3 +434,13 @@ def test_benchmark_run_submit_shortcut(tiny, tmp_path, capsys):
     metrics = json.loads((out / "metrics.json").read_text())
     assert entry["metrics"] == metrics  # the entry is rescored from predictions.json, with the same result
     assert entry["timing"]["patches_per_s"] > 0 and entry["method"] == "radial-ray"
+
+
+def test_build_refuses_a_missing_entries_folder_and_one_path_for_both_outputs(tmp_path):
+    """A mistyped --entries would otherwise write an empty board over the real one."""
+    with pytest.raises(EntryError, match="no such entries folder"):
+        lb_build.build(tmp_path / "nonexistent", tmp_path / "README.md", tmp_path / "index.html")
+    (tmp_path / "entries").mkdir()
+    with pytest.raises(EntryError, match="two different paths"):
+        lb_build.build(tmp_path / "entries", tmp_path / "board", tmp_path / "board")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["entries"]

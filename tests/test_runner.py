@@ -349,3 +349,21 @@ def test_every_cli_has_help(argv, capsys):
             main(argv)
         assert exit_info.value.code == 0
     assert "--perturb" in capsys.readouterr().out
+
+
+def test_a_run_may_not_write_over_the_methods_checkpoint(tmp_path):
+    """The checkpoint is an input like the dataset: --out on it (or on its folder) is refused even with --force."""
+    from benchmark.runner import run_inputs
+    from pointer10k import fileio
+
+    class WithCheckpoint:
+        checkpoint = tmp_path / "weights" / "m.pt"
+
+    WithCheckpoint.checkpoint.parent.mkdir()
+    WithCheckpoint.checkpoint.write_bytes(b"weights")
+    inputs = run_inputs(tmp_path / "data", WithCheckpoint())
+    assert inputs == [tmp_path / "data", WithCheckpoint.checkpoint]
+    for out in (WithCheckpoint.checkpoint, WithCheckpoint.checkpoint.parent):
+        with pytest.raises(fileio.OutputHoldsInputError):
+            fileio.check_output_path(out, force=True, inputs=inputs)
+    assert run_inputs(tmp_path / "data", object()) == [tmp_path / "data"]

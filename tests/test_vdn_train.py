@@ -161,6 +161,20 @@ def test_force_removes_the_old_runs_files_before_training(root, tmp_path):
     assert read_checkpoint(out / "last.pt")["config"]["val_every"] == 3
 
 
+def test_force_keeps_the_old_run_when_an_input_is_bad(root, tmp_path):
+    """--force deletes the old run only once every input has loaded: a bad --init-from or batch size leaves it."""
+    out = tmp_path / "run"
+    train(TINY, options(root, out))
+    before = sorted(p.name for p in out.iterdir())
+    (tmp_path / "text.pt").write_text("not a checkpoint")
+    with pytest.raises(ValueError, match="text.pt"):
+        train(TINY, options(root, out, force=True, init_from=tmp_path / "text.pt"))
+    huge = VDNConfig("tiny", "resnet18", input_size=64, deconv_filters=16, epochs=1, batch_size=10_000)
+    with pytest.raises(ValueError, match="fewer than one batch"):
+        train(huge, options(root, out, force=True))
+    assert sorted(p.name for p in out.iterdir()) == before and "best.pt" in before
+
+
 @pytest.mark.parametrize("argv, message", [
     (["--epochs", "0"], "--epochs: must be at least 1"),
     (["--batch-size", "0"], "--batch-size: must be at least 1"),

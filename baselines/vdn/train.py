@@ -327,12 +327,6 @@ def _train(config: VDNConfig, options: TrainOptions, ctx: Distributed) -> Path:
             raise ValueError(f"{last}: nothing to resume (no last.pt in {out})")
     elif out.exists() and any(out.iterdir()) and not options.force:
         raise ValueError(f"{out} already holds a run: pass --resume to continue it or --force to overwrite it")
-    ctx.barrier()  # every rank has checked the folder before rank 0 writes into it
-    if ctx.main:
-        out.mkdir(parents=True, exist_ok=True)
-        if options.force and not options.resume:  # nothing of the old run may outlive it (an old best.pt above all)
-            for name in RUN_FILES:
-                (out / name).unlink(missing_ok=True)
     bf16 = bf16_for(ctx.device, options.precision)
 
     torch.manual_seed(options.seed)
@@ -397,6 +391,13 @@ def _train(config: VDNConfig, options: TrainOptions, ctx: Distributed) -> Path:
         meta["world_size"] = ctx.world_size
     log.info("%s: %d train meters, %d val meters, %d steps/epoch, %d epochs, %s", config.name, len(train_set),
              len(val_set), steps_per_epoch, config.epochs, meta["precision"])
+    # Only now, with every input checked and loaded, may the old run go.
+    ctx.barrier()  # every rank has checked the folder before rank 0 writes into it
+    if ctx.main:
+        out.mkdir(parents=True, exist_ok=True)
+        if options.force and not options.resume:  # nothing of the old run may outlive it (an old best.pt above all)
+            for name in RUN_FILES:
+                (out / name).unlink(missing_ok=True)
 
     def save_last() -> None:
         if not ctx.main:
