@@ -24,7 +24,7 @@ import numpy as np
 from tqdm import tqdm
 
 from pointer10k import fileio
-from pointer10k.argtypes import positive_int
+from pointer10k.argtypes import int_at_least, positive_int
 from pointer10k.groundtruth import (DatasetError, ImageRecord, first_images, load_coco, load_split, read_json,
                                     split_paths)
 from pointer10k.protocol import CATEGORY, CATEGORY_ID, PROTOCOL_VERSION, canonical_split
@@ -40,6 +40,7 @@ EXPORT_KIND = "pointer10k-perturbed-patches"
 EXPORT_VERSION = 1
 PATCH_NAME_FORMAT = "{:012d}.png"
 DEFAULT_PATCH_SIZE = 256
+MAX_PATCH_SIZE = 2048  # a patch beyond this only upsamples ≤ 1280 px images, and 13 sets of them fill memory
 
 
 @dataclass(frozen=True)
@@ -245,8 +246,9 @@ def build_parser() -> argparse.ArgumentParser:
     ex.add_argument("--data", required=True, type=Path, help="source dataset root (DESIGN §2 layout)")
     ex.add_argument("--split", default="test", help="train, val or test (default test)")
     ex.add_argument("--out", required=True, type=Path, help="output dataset root (must not exist unless --force)")
-    ex.add_argument("--size", type=positive_int, default=DEFAULT_PATCH_SIZE,
-                    help=f"patch side in pixels: the input size of the methods to run (default {DEFAULT_PATCH_SIZE})")
+    ex.add_argument("--size", type=int_at_least(1, MAX_PATCH_SIZE), default=DEFAULT_PATCH_SIZE,
+                    help=f"patch side in pixels: the input size of the methods to run (default {DEFAULT_PATCH_SIZE}, "
+                         f"at most {MAX_PATCH_SIZE})")
     ex.add_argument("--limit", type=positive_int, help="only the first N images of the split")
     ex.add_argument("--force", action="store_true", help="replace an existing output folder")
     ex.add_argument("--quiet", action="store_true", help="no progress bar")

@@ -1164,7 +1164,10 @@ def load_truth(root: str | Path, records: Sequence[ImageRecord]) -> dict[tuple[i
              for k, e in enumerate(entries) if isinstance(e, dict) and "image_id" in e}
     if not by_id:  # extras written before the build: join through meta.json's source file names
         by_name = {str(e.get("file_name")): e for e in entries if isinstance(e, dict)}
-        sources = read_json(meta_path).get("source_files") or {}
+        meta = read_json(meta_path)
+        sources = (meta.get("source_files") if isinstance(meta, dict) else None) or {}
+        if not isinstance(sources, dict):
+            raise DatasetError(f"{meta_path}: field 'source_files' must be an object of image id → file name")
         by_id = {int(i): by_name[name] for i, name in sources.items() if name in by_name}
     truth: dict[tuple[int, int], TrueMeter] = {}
     for record in records:
@@ -1174,10 +1177,14 @@ def load_truth(root: str | Path, records: Sequence[ImageRecord]) -> dict[tuple[i
         name = entry.get("file_name", record.file_name)
         ctx = f"{extras_path}: image '{name}' (id {record.id})"
         meters = entry.get("meters") or []
+        if not isinstance(meters, list):
+            raise DatasetError(f"{ctx}: field 'meters' must be a list, got {type(meters).__name__}")
         if len(meters) != len(record.meters):
             raise DatasetError(f"{ctx}: {len(meters)} meters in the extras, {len(record.meters)} in the annotations")
-        sx = record.width / _number(entry.get("width", record.width), ctx, "width")
-        sy = record.height / _number(entry.get("height", record.height), ctx, "height")
+        width, height = (_number(entry.get(f, getattr(record, f)), ctx, f) for f in ("width", "height"))
+        if width <= 0 or height <= 0:
+            raise DatasetError(f"{ctx}: fields 'width' and 'height' must be positive, got {width:g} × {height:g}")
+        sx, sy = record.width / width, record.height / height
         for k, (meter, extra) in enumerate(zip(record.meters, meters)):
             where = f"{ctx}: meter #{k}"
             try:

@@ -753,6 +753,24 @@ def test_malformed_extras_are_errors_naming_image_meter_and_field(dataset, tmp_p
         load_truth(root, records)
 
 
+@pytest.mark.parametrize("change, message", [
+    (lambda e: e.update(width=0), "fields 'width' and 'height' must be positive"),
+    (lambda e: e.update(meters=5), "field 'meters' must be a list, got int"),
+])
+def test_malformed_extras_images_are_errors_naming_the_image_and_field(dataset, tmp_path, change, message):
+    from benchmark.reading import load_truth
+
+    root = tmp_path / "copy"
+    shutil.copytree(dataset / "annotations", root / "annotations")
+    extras = json.loads((dataset / "extras.json").read_text())
+    records, _ = load_split(root, "test")
+    entry = next(e for e in extras["images"] if e.get("image_id") == records[0].id)
+    change(entry)
+    (root / "extras.json").write_text(json.dumps(extras))
+    with pytest.raises(DatasetError, match=f"extras.json: image .*{message}"):
+        load_truth(root, records)
+
+
 def test_read_refuses_an_output_that_is_a_file(dataset, tmp_path, capsys):
     from benchmark import read
 

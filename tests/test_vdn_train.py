@@ -140,6 +140,16 @@ def test_init_from_starts_with_the_checkpoint_weights_and_records_them(root, tmp
         train(wider, options(root, tmp_path / "bad", init_from=tmp_path / "init.pt"))
 
 
+def test_resume_from_a_last_pt_with_a_broken_training_state_names_it(root, tmp_path):
+    out = tmp_path / "run"
+    train(TINY, options(root, out, stop_after_steps=1))
+    ckpt = read_checkpoint(out / "last.pt")
+    del ckpt["train"]["optimizer"]
+    save_checkpoint(ckpt, out / "last.pt")
+    with pytest.raises(ValueError, match=r"last.pt: malformed training state \(KeyError"):
+        train(TINY, options(root, out, resume=True))
+
+
 def test_resume_refuses_another_precision_or_dataset(root, tmp_path):
     out = tmp_path / "run"
     train(TINY, options(root, out, stop_after_steps=1))

@@ -352,13 +352,16 @@ def _train(config: VDNConfig, options: TrainOptions, ctx: Distributed) -> Path:
             raise ValueError(f"{last}: not a run's last.pt (no training state; best.pt cannot be resumed)")
         load_state(model, ckpt["state_dict"], str(last), config.name)
         state = ckpt["train"]
-        optimizer.load_state_dict(state["optimizer"])
-        scheduler.load_state_dict(state["scheduler"])
-        torch.set_rng_state(state["torch_rng"])
-        epoch, step, history, best = state["epoch"], state["step"], list(state["history"]), state["best"]
-        sums = list(state["sums"])
-        if state["seed"] != options.seed:
-            raise ValueError(f"{last}: run used seed {state['seed']}, not {options.seed}")
+        try:
+            optimizer.load_state_dict(state["optimizer"])
+            scheduler.load_state_dict(state["scheduler"])
+            torch.set_rng_state(state["torch_rng"])
+            epoch, step, history, best = state["epoch"], state["step"], list(state["history"]), state["best"]
+            sums, run_seed = list(state["sums"]), state["seed"]
+        except (KeyError, TypeError, ValueError, RuntimeError) as e:
+            raise ValueError(f"{last}: malformed training state ({type(e).__name__}: {e})") from None
+        if run_seed != options.seed:
+            raise ValueError(f"{last}: run used seed {run_seed}, not {options.seed}")
         if state.get("world_size", 1) != ctx.world_size:
             raise ValueError(f"{last}: run used {state.get('world_size', 1)} processes, not {ctx.world_size}")
         precision = "bf16" if bf16 else "fp32"
