@@ -164,6 +164,13 @@ def read_curves(source: str | Path | pd.DataFrame) -> list[dict[str, Any]]:
             row[str(key)] = value
         check_curve_row(row, f"{where}: row {i}")
         rows.append(row)
+    if not rows:
+        raise EntryError(f"{where}: no rows: a curves table holds one row per perturbation")
+    seen: dict[tuple[Any, Any], int] = {}
+    for i, row in enumerate(rows):
+        first = seen.setdefault((row["kind"], row["value"]), i)
+        if first != i:
+            raise EntryError(f"{where}: rows {first} and {i} are both {row['kind']} = {row['value']}")
     return rows
 
 

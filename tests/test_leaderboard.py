@@ -444,3 +444,15 @@ def test_build_refuses_a_missing_entries_folder_and_one_path_for_both_outputs(tm
     with pytest.raises(EntryError, match="two different paths"):
         lb_build.build(tmp_path / "entries", tmp_path / "board", tmp_path / "board")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["entries"]
+
+
+@pytest.mark.parametrize("rows, message", [
+    ([], "no rows"),
+    ([{"perturbation": "scale=0.5", "kind": "scale", "value": 0.5, "AP_kp": 0.5, "AP_vd": 0.4, "AP_vec": 0.3}] * 2,
+     "rows 0 and 1 are both scale = 0.5"),
+])
+def test_curves_tables_without_rows_or_with_a_repeated_perturbation_are_refused(tiny, tmp_path, rows, message):
+    curves = tmp_path / "curves.csv"
+    pd.DataFrame(rows, columns=["perturbation", "kind", "value", "AP_kp", "AP_vd", "AP_vec"]).to_csv(curves, index=False)
+    with pytest.raises(EntryError, match=message):
+        lb_submit.submit(_predictions(), "C", tiny, entries_dir=tmp_path / "entries", curves=curves)
