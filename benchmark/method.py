@@ -111,6 +111,8 @@ def load_method(spec: str, method_options: dict[str, Any] | None = None, **optio
         raise ValueError(f"method {spec!r}: {target} is not an ImageMethod or PatchMethod subclass")
     params = inspect.signature(cls).parameters
     accepts_any = any(p.kind is p.VAR_KEYWORD for p in params.values())
+    if options.get("checkpoint") is not None and not (accepts_any or "checkpoint" in params):
+        raise ValueError(f"method {spec!r} takes no checkpoint; --checkpoint is for learned methods such as vdn")
     kwargs = {k: v for k, v in options.items() if v is not None and (accepts_any or k in params)}
     unknown = [k for k in (method_options or {}) if not accepts_any and k not in params]
     if unknown:

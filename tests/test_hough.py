@@ -144,7 +144,7 @@ def test_needle_not_taken_from_its_flanks(light_face, polarity):
 
 
 def test_builtin_name_loads_and_predictions_are_plain_floats():
-    method = load_method("hough", input_size=128, checkpoint="ignored")
+    method = load_method("hough", input_size=128)
     assert isinstance(method, HoughMethod) and method.input_size == 128 and method.model_size_mb() is None
     image, _ = render_dial(560, 440, BBOX, [(45, 0.8)])
     patch = warp_patch(image, patch_affine(BBOX, 128), 128)

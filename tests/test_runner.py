@@ -367,3 +367,11 @@ def test_a_run_may_not_write_over_the_methods_checkpoint(tmp_path):
         with pytest.raises(fileio.OutputHoldsInputError):
             fileio.check_output_path(out, force=True, inputs=inputs)
     assert run_inputs(tmp_path / "data", object()) == [tmp_path / "data"]
+
+
+def test_a_checkpoint_for_a_method_without_one_is_an_error_not_ignored(tmp_path):
+    from benchmark.method import load_method
+
+    with pytest.raises(ValueError, match="method 'hough' takes no checkpoint"):
+        load_method("hough", checkpoint=tmp_path / "m.pt")
+    assert load_method("hough", checkpoint=None, batch_size=4) is not None
