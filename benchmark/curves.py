@@ -22,11 +22,11 @@ from pointer10k.groundtruth import DatasetError, first_images, load_coco
 from pointer10k.protocol import canonical_split
 
 from .allocator import keep_freed_memory
+from .defaults import default_dataset_root
 from .geometry import Perturbation, paper_perturbations
 from .method import ImageMethod, PatchMethod, add_method_option_argument, load_method, parse_method_options
 from .perturb import load_export
 from .predictions import PredictionError, load_predictions, save_predictions
-from .defaults import default_dataset_root
 from .runner import DEFAULT_BATCH_SIZE, predict_split, resolve_data, score_split
 
 log = logging.getLogger(__name__)

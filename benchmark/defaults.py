@@ -13,7 +13,6 @@ import logging
 import os
 from pathlib import Path
 
-from pointer10k import fileio
 
 log = logging.getLogger(__name__)
 
@@ -52,9 +51,8 @@ def ensure_default_dataset(workers: int | None = None) -> Path:
 
                 log.info("building the default Pointer-Synth dataset (%d images, seed %d) into %s",
                          DEFAULT_N_IMAGES, DEFAULT_SEED, root)
-                # Generated into a temporary sibling and renamed whole, extras and templates included.
-                with fileio.atomic_output_dir(root, force=root.exists()) as tmp:
-                    make_synthetic(tmp, n_images=DEFAULT_N_IMAGES, seed=DEFAULT_SEED, workers=workers)
+                # make_synthetic fills a temporary sibling and renames it whole, extras and templates included.
+                make_synthetic(root, n_images=DEFAULT_N_IMAGES, seed=DEFAULT_SEED, workers=workers, force=root.exists())
         finally:
             fcntl.flock(lock, fcntl.LOCK_UN)
     return root

@@ -217,10 +217,10 @@ def run(method: str | ImageMethod | PatchMethod = "vdn", data: str | Path | None
     if exported is not None and isinstance(model, PatchMethod) and model.input_size != exported.patch_size:
         log.warning("method input size %d differs from the exported patch size %d: the patches are resized, "
                     "so the numbers will differ from the in-process run", model.input_size, exported.patch_size)
-    out_dir = None
+    out_dir, inputs = None, run_inputs(root, model)
     if write:
         out_dir = Path(out) if out is not None else default_out_dir(method_slug(method, model), split, perturbation)
-        fileio.check_output_path(out_dir, force, inputs=run_inputs(root, model))  # before the inference, not after
+        fileio.check_output_path(out_dir, force, inputs=inputs)  # before the inference, not after it
 
     keep = _pick_samples(records, visualize, seed)
     patch_size = exported.patch_size if exported is not None else DEFAULT_PATCH_SIZE
@@ -232,7 +232,7 @@ def run(method: str | ImageMethod | PatchMethod = "vdn", data: str | Path | None
         metrics = score_split(records, inference.predictions, exported)
         return RunResult(None, metrics, timing, metrics_table(metrics), inference.predictions)
 
-    with fileio.atomic_output_dir(out_dir, force=force, inputs=run_inputs(root, model)) as tmp:
+    with fileio.atomic_output_dir(out_dir, force=force, inputs=inputs) as tmp:
         tmp = Path(tmp)
         # Saving validates the predictions (DESIGN §5), so nothing invalid is ever scored.
         save_predictions(tmp / "predictions.json", inference.predictions, method=name, split=split)
