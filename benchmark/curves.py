@@ -18,7 +18,7 @@ import pandas as pd
 
 from pointer10k import fileio
 from pointer10k.argtypes import positive_int
-from pointer10k.groundtruth import DatasetError, first_images, load_coco
+from pointer10k.groundtruth import DatasetError, first_images, load_coco, load_split, split_paths
 from pointer10k.protocol import canonical_split
 
 from .allocator import keep_freed_memory
@@ -55,8 +55,6 @@ def run_curves(method: str | ImageMethod | PatchMethod = "vdn", data: str | Path
 
     With `runs_dir`, each perturbation's predictions.json and metrics.json go to runs_dir/<label>/.
     """
-    from pointer10k.groundtruth import load_split, split_paths
-
     split = canonical_split(split)
     root = resolve_data(data)
     records, image_dir = load_split(root, split)
@@ -82,26 +80,42 @@ def run_curves(method: str | ImageMethod | PatchMethod = "vdn", data: str | Path
     return pd.DataFrame(rows, columns=list(COLUMNS)), name
 
 
-def curves_from_dir(directory: str | Path, predictions: str = "predictions.json") -> tuple[pd.DataFrame, str]:
-    """Curves from exported perturbed sets under `directory`, each with its prediction file inside."""
+def curves_from_dir(directory: str | Path, predictions: str = "predictions.json",
+                    split: str = "test") -> tuple[pd.DataFrame, str]:
+    """Curves from the sets of `split` exported under `directory`, each with its prediction file inside.
+
+    Each perturbation must come from one set only, and a prediction file that names its split must
+    name `split`: two sets of one perturbation, or predictions for another split, are errors.
+    """
     directory = Path(directory)
-    rows, names = [], set()
-    sets = sorted(p.parent.parent for p in directory.glob("*/annotations/ann_*.json"))
-    for root in dict.fromkeys(sets):
-        for ann in sorted((root / "annotations").glob("ann_*.json")):
-            exported = load_export(ann)
-            if exported is None:
-                continue
-            pred_path = root / predictions
-            if not pred_path.is_file():
-                raise DatasetError(f"{pred_path}: no prediction file for the exported set {root}")
-            records = load_coco(ann)
-            loaded = load_predictions(pred_path, image_ids={r.id for r in records})
-            names.add(loaded.method or "submission")
-            metrics = score_split(records, loaded.predictions, exported)
-            rows.append(curve_row(exported.perturbation, metrics))
+    split = canonical_split(split)
+    ann_name = split_paths(".", split)[0].name
+    rows, names, where = [], set(), {}
+    for ann in sorted(directory.glob(f"*/annotations/{ann_name}")):
+        exported = load_export(ann)
+        if exported is None:
+            continue
+        root = ann.parent.parent
+        label = exported.perturbation.label
+        if label in where:
+            raise DatasetError(f"{root}: perturbation {label} again (already in {where[label]}); "
+                               "keep one exported set per perturbation")
+        where[label] = root
+        pred_path = root / predictions
+        if not pred_path.is_file():
+            raise DatasetError(f"{pred_path}: no prediction file for the exported set {root}")
+        records = load_coco(ann)
+        loaded = load_predictions(pred_path, image_ids={r.id for r in records})
+        if loaded.split is not None and loaded.split != split:
+            raise DatasetError(f"{pred_path}: field split: predictions for {loaded.split!r}, the set is {split!r}")
+        names.add(loaded.method or "submission")
+        metrics = score_split(records, loaded.predictions, exported)
+        rows.append(curve_row(exported.perturbation, metrics))
     if not rows:
-        raise DatasetError(f"{directory}: no exported perturbed sets found (expected DIR/<set>/annotations/ann_*.json)")
+        others = sorted({a.name for a in directory.glob("*/annotations/ann_*.json")} - {ann_name})
+        found = f" (found only {', '.join(others)}; choose its --split)" if others else ""
+        raise DatasetError(f"{directory}: no exported perturbed sets of split {split!r} found "
+                           f"(expected DIR/<set>/annotations/{ann_name}){found}")
     order = {p.label: k for k, p in enumerate(paper_perturbations())}
     df = pd.DataFrame(rows, columns=list(COLUMNS))
     df = df.sort_values(by="perturbation", key=lambda s: s.map(lambda v: order.get(v, len(order)))).reset_index(drop=True)
@@ -186,14 +200,15 @@ def build_parser() -> argparse.ArgumentParser:
     source.add_argument("--from-dir", type=Path,
                         help="score predictions made on exported perturbed sets: DIR/<set>/ from "
                              "`benchmark.perturb export`, each with its prediction file")
-    parser.add_argument("--predictions", default="predictions.json",
+    parser.add_argument("--predictions",
                         help="with --from-dir: the prediction file's path inside each set (default predictions.json)")
     parser.add_argument("--data", type=Path, help="dataset root (default: the embedded Pointer-Synth set)")
     parser.add_argument("--split", default="test", help="train, val or test (default test)")
     parser.add_argument("--checkpoint", type=Path, help="model weights (vdn)")
     add_method_option_argument(parser)
     parser.add_argument("--limit", type=positive_int, help="only the first N images of the split")
-    parser.add_argument("--batch-size", type=int, default=DEFAULT_BATCH_SIZE)
+    parser.add_argument("--batch-size", type=positive_int,
+                        help=f"patches per forward pass (default {DEFAULT_BATCH_SIZE})")
     parser.add_argument("--device", help="cpu or cuda")
     parser.add_argument("--out", type=Path, help="output folder (default results/curves-<method>)")
     parser.add_argument("--force", action="store_true", help="replace an existing output folder")
@@ -201,21 +216,33 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+INFERENCE_OPTIONS = ("data", "checkpoint", "method_option", "limit", "batch_size", "device")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.from_dir:
+        given = [name for name in INFERENCE_OPTIONS if getattr(args, name)]
+        if given:
+            parser.error(f"--from-dir scores prediction files that already exist; "
+                         f"{', '.join('--' + n.replace('_', '-') for n in given)} would be ignored")
+    elif args.predictions:
+        parser.error("--predictions names the prediction file inside each set of --from-dir")
     logging.basicConfig(level=logging.WARNING if args.quiet else logging.INFO, format="%(message)s")
     keep_freed_memory()  # every method timed under the same allocator (benchmark.allocator)
     slug = "from-dir" if args.from_dir else args.method.replace(":", "-").replace(".", "-")
     out = args.out or Path("results") / f"curves-{slug}"
     try:
-        data = args.data if args.data is not None or args.from_dir else default_dataset_root()
+        data = None if args.from_dir else args.data or default_dataset_root()
         inputs = [p for p in (data, args.from_dir, args.checkpoint) if p is not None]
         with fileio.atomic_output_dir(out, force=args.force, inputs=inputs) as tmp:
             if args.from_dir:
-                df, name = curves_from_dir(args.from_dir, args.predictions)
+                df, name = curves_from_dir(args.from_dir, args.predictions or "predictions.json", args.split)
             else:
                 df, name = run_curves(args.method, args.data, args.split, checkpoint=args.checkpoint,
-                                      limit=args.limit, batch_size=args.batch_size, device=args.device,
+                                      limit=args.limit, batch_size=args.batch_size or DEFAULT_BATCH_SIZE,
+                                      device=args.device,
                                       runs_dir=Path(tmp) / "runs", progress=not args.quiet,
                                       method_options=parse_method_options(args.method_option))
             write_curves(df, name, Path(tmp))

@@ -16,6 +16,7 @@ from typing import Any, Mapping
 
 import jsonschema
 
+from benchmark.geometry import paper_perturbations
 from pointer10k.fileio import manifest_hash
 from pointer10k.groundtruth import DatasetError, read_json
 from pointer10k.protocol import SPLITS, STAT_KEYS
@@ -179,6 +180,8 @@ def validate_entry(entry: Any, where: str = "<entry>") -> dict[str, Any]:
         check_url(entry["url"], f"{where}: field url")
     for i, row in enumerate(entry["curves"] or []):
         check_curve_row(row, f"{where}: field curves/{i}")
+    if entry["curves"]:
+        check_curve_grid(entry["curves"], f"{where}: field curves")
     if entry["slug"] != slugify(entry["name"]):
         raise EntryError(f"{where}: field slug: {entry['slug']!r} is not the slug of name {entry['name']!r}")
     return entry
@@ -202,6 +205,19 @@ def check_curve_row(row: Mapping[str, Any], where: str) -> None:
         if key.startswith(("AP_", "AR_")) and value is not None and (
                 isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 <= value <= 1.0):
             raise EntryError(f"{where}: field {key}: {value!r} is not a number in [0, 1]")
+
+
+def check_curve_grid(rows: list[dict[str, Any]], where: str) -> None:
+    """Curves on the board are compared point by point: a table holds every perturbation of the paper, no other."""
+    grid = {(p.kind, float(p.value)): p.label for p in paper_perturbations()}
+    given = {(row["kind"], float(row["value"])) for row in rows}
+    missing = [label for key, label in grid.items() if key not in given]
+    extra = sorted(f"{kind}={value:g}" for kind, value in given - grid.keys())
+    if missing or extra:
+        problems = ([f"missing {', '.join(missing)}"] if missing else []) + \
+                   ([f"not a paper perturbation: {', '.join(extra)}"] if extra else [])
+        raise EntryError(f"{where}: {'; '.join(problems)} (make it with `python -m benchmark.curves`, "
+                         "which runs all of Figs. 5 and 6)")
 
 
 def check_timing_numbers(timing: Mapping[str, Any], where: str, prefix: str = "") -> None:

@@ -24,14 +24,14 @@ from pointer10k.groundtruth import DatasetError, load_split
 from pointer10k.protocol import PROTOCOL_VERSION, canonical_split
 
 from .entry import (
-    ENTRIES_DIR, ENTRY_FORMAT, ENTRY_VERSION, MAX_NOTES_LENGTH, DatasetIdentity, EntryError, check_curve_row,
-    check_timing_numbers, check_url, dataset_identity, entry_path, load_entries, slugify, validate_entry,
+    ENTRIES_DIR, ENTRY_FORMAT, ENTRY_VERSION, MAX_NOTES_LENGTH, DatasetIdentity, EntryError, check_curve_grid,
+    check_curve_row, check_timing_numbers, check_url, dataset_identity, entry_path, load_entries, slugify, validate_entry,
     verify_content_hash,
 )
 
 log = logging.getLogger(__name__)
 
-CURVE_KEY_COLUMNS = ("kind", "value")
+CURVE_REQUIRED_COLUMNS = ("kind", "value", "AP_kp", "AP_vd", "n_pointers")
 TIMING_DROPPED = ("data",)  # the runner's local dataset path: the entry names the dataset by its hash instead
 
 
@@ -148,7 +148,7 @@ def read_curves(source: str | Path | pd.DataFrame) -> list[dict[str, Any]]:
             raise EntryError(f"{where}: is a folder; give the runner's curves.csv") from None
         except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as e:
             raise EntryError(f"{where}: not a CSV table: {e}") from None
-    missing = [c for c in CURVE_KEY_COLUMNS if c not in df.columns]
+    missing = [c for c in CURVE_REQUIRED_COLUMNS if c not in df.columns]
     if missing:
         raise EntryError(f"{where}: missing column(s) {', '.join(missing)}")
     rows = []
@@ -163,6 +163,9 @@ def read_curves(source: str | Path | pd.DataFrame) -> list[dict[str, Any]]:
                 raise EntryError(f"{where}: row {i}, column {key}: {value} is not a finite number")
             row[str(key)] = value
         check_curve_row(row, f"{where}: row {i}")
+        for column in CURVE_REQUIRED_COLUMNS:
+            if row[column] is None:
+                raise EntryError(f"{where}: row {i}, column {column}: empty")
         rows.append(row)
     if not rows:
         raise EntryError(f"{where}: no rows: a curves table holds one row per perturbation")
@@ -171,7 +174,9 @@ def read_curves(source: str | Path | pd.DataFrame) -> list[dict[str, Any]]:
         first = seen.setdefault((row["kind"], row["value"]), i)
         if first != i:
             raise EntryError(f"{where}: rows {first} and {i} are both {row['kind']} = {row['value']}")
+    check_curve_grid(rows, where)
     return rows
+
 
 
 def _check_timing_matches(timing: Mapping[str, Any], split: str, n_images: int, where: str) -> None:

@@ -1,5 +1,6 @@
 """The perturbation curves: every paper perturbation in-process, the same curves from exported sets."""
 
+import json
 import shutil
 
 import pandas as pd
@@ -8,6 +9,7 @@ import pytest
 from benchmark import curves, perturb
 from benchmark.geometry import Perturbation, paper_perturbations
 from benchmark.runner import run
+from pointer10k.groundtruth import DatasetError
 from runner_tiny import DarkestPixelMethod, make_dataset
 
 
@@ -48,6 +50,46 @@ def test_curves_from_exported_sets_equal_the_in_process_curves(tiny, tmp_path):
     pd.testing.assert_frame_equal(got, expected)
     with pytest.raises(ValueError, match="already a perturbed set .*give that as --data"):
         curves.run_curves(DarkestPixelMethod(96), sets / "scale_0.5", "test", perturbations=chosen, progress=False)
+
+
+@pytest.fixture()
+def exported_set(tiny, tmp_path):
+    """One exported scale=0.5 set of the tiny test split, with DarkestPixelMethod's predictions inside."""
+    folder = tmp_path / "sets" / "scale_0.5"
+    perturb.export(tiny, "test", Perturbation("scale", 0.5), folder, size=96, progress=False)
+    result = run(DarkestPixelMethod(96), folder, "test", out=tmp_path / "run", progress=False)
+    shutil.copy(result.out_dir / "predictions.json", folder / "predictions.json")
+    return folder
+
+
+def test_curves_from_dir_refuses_a_perturbation_twice(exported_set):
+    shutil.copytree(exported_set, exported_set.parent / "scale_0.5_again")
+    with pytest.raises(DatasetError, match="scale=0.5 again .*scale_0.5"):
+        curves.curves_from_dir(exported_set.parent)
+
+
+def test_curves_from_dir_scores_only_the_chosen_split(exported_set):
+    with pytest.raises(DatasetError, match="split 'val_pointer'.*found only ann_test_pointer.json; choose its --split"):
+        curves.curves_from_dir(exported_set.parent, split="val")
+    doc = json.loads((exported_set / "predictions.json").read_text())
+    (exported_set / "predictions.json").write_text(json.dumps({**doc, "split": "val"}))
+    with pytest.raises(DatasetError, match="field split: predictions for 'val_pointer', the set is 'test_pointer'"):
+        curves.curves_from_dir(exported_set.parent)
+
+
+@pytest.mark.parametrize("option", [["--limit", "1"], ["--method-option", "threshold=0.2"], ["--batch-size", "4"],
+                                    ["--checkpoint", "w.pt"], ["--data", "."], ["--device", "cpu"]])
+def test_curves_cli_refuses_inference_options_with_from_dir(exported_set, tmp_path, option, capsys):
+    with pytest.raises(SystemExit) as stop:
+        curves.main(["--from-dir", str(exported_set.parent), *option, "--out", str(tmp_path / "o"), "--quiet"])
+    assert stop.value.code == 2 and f"{option[0]} would be ignored" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
+
+
+def test_curves_cli_refuses_predictions_without_from_dir(tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        curves.main(["--method", "hough", "--predictions", "p.json", "--out", str(tmp_path / "o")])
+    assert "--predictions names the prediction file inside each set of --from-dir" in capsys.readouterr().err
 
 
 def test_curves_cli_writes_the_csv_and_figures(tiny, tmp_path, capsys):

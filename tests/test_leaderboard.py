@@ -13,6 +13,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
+from benchmark.geometry import paper_perturbations
 from benchmark.predictions import PredictionError
 from leaderboard import build as lb_build
 from leaderboard import submit as lb_submit
@@ -132,9 +133,7 @@ def test_html_escapes_submitted_text_and_has_no_external_assets():
 
 
 def test_html_embeds_curves_as_inline_png_only_where_entries_have_them():
-    curves = [{"kind": k, "value": v, "AP_kp": 0.5 + 0.1 * i, "AP_vd": 0.4}
-              for k, vals in (("scale", (0.5, 1.0, 1.5)), ("mask_tip", (3, 5)), ("mask_tail", (9, 11)))
-              for i, v in enumerate(vals)]
+    curves = _curve_rows()
     with_curves = render_html([_entry("a", 0.5, 0.5, curves=curves), _entry("b", 0.4, 0.5)])
     without = render_html([_entry("b", 0.4, 0.5)])
     assert with_curves.count('src="data:image/png;base64,') == 1
@@ -242,9 +241,7 @@ def test_submit_scores_writes_an_entry_and_build_ranks_it(tiny, tmp_path, capsys
                                                "perturbation": "none", "split": "test_pointer", "n_images": 3,
                                                "data": "/somewhere/local", "threads": {"torch": 2}})
     curves = tmp_path / "curves.csv"
-    curves.write_text("perturbation,kind,value,AP_kp,AP_vd,AP_vec,n_pointers\n"
-                      "scale=0.5,scale,0.5,0.4,0.5,0.3,4\nscale=1,scale,1.0,0.9,0.9,0.8,4\n"
-                      "mask_tip=3,mask_tip,3,0.7,0.8,0.6,4\n", encoding="utf-8")
+    pd.DataFrame(_curve_rows(n_pointers=4)).to_csv(curves, index=False)
     code = lb_submit.main(["--pred", str(pred), "--name", "Oracle One", "--data", str(tiny), "--entries", str(entries),
                            "--timing", str(timing), "--curves", str(curves), "--url", "https://example.org/o"])
     assert code == 0, capsys.readouterr().err
@@ -256,7 +253,7 @@ def test_submit_scores_writes_an_entry_and_build_ranks_it(tiny, tmp_path, capsys
     assert entry["method"] == "oracle" and entry["split"] == "test_pointer" and entry["protocol"] == PROTOCOL_VERSION
     assert entry["timing"]["patches_per_s"] == 42.0 and entry["timing"]["threads.torch"] == 2
     assert "data" not in entry["timing"]  # a local path says nothing about the result
-    assert [r["value"] for r in entry["curves"]] == [0.5, 1.0, 3]
+    assert [(r["kind"], r["value"]) for r in entry["curves"]] == [(p.kind, p.value) for p in paper_perturbations()]
     assert re.fullmatch(r"\d{4}-\d{2}-\d{2}", entry["date"]) and len(entry["predictions_sha256"]) == 64
 
     # a worse submission: every tip 8 px off, which lowers AP^kp and so AP^vec, but not AP^vd
@@ -389,15 +386,37 @@ def test_a_hash_that_cannot_be_rechecked_is_refused_unless_trusted(tiny, tmp_pat
         lb_submit.submit(_predictions(), "B", tiny, entries_dir=entries, verify_hash=False)
 
 
+def _curve_rows(n_pointers: int = 4) -> list[dict]:
+    """A valid curves table: one row per paper perturbation, as `benchmark.curves` writes it."""
+    return [{"perturbation": p.label, "kind": p.kind, "value": p.value, "AP_kp": 0.5, "AP_vd": 0.4, "AP_vec": 0.3,
+             "n_pointers": n_pointers} for p in paper_perturbations()]
+
+
 @pytest.mark.parametrize("row, message", [
-    ({"kind": "$\\undefinedmacro{$", "value": 1.0, "AP_kp": 0.5}, "field kind"),
-    ({"kind": "scale", "value": 1.0, "AP_kp": "high"}, "field AP_kp"),
-    ({"kind": "scale", "value": 1.0, "AP_vd": 1.5}, "field AP_vd"),
+    ({"kind": "$\\undefinedmacro{$"}, "row 0: field kind"),
+    ({"AP_kp": "high"}, "row 0: field AP_kp"),
+    ({"AP_vd": 1.5}, "row 0: field AP_vd"),
+    ({"n_pointers": None}, "row 0, column n_pointers: empty"),
 ])
 def test_curves_rows_of_unknown_kinds_or_bad_aps_are_refused(tiny, tmp_path, row, message):
     curves = tmp_path / "curves.csv"
-    pd.DataFrame([row]).to_csv(curves, index=False)
-    with pytest.raises(EntryError, match=f"curves.csv: row 0: {message}"):
+    rows = _curve_rows()
+    rows[0].update(row)
+    pd.DataFrame(rows).to_csv(curves, index=False)
+    with pytest.raises(EntryError, match=f"curves.csv: {message}"):
+        lb_submit.submit(_predictions(), "C", tiny, entries_dir=tmp_path / "entries", curves=curves)
+
+
+@pytest.mark.parametrize("change, message", [
+    (lambda rows: rows[1:], "missing scale=0.5 "),
+    (lambda rows: rows + [{**rows[0], "perturbation": "scale=0.6", "value": 0.6}],
+     "not a paper perturbation: scale=0.6"),
+    (lambda rows: [{k: v for k, v in r.items() if k != "n_pointers"} for r in rows], "missing column.*n_pointers"),
+])
+def test_curves_tables_must_hold_exactly_the_paper_perturbations(tiny, tmp_path, change, message):
+    curves = tmp_path / "curves.csv"
+    pd.DataFrame(change(_curve_rows())).to_csv(curves, index=False)
+    with pytest.raises(EntryError, match=message):
         lb_submit.submit(_predictions(), "C", tiny, entries_dir=tmp_path / "entries", curves=curves)
 
 
@@ -446,13 +465,17 @@ def test_build_refuses_a_missing_entries_folder_and_one_path_for_both_outputs(tm
     assert sorted(p.name for p in tmp_path.iterdir()) == ["entries"]
 
 
+def test_an_entry_file_with_part_of_the_curves_is_refused_on_build():
+    with pytest.raises(EntryError, match="field curves: missing mask_tail=15"):
+        _entry("a", 0.5, 0.5, curves=_curve_rows()[:-1])
+
+
 @pytest.mark.parametrize("rows, message", [
     ([], "no rows"),
-    ([{"perturbation": "scale=0.5", "kind": "scale", "value": 0.5, "AP_kp": 0.5, "AP_vd": 0.4, "AP_vec": 0.3}] * 2,
-     "rows 0 and 1 are both scale = 0.5"),
+    (_curve_rows()[:1] * 2, "rows 0 and 1 are both scale = 0.5"),
 ])
 def test_curves_tables_without_rows_or_with_a_repeated_perturbation_are_refused(tiny, tmp_path, rows, message):
     curves = tmp_path / "curves.csv"
-    pd.DataFrame(rows, columns=["perturbation", "kind", "value", "AP_kp", "AP_vd", "AP_vec"]).to_csv(curves, index=False)
+    pd.DataFrame(rows, columns=list(_curve_rows()[0])).to_csv(curves, index=False)
     with pytest.raises(EntryError, match=message):
         lb_submit.submit(_predictions(), "C", tiny, entries_dir=tmp_path / "entries", curves=curves)
