@@ -244,13 +244,15 @@ def _semantic_problems(records: list[dict[str, Any]], image_ids: Collection[int]
                 finite = False
         if not finite:
             continue
-        if "tail" in r and not all(_finite(t - q) for t, q in zip(r["tip"], r["tail"])):
-            problems.append(f"{where}: field 'tail': tip − tail overflows, so the direction is not finite")
-            continue
-        if "direction" in r and r["direction"][0] == 0 and r["direction"][1] == 0:
+        if "direction" in r and float(r["direction"][0]) == 0 and float(r["direction"][1]) == 0:
             problems.append(f"{where}: field 'direction': zero vector has no direction")
-        if "tail" in r and r["tail"][0] == r["tip"][0] and r["tail"][1] == r["tip"][1]:
-            problems.append(f"{where}: field 'tail': equals the tip, so the pointer has no direction")
+        if "tail" in r:  # as the scorer computes it: in floats, where 2**53 + 1 and 2**53 are one number
+            delta = [float(t) - float(q) for t, q in zip(r["tip"], r["tail"])]
+            if not all(map(math.isfinite, delta)):
+                problems.append(f"{where}: field 'tail': tip − tail overflows, so the direction is not finite")
+            elif delta[0] == 0 and delta[1] == 0:
+                problems.append(f"{where}: field 'tail': equals the tip (as floating-point numbers), "
+                                "so the pointer has no direction")
     return problems
 
 

@@ -135,6 +135,9 @@ def load_coco(source: str | Path | Mapping[str, Any]) -> list[ImageRecord]:
         if not isinstance(kp, list) or len(kp) != 9:
             raise DatasetError(f"{name}: {where}: field 'keypoints' must hold 9 numbers (tip, mid, tail)")
         tip_x, tip_y, tail_x, tail_y = (_number(kp[i], name, where, "keypoints") for i in (0, 1, 6, 7))
+        if _integer(ann.get("iscrowd", 0), name, where, "iscrowd") != 0:
+            raise DatasetError(f"{name}: {where}: field 'iscrowd' is {ann['iscrowd']}: a crowd region is not a "
+                               "pointer; every pointer is one annotation with iscrowd 0 (DESIGN §2)")
         box = _box(ann.get("bbox"), name, where)
         meter_id = ann.get("meter_id")
         if meter_id is None:  # public Pointer-10K: the meter is the distinct box

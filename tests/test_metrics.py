@@ -18,7 +18,7 @@ from benchmark.metrics.oks import detection_boxes
 from benchmark.metrics.vds import included_angle, vds
 from benchmark.predictions import Prediction, PredictionError
 from benchmark.tables import errors_line, metrics_table, table_csv, table_markdown, table_text
-from pointer10k.groundtruth import ImageRecord, Meter, Pointer
+from pointer10k.groundtruth import DatasetError, ImageRecord, Meter, Pointer, load_coco
 from pointer10k.protocol import STAT_KEYS
 
 ALL_AREA_KEYS = ("AP", "AP50", "AP75", "AR", "AR50", "AR75")
@@ -103,6 +103,9 @@ def test_vds_at_13_5_degrees_is_one_half():
     assert vds(np.array(unit(8.7)), np.array(unit(0))) == pytest.approx(0.75, abs=0.01)
     assert vds(np.array([5.0, 0.0]), np.array([0.1, 0.0])) == 1.0  # length does not matter
     assert vds(np.array([1e308, 1e308]), np.array([10.0, 10.0])) == pytest.approx(1.0)  # nor overflow
+    huge = np.array([-1.5e308, 1.5e308])  # its length overflows: it must still point at 135°, not collapse to 0
+    assert math.degrees(included_angle(huge, np.array([1.0, 0.0]))) == pytest.approx(135)
+    assert vds(huge, np.array([1.0, 0.0])) < 1e-6
     assert vds(np.array([1e-300, 0.0]), np.array(unit(13.5))) == pytest.approx(0.5, abs=0.01)
 
 
@@ -201,6 +204,50 @@ def test_oks_equals_plain_pycocotools(seed):
     got = evaluate(images, named)["oks"]
     for key in STAT_KEYS:
         assert got[key] == pytest.approx(expected[key], abs=1e-12), key
+
+
+def test_an_exact_tie_goes_where_pycocotools_on_the_file_sends_it():
+    """Pointer 1 (meter 2) is listed before pointer 2 (meter 1); detection 1 is 10 px from both tips.
+
+    COCOeval gives a tie to the later ground truth of the file, pointer 2; detection 2, 2 px from
+    pointer 1, then matches it at every threshold. Scored in meter order instead, detection 1 would
+    take pointer 1 and leave detection 2 a false positive from OKS 0.55 on (AP 0.504, not 0.8505).
+    """
+    boxes = {1: [0, 0, 100, 100], 2: [200, 0, 100, 100]}
+    file = {"images": [{"id": 1, "width": 400, "height": 400}],
+            "meters": [{"id": k, "image_id": 1, "bbox": b} for k, b in boxes.items()],
+            "annotations": [{"id": k, "image_id": 1, "meter_id": meter, "bbox": boxes[meter], "iscrowd": 0,
+                             "keypoints": [100, tip_y, 2, 100, 70, 2, 100, 80, 2]}
+                            for k, meter, tip_y in ((1, 2, 40), (2, 1, 60))]}
+    predictions = [Prediction(1, (100.0, 50.0), (0.0, -1.0), 0.9, 1), Prediction(1, (100.0, 38.0), (0.0, -1.0), 0.8, 1)]
+    raw = {**file, "categories": [{"id": 1, "name": "meter", "keypoints": ["tip"], "skeleton": []}],
+           "annotations": [{**a, "category_id": 1, "keypoints": [*a["keypoints"][:2], 2], "num_keypoints": 1,
+                            "area": 100 * 100} for a in file["annotations"]]}
+    results = [{"image_id": 1, "category_id": 1, "keypoints": [*p.tip, 1], "score": p.score, "bbox": boxes[1]}
+               for p in predictions]
+    with contextlib.redirect_stdout(io.StringIO()):
+        coco_gt = COCO()
+        coco_gt.dataset = raw
+        coco_gt.createIndex()
+        evaluator = COCOeval(coco_gt, coco_gt.loadRes(results), "keypoints")
+        evaluator.params.kpt_oks_sigmas = np.array([0.1])
+        evaluator.evaluate()
+        evaluator.accumulate()
+        evaluator.summarize()
+    images = load_coco(file)
+    assert [m.id for m in images[0].meters] == [1, 2]  # the records group pointers by meter
+    for engine in ("joint", "cocoeval"):
+        got = evaluate(images, predictions, engine=engine)["oks"]
+        assert got["AP"] == pytest.approx(evaluator.stats[0], abs=1e-12) == pytest.approx(0.8505, abs=1e-4)
+        assert got["AR"] == pytest.approx(evaluator.stats[5], abs=1e-12)
+
+
+def test_crowd_annotations_are_refused_not_scored_as_pointers():
+    file = {"images": [{"id": 1, "width": 100, "height": 100}],
+            "annotations": [{"id": 1, "image_id": 1, "bbox": [0, 0, 50, 50], "iscrowd": 1,
+                             "keypoints": [10, 10, 2, 20, 20, 2, 30, 30, 2]}]}
+    with pytest.raises(DatasetError, match=r"annotation #0 \(id 1\): field 'iscrowd' is 1: a crowd region"):
+        load_coco(file)
 
 
 @pytest.mark.parametrize("seed,tied", [(5, False), (6, True), (7, True)])

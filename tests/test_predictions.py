@@ -73,6 +73,9 @@ def test_invalid_field_is_named_with_record_and_image(change, field):
     ({**GOOD, "tail": [1, 2]}, "'direction' and 'tail' both given"),
     ({**GOOD, "direction": None, "tail": [412.5, 230.0]}, "record #1"),
     ({"image_id": 17, "tip": [5, 5], "tail": [5, 5], "score": 1}, "field 'tail': equals the tip"),
+    ({"image_id": 17, "tip": [2 ** 53 + 1, 5], "tail": [2 ** 53, 5], "score": 1},
+     "field 'tail': equals the tip (as floating-point numbers)"),
+    ({**GOOD, "direction": [0.0, -0.0]}, "field 'direction': zero vector"),
 ])
 def test_structural_problems_are_named(record, words):
     with pytest.raises(PredictionError, match="nothing was scored") as err:

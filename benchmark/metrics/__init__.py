@@ -21,7 +21,8 @@ from pointer10k.protocol import PROTOCOL_VERSION
 from ..predictions import Prediction, PredictionError
 from .errors import ERROR_KEYS, error_summary
 from .joint import METRICS, joint_evaluate
-from .oks import PointerEval, coco_ground_truth, coco_results, detection_boxes, load_results, sorted_images
+from .oks import (PointerEval, coco_ground_truth, coco_results, detection_boxes, load_results, scoring_order,
+                  sorted_images)
 from .vds import VDSeval
 from .vector import VectorEval
 
@@ -54,7 +55,7 @@ def evaluate(images: Sequence[ImageRecord], predictions: Sequence[Prediction], e
     else:
         raise ValueError(f"unknown engine {engine!r}: expected one of {', '.join(ENGINES)}")
 
-    truth = [(m, p) for im in images for m in im.meters for p in m.pointers]
+    truth = [pair for im in images for pair in scoring_order(im)]  # the order of COCO's gt ids
     gt_tip = np.array([p.tip for _, p in truth], dtype=float).reshape(-1, 2)
     gt_dir = np.array([p.direction for _, p in truth], dtype=float).reshape(-1, 2)
     gt_area = np.array([m.area for m, _ in truth], dtype=float)

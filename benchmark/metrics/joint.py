@@ -20,7 +20,7 @@ from pointer10k.groundtruth import ImageRecord
 from pointer10k.protocol import CATEGORY_ID, MAX_DETS
 
 from ..predictions import Prediction
-from .oks import PointerEval, oks, quiet, sorted_images, stats_dict
+from .oks import PointerEval, oks, quiet, scoring_order, sorted_images, stats_dict
 from .vds import vds
 from .vector import vector_similarity
 
@@ -181,7 +181,7 @@ def _take(values: np.ndarray, index: np.ndarray, fill: float) -> np.ndarray:
 
 
 def _truth(images: list[ImageRecord]) -> _Truth:
-    pointers = [(m, p) for im in images for m in im.meters for p in m.pointers]
+    pointers = [pair for im in images for pair in scoring_order(im)]
     count = np.array([len(im.pointers) for im in images], dtype=int)
     return _Truth(
         tip=np.array([p.tip for _, p in pointers], dtype=float).reshape(-1, 2),

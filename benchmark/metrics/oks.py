@@ -17,7 +17,7 @@ import numpy as np
 from pycocotools.coco import COCO
 from pycocotools.cocoeval import COCOeval
 
-from pointer10k.groundtruth import ImageRecord
+from pointer10k.groundtruth import ImageRecord, Meter, Pointer
 from pointer10k.protocol import CATEGORY, CATEGORY_ID, MAX_DETS, OKS_SIGMA, STAT_KEYS
 
 from ..predictions import Prediction
@@ -80,18 +80,25 @@ def sorted_images(images: Sequence[ImageRecord]) -> list[ImageRecord]:
     return sorted(images, key=lambda im: im.id)
 
 
+def scoring_order(image: ImageRecord) -> list[tuple[Meter, Pointer]]:
+    """An image's pointers (with their meters) in the order the scorer hands them to COCOeval: by the
+    annotation id of the file, stable. COCOeval gives a detection that is exactly as close to two pointers
+    to the later one, so this resolves ties as pycocotools on the file itself does wherever the file's
+    ids increase along it, even where the pointers of two meters interleave."""
+    return sorted(((m, p) for m in image.meters for p in m.pointers), key=lambda mp: mp[1].id)
+
+
 def coco_ground_truth(images: Sequence[ImageRecord]) -> COCO:
-    """pycocotools ground truth: one annotation per pointer (ids 1…N in image, meter, pointer order)."""
+    """pycocotools ground truth: one annotation per pointer, ids 1…N by image, then `scoring_order`."""
     annotations = []
     for image in sorted_images(images):
-        for meter in image.meters:
-            for pointer in meter.pointers:
-                annotations.append({
-                    "id": len(annotations) + 1, "image_id": image.id, "category_id": CATEGORY_ID,
-                    "keypoints": [pointer.tip[0], pointer.tip[1], 2], "num_keypoints": 1,
-                    "bbox": list(meter.bbox), "area": meter.area, "iscrowd": 0,
-                    "direction": list(pointer.direction),
-                })
+        for meter, pointer in scoring_order(image):
+            annotations.append({
+                "id": len(annotations) + 1, "image_id": image.id, "category_id": CATEGORY_ID,
+                "keypoints": [pointer.tip[0], pointer.tip[1], 2], "num_keypoints": 1,
+                "bbox": list(meter.bbox), "area": meter.area, "iscrowd": 0,
+                "direction": list(pointer.direction),
+            })
     coco = COCO()
     coco.dataset = {
         "images": [{"id": im.id, "width": im.width, "height": im.height, "file_name": im.file_name}

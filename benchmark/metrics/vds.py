@@ -15,6 +15,10 @@ from .oks import PointerEval
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
+    """`v` scaled to unit length; divided first by its largest component, so that the length of a vector
+    near the float maximum (1e308, 1e308) cannot overflow to inf and the result collapse to ±0."""
+    largest = np.abs(v).max(axis=-1, keepdims=True)
+    v = v / np.where(largest > 0, largest, 1.0)
     length = np.hypot(v[..., 0], v[..., 1])[..., None]
     return v / np.where(length > 0, length, 1.0)
 
@@ -22,7 +26,7 @@ def _unit(v: np.ndarray) -> np.ndarray:
 def included_angle(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Angle in [0, π] between 2-D vectors `a` and `b` (broadcasting); atan2 keeps it exact near 0 and π.
 
-    Both are first scaled to unit length, so vectors of any finite length (1e-300 or 1e300) give the same
+    Both are first scaled to unit length, so vectors of any finite length (1e-300 or 1e308) give the same
     angle; a zero vector stays zero, and its angle to anything is 0 (a ground truth with tip = tail).
     """
     a, b = _unit(a), _unit(b)
