@@ -54,10 +54,11 @@ def build(entries_dir: str | Path = ENTRIES_DIR, readme: str | Path = README, si
 
 def stale_outputs(entries_dir: str | Path = ENTRIES_DIR, readme: str | Path = README,
                   site: str | Path = SITE) -> list[Path]:
-    """Outputs whose content differs from what the entries render to (for `--check` and CI)."""
+    """Outputs whose content differs from what the entries render to (for `--check` and CI); a file that is
+    not UTF-8 text differs."""
     texts = render(entries_dir)
     return [path for path, text in ((Path(readme), texts["markdown"]), (Path(site), texts["html"]))
-            if not path.is_file() or _comparable(path.read_text(encoding="utf-8")) != _comparable(text)]
+            if not path.is_file() or _comparable(path.read_text(encoding="utf-8", errors="replace")) != _comparable(text)]
 
 
 def _comparable(text: str) -> str:

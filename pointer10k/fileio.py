@@ -49,7 +49,8 @@ def check_output_path(path: str | Path, force: bool = False, inputs: Iterable[st
     """Fail now, before any work, where writing `path` at the end would fail or destroy something.
 
     Refused: an existing non-empty output without `force`, an output that is or holds an input, and a
-    path below a file or in a folder this process may not write to.
+    path below a file or in a folder this process may not write to (tried by making and removing an
+    empty temporary folder there).
     """
     refuse_inputs_inside(path, inputs)
     path = Path(path).absolute()
@@ -61,6 +62,10 @@ def check_output_path(path: str | Path, force: bool = False, inputs: Iterable[st
         raise OutputPathError(f"{path}: cannot be created: {ancestor} is a file, not a folder")
     if not os.access(ancestor, os.W_OK | os.X_OK):
         raise OutputPathError(f"{path}: cannot be created: no permission to write in {ancestor}")
+    try:  # permission bits say nothing of pseudo or read-only file systems (/proc, a read-only mount)
+        os.rmdir(tempfile.mkdtemp(dir=ancestor, prefix=".probe.", suffix=".tmp"))
+    except OSError as e:
+        raise OutputPathError(f"{path}: cannot be created: {ancestor} does not take new files ({e.strerror})") from None
 
 
 def _refuse_existing(path: Path, force: bool) -> None:

@@ -188,6 +188,17 @@ def test_atomic_outputs_get_the_permissions_open_and_mkdir_would_give(tmp_path):
     assert (tmp_path / "out").stat().st_mode & 0o777 == 0o755
 
 
+def test_an_output_where_no_file_can_be_made_is_refused_before_any_work(tmp_path, monkeypatch):
+    """Permission bits pass on /proc and read-only mounts; the check tries to make a folder there."""
+    def refuse(*args, **kwargs):
+        raise OSError(30, "Read-only file system")
+
+    monkeypatch.setattr(fileio.tempfile, "mkdtemp", refuse)
+    with pytest.raises(fileio.OutputPathError, match=r"out: cannot be created: .* does not take new files \(Read-only"):
+        fileio.check_output_path(tmp_path / "out")
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_pycocotools_reads_the_built_annotations(built):
     import contextlib
     import io

@@ -174,6 +174,8 @@ def test_flip_tta_method_averages_a_pass_on_the_mirrored_patches(checkpoint, pat
     assert [[pytest.approx(t, abs=1e-4) for t in patch] for patch in expected] == got
     with pytest.raises(ValueError, match="tta"):
         VDNMethod(checkpoint, tta="rot45")
+    with pytest.raises(ValueError, match="tta=none is the plain VDN: use --method vdn"):
+        load_method("vdn-tta", {"tta": "none"}, checkpoint=checkpoint)
 
 
 def test_direction_option_selects_the_readout(checkpoint, patches):

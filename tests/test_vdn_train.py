@@ -69,6 +69,9 @@ def test_checkpoint_round_trip_and_mismatch(tmp_path):
     (tmp_path / "bad.pt").write_bytes(b"not a checkpoint")
     with pytest.raises(ValueError, match="bad.pt"):
         read_checkpoint(tmp_path / "bad.pt")
+    (tmp_path / "empty.pt").write_bytes(b"")
+    with pytest.raises(ValueError, match="empty.pt: empty file, not a VDN checkpoint"):
+        read_checkpoint(tmp_path / "empty.pt")
 
 
 def options(root, out, **kw):
@@ -211,6 +214,9 @@ def test_bad_out_pretrained_and_checkpoint_files_are_errors_naming_them(root, tm
     text.write_text("not a torch file")
     assert main([*base, "--out", str(tmp_path / "p"), "--pretrained", str(text)]) == 2
     assert f"{text}: not a loadable state dict" in capsys.readouterr().err
+    (tmp_path / "empty.pt").write_bytes(b"")
+    assert main([*base, "--out", str(tmp_path / "e"), "--pretrained", str(tmp_path / "empty.pt")]) == 2
+    assert "empty.pt: not a loadable state dict: empty file" in capsys.readouterr().err
     torch.save(torch.zeros(3), tmp_path / "tensor.pt")
     assert main([*base, "--out", str(tmp_path / "q"), "--pretrained", str(tmp_path / "tensor.pt")]) == 2
     assert "not an ImageNet state dict" in capsys.readouterr().err

@@ -190,7 +190,8 @@ def load_pretrained(backbone: ResNet, path: str | Path) -> None:
     try:
         state = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as e:  # missing, a folder, truncated, not a torch file, or non-tensor (pickled code) content
-        raise ValueError(f"{path}: not a loadable state dict: {e}") from None
+        reason = "empty file" if Path(path).is_file() and Path(path).stat().st_size == 0 else str(e) or type(e).__name__
+        raise ValueError(f"{path}: not a loadable state dict: {reason}") from None
     if isinstance(state, dict) and "state_dict" in state and isinstance(state["state_dict"], dict):
         state = state["state_dict"]
     if not isinstance(state, dict) or not all(isinstance(k, str) and isinstance(v, torch.Tensor)

@@ -32,10 +32,12 @@ def read_checkpoint(path: str | Path) -> dict[str, Any]:
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"{path}: checkpoint not found")
+    if path.stat().st_size == 0:
+        raise ValueError(f"{path}: empty file, not a VDN checkpoint (an interrupted copy or download?)")
     try:
         ckpt = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as e:  # corrupt file or disallowed (non-tensor) content
-        raise ValueError(f"{path}: not a loadable VDN checkpoint: {e}") from None
+        raise ValueError(f"{path}: not a loadable VDN checkpoint: {str(e) or type(e).__name__}") from None
     if not isinstance(ckpt, dict) or not {"config", "state_dict", "meta"} <= set(ckpt):
         raise ValueError(f"{path}: not a VDN checkpoint (expected a dict with config, state_dict, meta)")
     state = ckpt["state_dict"]

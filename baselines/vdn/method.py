@@ -178,11 +178,15 @@ class VDNMethod(PatchMethod):
 
 
 class VDNFlipMethod(VDNMethod):
-    """`--method vdn-tta`: the VDN with flip test-time augmentation, two passes per patch (`tta="flip"`)."""
+    """`--method vdn-tta`: the VDN with flip test-time augmentation, two passes per patch (`tta="flip"`;
+    "dihedral" for eight). `tta="none"` is refused: that is `--method vdn`, and its results would be filed
+    under vdn-tta."""
 
     def __init__(self, checkpoint: str | Path | None = None, device: str = "cpu", batch_size: int = 8,
                  precision: str = "auto", threshold: float | None = None, min_distance: int | None = None,
                  tta: str = "flip", direction: str = "disk", residual_threshold: float | None = RESIDUAL_THRESHOLD):
+        if tta == "none":
+            raise ValueError("vdn-tta with tta=none is the plain VDN: use --method vdn")
         super().__init__(checkpoint, device, batch_size, precision, threshold, min_distance, tta, direction,
                          residual_threshold)
 
