@@ -75,7 +75,8 @@ def run_curves(method: str | ImageMethod | PatchMethod = "vdn", data: str | Path
         if runs_dir is not None:
             folder = runs_dir / _folder_name(perturbation)
             folder.mkdir(parents=True)
-            save_predictions(folder / "predictions.json", inference.predictions, method=name, split=split)
+            save_predictions(folder / "predictions.json", inference.predictions, method=name, split=split,
+                             image_ids=None if limit is None else [r.id for r in records])
             fileio.atomic_write_json(folder / "metrics.json", metrics)
     return pd.DataFrame(rows, columns=list(COLUMNS)), name
 
@@ -104,8 +105,8 @@ def curves_from_dir(directory: str | Path, predictions: str = "predictions.json"
         pred_path = root / predictions
         if not pred_path.is_file():
             raise DatasetError(f"{pred_path}: no prediction file for the exported set {root}")
-        records = load_coco(ann)
-        loaded = load_predictions(pred_path, image_ids={r.id for r in records})
+        loaded = load_predictions(pred_path, image_ids={r.id for r in load_coco(ann)})
+        records = loaded.covered(load_coco(ann))
         if loaded.split is not None and loaded.split != split:
             raise DatasetError(f"{pred_path}: field split: predictions for {loaded.split!r}, the set is {split!r}")
         names.add(loaded.method or "submission")

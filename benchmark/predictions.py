@@ -15,12 +15,12 @@ from collections import Counter
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
-from typing import Any, Collection, Iterable
+from typing import Any, Collection, Iterable, Sequence
 
 import jsonschema
 
 from pointer10k.fileio import atomic_write_json
-from pointer10k.groundtruth import read_json
+from pointer10k.groundtruth import ImageRecord, read_json
 from pointer10k.protocol import MAX_DETS, PREDICTION_FORMAT, PREDICTION_VERSION, SPLIT_ALIASES
 
 log = logging.getLogger(__name__)
@@ -52,6 +52,14 @@ class PredictionFile:
     method: str | None
     split: str | None
     predictions: list[Prediction]
+    image_ids: tuple[int, ...] | None = None  # the images it covers, where it names them (a --limit run)
+
+    def covered(self, images: Sequence[ImageRecord]) -> list[ImageRecord]:
+        """The ground-truth images these predictions were made for: those of `image_ids`, else all."""
+        if self.image_ids is None:
+            return list(images)
+        chosen = set(self.image_ids)
+        return [im for im in images if im.id in chosen]
 
 
 @lru_cache(maxsize=1)
@@ -84,17 +92,24 @@ def load_predictions(source: str | Path | Any, image_ids: Collection[int] | None
     _warn_over_max_dets(name, predictions)
     method = doc.get("method") if form == "wrapped" else None
     split = doc.get("split") if form == "wrapped" else None
-    return PredictionFile(method=method, split=SPLIT_ALIASES.get(split, split), predictions=predictions)
+    covered = doc.get("image_ids") if form == "wrapped" else None
+    return PredictionFile(method=method, split=SPLIT_ALIASES.get(split, split), predictions=predictions,
+                          image_ids=None if covered is None else tuple(covered))
 
 
 def save_predictions(path: str | Path, predictions: Iterable[Prediction], method: str, split: str,
-                     force: bool = False) -> Path:
-    """Validate `predictions` and write them atomically as the wrapped object of DESIGN §5."""
+                     force: bool = False, image_ids: Iterable[int] | None = None) -> Path:
+    """Validate `predictions` and write them atomically as the wrapped object of DESIGN §5.
+
+    `image_ids` names the images a run over part of the split (`--limit`) covered, so that scoring the
+    file later uses those images only and the leaderboard can refuse it.
+    """
     doc = {
         "format": PREDICTION_FORMAT,
         "version": PREDICTION_VERSION,
         "method": method,
         "split": SPLIT_ALIASES.get(split, split),
+        **({} if image_ids is None else {"image_ids": sorted(int(i) for i in image_ids)}),
         "predictions": [_record(p) for p in predictions],
     }
     _validate(doc, str(path), None)
@@ -111,6 +126,8 @@ def _validate(doc: Any, name: str, image_ids: Collection[int] | None) -> tuple[s
         raise PredictionError(f"{name}: expected a JSON object with 'predictions' or a list of records, "
                               f"got {type(doc).__name__}")
     problems = _schema_problems(doc, form) or _semantic_problems(records, image_ids)
+    if not problems and form == "wrapped" and "image_ids" in doc:
+        problems = _coverage_problems(doc["image_ids"], records, image_ids)
     if problems:
         raise PredictionError(_summary(name, problems))
     return form, records
@@ -253,6 +270,24 @@ def _semantic_problems(records: list[dict[str, Any]], image_ids: Collection[int]
             elif delta[0] == 0 and delta[1] == 0:
                 problems.append(f"{where}: field 'tail': equals the tip (as floating-point numbers), "
                                 "so the pointer has no direction")
+    return problems
+
+
+def _coverage_problems(covered: list[int], records: list[dict[str, Any]],
+                       image_ids: Collection[int] | None) -> list[str]:
+    """The wrapper's `image_ids`: each once, each an image of the ground truth, every record among them."""
+    problems = []
+    repeated = sorted(i for i, n in Counter(covered).items() if n > 1)
+    if repeated:
+        problems.append(f"field 'image_ids': {repeated[0]} is listed {Counter(covered)[repeated[0]]} times")
+    unknown = [] if image_ids is None else sorted(set(covered) - set(image_ids))
+    if unknown:
+        problems.append(f"field 'image_ids': {unknown[0]} is not an image of the ground truth"
+                        + (f" (and {len(unknown) - 1} more)" if len(unknown) > 1 else ""))
+    chosen = set(covered)
+    for k, r in enumerate(records):
+        if r["image_id"] not in chosen:
+            problems.append(f"{_where(k, r)}: field 'image_id': not among the file's 'image_ids'")
     return problems
 
 

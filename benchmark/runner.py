@@ -235,7 +235,8 @@ def run(method: str | ImageMethod | PatchMethod = "vdn", data: str | Path | None
     with fileio.atomic_output_dir(out_dir, force=force, inputs=inputs) as tmp:
         tmp = Path(tmp)
         # Saving validates the predictions (DESIGN §5), so nothing invalid is ever scored.
-        save_predictions(tmp / "predictions.json", inference.predictions, method=name, split=split)
+        save_predictions(tmp / "predictions.json", inference.predictions, method=name, split=split,
+                         image_ids=None if limit is None else [r.id for r in records])
         metrics = score_split(records, inference.predictions, exported)
         table = metrics_table(metrics)
         fileio.atomic_write_json(tmp / "timing.json", timing)

@@ -79,6 +79,9 @@ def submit(predictions: str | Path | Any, name: str, data_root: str | Path | Non
     loaded = load_predictions(predictions, image_ids={im.id for im in images})
     if loaded.split and loaded.split != split:
         raise EntryError(f"{predictions}: field split: predictions are for {loaded.split!r}, not {split!r}")
+    if loaded.image_ids is not None and len(set(loaded.image_ids)) < len(images):
+        raise EntryError(f"{predictions}: field image_ids: the predictions cover {len(set(loaded.image_ids))} of "
+                         f"the {len(images)} images of {split} (a --limit run cannot be an entry)")
     if timing_fields is not None:
         _check_timing_matches(timing_fields, split, len(images), str(timing))
     metrics = evaluate(images, loaded.predictions)

@@ -467,6 +467,14 @@ def test_build_refuses_a_missing_entries_folder_and_one_path_for_both_outputs(tm
     assert sorted(p.name for p in tmp_path.iterdir()) == ["entries"]
 
 
+def test_predictions_of_part_of_the_split_are_refused(tiny, tmp_path):
+    part = {**_predictions(), "image_ids": [TINY_METERS[0][0]]}
+    part["predictions"] = [r for r in part["predictions"] if r["image_id"] == TINY_METERS[0][0]]
+    with pytest.raises(EntryError, match="field image_ids: the predictions cover 1 of the 3 images.*a --limit run"):
+        lb_submit.submit(part, "Part", tiny, entries_dir=tmp_path / "entries")
+    assert not (tmp_path / "entries").exists()
+
+
 def test_an_entry_file_with_part_of_the_curves_is_refused_on_build():
     with pytest.raises(EntryError, match="field curves: missing mask_tail=15"):
         _entry("a", 0.5, 0.5, curves=_curve_rows()[:-1])

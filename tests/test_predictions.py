@@ -32,6 +32,26 @@ def test_tail_stands_for_direction_and_meter_id_is_kept():
     assert p.direction == (6.0, -8.0) and p.meter_id == 5 and isinstance(p.tip[0], float)
 
 
+def test_image_ids_name_the_images_a_partial_run_covered(tmp_path):
+    path = save_predictions(tmp_path / "p.json", [Prediction(17, (1.0, 2.0), (0.0, 1.0), 0.5)], "m", "test",
+                            image_ids=[18, 17])
+    loaded = load_predictions(path, image_ids={17, 18, 19})
+    assert loaded.image_ids == (17, 18) and json.loads(path.read_text())["image_ids"] == [17, 18]
+    assert load_predictions(wrapped(GOOD)).image_ids is None
+
+
+@pytest.mark.parametrize("image_ids, words", [
+    ([17, 17], "field 'image_ids': 17 is listed 2 times"),
+    ([17, 99], "field 'image_ids': 99 is not an image of the ground truth"),
+    ([18], "record #0 (image_id 17): field 'image_id': not among the file's 'image_ids'"),
+    ([17, "18"], "image_ids"),
+])
+def test_bad_image_ids_are_refused(image_ids, words):
+    with pytest.raises(PredictionError, match="nothing was scored") as err:
+        load_predictions({**wrapped(GOOD), "image_ids": image_ids}, image_ids={17, 18})
+    assert words in str(err.value)
+
+
 def test_split_aliases_are_canonical():
     assert load_predictions({**wrapped(GOOD), "split": "test"}).split == "test_pointer"
 

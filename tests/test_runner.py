@@ -167,6 +167,24 @@ def test_existing_run_folder_needs_force(tiny, tmp_path, capsys):
     assert run_cli.main(args + ["--force"]) == 0
 
 
+def test_a_limited_run_names_its_images_so_that_score_sees_it(tiny, tmp_path, capsys):
+    """Scored again, a --limit run's predictions give the run's own numbers (the board refuses them:
+    test_leaderboard)."""
+    from benchmark import score as score_cli
+
+    out = tmp_path / "two"
+    assert run_cli.main(["--method", "hough", "--data", str(tiny), "--out", str(out), "--limit", "2", "--quiet"]) == 0
+    loaded = load_predictions(out / "predictions.json")
+    records, _ = load_split(tiny, "test")
+    assert loaded.image_ids == tuple(r.id for r in records[:2]) and len(records) > 2
+    assert score_cli.main(["--pred", str(out / "predictions.json"), "--data", str(tiny),
+                           "--out", str(tmp_path / "again.json")]) == 0
+    again, metrics = (json.loads((p).read_text()) for p in (tmp_path / "again.json", out / "metrics.json"))
+    assert again == metrics and metrics["n_images"] == 2
+    full = run("hough", tiny, "test", out=tmp_path / "full", progress=False)
+    assert load_predictions(full.out_dir / "predictions.json").image_ids is None
+
+
 def test_bad_inputs_exit_2_with_a_message(tiny, tmp_path, capsys):
     assert run_cli.main(["--method", "hough", "--data", str(tmp_path / "missing"), "--quiet"]) == 2
     assert "ann_test_pointer.json" in capsys.readouterr().err
