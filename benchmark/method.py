@@ -114,6 +114,10 @@ def load_method(spec: str, method_options: dict[str, Any] | None = None, **optio
     if options.get("checkpoint") is not None and not (accepts_any or "checkpoint" in params):
         raise ValueError(f"method {spec!r} takes no checkpoint; --checkpoint is for learned methods such as vdn")
     kwargs = {k: v for k, v in options.items() if v is not None and (accepts_any or k in params)}
+    flags = [k for k in (method_options or {}) if k in options]
+    if flags:  # the runner reports and batches by its own value: a second route would make them disagree
+        raise ValueError(f"--method-option {flags[0]}=… is set by the command's --{flags[0].replace('_', '-')}; "
+                         "use that instead")
     unknown = [k for k in (method_options or {}) if not accepts_any and k not in params]
     if unknown:
         takes = ", ".join(k for k, p in params.items() if p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD))

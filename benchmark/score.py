@@ -77,12 +77,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             images, scored = to_source(scored, exported, image_ids=[im.id for im in images])
         metrics = evaluate(images, scored)
         subsets = None if args.by is None else breakdown(images, scored, args.by, overall=metrics)
-    except (PredictionError, DatasetError) as e:
+    except (PredictionError, DatasetError, OutputExistsError) as e:  # exit 2, as every command of the suite
         print(f"error: {e}", file=sys.stderr)
         return 2
-    except OutputExistsError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 1
     if args.out is not None:  # before the table, so that a closed stdout (`| head`) loses nothing
         save_metrics(args.out, metrics, force=args.force, inputs=inputs)
         log.info("wrote %s", args.out)

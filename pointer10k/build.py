@@ -8,7 +8,6 @@ so a failure leaves no dataset behind. The output is a function of the inputs an
 from __future__ import annotations
 
 import datetime
-import logging
 import os
 from dataclasses import replace
 from pathlib import Path
@@ -22,7 +21,6 @@ from .parallel import thread_map
 from .portable import portable_opencv
 from .protocol import HARD_TEST_FRACTION, MAX_IMAGE_WIDTH, PROTOCOL_VERSION, SPLITS
 
-log = logging.getLogger(__name__)
 
 CONTENT_HASH_METHOD = ("sha256 of the sorted lines '<sha256>  <path>' over annotations/*.json and "
                        "images/<split>/*.jpg (paths relative to the dataset root)")
@@ -77,8 +75,7 @@ def build(via_files: Sequence[str | Path], images_dir: str | Path, out_root: str
             "built_at": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
         }
         fileio.atomic_write_json(tmp / "meta.json", meta, indent=2)
-    log.info("built %s: %s", out_root, ", ".join(f"{s} {len(out[s])}" for s in SPLITS))
-    return meta
+    return meta  # reported by the CLI: make_synthetic builds into a temporary folder, whose name means nothing
 
 
 def content_hash(root: str | Path) -> str:

@@ -83,6 +83,12 @@ def test_method_options_reach_the_constructor_and_the_timing_record(tiny, tmp_pa
     assert run_cli.main(["--method", "hough", "--data", str(tiny), "--out", str(tmp_path / "h"),
                      "--method-option", "input_size", "--quiet"]) == 2
     assert "expected KEY=VALUE" in capsys.readouterr().err
+    for option in ("batch_size=4", "checkpoint=x.pt", "device=cpu"):
+        assert run_cli.main(["--method", "vdn", "--data", str(tiny), "--checkpoint", str(checkpoint),
+                             "--out", str(tmp_path / "b"), "--method-option", option, "--quiet"]) == 2
+        flag = "--" + option.split("=")[0].replace("_", "-")
+        assert f"is set by the command's {flag}; use that instead" in capsys.readouterr().err
+    assert not (tmp_path / "b").exists()
 
 
 def test_method_option_values_are_json_where_they_parse():

@@ -75,9 +75,9 @@ def test_out_may_be_neither_a_folder_nor_a_file_of_the_dataset(tmp_path, capsys)
     folder = tmp_path / "empty"
     folder.mkdir()
     args = ["--pred", str(pred), "--data", str(tmp_path / "data"), "--split", "test"]
-    assert main([*args, "--out", str(folder)]) == 1  # output errors exit 1 here, input errors 2
+    assert main([*args, "--out", str(folder)]) == 2  # refused outputs exit 2, as input errors do
     assert "is a folder" in capsys.readouterr().err
-    assert main([*args, "--out", str(other), "--force"]) == 1
+    assert main([*args, "--out", str(other), "--force"]) == 2
     assert "lies inside the input folder" in capsys.readouterr().err
     assert other.read_bytes() == ann.read_bytes() and folder.is_dir()
 
@@ -89,7 +89,7 @@ def test_gt_file_markdown_and_output_protection(tmp_path, capsys):
     assert main(["--pred", str(pred), "--gt", str(gt), "--out", str(out), "--format", "markdown"]) == 0
     assert capsys.readouterr().out.startswith("| metric | AP | AP50 |")
     first = out.read_text()
-    assert main(["--pred", str(pred), "--gt", str(gt), "--out", str(out)]) == 1
+    assert main(["--pred", str(pred), "--gt", str(gt), "--out", str(out)]) == 2
     assert "already exists" in capsys.readouterr().err and out.read_text() == first
     assert main(["--pred", str(write(pred, PERFECT)), "--gt", str(gt), "--out", str(out), "--force"]) == 0
     assert json.loads(out.read_text())["vds"]["AP"] == 1.0 != json.loads(first)["vds"]["AP"]
