@@ -6,7 +6,10 @@ line whose first point is the tip and last point the tail, or a pair of `point` 
 attributes `keypoint` (`tip`/`tail`) and `pointer` (an id shared by the two). Each pointer belongs
 to the smallest meter box containing its tip. VIA coordinates are read as continuous image
 coordinates (VIA's canvas origin is the image's top-left corner), so no half-pixel shift is applied.
-Every problem raises `ViaError` naming the file, the image and the region.
+Every problem raises `ViaError` naming the file, the image and the region: a field of the wrong JSON
+type, an attribute value that is not text, a number or (checkboxes) an object, a non-integer VIA 3
+shape code and a string that cannot be written as UTF-8 (a lone surrogate such as "\\udcff") included.
+Image sizes are not known here: `coco.to_records` checks tips and tails against the image.
 """
 
 from __future__ import annotations
@@ -133,31 +136,39 @@ def _check_version(origin: str, version: Any, major: int) -> None:
 def _load_via2(origin: str, metadata: Any, attributes: Any) -> list[LabelledImage]:
     if not isinstance(metadata, dict):
         raise ViaError(f"{origin}: '_via_img_metadata' must be an object keyed by filename+size")
-    options = _via2_options(attributes)
+    options = _via2_options(origin, attributes)
     images = []
     for key, entry in metadata.items():
         if not isinstance(entry, dict) or not isinstance(entry.get("filename"), str):
             raise ViaError(f"{origin}: entry {key!r}: field 'filename' is missing")
-        image = entry["filename"]
+        image = _text(entry["filename"], f"{origin}: entry {key!r}: field 'filename'")
         regions_raw = entry.get("regions", [])
         if isinstance(regions_raw, dict):  # VIA 1.x style: regions keyed "0", "1", …
             regions_raw = [regions_raw[k] for k in sorted(regions_raw, key=_int_or_str)]
         if not isinstance(regions_raw, list):
             raise ViaError(f"{origin}: image '{image}': field 'regions' must be a list")
         regions = [_via2_region(origin, image, i, r, options.get("region", {})) for i, r in enumerate(regions_raw)]
-        file_attributes = _attributes(entry.get("file_attributes"), options.get("file", {}))
+        file_attributes = _attributes(entry.get("file_attributes", {}), options.get("file", {}),
+                                      f"{origin}: image '{image}'", "file")
         images.append(_assemble(origin, image, regions, file_attributes))
     return images
 
 
-def _via2_options(attributes: Any) -> dict[str, dict[str, dict[str, str]]]:
+def _via2_options(origin: str, attributes: Any) -> dict[str, dict[str, dict[str, str]]]:
     """{'region'|'file': {attribute name: {option id: description}}} from `_via_attributes`."""
+    if not isinstance(attributes, dict):
+        raise ViaError(f"{origin}: field '_via_attributes' must be an object, got {_kind(attributes)}")
     out: dict[str, dict[str, dict[str, str]]] = {}
-    if isinstance(attributes, dict):
-        for level in ("region", "file"):
-            for name, spec in (attributes.get(level) or {}).items():
-                if isinstance(spec, dict) and isinstance(spec.get("options"), dict):
-                    out.setdefault(level, {})[name] = {str(k): str(v) for k, v in spec["options"].items()}
+    for level in ("region", "file"):
+        specs = attributes.get(level, {})
+        if not isinstance(specs, dict):
+            raise ViaError(f"{origin}: field '_via_attributes.{level}' must be an object keyed by attribute name, "
+                           f"got {_kind(specs)}")
+        for name, spec in specs.items():
+            ctx = f"{origin}: _via_attributes: {level} attribute '{name}'"
+            if not isinstance(spec, dict):
+                raise ViaError(f"{ctx}: must be an object, got {_kind(spec)}")
+            out.setdefault(level, {})[name] = _options(spec, ctx)
     return out
 
 
@@ -181,7 +192,7 @@ def _via2_region(origin: str, image: str, index: int, region: Any, options: Mapp
         points = tuple((_number(px, ctx, "all_points_x"), _number(py, ctx, "all_points_y")) for px, py in zip(xs, ys))
     else:
         points = ()
-    return _Region(where, shape, points, _attributes(region.get("region_attributes"), options))
+    return _Region(where, shape, points, _attributes(region.get("region_attributes", {}), options, ctx, "region"))
 
 
 # VIA 3 --------------------------------------------------------------------------------------------
@@ -196,18 +207,23 @@ def _load_via3(origin: str, data: dict) -> list[LabelledImage]:
     except (AttributeError, TypeError, KeyError) as e:
         raise ViaError(f"{origin}: malformed VIA 3 project: 'attribute', 'file', 'view' and 'metadata' "
                        f"must be objects ({e})") from None
+    for aid, a in attributes.items():
+        if not isinstance(a, dict):
+            raise ViaError(f"{origin}: attribute {aid!r} must be an object, got {_kind(a)}")
     names = {aid: str(a.get("aname", aid)) for aid, a in attributes.items()}
-    options = {aid: {str(k): str(v) for k, v in (a.get("options") or {}).items()} for aid, a in attributes.items()}
+    options = {aid: _options(a, f"{origin}: attribute {aid!r}") for aid, a in attributes.items()}
     checkbox = {aid: a.get("type") == VIA3_CHECKBOX for aid, a in attributes.items()}
 
     view_file: dict[str, str] = {}
     for vid, view in views.items():
-        fids = [str(f) for f in (view.get("fid_list") or [])]
+        if not isinstance(view, dict) or not isinstance(view.get("fid_list", []), list):
+            raise ViaError(f"{origin}: view {vid!r} must be an object with a list 'fid_list' of file ids")
+        fids = [str(f) for f in view.get("fid_list", [])]
         if len(fids) != 1:
             raise ViaError(f"{origin}: view {vid!r} shows {len(fids)} files; only one image per view is supported")
         if not isinstance(files.get(fids[0]), dict) or not isinstance(files[fids[0]].get("fname"), str):
             raise ViaError(f"{origin}: view {vid!r}: file {fids[0]!r} is not in 'file' or has no 'fname'")
-        view_file[vid] = files[fids[0]]["fname"]
+        view_file[vid] = _text(files[fids[0]]["fname"], f"{origin}: file {fids[0]!r}: field 'fname'")
 
     regions: dict[str, list[_Region]] = {vid: [] for vid in view_file}
     file_attributes: dict[str, dict[str, str]] = {vid: {} for vid in view_file}
@@ -221,8 +237,10 @@ def _load_via3(origin: str, data: dict) -> list[LabelledImage]:
             raise ViaError(f"{ctx}: temporal (video/audio) annotations are not supported")
         if not isinstance(m.get("av") or {}, dict):
             raise ViaError(f"{ctx}: field 'av' must be an object of attribute values")
-        av = {names.get(str(k), str(k)): _value(v, options.get(str(k), {}), checkbox.get(str(k), False))
-              for k, v in (m.get("av") or {}).items()}
+        av: dict[str, str] = {}
+        for k, v in (m.get("av") or {}).items():
+            name = names.get(str(k), str(k))
+            av[name] = _value(v, options.get(str(k), {}), f"{ctx}: attribute '{name}'", checkbox.get(str(k), False))
         xy = m.get("xy") or []
         if not isinstance(xy, list):
             raise ViaError(f"{ctx}: field 'xy' must be a list: [shape code, coordinates…]")
@@ -230,6 +248,8 @@ def _load_via3(origin: str, data: dict) -> list[LabelledImage]:
             file_attributes[vid].update(av)
             continue
         code = _number(xy[0], ctx, "xy[0]")
+        if not code.is_integer():
+            raise ViaError(f"{ctx}: field 'xy[0]' (the shape code) must be an integer, got {xy[0]!r}")
         shape = VIA3_SHAPES.get(int(code), f"shape code {xy[0]}")
         ctx = f"{origin}: image '{image}': metadata {mid!r} ({shape})"
         coords = [_number(v, ctx, "xy") for v in xy[1:]]
@@ -338,25 +358,30 @@ def _number(value: Any, ctx: str, field: str) -> float:
         number = float(value)
     except ValueError:
         raise ViaError(f"{ctx}: field '{field}' must be a number, got {value!r}") from None
+    except OverflowError:  # an integer beyond the float range, e.g. 10**400
+        raise ViaError(f"{ctx}: field '{field}' must be finite, got an integer of {len(str(value))} digits") from None
     if not math.isfinite(number):
         raise ViaError(f"{ctx}: field '{field}' must be finite, got {value!r}")
     return number
 
 
-def _value(value: Any, options: Mapping[str, str], checkbox: bool = False) -> str:
-    """An attribute value as text, option ids mapped to their labels.
+def _value(value: Any, options: Mapping[str, str], ctx: str, checkbox: bool = False) -> str:
+    """An attribute value as text, option ids mapped to their labels; `ctx` names the attribute.
 
     VIA stores option ids for radio/dropdown attributes, `{id: true}` (VIA 2) or "id,id" (VIA 3) for
-    checkboxes; checked options are joined with commas.
+    checkboxes; checked options are joined with commas. A number is read as its text; a list (or any
+    other JSON type) is an error.
     """
     if isinstance(value, dict):
-        return ",".join(_resolve(str(k), options) for k, v in value.items() if v)
+        return _text(",".join(_resolve(str(k), options) for k, v in value.items() if v), ctx)
     if isinstance(value, bool):
         return "true" if value else "false"
+    if value is not None and not isinstance(value, (str, int, float)):
+        raise ViaError(f"{ctx}: must be text, a number or (checkbox) an object, got {_kind(value)}")
     text = "" if value is None else str(value)
     if checkbox:
-        return ",".join(_resolve(part, options) for part in text.split(",") if part)
-    return _resolve(text, options)
+        return _text(",".join(_resolve(part, options) for part in text.split(",") if part), ctx)
+    return _text(_resolve(text, options), ctx)
 
 
 def _resolve(value: str, options: Mapping[str, str]) -> str:
@@ -367,10 +392,37 @@ def _resolve(value: str, options: Mapping[str, str]) -> str:
     return options[value]
 
 
-def _attributes(raw: Any, options: Mapping[str, Mapping[str, str]]) -> dict[str, str]:
+def _attributes(raw: Any, options: Mapping[str, Mapping[str, str]], ctx: str, level: str) -> dict[str, str]:
+    """A VIA 2 `file_attributes`/`region_attributes` object as text values; another JSON type is an error."""
     if not isinstance(raw, dict):
-        return {}
-    return {str(k): _value(v, options.get(str(k), {})) for k, v in raw.items()}
+        raise ViaError(f"{ctx}: field '{level}_attributes' must be an object, got {_kind(raw)}")
+    return {str(k): _value(v, options.get(str(k), {}), f"{ctx}: {level} attribute '{k}'") for k, v in raw.items()}
+
+
+def _options(spec: Mapping[str, Any], ctx: str) -> dict[str, str]:
+    """An attribute definition's {option id: label}; `options` must be an object when present."""
+    options = spec.get("options", {})
+    if not isinstance(options, dict):
+        raise ViaError(f"{ctx}: field 'options' must be an object of option id → label, got {_kind(options)}")
+    return {str(k): str(v) for k, v in options.items()}
+
+
+def _text(text: str, ctx: str) -> str:
+    """`text` unchanged; a string that cannot be written as UTF-8 (a lone surrogate) is an error naming `ctx`."""
+    try:
+        text.encode("utf-8")
+    except UnicodeEncodeError as e:
+        raise ViaError(f"{ctx}: {text!r} holds a lone surrogate ({text[e.start]!r}), which is not text and "
+                       "cannot be written as UTF-8") from None
+    return text
+
+
+def _kind(value: Any) -> str:
+    """The JSON type of a parsed value, for messages."""
+    if isinstance(value, bool):
+        return "a boolean"
+    return {dict: "an object", list: "a list", str: "a string", int: "a number", float: "a number"}.get(
+        type(value), "null")
 
 
 def _flag(value: str, ctx: str) -> bool:

@@ -168,3 +168,87 @@ def test_via3_values_of_the_wrong_type_are_errors_naming_the_record(tmp_path, ch
     change(project)
     with pytest.raises(via.ViaError, match=message):
         via.load(write_json(tmp_path / "v3.json", project))
+
+
+@pytest.mark.parametrize("change, message", [
+    (lambda p: p.update(_via_attributes="x"), r"field '_via_attributes' must be an object, got a string"),
+    (lambda p: p["_via_attributes"].update(region=[]), r"field '_via_attributes.region' must be an object"),
+    (lambda p: p["_via_attributes"]["region"].update(keypoint="radio"),
+     r"_via_attributes: region attribute 'keypoint': must be an object, got a string"),
+    (lambda p: p["_via_attributes"]["region"]["keypoint"].update(options=["tip", "tail"]),
+     r"region attribute 'keypoint': field 'options' must be an object"),
+    (lambda p: p["_via_img_metadata"]["a.jpg1234"].update(file_attributes="hard"),
+     r"image 'a.jpg': field 'file_attributes' must be an object, got a string"),
+    (lambda p: p["_via_img_metadata"]["a.jpg1234"]["regions"][0].update(region_attributes=["keypoint"]),
+     r"image 'a.jpg': region #0 \(rect\): field 'region_attributes' must be an object, got a list"),
+    (lambda p: p["_via_img_metadata"]["a.jpg1234"]["file_attributes"].update(meter_type=["a", "b"]),
+     r"image 'a.jpg': file attribute 'meter_type': must be text, a number or \(checkbox\) an object, got a list"),
+    (lambda p: p["_via_img_metadata"]["a.jpg1234"]["regions"][0]["shape_attributes"].update(x=10**400),
+     r"image 'a.jpg': region #0 \(rect\): field 'x' must be finite, got an integer of 401 digits"),
+])
+def test_via2_values_of_the_wrong_type_are_errors_naming_the_record(tmp_path, change, message):
+    project = via2_project()
+    change(project)
+    path = write_json(tmp_path / "v2.json", project)
+    with pytest.raises(via.ViaError, match=message) as err:
+        via.load(path)
+    assert str(path) in str(err.value)
+
+
+@pytest.mark.parametrize("change, message", [
+    (lambda p: p["attribute"].update({"1": "meter_type"}), "attribute '1' must be an object, got a string"),
+    (lambda p: p["attribute"]["4"].update(options=["tip", "tail"]),
+     "attribute '4': field 'options' must be an object of option id → label, got a list"),
+    (lambda p: p["view"].update({"1": "1"}), "view '1' must be an object with a list 'fid_list'"),
+    (lambda p: p["view"]["1"].update(fid_list=1), "view '1' must be an object with a list 'fid_list'"),
+    (lambda p: p["metadata"]["1_m1"].update(xy=[2.7, 40, 50, 240, 220]),
+     r"image 'a.jpg': metadata '1_m1': field 'xy\[0\]' \(the shape code\) must be an integer, got 2.7"),
+    (lambda p: p["metadata"]["1_fa"]["av"].update({"1": ["a", "b"]}),
+     "image 'a.jpg': metadata '1_fa': attribute 'meter_type': must be text, a number .* got a list"),
+])
+def test_via3_structures_of_the_wrong_type_are_errors_naming_the_record(tmp_path, change, message):
+    project = json.loads(VIA3_PROJECT.read_text())
+    change(project)
+    path = write_json(tmp_path / "v3.json", project)
+    with pytest.raises(via.ViaError, match=message) as err:
+        via.load(path)
+    assert str(path) in str(err.value)
+
+
+def test_a_numeric_attribute_value_is_read_as_its_text(tmp_path):
+    project = via2_project()
+    project["_via_img_metadata"]["a.jpg1234"]["file_attributes"]["meter_type"] = 7
+    a = next(im for im in via.load(write_json(tmp_path / "v2.json", project)) if im.file_name == "a.jpg")
+    assert a.meter_type == "7"
+
+
+def _via2_with(field, value):
+    """The VIA 2 fixture with image a.jpg's `filename` or file attribute `field` set to `value`."""
+    project = via2_project()
+    entry = project["_via_img_metadata"]["a.jpg1234"]
+    (entry if field == "filename" else entry["file_attributes"])[field] = value
+    return project
+
+
+def _via3_with(field, value):
+    """The VIA 3 fixture with file 1's `fname` or a.jpg's meter_type set to `value`."""
+    project = json.loads(VIA3_PROJECT.read_text())
+    if field == "fname":
+        project["file"]["1"]["fname"] = value
+    else:
+        project["metadata"]["1_fa"]["av"]["1"] = value
+    return project
+
+
+@pytest.mark.parametrize("project, message", [
+    (lambda: _via2_with("meter_type", "mano\udcffmeter"), r"image 'a.jpg': file attribute 'meter_type': "),
+    (lambda: _via2_with("filename", "a\udcff.jpg"), r"entry 'a.jpg1234': field 'filename': "),
+    (lambda: _via3_with("meter_type", "\udcff"), r"image 'a.jpg': metadata '1_fa': attribute 'meter_type': "),
+    (lambda: _via3_with("fname", "\udcff.jpg"), r"file '1': field 'fname': "),
+])
+def test_a_lone_surrogate_is_an_error_when_reading_not_when_writing(tmp_path, project, message):
+    path = tmp_path / "surrogate.json"
+    path.write_text(json.dumps(project()))  # ensure_ascii: the file holds the escape "\udcff", which json.loads accepts
+    with pytest.raises(via.ViaError, match=message + r".*lone surrogate .*cannot be written as UTF-8") as err:
+        via.load(path)
+    assert str(path) in str(err.value)
