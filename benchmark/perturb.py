@@ -270,4 +270,5 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    with fileio.sigterm_as_interrupt():  # `kill` cleans up the temporary output as Ctrl-C does
+        raise SystemExit(main())

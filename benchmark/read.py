@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 from typing import Sequence
 
+from pointer10k import fileio
 from pointer10k.argtypes import positive_int
 from pointer10k.groundtruth import DatasetError
 
@@ -80,4 +81,5 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    with fileio.sigterm_as_interrupt():  # `kill` cleans up the temporary output as Ctrl-C does
+        raise SystemExit(main())

@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 from typing import Sequence
 
+from pointer10k import fileio
 from pointer10k.argtypes import int_at_least, positive_int
 from pointer10k.groundtruth import DatasetError
 
@@ -92,4 +93,5 @@ def _submit(run_dir: Path, args: argparse.Namespace) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    with fileio.sigterm_as_interrupt():  # `kill` cleans up the temporary output as Ctrl-C does
+        raise SystemExit(main())

@@ -11,7 +11,7 @@ from . import __version__
 from .build import register as register_build
 from .build import register_verify
 from .coco import register as register_convert
-from .fileio import OutputExistsError
+from .fileio import OutputExistsError, sigterm_as_interrupt
 from .show import register as register_show
 from .split import register as register_split
 from .stats import register as register_stats
@@ -53,7 +53,8 @@ def main(argv: list[str] | None = None) -> int:
     level = logging.DEBUG if args.verbose else logging.WARNING if args.quiet else logging.INFO
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
     try:
-        return int(args.func(args) or 0)
+        with sigterm_as_interrupt():
+            return int(args.func(args) or 0)
     except (ValueError, OutputExistsError) as e:  # DatasetError is a ValueError
         if args.verbose:
             log.exception("failed")

@@ -29,6 +29,10 @@ def to_records(images: Sequence[via.LabelledImage], sizes: Mapping[str, tuple[in
         width, height = sizes[image.file_name]
         meters = []
         for m in image.meters:
+            x, y, w, h = m.bbox
+            if not (x < width and y < height and x + w > 0 and y + h > 0):
+                raise DatasetError(f"{image.origin}: image '{image.file_name}': {m.region}: the meter box "
+                                   f"[{x:g}, {y:g}, {w:g}, {h:g}] lies outside the {width}x{height} image")
             meter_id += 1
             pointers = []
             for p in m.pointers:
@@ -132,8 +136,11 @@ def register(subparsers) -> None:
 
 
 def _run_convert(args) -> int:
+    fileio.check_output_path(args.out, args.force, inputs=args.via)  # before the conversion, not after it
     records, _ = convert(args.via, args.images, workers=args.workers, progress=not args.quiet)
-    write(from_records(records), args.out, force=args.force, inputs=args.via)
+    # The labelled photographs are inputs too (--out may lie in their folder, but never be one of them).
+    photos = [Path(args.images) / r.file_name for r in records]
+    write(from_records(records), args.out, force=args.force, inputs=[*args.via, *photos])
     print(f"wrote {args.out}: {len(records)} images, {sum(len(r.meters) for r in records)} meters, "
           f"{sum(len(r.pointers) for r in records)} pointers")
     return 0

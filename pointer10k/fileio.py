@@ -12,6 +12,7 @@ import json
 import logging
 import os
 import shutil
+import signal
 import tempfile
 from pathlib import Path
 from typing import Any, Iterable, Iterator
@@ -166,6 +167,24 @@ def atomic_output_dir(path: str | Path, force: bool = False, inputs: Iterable[st
         shutil.rmtree(tmp, ignore_errors=True)
         _remove_empty(created)
         raise
+
+
+@contextlib.contextmanager
+def sigterm_as_interrupt() -> Iterator[None]:
+    """Inside the block, SIGTERM (`kill`, a job scheduler's stop) raises KeyboardInterrupt as Ctrl-C does,
+    so that temporary outputs are removed on the way out instead of being left behind; then the old handler."""
+    def interrupt(signum, frame):
+        raise KeyboardInterrupt(f"signal {signum}")
+
+    try:
+        previous = signal.signal(signal.SIGTERM, interrupt)
+    except ValueError:  # not the main thread: signals cannot be handled here
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 def sha256_file(path: str | Path, chunk: int = 1 << 20) -> str:

@@ -10,10 +10,10 @@ from __future__ import annotations
 import json
 import math
 from dataclasses import dataclass
-from pathlib import Path
+from pathlib import Path, PurePosixPath, PureWindowsPath
 from typing import Any, Mapping
 
-from .protocol import IMAGE_NAME_FORMAT, canonical_split
+from .protocol import CATEGORY_ID, IMAGE_NAME_FORMAT, canonical_split
 
 Point = tuple[float, float]
 Box = tuple[float, float, float, float]
@@ -124,6 +124,7 @@ def load_coco(source: str | Path | Mapping[str, Any]) -> list[ImageRecord]:
         meter_boxes[image_id][meter_id] = _box(m.get("bbox"), name, where)
 
     pointers: dict[int, list[Pointer]] = {}
+    pointer_ids: dict[int, int] = {}  # annotation id → its index in the file
     next_meter_id = max([mid for boxes in meter_boxes.values() for mid in boxes] + [0]) + 1
     for k, ann in enumerate(_list(coco, "annotations", name)):
         where = f"annotation #{k} (id {ann.get('id') if isinstance(ann, Mapping) else '?'})"
@@ -151,24 +152,37 @@ def load_coco(source: str | Path | Mapping[str, Any]) -> list[ImageRecord]:
             raise DatasetError(f"{name}: {where}: field 'meter_id' {meter_id} names a meter of image "
                                f"{meter_image[meter_id]}, not of its image {image_id}")
         meter_boxes[image_id].setdefault(meter_id, box)
+        if "category_id" in ann and _integer(ann["category_id"], name, where, "category_id") != CATEGORY_ID:
+            raise DatasetError(f"{name}: {where}: field 'category_id' is {ann['category_id']}; pointers are "
+                               f"category {CATEGORY_ID} (DESIGN §2)")
         pointer_id = _integer(ann.get("id", k + 1), name, where, "id")
+        if pointer_id in pointer_ids:
+            raise DatasetError(f"{name}: {where}: field 'id' {pointer_id} is already the id of annotation "
+                               f"#{pointer_ids[pointer_id]}")
+        pointer_ids[pointer_id] = k
         pointers.setdefault(meter_id, []).append(
             Pointer(id=pointer_id, meter_id=meter_id, tip=(tip_x, tip_y), tail=(tail_x, tail_y)))
 
-    records = []
+    records, files = [], {}
     for image_id in sorted(images):
         im, where = images[image_id], f"image {image_id}"
+        for field in ("width", "height"):
+            if _integer(im.get(field), name, where, field) < 1:
+                raise DatasetError(f"{name}: {where}: field '{field}' must be at least 1, got {im.get(field)!r}")
         meters = tuple(
             Meter(id=mid, image_id=image_id, bbox=box, pointers=tuple(pointers.get(mid, ())))
             for mid, box in sorted(meter_boxes[image_id].items())
         )
         records.append(ImageRecord(
-            id=image_id, file_name=str(im.get("file_name", image_file_name(image_id))),
+            id=image_id, file_name=_file_name(im.get("file_name", image_file_name(image_id)), name, where),
             width=_integer(im.get("width"), name, where, "width"), height=_integer(im.get("height"), name, where,
                                                                                   "height"),
             meters=meters, meter_type=_text(im.get("meter_type"), name, where, "meter_type"),
             hard=_flag(im.get("hard", False), name, where, "hard"), source=_text(im.get("source"), name, where, "source"),
         ))
+        other = files.setdefault(records[-1].file_name, image_id)
+        if other != image_id:
+            raise DatasetError(f"{name}: {where}: field 'file_name' {records[-1].file_name!r} is image {other}'s too")
     return records
 
 
@@ -200,6 +214,17 @@ def _text(value: Any, name: str, where: str, field: str) -> str | None:
     if value is None or isinstance(value, str):
         return value
     raise DatasetError(f"{name}: {where}: field '{field}' must be a string, got {value!r}")
+
+
+def _file_name(value: Any, name: str, where: str) -> str:
+    """An image file name inside the split's image folder: a relative path that never climbs out of it."""
+    if not isinstance(value, str) or not value:
+        raise DatasetError(f"{name}: {where}: field 'file_name' must be a non-empty string, got {value!r}")
+    parts = PurePosixPath(value.replace("\\", "/"))
+    if parts.is_absolute() or ".." in parts.parts or PureWindowsPath(value).drive:
+        raise DatasetError(f"{name}: {where}: field 'file_name' {value!r} leaves the image folder; "
+                           "give a path relative to it")
+    return value
 
 
 def _flag(value: Any, name: str, where: str, field: str) -> bool:
@@ -238,6 +263,10 @@ def _number(value: Any, name: str, where: str, field: str) -> float:
 
 
 def _box(value: Any, name: str, where: str) -> Box:
+    """A meter box [x, y, w, h] of finite numbers with a width and height of at least 0."""
     if not isinstance(value, (list, tuple)) or len(value) != 4:
         raise DatasetError(f"{name}: {where}: field 'bbox' must be [x, y, w, h]")
-    return tuple(_number(v, name, where, "bbox") for v in value)  # type: ignore[return-value]
+    box = tuple(_number(v, name, where, "bbox") for v in value)
+    if box[2] < 0 or box[3] < 0:
+        raise DatasetError(f"{name}: {where}: field 'bbox' {list(value)} has a negative width or height")
+    return box  # type: ignore[return-value]

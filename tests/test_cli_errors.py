@@ -54,6 +54,9 @@ CASES = {
     "point outside the image": (lambda p: _set_regions(p, [
         {"shape_attributes": {"name": "rect", "x": 500, "y": 400, "width": 300, "height": 200}, "region_attributes": {}},
         _polyline([700, 600], [550, 450])]), ["'a.jpg'", "region #1 (polyline)", "outside the 640x480 image"]),
+    "meter box off the image": (lambda p: _set_regions(p, [
+        RECT, {"shape_attributes": {"name": "rect", "x": 50000, "y": 50, "width": 60, "height": 60},
+               "region_attributes": {}}]), ["'a.jpg'", "region #1 (rect)", "meter box", "outside the 640x480 image"]),
 }
 
 
@@ -134,6 +137,13 @@ def test_force_never_lets_an_output_replace_its_own_input(images, tmp_path, caps
     assert main(["split", "--ann", str(ann), "--out", str(tmp_path), "--force"]) == 2
     assert "is or contains the input" in capsys.readouterr().err
     assert ann.read_bytes() == converted and via.is_file()
+
+
+def test_convert_never_replaces_a_labelled_photograph(images, tmp_path, capsys):
+    photo = images / "a.jpg"
+    before = photo.read_bytes()
+    assert main(["convert", "--via", str(VIA2_PROJECT), "--images", str(images), "--out", str(photo), "--force"]) == 2
+    assert "is or contains the input" in capsys.readouterr().err and photo.read_bytes() == before
 
 
 def test_the_current_folder_can_be_the_output(images, tmp_path, monkeypatch):

@@ -112,6 +112,15 @@ MALFORMED = {
     "hard as text": (_set(["images", 0, "hard"], "false"), "image 1: field 'hard' must be true or false"),
     "meter type a number": (_set(["images", 0, "meter_type"], 3), "image 1: field 'meter_type' must be a string"),
     "source a list": (_set(["images", 0, "source"], ["x"]), "image 1: field 'source' must be a string"),
+    "file name climbing out": (_set(["images", 0, "file_name"], "../../src/x.jpg"),
+                               "image 1: field 'file_name' '../../src/x.jpg' leaves the image folder"),
+    "file name absolute": (_set(["images", 0, "file_name"], "/etc/x.jpg"), "field 'file_name' '/etc/x.jpg' leaves"),
+    "file name a number": (_set(["images", 0, "file_name"], 7), "field 'file_name' must be a non-empty string"),
+    "width zero": (_set(["images", 0, "width"], 0), "image 1: field 'width' must be at least 1"),
+    "height negative": (_set(["images", 0, "height"], -640), "image 1: field 'height' must be at least 1"),
+    "box of negative width": (_set(["meters", 0, "bbox"], [0, 0, -5, 50]), r"meter #0 \(id 3\): .*negative width"),
+    "another category": (_set(["annotations", 0, "category_id"], 99), "field 'category_id' is 99; pointers are"),
+    "crowd": (_set(["annotations", 0, "iscrowd"], 1), "field 'iscrowd' is 1: a crowd region is not a pointer"),
 }
 
 
@@ -125,6 +134,17 @@ def test_malformed_records_are_errors_naming_file_record_and_field(case, tmp_pat
     path.write_text(json.dumps(coco))
     with pytest.raises(DatasetError, match=f"ann.json: .*{message}"):
         load_coco(path)
+
+
+def test_repeated_annotation_ids_and_file_names_are_errors():
+    coco = _one_image_file()
+    coco["annotations"].append({**coco["annotations"][0]})
+    with pytest.raises(DatasetError, match=r"annotation #1 \(id 1\): field 'id' 1 is already the id of annotation #0"):
+        load_coco(coco)
+    coco = _one_image_file()
+    coco["images"].append({**coco["images"][0], "id": 2})
+    with pytest.raises(DatasetError, match="image 2: field 'file_name' 'a.jpg' is image 1's too"):
+        load_coco(coco)
 
 
 def test_a_folder_given_as_the_file_is_an_error_naming_it(tmp_path):

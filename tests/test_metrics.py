@@ -18,7 +18,7 @@ from benchmark.metrics.oks import detection_boxes
 from benchmark.metrics.vds import included_angle, vds
 from benchmark.predictions import Prediction, PredictionError
 from benchmark.tables import errors_line, metrics_table, table_csv, table_markdown, table_text
-from pointer10k.groundtruth import DatasetError, ImageRecord, Meter, Pointer, load_coco
+from pointer10k.groundtruth import ImageRecord, Meter, Pointer, load_coco
 from pointer10k.protocol import STAT_KEYS
 
 ALL_AREA_KEYS = ("AP", "AP50", "AP75", "AR", "AR50", "AR75")
@@ -240,14 +240,6 @@ def test_an_exact_tie_goes_where_pycocotools_on_the_file_sends_it():
         got = evaluate(images, predictions, engine=engine)["oks"]
         assert got["AP"] == pytest.approx(evaluator.stats[0], abs=1e-12) == pytest.approx(0.8505, abs=1e-4)
         assert got["AR"] == pytest.approx(evaluator.stats[5], abs=1e-12)
-
-
-def test_crowd_annotations_are_refused_not_scored_as_pointers():
-    file = {"images": [{"id": 1, "width": 100, "height": 100}],
-            "annotations": [{"id": 1, "image_id": 1, "bbox": [0, 0, 50, 50], "iscrowd": 1,
-                             "keypoints": [10, 10, 2, 20, 20, 2, 30, 30, 2]}]}
-    with pytest.raises(DatasetError, match=r"annotation #0 \(id 1\): field 'iscrowd' is 1: a crowd region"):
-        load_coco(file)
 
 
 @pytest.mark.parametrize("seed,tied", [(5, False), (6, True), (7, True)])

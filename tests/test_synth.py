@@ -5,8 +5,10 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
+import signal
 import subprocess
 import sys
+import time
 
 import cv2
 import numpy as np
@@ -248,6 +250,10 @@ def test_make_synthetic_round_trip(tmp_path):
             n += 1
     assert n == 12
     assert (root / "templates" / "via_templates.json").is_file()
+    again = make_synthetic(tmp_path / "R2", n_images=12, seed=2, workers=2, progress=False)
+    meta, meta2 = (json.loads((r / "meta.json").read_text()) for r in (root, again))
+    assert meta["sources"]["generator"] == "pointer-synth" and meta["sources"]["seed"] == 2
+    assert {**meta, "built_at": None} == {**meta2, "built_at": None}  # no temporary path recorded
 
 
 @pytest.mark.slow
@@ -262,6 +268,22 @@ def test_an_interrupted_make_synthetic_leaves_nothing(tmp_path, monkeypatch):
     with pytest.raises(KeyboardInterrupt):
         make_synthetic(tmp_path / "R", n_images=3, seed=0, workers=1, progress=False)
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_mid_render_leaves_nothing_and_one_message(signum, tmp_path):
+    """Ctrl-C or `kill` while workers render: exit 130, no temporary folder, no worker tracebacks."""
+    out = tmp_path / "D"
+    proc = subprocess.Popen([sys.executable, "-m", "pointer10k", "synth", "--out", str(out), "--images", "400",
+                             "--seed", "1", "--workers", "2", "-q"], stderr=subprocess.PIPE, text=True,
+                            start_new_session=True, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    deadline = time.monotonic() + 60
+    while not any(tmp_path.glob(".D.*/images/*.jpg")) and time.monotonic() < deadline:  # rendering has begun
+        time.sleep(0.05)
+    os.killpg(proc.pid, signum)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130 and "interrupted; no partial output was left" in err
+    assert "Traceback" not in err and list(tmp_path.iterdir()) == []
 
 
 def test_variety_and_no_crash_over_500_images():

@@ -7,6 +7,7 @@ import logging
 import multiprocessing
 import os
 import shutil
+import signal
 import tempfile
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
@@ -69,8 +70,10 @@ def _worker_init(types: list[MeterType]) -> None:
     """Each worker receives the run's types once (rather than expanding all 240 designs again).
 
     It runs OpenCV's portable code on one thread (one process per core; `pointer10k.portable`), so
-    that its images are the same on every CPU and for any number of workers.
+    that its images are the same on every CPU and for any number of workers. Ctrl-C is the parent's
+    to handle: it cancels the chunks not started, and a worker never prints a traceback of its own.
     """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     use_portable_opencv()
     _TYPES[:] = types
 
@@ -146,8 +149,12 @@ def synthesize(out_dir: str | Path, n_images: int, seed: int, types: str | Seque
         ctx = multiprocessing.get_context("spawn")
         with numpy_baseline_env(), ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
                                                        initializer=_worker_init, initargs=(chosen,)) as pool:
-            for result in pool.map(_render_chunk, jobs):
-                take(result)
+            try:
+                for result in pool.map(_render_chunk, jobs):
+                    take(result)
+            except BaseException:  # Ctrl-C, SIGTERM or an error: drop the chunks not started, then clean up
+                pool.shutdown(wait=False, cancel_futures=True)
+                raise
         bar.close()
         order = sorted(vias)
         fileio.atomic_write_json(tmp / VIA_FILE, via_project([vias[i] for i in order], "pointer-synth"))
@@ -177,8 +184,14 @@ def make_synthetic(out_root: str | Path, n_images: int = DEFAULT_IMAGES, seed: i
             tempfile.TemporaryDirectory(dir=final.parent, prefix=f"{final.name}.synth.") as tmp:
         src = synthesize(Path(tmp) / "raw", n_images, seed, types=types, workers=workers, progress=progress,
                          templates=True)
-        build([src / VIA_FILE], src / "images", final, seed=seed, force=True, name="pointer-synth",
-              workers=workers, progress=progress)
+        meta = build([src / VIA_FILE], src / "images", final, seed=seed, force=True, name="pointer-synth",
+                     workers=workers, progress=progress)
+        # The build names its sources by path, here a temporary folder: name the generator run instead,
+        # so that meta.json too is the same for the same seed (built_at aside).
+        meta["sources"] = {"generator": "pointer-synth", "generator_version": GENERATOR_VERSION, "seed": seed,
+                           "images": n_images, "types": "all" if types is None else types,
+                           "via": [{"path": VIA_FILE, "sha256": v["sha256"]} for v in meta["sources"]["via"]]}
+        fileio.atomic_write_json(final / "meta.json", meta, indent=2, force=True)
         # Added after the build (whose content hash covers annotations and images only); joined by file_name.
         extras = join_extras(json.loads((src / EXTRAS_FILE).read_text()), final)
         fileio.atomic_write_json(final / EXTRAS_FILE, extras)
