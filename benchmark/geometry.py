@@ -116,6 +116,10 @@ def zero_outside_content(patch: np.ndarray, scale: float) -> np.ndarray:
     return out
 
 
+MAX_SCALE = 16.0  # scale factors beyond 1/16 … 16 turn a meter into a dot or the patch into one pixel of it
+MAX_GAMMA = 128.0  # (γσ + 1) px at the paper's 384 px: γ = 128 covers the whole patch
+
+
 @dataclass(frozen=True)
 class Perturbation:
     """One of the paper's input perturbations (Figs. 5–6): none, scale=s, mask_tip=γ or mask_tail=γ."""
@@ -130,10 +134,12 @@ class Perturbation:
             raise ValueError(f"unknown perturbation {self.kind!r}: expected scale=S, mask_tip=G or mask_tail=G")
         if not math.isfinite(self.value):
             raise ValueError(f"perturbation {self.kind}: the value must be a finite number, got {self.value}")
-        if self.kind == "scale" and not self.value > 0:
-            raise ValueError(f"scale factor must be positive, got {self.value}")
-        if self.kind.startswith("mask") and not self.value >= 0:
-            raise ValueError(f"mask size γ must be non-negative, got {self.value}")
+        if self.kind == "scale" and not 1 / MAX_SCALE <= self.value <= MAX_SCALE:
+            raise ValueError(f"scale factor must lie in [1/{MAX_SCALE:g}, {MAX_SCALE:g}] (the paper's run "
+                             f"0.5–1.5), got {self.value:g}")
+        if self.kind.startswith("mask") and not 0 <= self.value <= MAX_GAMMA:
+            raise ValueError(f"mask size γ must lie in [0, {MAX_GAMMA:g}] (the paper's run 3–15; γ = "
+                             f"{MAX_GAMMA:g} already masks the whole patch), got {self.value:g}")
 
     @classmethod
     def parse(cls, text: str | None) -> "Perturbation":

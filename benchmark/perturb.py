@@ -242,7 +242,7 @@ def build_parser() -> argparse.ArgumentParser:
                         description="Write the perturbed meter patches of a split as a COCO dataset (PNG images, "
                                     "patch-pixel ground truth, plus what scoring needs to go back to the source).")
     ex.add_argument("--kind", required=True, choices=("scale", "mask_tip", "mask_tail", "none"))
-    ex.add_argument("--value", type=float, default=1.0, help="scale factor s, or mask size γ")
+    ex.add_argument("--value", type=float, help="scale factor s, or mask size γ (required unless --kind none)")
     ex.add_argument("--data", required=True, type=Path, help="source dataset root (DESIGN §2 layout)")
     ex.add_argument("--split", default="test", help="train, val or test (default test)")
     ex.add_argument("--out", required=True, type=Path, help="output dataset root (must not exist unless --force)")
@@ -256,7 +256,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if (args.value is None) != (args.kind == "none"):
+        parser.error("--value is required with --kind scale/mask_tip/mask_tail, and meaningless with --kind none")
     logging.basicConfig(level=logging.WARNING if args.quiet else logging.INFO, format="%(message)s")
     try:
         perturbation = Perturbation(args.kind, args.value if args.kind != "none" else 1.0)

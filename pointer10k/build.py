@@ -16,7 +16,7 @@ from typing import Any, Sequence
 from . import __version__, coco, fileio, resize
 from . import split as splitting
 from .argtypes import positive_int
-from .groundtruth import DatasetError, ImageRecord, image_file_name, read_json
+from .groundtruth import DatasetError, ImageRecord, image_file_name, load_coco, read_json
 from .parallel import thread_map
 from .portable import portable_opencv
 from .protocol import HARD_TEST_FRACTION, MAX_IMAGE_WIDTH, PROTOCOL_VERSION, SPLITS
@@ -94,9 +94,28 @@ def verify(root: str | Path) -> tuple[bool, str, str]:
     meta = read_json(root / "meta.json")
     recorded = meta.get("content_hash") if isinstance(meta, dict) else None
     if not isinstance(recorded, str):
-        raise DatasetError(f"{root / 'meta.json'}: field 'content_hash' is missing")
+        raise DatasetError(f"{root / 'meta.json'}: field 'content_hash' is missing or not a string, got {recorded!r}")
     actual = content_hash(root)
     return actual == recorded, recorded, actual
+
+
+def file_differences(root: str | Path) -> list[str]:
+    """Where a dataset's files and its annotations disagree: per split, images named but missing, images
+    present but not named. (meta.json keeps one hash over all files, so a changed file cannot be named.)"""
+    root = Path(root)
+    lines = []
+    for s in SPLITS:
+        ann = root / "annotations" / f"ann_{s}.json"
+        if not ann.is_file():
+            lines.append(f"{ann}: missing")
+            continue
+        named = {r.file_name for r in load_coco(ann)}
+        present = {p.name for p in (root / "images" / s).glob("*.jpg")}
+        for kind, names in (("missing", named - present), ("not in the annotations", present - named)):
+            if names:
+                shown = ", ".join(sorted(names)[:5]) + (f" and {len(names) - 5} more" if len(names) > 5 else "")
+                lines.append(f"images/{s}: {len(names)} {kind}: {shown}")
+    return lines
 
 
 def register(subparsers) -> None:
@@ -129,6 +148,9 @@ def _run_verify(args) -> int:
         print(f"{args.root}: ok, content hash {actual}")
         return 0
     print(f"{args.root}: MISMATCH: meta.json says {recorded}, the files hash to {actual}")
+    for line in file_differences(args.root) or ["every image the annotations name is there and no other: an "
+                                                "annotation file or an image's content changed"]:
+        print(f"  {line}")
     return 1
 
 

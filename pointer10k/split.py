@@ -19,6 +19,7 @@ from typing import Any, Iterable, Sequence
 import numpy as np
 
 from . import fileio
+from .argtypes import int_at_least
 from .coco import from_records
 from .groundtruth import DatasetError, ImageRecord, load_coco
 from .protocol import HARD_TEST_FRACTION, HARD_TEST_TOLERANCE, SPLIT_RATIOS, SPLITS
@@ -216,7 +217,7 @@ def parse_types(text: str | None) -> list[str] | None:
 
 def add_split_arguments(p) -> None:
     """--seed, --hard-fraction and --hard-types, shared by `split` and `build`."""
-    p.add_argument("--seed", type=int, default=0, help="split seed (default 0)")
+    p.add_argument("--seed", type=int_at_least(0), default=0, help="split seed (default 0)")
     p.add_argument("--hard-fraction", type=float, default=HARD_TEST_FRACTION,
                    help=f"share of hard images in test (default {HARD_TEST_FRACTION})")
     p.add_argument("--hard-types", default=None, metavar="A,B",

@@ -230,7 +230,14 @@ def test_verify_detects_a_changed_file(images, tmp_path, capsys):
     ok, recorded, actual = building.verify(root)
     assert not ok and recorded != actual
     assert main(["verify", str(root)]) == 1
-    assert "MISMATCH" in capsys.readouterr().out
+    printed = capsys.readouterr().out
+    assert "MISMATCH" in printed and "an annotation file or an image's content changed" in printed
+    split = victim.parent.name
+    victim.rename(victim.with_name("stray.jpg"))
+    assert main(["verify", str(root)]) == 1
+    printed = capsys.readouterr().out
+    assert f"images/{split}: 1 missing: {victim.name}" in printed
+    assert f"images/{split}: 1 not in the annotations: stray.jpg" in printed
 
 
 def test_thread_map_keeps_order_and_stops_soon_after_a_failure():

@@ -61,6 +61,10 @@ def test_perturbation_parse_and_errors():
     for bad in ("scale", "scale=abc", "blur=3", "scale=0"):
         with pytest.raises(ValueError):
             Perturbation.parse(bad)
+    for bad, words in (("scale=1e9", "scale factor must lie in"), ("scale=0.01", "scale factor must lie in"),
+                       ("mask_tip=1000", "mask size γ must lie in"), ("mask_tail=-1", "mask size γ must lie in")):
+        with pytest.raises(ValueError, match=words):
+            Perturbation.parse(bad)
     assert len(paper_perturbations()) == 13
 
 

@@ -139,6 +139,16 @@ def test_export_refuses_existing_output_and_reexport(tiny, tmp_path):
     assert not (tmp_path / "again").exists()
 
 
+@pytest.mark.parametrize("argv, words", [
+    (["--kind", "scale"], "--value is required"),
+    (["--kind", "none", "--value", "2"], "meaningless with --kind none"),
+])
+def test_export_value_must_go_with_its_kind(argv, words, tiny, tmp_path, capsys):
+    with pytest.raises(SystemExit) as stop:
+        perturb.main(["export", *argv, "--data", str(tiny), "--out", str(tmp_path / "x")])
+    assert stop.value.code == 2 and words in capsys.readouterr().err and not (tmp_path / "x").exists()
+
+
 def test_exported_set_scores_like_the_in_process_perturbed_run(tiny, tmp_path):
     from benchmark.runner import run
 

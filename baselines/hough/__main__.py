@@ -7,7 +7,8 @@ import logging
 import sys
 from pathlib import Path
 
-from pointer10k.argtypes import positive_int
+from benchmark.perturb import MAX_PATCH_SIZE
+from pointer10k.argtypes import int_at_least, positive_int
 from pointer10k.fileio import OutputExistsError
 from pointer10k.groundtruth import DatasetError
 
@@ -23,7 +24,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--data", type=Path, help="dataset root (default: the embedded Pointer-Synth set)")
     parser.add_argument("--split", default="val", help="train, val or test (default val)")
     parser.add_argument("--limit", type=positive_int, default=8, help="number of patches (default 8)")
-    parser.add_argument("--size", type=positive_int, default=256, help="patch side in pixels (default 256)")
+    parser.add_argument("--size", type=int_at_least(1, MAX_PATCH_SIZE), default=256,
+                        help=f"patch side in pixels (default 256, at most {MAX_PATCH_SIZE})")
     parser.add_argument("--perturb", metavar="KIND=V", help="scale=0.5, mask_tip=5 or mask_tail=11")
     parser.add_argument("--force", action="store_true", help="replace an existing debug folder")
     args = parser.parse_args(argv)

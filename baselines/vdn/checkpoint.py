@@ -30,6 +30,8 @@ def save_checkpoint(checkpoint: dict[str, Any], path: str | Path) -> None:
 def read_checkpoint(path: str | Path) -> dict[str, Any]:
     """Load a checkpoint with `weights_only=True`; raise ValueError naming the file if it is not one."""
     path = Path(path)
+    if path.is_dir():
+        raise ValueError(f"{path}: is a folder; give the checkpoint file (e.g. runs/NAME/best.pt)")
     if not path.is_file():
         raise ValueError(f"{path}: checkpoint not found")
     if path.stat().st_size == 0:

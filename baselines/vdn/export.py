@@ -31,12 +31,12 @@ def half_state(state: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
 def export_checkpoint(source: str | Path, out: str | Path, force: bool = False) -> dict[str, Any]:
     """Write the fp16 shipping checkpoint of `source` to `out` (atomically); returns it."""
     source, out = Path(source), Path(out)
+    ckpt = read_checkpoint(source)  # a missing, empty or folder checkpoint is named before the output is looked at
     if out.is_dir():
         raise ValueError(f"{out}: is a folder; --out must be the checkpoint file to write")
     if out.exists() and not force:
         raise ValueError(f"{out} exists: pass --force to overwrite it")
     fileio.check_output_path(out, force=True, inputs=[source])
-    ckpt = read_checkpoint(source)
     load_model(source)  # only a checkpoint whose weights fit its config is exported (else a ValueError naming it)
     meta = {**ckpt["meta"], "exported_from": source.name, "weights_dtype": "float16"}
     exported = {"config": ckpt["config"], "state_dict": half_state(ckpt["state_dict"]), "meta": meta}

@@ -7,6 +7,8 @@ import time
 from ..argtypes import int_at_least, positive_int
 from .generate import DEFAULT_IMAGES, make_synthetic, synthesize
 
+MAX_IMAGES = 1_000_000  # a mistyped count (an extra zero or ten) fails at once instead of filling the disk
+
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
@@ -16,7 +18,8 @@ def register(subparsers) -> None:
                     "scale points, readings, true tails, template → image homographies); with --templates also "
                     "DIR/templates/ (each type's frontal template, for benchmark.read).")
     _common(p, "DIR", "output folder to create")
-    p.add_argument("--images", type=positive_int, required=True, metavar="N", help="number of images")
+    p.add_argument("--images", type=int_at_least(1, MAX_IMAGES), required=True, metavar="N",
+                   help=f"number of images (at most {MAX_IMAGES:,})")
     p.add_argument("--templates", action="store_true",
                    help="also write templates/ (make-synthetic always does; benchmark.read needs them)")
     p.set_defaults(func=_run_synth)
@@ -25,7 +28,7 @@ def register(subparsers) -> None:
         description="Synthesize Pointer-Synth images, then build them like real data (VIA → COCO, 7:2:1 split "
                     "with held-out hard types, ≤1280 px) into ROOT, with extras.json and templates/ alongside.")
     _common(q, "ROOT", "dataset folder to create")
-    q.add_argument("--images", type=positive_int, default=DEFAULT_IMAGES, metavar="N",
+    q.add_argument("--images", type=int_at_least(1, MAX_IMAGES), default=DEFAULT_IMAGES, metavar="N",
                    help=f"number of images (default {DEFAULT_IMAGES}, like Pointer-10K)")
     q.set_defaults(func=_run_make)
 
