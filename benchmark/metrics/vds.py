@@ -15,11 +15,14 @@ from .oks import PointerEval
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
-    """`v` scaled to unit length; divided first by its largest component, so that the length of a vector
-    near the float maximum (1e308, 1e308) cannot overflow to inf and the result collapse to ±0."""
-    largest = np.abs(v).max(axis=-1, keepdims=True)
-    v = v / np.where(largest > 0, largest, 1.0)
-    length = np.hypot(v[..., 0], v[..., 1])[..., None]
+    """`v` scaled to unit length. Where the length of a vector near the float maximum (1e308, 1e308)
+    overflows to inf (which would collapse it to ±0), it is first divided by its largest component."""
+    with np.errstate(over="ignore"):  # an overflow is caught just below
+        length = np.hypot(v[..., 0], v[..., 1])[..., None]
+    if not np.isfinite(length).all():
+        largest = np.abs(v).max(axis=-1, keepdims=True)
+        v = np.where(np.isfinite(length), v, v / np.where(largest > 0, largest, 1.0))
+        length = np.hypot(v[..., 0], v[..., 1])[..., None]
     return v / np.where(length > 0, length, 1.0)
 
 
