@@ -15,6 +15,7 @@ Points are continuous image coordinates (pixel (i, j) covers [i, i+1) × [j, j+1
 from __future__ import annotations
 
 import logging
+import re
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
@@ -917,7 +918,11 @@ def plausible_homography(homography: np.ndarray, template_box: Box, image_box: B
 VALUE_ATTRIBUTE = "value"      # region attribute of a scale point: its scale value
 DIAL_ATTRIBUTE = "dial"        # optional region attribute grouping the scale points of one dial
 TYPE_ATTRIBUTE = "meter_type"  # file attribute naming the template (else the image's file stem)
-_VIA3_SHAPES = {1: "point", 2: "rect"}
+_VIA2_COORDS = {"rect": ("x", "y", "width", "height"), "point": ("cx", "cy")}
+_VIA3_SHAPES = {1: "point", 2: "rect", 3: "circle", 4: "ellipse", 5: "line", 6: "polyline", 7: "polygon",
+                8: "extreme_rect", 9: "extreme_circle"}  # via3 `_VIA_RSHAPE`
+# A number written as text: decimal digits only (Python's float() also takes "1_0", "١" and "nan").
+_DECIMAL = re.compile(r"[+-]?([0-9]+\.?[0-9]*|\.[0-9]+)([eE][+-]?[0-9]+)?")
 # A scale point may sit a little outside its meter's box (a scale running past the plate's edge, a
 # click beside the border): up to this fraction of the box's larger side it still belongs to it.
 POINT_BOX_TOLERANCE = 0.1
@@ -953,7 +958,10 @@ def load_templates(source: str | Path) -> dict[str, Template]:
     are scale points, each belonging to the smallest box that contains it (else the box it lies just
     outside of, within POINT_BOX_TOLERANCE of the box size) and grouped into dials by
     an optional `dial` region attribute; the file attribute `meter_type` names the template (else the
-    image's file stem). Image paths are relative to the project file's folder.
+    image's file stem). Image paths are relative to the project file's folder, and the image must exist.
+    A field of the wrong JSON type, a number that is not finite, a lone surrogate in a name, two scale
+    points of one dial with one value or a `value`/`dial` on another shape is a DatasetError naming the
+    file, the image, the region and the field.
     """
     source = Path(source)
     files = sorted(source.glob("*.json")) if source.is_dir() else [source]
@@ -973,73 +981,125 @@ def _templates_of(path: Path) -> list[Template]:
     """Templates of one VIA 2 project / VIA 2 export / VIA 3 project file."""
     data = read_json(path)
     if isinstance(data, dict) and "_via_img_metadata" in data:
-        entries = _via2_entries(path, data["_via_img_metadata"])
+        _check_version(path, data.get("_via_data_format_version"), 2)
+        entries = list(_via2_entries(path, data["_via_img_metadata"]))
     elif isinstance(data, dict) and {"file", "view", "metadata"} <= data.keys():
-        entries = _via3_entries(path, data)
+        project = _typed(data.get("project", {}), dict, str(path), "project")
+        _check_version(path, project.get("data_format_version"), 3)
+        entries = list(_via3_entries(path, data))
     elif isinstance(data, dict) and data and all(isinstance(v, dict) and "filename" in v for v in data.values()):
-        entries = _via2_entries(path, data)
+        entries = list(_via2_entries(path, data))
     else:
         raise DatasetError(f"{path}: not a VIA 2 or VIA 3 project")
+    if not entries:
+        raise DatasetError(f"{path}: the VIA project holds no images")
     return [_template(path, *entry) for entry in entries]
 
 
+def _check_version(path: Path, version: Any, major: int) -> None:
+    """A DatasetError unless the project's data format `version` (where given) is `major`.x."""
+    if version is not None and str(version).split(".")[0].strip() != str(major):
+        raise DatasetError(f"{path}: unknown VIA version {version!r}: templates are VIA 2.x or VIA 3.x projects")
+
+
 def _via2_entries(path: Path, metadata: Any) -> Iterable[tuple[str, dict, list]]:
+    """(image, file attributes, regions) per image of a VIA 2 `_via_img_metadata` (or export) object."""
     if not isinstance(metadata, dict):
         raise DatasetError(f"{path}: '_via_img_metadata' must be an object keyed by filename+size")
     for key, entry in metadata.items():
         if not isinstance(entry, dict) or not isinstance(entry.get("filename"), str):
             raise DatasetError(f"{path}: entry {key!r}: field 'filename' is missing")
-        image = entry["filename"]
+        image = _text(entry["filename"], f"{path}: entry {key!r}", "filename")
+        ctx = f"{path}: image '{image}'"
         regions = []
-        for k, r in enumerate(_typed(entry.get("regions") or [], list, path, f"image '{image}'", "regions")):
-            where = f"image '{image}': region #{k}"
-            r = _typed(r, dict, path, where, "(the region)")
-            shape = _typed(r.get("shape_attributes") or {}, dict, path, where, "shape_attributes")
-            attributes = _typed(r.get("region_attributes") or {}, dict, path, where, "region_attributes")
-            where = f"{where} ({shape.get('name', '?')})"
-            if shape.get("name") == "rect":
-                coords = [shape.get(f) for f in ("x", "y", "width", "height")]
-            elif shape.get("name") == "point":
-                coords = [shape.get("cx"), shape.get("cy")]
-            else:
-                continue  # pointers or other shapes in a template project are not part of the template
-            regions.append((where, shape["name"], coords, attributes))
-        yield image, _typed(entry.get("file_attributes") or {}, dict, path, f"image '{image}'", "file_attributes"), regions
+        for k, r in enumerate(_typed(entry.get("regions", []), list, ctx, "regions")):
+            here = f"{ctx}: region #{k}"
+            r = _typed(r, dict, here)
+            if "shape_attributes" not in r:
+                raise DatasetError(f"{here}: field 'shape_attributes' is missing")
+            shape = _typed(r["shape_attributes"], dict, here, "shape_attributes")
+            attributes = _typed(r.get("region_attributes", {}), dict, here, "region_attributes")
+            name = _text(shape.get("name"), here, "name")
+            coords = [shape.get(f) for f in _VIA2_COORDS.get(name, ())]
+            regions.append((f"region #{k} ({name})", name, coords, attributes))
+        yield image, _typed(entry.get("file_attributes", {}), dict, ctx, "file_attributes"), regions
 
 
 def _via3_entries(path: Path, data: dict) -> Iterable[tuple[str, dict, list]]:
-    try:
-        names = {str(k): str(a.get("aname", k)) for k, a in (data.get("attribute") or {}).items()}
-        files = {str(k): f for k, f in data["file"].items()}
-        view_image = {str(v): files[str(view["fid_list"][0])]["fname"] for v, view in data["view"].items()}
-    except (AttributeError, KeyError, IndexError, TypeError) as e:
-        raise DatasetError(f"{path}: malformed VIA 3 project: 'attribute', 'file' and 'view' must be objects "
-                           f"and each view must show a file ({e!r})") from None
+    """(image, file attributes, regions) per view of a VIA 3 project."""
+    names = {}
+    for aid, a in _typed(data.get("attribute", {}), dict, str(path), "attribute").items():
+        names[str(aid)] = _text(_typed(a, dict, f"{path}: attribute {aid!r}").get("aname", str(aid)),
+                                f"{path}: attribute {aid!r}", "aname")
+    files = _typed(data["file"], dict, str(path), "file")
+    view_image: dict[str, str] = {}
+    for vid, view in _typed(data["view"], dict, str(path), "view").items():
+        ctx = f"{path}: view {vid!r}"
+        fids = _typed(_typed(view, dict, ctx).get("fid_list"), list, ctx, "fid_list")
+        if len(fids) != 1:
+            raise DatasetError(f"{ctx} shows {len(fids)} files; a template view shows one image")
+        file = files.get(str(fids[0]))
+        if not isinstance(file, dict):
+            raise DatasetError(f"{ctx}: file {str(fids[0])!r} is not in 'file'")
+        view_image[str(vid)] = _text(file.get("fname"), f"{path}: file {str(fids[0])!r}", "fname")
     entries: dict[str, tuple[dict, list]] = {v: ({}, []) for v in view_image}
-    for mid, m in _typed(data.get("metadata") or {}, dict, path, "the project", "metadata").items():
-        where = f"metadata {mid!r}"
-        m = _typed(m, dict, path, where, "(the entry)")
+    for mid, m in _typed(data["metadata"], dict, str(path), "metadata").items():
+        ctx = f"{path}: metadata {mid!r}"
+        m = _typed(m, dict, ctx)
         vid = str(m.get("vid"))
         if vid not in entries:
-            raise DatasetError(f"{path}: {where}: view {vid!r} is not in 'view'")
-        attributes = {names.get(str(k), str(k)): v for k, v in _typed(m.get("av") or {}, dict, path, where, "av").items()}
-        xy = _typed(m.get("xy") or [], list, path, where, "xy")
+            raise DatasetError(f"{ctx}: view {vid!r} is not in 'view'")
+        ctx = f"{path}: image '{view_image[vid]}': metadata {mid!r}"
+        if m.get("z"):
+            raise DatasetError(f"{ctx}: temporal (video/audio) annotations are not supported")
+        attributes = {names.get(str(k), str(k)): v for k, v in _typed(m.get("av", {}), dict, ctx, "av").items()}
+        xy = _typed(m.get("xy", []), list, ctx, "xy")
         if not xy:
             entries[vid][0].update(attributes)
-        elif isinstance(xy[0], (int, str)) and xy[0] in _VIA3_SHAPES:
-            shape = _VIA3_SHAPES[xy[0]]
-            entries[vid][1].append((f"image '{view_image[vid]}': metadata {mid!r} ({shape})", shape, list(xy[1:]),
-                                    attributes))
+            continue
+        code = _number(xy[0], ctx, "xy[0]")
+        if not code.is_integer():
+            raise DatasetError(f"{ctx}: field 'xy[0]' (the shape code) must be an integer, got {xy[0]!r}")
+        shape = _VIA3_SHAPES.get(int(code), f"shape code {int(code)}")
+        entries[vid][1].append((f"metadata {mid!r} ({shape})", shape, xy[1:], attributes))
     for vid, image in view_image.items():
         yield image, *entries[vid]
 
 
-def _typed(value: Any, kind: type, path: Path, where: str, field: str) -> Any:
-    """`value` if it is a `kind` (dict or list), else a DatasetError naming the file, the record and the field."""
+def _kind(value: Any) -> str:
+    """The JSON type of a parsed value, for messages."""
+    if isinstance(value, bool):
+        return "a boolean"
+    return {dict: "an object", list: "a list", str: "a string", int: "a number", float: "a number"}.get(
+        type(value), "null")
+
+
+def _typed(value: Any, kind: type, ctx: str, field: str | None = None) -> Any:
+    """`value` if it is a `kind` (dict or list), else a DatasetError naming `ctx` and the field (or the record)."""
     if not isinstance(value, kind):
         expected = "an object" if kind is dict else "a list"
-        raise DatasetError(f"{path}: {where}: field {field} must be {expected}, got {type(value).__name__}")
+        subject = f"field '{field}' must" if field else "must"
+        raise DatasetError(f"{ctx}: {subject} be {expected}, got {_kind(value)}")
     return value
+
+
+def _text(value: Any, ctx: str, field: str) -> str:
+    """`value` if it is a string that UTF-8 can write (no lone surrogate like "\\udcff"), else a DatasetError."""
+    if not isinstance(value, str):
+        raise DatasetError(f"{ctx}: field '{field}' must be text, got {_kind(value)}")
+    try:
+        value.encode("utf-8")
+    except UnicodeEncodeError as e:
+        raise DatasetError(f"{ctx}: field '{field}': {value!r} holds a lone surrogate ({value[e.start]!r}), which "
+                           "is not text and cannot be written as UTF-8") from None
+    return value
+
+
+def _label(value: Any, ctx: str, field: str) -> str:
+    """An attribute's text, stripped; an integer reads as its digits, another JSON type is a DatasetError."""
+    if isinstance(value, int) and not isinstance(value, bool):
+        value = str(value)
+    return _text(value, ctx, field).strip()
 
 
 def _box_gap(box: Box, point: Point) -> float:
@@ -1049,9 +1109,16 @@ def _box_gap(box: Box, point: Point) -> float:
 
 
 def _number(value: Any, ctx: str, field: str) -> float:
-    try:
+    """A finite float from a JSON number or decimal text, else a DatasetError naming `ctx` and the field."""
+    if isinstance(value, str) and _DECIMAL.fullmatch(value.strip()):
         number = float(value)
-    except (TypeError, ValueError):
+    elif isinstance(value, (int, float)) and not isinstance(value, bool):
+        try:
+            number = float(value)
+        except OverflowError:  # an integer beyond the float range, e.g. 10**400
+            raise DatasetError(f"{ctx}: field '{field}' must be a finite number, got an integer of "
+                               f"{len(str(value))} digits") from None
+    else:
         number = float("nan")
     if not np.isfinite(number):
         raise DatasetError(f"{ctx}: field '{field}' must be a finite number, got {value!r}")
@@ -1068,7 +1135,10 @@ def _template(path: Path, image: str, file_attributes: Mapping, regions: list) -
     boxes: list[Box] = []
     points: list[tuple[str, Point, float, str]] = []
     for where, shape, coords, attributes in regions:
-        ctx = f"{path}: {where}"
+        ctx = f"{path}: image '{image}': {where}"
+        for attribute in (VALUE_ATTRIBUTE, DIAL_ATTRIBUTE):  # on a box or a pointer: a mislabelled scale point
+            if shape != "point" and _label(attributes.get(attribute, ""), ctx, attribute):
+                raise DatasetError(f"{ctx}: region attribute '{attribute}' belongs to a scale point (a point region)")
         if shape == "rect":
             if len(coords) != 4:
                 raise DatasetError(f"{ctx}: a meter box needs x, y, width, height")
@@ -1076,39 +1146,54 @@ def _template(path: Path, image: str, file_attributes: Mapping, regions: list) -
             if w <= 0 or h <= 0:
                 raise DatasetError(f"{ctx}: meter box has zero or negative size ({w} x {h})")
             boxes.append((x, y, w, h))
-        else:
+        elif shape == "point":
             if len(coords) != 2:
                 raise DatasetError(f"{ctx}: a scale point needs cx, cy")
             if VALUE_ATTRIBUTE not in attributes:
                 raise DatasetError(f"{ctx}: a scale point needs region attribute '{VALUE_ATTRIBUTE}'")
             xy = (_number(coords[0], ctx, "cx"), _number(coords[1], ctx, "cy"))
-            points.append((ctx, xy, _number(attributes[VALUE_ATTRIBUTE], ctx, VALUE_ATTRIBUTE),
-                           str(attributes.get(DIAL_ATTRIBUTE, "")).strip()))
-    name = str(file_attributes.get(TYPE_ATTRIBUTE, "")).strip() or Path(image).stem
+            points.append((where, xy, _number(attributes[VALUE_ATTRIBUTE], ctx, VALUE_ATTRIBUTE),
+                           _label(attributes.get(DIAL_ATTRIBUTE, ""), ctx, DIAL_ATTRIBUTE)))
+        # Pointers and other shapes are not part of the template.
+    ctx = f"{path}: image '{image}'"
+    name = _label(file_attributes.get(TYPE_ATTRIBUTE, ""), ctx, TYPE_ATTRIBUTE) or Path(image).stem
     if not boxes:
-        raise DatasetError(f"{path}: image '{image}': template '{name}' has no meter box (rect region)")
-    dials: list[dict[str, list[tuple[Point, float]]]] = [{} for _ in boxes]
-    for ctx, xy, value, dial in points:
+        raise DatasetError(f"{ctx}: template '{name}' has no meter box (rect region)")
+    dials: list[dict[str, list[tuple[str, Point, float]]]] = [{} for _ in boxes]
+    for where, xy, value, dial in points:
         inside = [i for i, b in enumerate(boxes) if _box_gap(b, xy) <= POINT_BOX_TOLERANCE * max(b[2], b[3])]
         if not inside:
-            raise DatasetError(f"{ctx}: scale point ({xy[0]:g}, {xy[1]:g}) lies in no meter box")
+            raise DatasetError(f"{ctx}: {where}: scale point ({xy[0]:g}, {xy[1]:g}) lies in no meter box")
         owner = min(inside, key=lambda i: (_box_gap(boxes[i], xy) > 0, boxes[i][2] * boxes[i][3]))
-        dials[owner].setdefault(dial, []).append((xy, value))
+        dials[owner].setdefault(dial, []).append((where, xy, value))
     meters = []
     for k, (box, by_dial) in enumerate(zip(boxes, dials)):
         if not by_dial:
-            raise DatasetError(f"{path}: image '{image}': meter box #{k} of template '{name}' has no scale points")
+            raise DatasetError(f"{ctx}: meter box #{k} of template '{name}' has no scale points")
         scales = []
         for dial, labelled in sorted(by_dial.items(), key=lambda kv: _dial_order(kv[0])):
+            here = f"{ctx}: meter box #{k}, dial {dial!r}"
+            _distinct_values(labelled, here)
             try:
-                scales.append(Scale.from_unordered([p for p, _ in labelled], [v for _, v in labelled], dial))
+                scales.append(Scale.from_unordered([p for _, p, _ in labelled], [v for _, _, v in labelled], dial))
             except ValueError as e:
-                raise DatasetError(f"{path}: image '{image}': meter box #{k}, dial {dial!r}: {e}") from None
+                raise DatasetError(f"{here}: {e}") from None
         meters.append(TemplateMeter(box, tuple(scales)))
     image_path = (path.parent / image).resolve()
     if path.parent.resolve() not in image_path.parents:
-        raise DatasetError(f"{path}: image '{image}' escapes the template folder")
+        raise DatasetError(f"{ctx} escapes the template folder")
+    if not image_path.is_file():
+        raise DatasetError(f"{ctx}: template image {image_path} not found")
     return Template(name=name, image_path=image_path, meters=tuple(meters))
+
+
+def _distinct_values(labelled: Sequence[tuple[str, Point, float]], ctx: str) -> None:
+    """A DatasetError naming both regions where two scale points of one dial carry the same value."""
+    first: dict[float, str] = {}
+    for where, _, value in labelled:
+        if value in first:
+            raise DatasetError(f"{ctx}: {first[value]} and {where} both have value {value:g}")
+        first[value] = where
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -1160,15 +1245,18 @@ def load_truth(root: str | Path, records: Sequence[ImageRecord]) -> dict[tuple[i
     entries = extras.get("images") if isinstance(extras, dict) else extras
     if not isinstance(entries, list):
         raise DatasetError(f"{extras_path}: expected a list of image entries (or an object with 'images')")
-    by_id = {int(_number(e["image_id"], f"{extras_path}: entry #{k}", "image_id")): e
-             for k, e in enumerate(entries) if isinstance(e, dict) and "image_id" in e}
+    by_id: dict[int, Mapping[str, Any]] = {}
+    first: dict[int, int] = {}
+    for k, e in enumerate(entries):
+        ctx = f"{extras_path}: image entry #{k}"
+        if "image_id" in _typed(e, dict, ctx):
+            image_id = _integer(e["image_id"], ctx, "image_id")
+            if image_id in by_id:
+                raise DatasetError(f"{extras_path}: image entries #{first[image_id]} and #{k} both have "
+                                   f"image_id {image_id}")
+            by_id[image_id], first[image_id] = e, k
     if not by_id:  # extras written before the build: join through meta.json's source file names
-        by_name = {str(e.get("file_name")): e for e in entries if isinstance(e, dict)}
-        meta = read_json(meta_path)
-        sources = (meta.get("source_files") if isinstance(meta, dict) else None) or {}
-        if not isinstance(sources, dict):
-            raise DatasetError(f"{meta_path}: field 'source_files' must be an object of image id → file name")
-        by_id = {int(i): by_name[name] for i, name in sources.items() if name in by_name}
+        by_id = _by_source_file(meta_path, {str(e.get("file_name")): e for e in entries})
     truth: dict[tuple[int, int], TrueMeter] = {}
     for record in records:
         if record.id not in by_id:
@@ -1176,9 +1264,7 @@ def load_truth(root: str | Path, records: Sequence[ImageRecord]) -> dict[tuple[i
         entry = by_id[record.id]
         name = entry.get("file_name", record.file_name)
         ctx = f"{extras_path}: image '{name}' (id {record.id})"
-        meters = entry.get("meters") or []
-        if not isinstance(meters, list):
-            raise DatasetError(f"{ctx}: field 'meters' must be a list, got {type(meters).__name__}")
+        meters = _typed(entry.get("meters", []), list, ctx, "meters")
         if len(meters) != len(record.meters):
             raise DatasetError(f"{ctx}: {len(meters)} meters in the extras, {len(record.meters)} in the annotations")
         width, height = (_number(entry.get(f, getattr(record, f)), ctx, f) for f in ("width", "height"))
@@ -1187,27 +1273,73 @@ def load_truth(root: str | Path, records: Sequence[ImageRecord]) -> dict[tuple[i
         sx, sy = record.width / width, record.height / height
         for k, (meter, extra) in enumerate(zip(record.meters, meters)):
             where = f"{ctx}: meter #{k}"
-            try:
-                truth[(record.id, meter.id)] = _true_meter(record.id, meter, extra, sx, sy, where)
-            except DatasetError:
-                raise
-            except (KeyError, TypeError, ValueError, IndexError, AttributeError) as e:
-                field = f"field {e} is missing" if isinstance(e, KeyError) else f"{type(e).__name__}: {e}"
-                raise DatasetError(f"{where}: malformed extras entry: {field}") from None
+            truth[(record.id, meter.id)] = _true_meter(record.id, meter, _typed(extra, dict, where), sx, sy, where)
     return truth
+
+
+def _by_source_file(meta_path: Path, by_name: Mapping[str, Mapping[str, Any]]) -> dict[int, Mapping[str, Any]]:
+    """Extras entries by image id through meta.json's `source_files` (image id → source file name)."""
+    meta = read_json(meta_path)
+    sources = _typed(meta.get("source_files", {}) if isinstance(meta, dict) else {}, dict, str(meta_path),
+                     "source_files")
+    by_id = {}
+    for i, name in sources.items():
+        image_id = _integer(i, f"{meta_path}: source_files", "image id")
+        name = _text(name, f"{meta_path}: source_files: image {image_id}", "file name")
+        if name in by_name:
+            by_id[image_id] = by_name[name]
+    return by_id
+
+
+def _integer(value: Any, ctx: str, field: str) -> int:
+    """An integer from a JSON number or decimal text, else a DatasetError naming `ctx` and the field."""
+    number = _number(value, ctx, field)
+    if not number.is_integer():
+        raise DatasetError(f"{ctx}: field '{field}' must be an integer, got {value!r}")
+    return int(number)
+
+
+def _field(record: Mapping[str, Any], key: str, ctx: str) -> Any:
+    """`record[key]`, else a DatasetError saying that the field is missing."""
+    if key not in record:
+        raise DatasetError(f"{ctx}: field '{key}' is missing")
+    return record[key]
+
+
+def _numbers(value: Any, n: int, ctx: str, field: str) -> np.ndarray:
+    """A list of `n` finite numbers as a float64 array, else a DatasetError naming the field (and the entry)."""
+    if not isinstance(value, list) or len(value) != n:
+        got = f"a list of {len(value)}" if isinstance(value, list) else _kind(value)
+        raise DatasetError(f"{ctx}: field '{field}' must be a list of {n} numbers, got {got}")
+    return np.array([_number(v, ctx, f"{field}[{i}]") for i, v in enumerate(value)])
+
+
+def _homography(value: Any, ctx: str) -> np.ndarray:
+    """A 3 × 3 invertible matrix with h33 ≠ 0 from 3 lists of 3 numbers, else a DatasetError."""
+    if not (isinstance(value, list) and len(value) == 3 and all(isinstance(r, list) and len(r) == 3 for r in value)):
+        raise DatasetError(f"{ctx}: field 'homography' must be a 3 × 3 matrix (3 lists of 3 numbers)")
+    h = np.array([_numbers(row, 3, ctx, f"homography[{i}]") for i, row in enumerate(value)])
+    if h[2, 2] == 0 or np.linalg.matrix_rank(h) < 3:
+        raise DatasetError(f"{ctx}: field 'homography' must be invertible with h33 ≠ 0")
+    return h
 
 
 def _true_meter(image_id: int, meter, extra: Mapping[str, Any], sx: float, sy: float, where: str) -> TrueMeter:
     """One meter's truth from its extras entry, in the annotated image's pixels."""
-    bbox = np.asarray(extra["bbox"], dtype=np.float64) * [sx, sy, sx, sy]
+    bbox = _numbers(_field(extra, "bbox", where), 4, where, "bbox") * [sx, sy, sx, sy]
     if np.abs(bbox - meter.bbox).max() > _JOIN_TOLERANCE * max(1.0, sx, sy):
         raise DatasetError(f"{where}: box {bbox.round(2).tolist()} does not match annotation box {meter.bbox}")
     labelled = []
-    for d, dial in enumerate(extra.get("dials") or []):
-        for q in dial.get("pointers") or []:
-            if q.get("visible", q.get("tail") is not None):
-                labelled.append((d, _number(q["reading"], f"{where}: dial {d}", "reading"),
-                                 np.asarray(q["tip"], dtype=np.float64) * [sx, sy]))
+    for d, dial in enumerate(_typed(extra.get("dials", []), list, where, "dials")):
+        ctx = f"{where}: dial {d}"
+        for j, q in enumerate(_typed(_typed(dial, dict, ctx).get("pointers", []), list, ctx, "pointers")):
+            here = f"{ctx}: pointer #{j}"
+            visible = _typed(q, dict, here).get("visible", q.get("tail") is not None)
+            if not isinstance(visible, bool):
+                raise DatasetError(f"{here}: field 'visible' must be true or false, got {visible!r}")
+            if visible:
+                labelled.append((d, _number(_field(q, "reading", here), here, "reading"),
+                                 _numbers(_field(q, "tip", here), 2, here, "tip") * [sx, sy]))
     pointers = []
     for p in meter.pointers:
         dist = [np.hypot(*(tip - p.tip)) for _, _, tip in labelled]
@@ -1215,11 +1347,9 @@ def _true_meter(image_id: int, meter, extra: Mapping[str, Any], sx: float, sy: f
             raise DatasetError(f"{where}: pointer {p.id} (tip {p.tip}) has no true reading in the extras")
         d, value, _ = labelled[int(np.argmin(dist))]
         pointers.append(TruePointer(p.id, d, value, p.tip, p.tail))
-    h = np.asarray(extra["homography"], dtype=np.float64)
-    if h.shape != (3, 3) or not np.isfinite(h).all() or h[2, 2] == 0:
-        raise DatasetError(f"{where}: field 'homography' must be a finite 3 × 3 matrix with h33 ≠ 0")
-    h = np.diag([sx, sy, 1.0]) @ h
-    return TrueMeter(image_id, meter.id, meter.bbox, str(extra["meter_type"]), h / h[2, 2], tuple(pointers))
+    h = np.diag([sx, sy, 1.0]) @ _homography(_field(extra, "homography", where), where)
+    template = _text(_field(extra, "meter_type", where), where, "meter_type")
+    return TrueMeter(image_id, meter.id, meter.bbox, template, h / h[2, 2], tuple(pointers))
 
 
 # ---------------------------------------------------------------------------------------------------

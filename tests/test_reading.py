@@ -408,15 +408,18 @@ def test_via2_template_groups_scale_points_by_box_and_dial(tmp_path):
     assert outer.dials[0].span == 2.0
 
 
+def _via3_project():
+    return {"project": {"data_format_version": "3.1.1"}, "config": {},
+            "attribute": {"1": {"aname": "value", "anchor_id": "FILE1_Z0_XY1"}},
+            "file": {"1": {"fid": "1", "fname": "t.jpg"}}, "view": {"1": {"fid_list": ["1"]}},
+            "metadata": {"1_a": {"vid": "1", "xy": [2, 5, 5, 90, 90], "av": {}},
+                         "1_b": {"vid": "1", "xy": [1, 20, 70], "av": {"1": "0"}},
+                         "1_c": {"vid": "1", "xy": [1, 80, 70], "av": {"1": "100"}}}}
+
+
 def test_via3_template_is_read_too(tmp_path):
     cv2.imwrite(str(tmp_path / "t.jpg"), _dial_template(100))
-    project = {"project": {"data_format_version": "3.1.1"}, "config": {},
-               "attribute": {"1": {"aname": "value", "anchor_id": "FILE1_Z0_XY1"}},
-               "file": {"1": {"fid": "1", "fname": "t.jpg"}}, "view": {"1": {"fid_list": ["1"]}},
-               "metadata": {"1_a": {"vid": "1", "xy": [2, 5, 5, 90, 90], "av": {}},
-                            "1_b": {"vid": "1", "xy": [1, 20, 70], "av": {"1": "0"}},
-                            "1_c": {"vid": "1", "xy": [1, 80, 70], "av": {"1": "100"}}}}
-    (tmp_path / "v3.json").write_text(json.dumps(project))
+    (tmp_path / "v3.json").write_text(json.dumps(_via3_project()))
     (template,) = load_templates(tmp_path / "v3.json").values()
     assert template.name == "t" and template.meters[0].dials[0].span == 100.0
 
@@ -425,13 +428,44 @@ def test_via3_template_is_read_too(tmp_path):
     ([_rect(0, 0, 50, 50), {"shape_attributes": {"name": "point", "cx": 5, "cy": 5}, "region_attributes": {}}],
      "region #1 \\(point\\): a scale point needs region attribute 'value'"),
     ([_rect(0, 0, 50, 50), _point(5, 5, 0), _point(60, 5, 1)], "region #2 .*lies in no meter box"),
-    ([_rect(0, 0, 50, 50), _point(5, 5, 0), _point(10, 5, 0)], "monotonic"),
+    ([_rect(0, 0, 50, 50), _point(5, 5, 0), _point(10, 5, 0)],
+     "meter box #0, dial '': region #1 \\(point\\) and region #2 \\(point\\) both have value 0"),
     ([_rect(0, 0, 50, 50), _point(5, 5, "high"), _point(10, 5, 0)], "field 'value' must be a finite number"),
     ([_point(5, 5, 0)], "no meter box"),
     ([_rect(0, 0, 50, 50), {"shape_attributes": {"name": "point", "cx": 5, "cy": 5}, "region_attributes": "0"}],
-     "region #1: field region_attributes must be an object, got str"),
+     "region #1: field 'region_attributes' must be an object, got a string"),
+    ([_rect(0, 0, 50, 50), {"shape_attributes": {"name": "point", "cx": 5, "cy": 5}, "region_attributes": []}],
+     "region #1: field 'region_attributes' must be an object, got a list"),
     ([_rect(0, 0, 50, 50), {"shape_attributes": ["point"], "region_attributes": {}}],
-     "region #1: field shape_attributes must be an object, got list"),
+     "region #1: field 'shape_attributes' must be an object, got a list"),
+    ([_rect(0, 0, 50, 50), {"region_attributes": {"value": "1"}}], "region #1: field 'shape_attributes' is missing"),
+    ([_rect(0, 0, 50, 50), {"shape_attributes": {"name": ["point"]}, "region_attributes": {}}],
+     "region #1: field 'name' must be text, got a list"),
+    # Numbers beyond the float range, booleans and text Python alone reads as a number.
+    ([_rect(0, 0, 50, 50), _point(10 ** 400, 5, 0), _point(10, 5, 1)],
+     "region #1 \\(point\\): field 'cx' must be a finite number, got an integer of 401 digits"),
+    ([_rect(10 ** 400, 0, 50, 50), _point(5, 5, 0)], "region #0 \\(rect\\): field 'x' must be a finite number"),
+    ([_rect(0, 0, 50, 50), _point(5, 5, 0), {**_point(10, 5, 0), "region_attributes": {"value": 10 ** 400}}],
+     "region #2 \\(point\\): field 'value' must be a finite number, got an integer of 401 digits"),
+    ([_rect(0, 0, 50, 50), _point(True, 5, 0), _point(10, 5, 1)], "field 'cx' must be a finite number, got True"),
+    ([_rect(0, 0, 50, 50), {**_point(5, 5, 0), "region_attributes": {"value": True}}, _point(10, 5, 2)],
+     "field 'value' must be a finite number, got True"),
+    ([_rect(0, 0, 50, 50), _point(5, 5, "1_0"), _point(10, 5, 20)], "field 'value' must be a finite number, got '1_0'"),
+    ([_rect(0, 0, 50, 50), _point(5, 5, "\u0661"), _point(10, 5, 20)], "field 'value' must be a finite number"),
+    ([_rect(0, 0, 50, 50), _point(5, 5, 0), _point(10, 5, 1), _point(20, 5, "1.0")],
+     "dial '': region #2 \\(point\\) and region #3 \\(point\\) both have value 1"),
+    # Dial names: text (or an integer), never a list, null or a lone surrogate turned into a name.
+    ([_rect(0, 0, 50, 50), _point(5, 5, 0, dial=["a"]), _point(10, 5, 1, dial=["a"])],
+     "region #1 \\(point\\): field 'dial' must be text, got a list"),
+    ([_rect(0, 0, 50, 50), _point(5, 5, 0, dial=None), _point(10, 5, 1)], "field 'dial' must be text, got null"),
+    ([_rect(0, 0, 50, 50), _point(5, 5, 0, dial="\udcff"), _point(10, 5, 1, dial="\udcff")],
+     "region #1 \\(point\\): field 'dial': .* lone surrogate"),
+    # A value or dial on another shape is a mislabelled scale point, not something to skip.
+    ([{**_rect(0, 0, 50, 50), "region_attributes": {"value": "3"}}, _point(5, 5, 0), _point(10, 5, 1)],
+     "region #0 \\(rect\\): region attribute 'value' belongs to a scale point \\(a point region\\)"),
+    ([_rect(0, 0, 50, 50), _point(5, 5, 0), _point(10, 5, 1),
+      {"shape_attributes": {"name": "circle", "cx": 20, "cy": 5, "r": 2}, "region_attributes": {"value": "2"}}],
+     "region #3 \\(circle\\): region attribute 'value' belongs to a scale point"),
     # Values 1 and 3 swapped on a straight scale: in value order it runs back over itself.
     ([_rect(0, 0, 50, 50), *(_point(5 + 10 * k, 5, v) for k, v in enumerate([0, 3, 2, 1, 4]))],
      "runs back over itself .*mislabelled"),
@@ -439,6 +473,88 @@ def test_via3_template_is_read_too(tmp_path):
 def test_template_errors_name_file_image_and_region(tmp_path, regions, message):
     with pytest.raises(DatasetError, match=message):
         load_templates(_via2(tmp_path, regions))
+
+
+def test_template_regions_of_other_shapes_and_blank_attributes_are_left_out(tmp_path):
+    regions = [{**_rect(0, 0, 50, 50), "region_attributes": {"value": "", "dial": " "}}, _point(5, 5, 0), _point(10, 5, 1),
+               {"shape_attributes": {"name": "polyline", "all_points_x": [1, 2], "all_points_y": [1, 2]},
+                "region_attributes": {"value": ""}}]
+    (template,) = load_templates(_via2(tmp_path, regions)).values()
+    assert [d.values.tolist() for d in template.meters[0].dials] == [[0.0, 1.0]]
+
+
+def _edit(path, change):
+    project = json.loads(path.read_text())
+    change(project)
+    path.write_text(json.dumps(project))
+    return path
+
+
+def _entry(project):
+    (entry,) = project["_via_img_metadata"].values()
+    return entry
+
+
+@pytest.mark.parametrize("change, message", [
+    (lambda p: _entry(p).update(file_attributes=[]), "image 'dual.png': field 'file_attributes' must be an object, "
+                                                      "got a list"),
+    (lambda p: _entry(p).update(file_attributes=""), "field 'file_attributes' must be an object, got a string"),
+    (lambda p: _entry(p).update(regions=""), "image 'dual.png': field 'regions' must be a list, got a string"),
+    (lambda p: _entry(p)["file_attributes"].update(meter_type=["a"]),
+     "image 'dual.png': field 'meter_type' must be text, got a list"),
+    (lambda p: _entry(p)["file_attributes"].update(meter_type=None), "field 'meter_type' must be text, got null"),
+    (lambda p: _entry(p)["file_attributes"].update(meter_type="x\udcff"), "field 'meter_type': .* lone surrogate"),
+    # cv2.imread crashed the interpreter (SIGSEGV) on such a path.
+    (lambda p: _entry(p).update(filename="dual\udcff.png"), "field 'filename': .* lone surrogate"),
+    (lambda p: p.update(_via_img_metadata={}), "templates.json: the VIA project holds no images"),
+    (lambda p: p.update(_via_data_format_version="9.0"), "unknown VIA version '9.0'"),
+])
+def test_template_project_errors_name_file_image_and_field(tmp_path, change, message):
+    path = _edit(_via2(tmp_path, [_rect(0, 0, 50, 50), _point(5, 5, 0), _point(10, 5, 1)]), change)
+    with pytest.raises(DatasetError, match=message):
+        load_templates(path)
+
+
+@pytest.mark.parametrize("image", [None, "dir"])
+def test_a_template_whose_image_is_missing_is_refused_when_loaded(tmp_path, image):
+    path = _via2(tmp_path, [_rect(0, 0, 50, 50), _point(5, 5, 0), _point(10, 5, 1)])
+    (tmp_path / "dual.png").unlink()
+    if image == "dir":
+        (tmp_path / "dual.png").mkdir()
+    with pytest.raises(DatasetError, match="templates.json: image 'dual.png': template image .*dual.png not found"):
+        load_templates(path)
+
+
+def _meta(project, key):
+    return project["metadata"][key]
+
+
+@pytest.mark.parametrize("change, message", [
+    (lambda p: p.update(file=[]), "v3.json: field 'file' must be an object, got a list"),
+    (lambda p: p.update(metadata=[]), "v3.json: field 'metadata' must be an object, got a list"),
+    (lambda p: p.update(attribute={"1": "value"}), "v3.json: attribute '1': must be an object, got a string"),
+    (lambda p: p["attribute"]["1"].update(aname=["value"]), "attribute '1': field 'aname' must be text, got a list"),
+    (lambda p: p["file"]["1"].update(fname=5), "file '1': field 'fname' must be text, got a number"),
+    (lambda p: p["file"]["1"].update(fname="t\udcff.jpg"), "file '1': field 'fname': .* lone surrogate"),
+    (lambda p: p["view"]["1"].update(fid_list="1"), "view '1': field 'fid_list' must be a list, got a string"),
+    (lambda p: p["view"]["1"].update(fid_list=["1", "1"]), "view '1' shows 2 files; a template view shows one"),
+    (lambda p: p["view"]["1"].update(fid_list=["9"]), "view '1': file '9' is not in 'file'"),
+    (lambda p: _meta(p, "1_b").update(xy=[1.5, 20, 70]), "metadata '1_b': field 'xy\\[0\\]' \\(the shape code\\) "
+                                                         "must be an integer, got 1.5"),
+    (lambda p: _meta(p, "1_b").update(xy=[[1], 20, 70]), "metadata '1_b': field 'xy\\[0\\]' must be a finite number"),
+    (lambda p: _meta(p, "1_b").update(xy=[True, 20, 70]), "field 'xy\\[0\\]' must be a finite number, got True"),
+    (lambda p: _meta(p, "1_b").update(xy=[1, 10 ** 400, 70]),
+     "image 't.jpg': metadata '1_b' \\(point\\): field 'cx' must be a finite number, got an integer of 401"),
+    (lambda p: _meta(p, "1_b").update(xy=[7, 20, 70, 30, 70, 25, 60]),
+     "metadata '1_b' \\(polygon\\): region attribute 'value' belongs to a scale point"),
+    (lambda p: _meta(p, "1_b").update(z=[1.5]), "metadata '1_b': temporal \\(video/audio\\) annotations are not"),
+    (lambda p: p["project"].update(data_format_version="2.0"), "unknown VIA version '2.0'"),
+])
+def test_via3_template_errors_name_file_record_and_field(tmp_path, change, message):
+    cv2.imwrite(str(tmp_path / "t.jpg"), _dial_template(100))
+    (tmp_path / "v3.json").write_text(json.dumps(_via3_project()))
+    with pytest.raises(DatasetError, match=message):
+        load_templates(_edit(tmp_path / "v3.json", change))
 
 
 def test_a_round_scale_with_two_values_swapped_is_refused_and_a_full_circle_is_not():
@@ -733,12 +849,41 @@ def test_default_reading_folders_keep_runs_with_other_settings_apart():
     assert default_reading_dir("vdn", "test", True, "chord", detector="orb") == Path("results/reading-vdn-test-oracle-h")
 
 
+def _pointer0(meter):
+    return meter["dials"][0]["pointers"][0]
+
+
 @pytest.mark.parametrize("change, message", [
     (lambda m: m.pop("homography"), "field 'homography' is missing"),
-    (lambda m: m.update(homography=[[1, 0], [0, 1]]), "'homography' must be a finite 3 × 3 matrix"),
-    (lambda m: m["dials"][0]["pointers"][0].update(reading="NaN"), "dial 0: field 'reading' must be a finite"),
-    (lambda m: m["dials"][0]["pointers"][0].pop("reading"), "field 'reading' is missing"),
-    (lambda m: m.update(dials=[None]), "malformed extras entry: AttributeError"),
+    (lambda m: m.update(homography=[[1, 0], [0, 1]]), "field 'homography' must be a 3 × 3 matrix"),
+    (lambda m: m.update(homography=[[1, 0, 0], [0, 1], [0, 0, 1]]), "field 'homography' must be a 3 × 3 matrix"),
+    (lambda m: m.update(homography="eye"), "field 'homography' must be a 3 × 3 matrix"),
+    (lambda m: m["homography"][0].__setitem__(1, "NaN"), "field 'homography\\[0\\]\\[1\\]' must be a finite number"),
+    (lambda m: m["homography"][0].__setitem__(1, 10 ** 400), "field 'homography\\[0\\]\\[1\\]' must be a finite "
+                                                             "number, got an integer of 401 digits"),
+    (lambda m: m["homography"][0].__setitem__(0, True), "field 'homography\\[0\\]\\[0\\]' must be a finite number, "
+                                                        "got True"),
+    (lambda m: m.update(homography=[[1, 0, 0], [2, 0, 0], [0, 0, 1]]), "field 'homography' must be invertible"),
+    (lambda m: m["homography"][2].__setitem__(2, 0), "field 'homography' must be invertible with h33 ≠ 0"),
+    (lambda m: m.update(bbox=[1, 2, 3]), "field 'bbox' must be a list of 4 numbers, got a list of 3"),
+    (lambda m: m.update(bbox="abcd"), "field 'bbox' must be a list of 4 numbers, got a string"),
+    (lambda m: m["bbox"].__setitem__(0, 10 ** 400), "field 'bbox\\[0\\]' must be a finite number"),
+    (lambda m: m.update(meter_type=["dial-a"]), "field 'meter_type' must be text, got a list"),
+    (lambda m: m.update(meter_type="dial-a\udcff"), "field 'meter_type': .* lone surrogate"),
+    (lambda m: m.pop("meter_type"), "field 'meter_type' is missing"),
+    (lambda m: m.update(dials={"0": m["dials"][0]}), "field 'dials' must be a list, got an object"),
+    (lambda m: m.update(dials=[None]), "dial 0: must be an object, got null"),
+    (lambda m: m["dials"][0].update(pointers={}), "dial 0: field 'pointers' must be a list, got an object"),
+    (lambda m: m["dials"][0]["pointers"].append("tip"), "dial 0: pointer #2: must be an object, got a string"),
+    (lambda m: _pointer0(m).update(reading="NaN"), "dial 0: pointer #0: field 'reading' must be a finite"),
+    (lambda m: _pointer0(m).update(reading=True), "dial 0: pointer #0: field 'reading' must be a finite number, "
+                                                  "got True"),
+    (lambda m: _pointer0(m).update(reading=10 ** 400), "field 'reading' must be a finite number, got an integer"),
+    (lambda m: _pointer0(m).pop("reading"), "dial 0: pointer #0: field 'reading' is missing"),
+    (lambda m: _pointer0(m).update(visible="false"), "dial 0: pointer #0: field 'visible' must be true or false, "
+                                                     "got 'false'"),
+    (lambda m: _pointer0(m).update(tip=["NaN", 0]), "dial 0: pointer #0: field 'tip\\[0\\]' must be a finite"),
+    (lambda m: _pointer0(m).update(tip=[1]), "dial 0: pointer #0: field 'tip' must be a list of 2 numbers"),
 ])
 def test_malformed_extras_are_errors_naming_image_meter_and_field(dataset, tmp_path, change, message):
     from benchmark.reading import load_truth
@@ -754,8 +899,18 @@ def test_malformed_extras_are_errors_naming_image_meter_and_field(dataset, tmp_p
 
 
 @pytest.mark.parametrize("change, message", [
-    (lambda e: e.update(width=0), "fields 'width' and 'height' must be positive"),
-    (lambda e: e.update(meters=5), "field 'meters' must be a list, got int"),
+    (lambda e, _: e.update(width=0), "fields 'width' and 'height' must be positive"),
+    (lambda e, _: e.update(width=10 ** 400), "field 'width' must be a finite number, got an integer of 401 digits"),
+    (lambda e, _: e.update(height=True), "field 'height' must be a finite number, got True"),
+    (lambda e, _: e.update(meters=5), "field 'meters' must be a list, got a number"),
+    (lambda e, _: e.update(meters={}), "field 'meters' must be a list, got an object"),
+    (lambda e, _: e["meters"].__setitem__(0, "dial-a"), "meter #0: must be an object, got a string"),
+    (lambda e, _: e.update(image_id=e["image_id"] + 0.5), "image entry #0: field 'image_id' must be an integer, "
+                                                          "got 1.5"),
+    (lambda e, _: e.update(image_id=True), "image entry #0: field 'image_id' must be a finite number, got True"),
+    (lambda e, _: e.update(image_id=10 ** 400), "image entry #0: field 'image_id' must be a finite number"),
+    (lambda _, images: images.append("raw_9.jpg"), "image entry #3: must be an object, got a string"),
+    (lambda e, images: images.append(dict(e)), "image entries #0 and #3 both have image_id 1"),
 ])
 def test_malformed_extras_images_are_errors_naming_the_image_and_field(dataset, tmp_path, change, message):
     from benchmark.reading import load_truth
@@ -765,9 +920,29 @@ def test_malformed_extras_images_are_errors_naming_the_image_and_field(dataset, 
     extras = json.loads((dataset / "extras.json").read_text())
     records, _ = load_split(root, "test")
     entry = next(e for e in extras["images"] if e.get("image_id") == records[0].id)
-    change(entry)
+    change(entry, extras["images"])
     (root / "extras.json").write_text(json.dumps(extras))
-    with pytest.raises(DatasetError, match=f"extras.json: image .*{message}"):
+    with pytest.raises(DatasetError, match=f"extras.json: (image .*)?{message}"):
+        load_truth(root, records)
+
+
+@pytest.mark.parametrize("sources, message", [
+    ({"one": "raw_1.jpg"}, "meta.json: source_files: field 'image id' must be a finite number, got 'one'"),
+    ({"1": ["raw_1.jpg"]}, "meta.json: source_files: image 1: field 'file name' must be text, got a list"),
+    ([], "meta.json: field 'source_files' must be an object"),
+])
+def test_extras_joined_through_meta_json_name_its_bad_fields(dataset, tmp_path, sources, message):
+    from benchmark.reading import load_truth
+
+    root = tmp_path / "copy"
+    shutil.copytree(dataset / "annotations", root / "annotations")
+    extras = json.loads((dataset / "extras.json").read_text())
+    for e in extras["images"]:
+        del e["image_id"]
+    (root / "extras.json").write_text(json.dumps(extras))
+    (root / "meta.json").write_text(json.dumps({"source_files": sources}))
+    records, _ = load_split(root, "test")
+    with pytest.raises(DatasetError, match=message):
         load_truth(root, records)
 
 
