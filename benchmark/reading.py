@@ -28,7 +28,8 @@ from tqdm import tqdm
 
 from benchmark.geometry import apply_affine, patch_affine, warp_patch
 from pointer10k.protocol import PATCH_SCALE
-from pointer10k.groundtruth import DatasetError, ImageRecord, first_images, load_split, read_json
+from pointer10k.groundtruth import (DatasetError, ImageRecord, first_images, json_kind, load_split, read_json,
+                                   utf8_text)
 
 log = logging.getLogger(__name__)
 
@@ -1066,33 +1067,20 @@ def _via3_entries(path: Path, data: dict) -> Iterable[tuple[str, dict, list]]:
         yield image, *entries[vid]
 
 
-def _kind(value: Any) -> str:
-    """The JSON type of a parsed value, for messages."""
-    if isinstance(value, bool):
-        return "a boolean"
-    return {dict: "an object", list: "a list", str: "a string", int: "a number", float: "a number"}.get(
-        type(value), "null")
-
-
 def _typed(value: Any, kind: type, ctx: str, field: str | None = None) -> Any:
     """`value` if it is a `kind` (dict or list), else a DatasetError naming `ctx` and the field (or the record)."""
     if not isinstance(value, kind):
         expected = "an object" if kind is dict else "a list"
         subject = f"field '{field}' must" if field else "must"
-        raise DatasetError(f"{ctx}: {subject} be {expected}, got {_kind(value)}")
+        raise DatasetError(f"{ctx}: {subject} be {expected}, got {json_kind(value)}")
     return value
 
 
 def _text(value: Any, ctx: str, field: str) -> str:
     """`value` if it is a string that UTF-8 can write (no lone surrogate like "\\udcff"), else a DatasetError."""
     if not isinstance(value, str):
-        raise DatasetError(f"{ctx}: field '{field}' must be text, got {_kind(value)}")
-    try:
-        value.encode("utf-8")
-    except UnicodeEncodeError as e:
-        raise DatasetError(f"{ctx}: field '{field}': {value!r} holds a lone surrogate ({value[e.start]!r}), which "
-                           "is not text and cannot be written as UTF-8") from None
-    return value
+        raise DatasetError(f"{ctx}: field '{field}' must be text, got {json_kind(value)}")
+    return utf8_text(value, f"{ctx}: field '{field}'")
 
 
 def _label(value: Any, ctx: str, field: str) -> str:
@@ -1309,7 +1297,7 @@ def _field(record: Mapping[str, Any], key: str, ctx: str) -> Any:
 def _numbers(value: Any, n: int, ctx: str, field: str) -> np.ndarray:
     """A list of `n` finite numbers as a float64 array, else a DatasetError naming the field (and the entry)."""
     if not isinstance(value, list) or len(value) != n:
-        got = f"a list of {len(value)}" if isinstance(value, list) else _kind(value)
+        got = f"a list of {len(value)}" if isinstance(value, list) else json_kind(value)
         raise DatasetError(f"{ctx}: field '{field}' must be a list of {n} numbers, got {got}")
     return np.array([_number(v, ctx, f"{field}[{i}]") for i, v in enumerate(value)])
 

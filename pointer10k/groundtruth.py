@@ -216,6 +216,25 @@ def _text(value: Any, name: str, where: str, field: str) -> str | None:
     raise DatasetError(f"{name}: {where}: field '{field}' must be a string, got {value!r}")
 
 
+def json_kind(value: Any) -> str:
+    """The JSON type of a parsed value, for messages ("a list", "a boolean", …)."""
+    if isinstance(value, bool):
+        return "a boolean"
+    return {dict: "an object", list: "a list", str: "a string", int: "a number", float: "a number"}.get(
+        type(value), "null")
+
+
+def utf8_text(text: str, ctx: str, error: type[Exception] = DatasetError) -> str:
+    """`text` unchanged, unless it holds a lone surrogate (JSON's "\udcff"), which is no text and cannot be
+    written as UTF-8: then `error` naming `ctx`, when it is read rather than when an output is written."""
+    try:
+        text.encode("utf-8")
+    except UnicodeEncodeError as e:
+        raise error(f"{ctx}: {text!r} holds a lone surrogate ({text[e.start]!r}), which is not text and "
+                    "cannot be written as UTF-8") from None
+    return text
+
+
 def _file_name(value: Any, name: str, where: str) -> str:
     """An image file name inside the split's image folder: a relative path that never climbs out of it."""
     if not isinstance(value, str) or not value:

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterable, Mapping
 
-from .groundtruth import DatasetError, read_json
+from .groundtruth import DatasetError, json_kind, read_json, utf8_text
 
 Point = tuple[float, float]
 Box = tuple[float, float, float, float]
@@ -141,7 +141,7 @@ def _load_via2(origin: str, metadata: Any, attributes: Any) -> list[LabelledImag
     for key, entry in metadata.items():
         if not isinstance(entry, dict) or not isinstance(entry.get("filename"), str):
             raise ViaError(f"{origin}: entry {key!r}: field 'filename' is missing")
-        image = _text(entry["filename"], f"{origin}: entry {key!r}: field 'filename'")
+        image = utf8_text(entry["filename"], f"{origin}: entry {key!r}: field 'filename'", ViaError)
         regions_raw = entry.get("regions", [])
         if isinstance(regions_raw, dict):  # VIA 1.x style: regions keyed "0", "1", …
             regions_raw = [regions_raw[k] for k in sorted(regions_raw, key=_int_or_str)]
@@ -157,17 +157,17 @@ def _load_via2(origin: str, metadata: Any, attributes: Any) -> list[LabelledImag
 def _via2_options(origin: str, attributes: Any) -> dict[str, dict[str, dict[str, str]]]:
     """{'region'|'file': {attribute name: {option id: description}}} from `_via_attributes`."""
     if not isinstance(attributes, dict):
-        raise ViaError(f"{origin}: field '_via_attributes' must be an object, got {_kind(attributes)}")
+        raise ViaError(f"{origin}: field '_via_attributes' must be an object, got {json_kind(attributes)}")
     out: dict[str, dict[str, dict[str, str]]] = {}
     for level in ("region", "file"):
         specs = attributes.get(level, {})
         if not isinstance(specs, dict):
             raise ViaError(f"{origin}: field '_via_attributes.{level}' must be an object keyed by attribute name, "
-                           f"got {_kind(specs)}")
+                           f"got {json_kind(specs)}")
         for name, spec in specs.items():
             ctx = f"{origin}: _via_attributes: {level} attribute '{name}'"
             if not isinstance(spec, dict):
-                raise ViaError(f"{ctx}: must be an object, got {_kind(spec)}")
+                raise ViaError(f"{ctx}: must be an object, got {json_kind(spec)}")
             out.setdefault(level, {})[name] = _options(spec, ctx)
     return out
 
@@ -209,7 +209,7 @@ def _load_via3(origin: str, data: dict) -> list[LabelledImage]:
                        f"must be objects ({e})") from None
     for aid, a in attributes.items():
         if not isinstance(a, dict):
-            raise ViaError(f"{origin}: attribute {aid!r} must be an object, got {_kind(a)}")
+            raise ViaError(f"{origin}: attribute {aid!r} must be an object, got {json_kind(a)}")
     names = {aid: str(a.get("aname", aid)) for aid, a in attributes.items()}
     options = {aid: _options(a, f"{origin}: attribute {aid!r}") for aid, a in attributes.items()}
     checkbox = {aid: a.get("type") == VIA3_CHECKBOX for aid, a in attributes.items()}
@@ -223,7 +223,7 @@ def _load_via3(origin: str, data: dict) -> list[LabelledImage]:
             raise ViaError(f"{origin}: view {vid!r} shows {len(fids)} files; only one image per view is supported")
         if not isinstance(files.get(fids[0]), dict) or not isinstance(files[fids[0]].get("fname"), str):
             raise ViaError(f"{origin}: view {vid!r}: file {fids[0]!r} is not in 'file' or has no 'fname'")
-        view_file[vid] = _text(files[fids[0]]["fname"], f"{origin}: file {fids[0]!r}: field 'fname'")
+        view_file[vid] = utf8_text(files[fids[0]]["fname"], f"{origin}: file {fids[0]!r}: field 'fname'", ViaError)
 
     regions: dict[str, list[_Region]] = {vid: [] for vid in view_file}
     file_attributes: dict[str, dict[str, str]] = {vid: {} for vid in view_file}
@@ -373,15 +373,15 @@ def _value(value: Any, options: Mapping[str, str], ctx: str, checkbox: bool = Fa
     other JSON type) is an error.
     """
     if isinstance(value, dict):
-        return _text(",".join(_resolve(str(k), options) for k, v in value.items() if v), ctx)
+        return utf8_text(",".join(_resolve(str(k), options) for k, v in value.items() if v), ctx, ViaError)
     if isinstance(value, bool):
         return "true" if value else "false"
     if value is not None and not isinstance(value, (str, int, float)):
-        raise ViaError(f"{ctx}: must be text, a number or (checkbox) an object, got {_kind(value)}")
+        raise ViaError(f"{ctx}: must be text, a number or (checkbox) an object, got {json_kind(value)}")
     text = "" if value is None else str(value)
     if checkbox:
-        return _text(",".join(_resolve(part, options) for part in text.split(",") if part), ctx)
-    return _text(_resolve(text, options), ctx)
+        return utf8_text(",".join(_resolve(part, options) for part in text.split(",") if part), ctx, ViaError)
+    return utf8_text(_resolve(text, options), ctx, ViaError)
 
 
 def _resolve(value: str, options: Mapping[str, str]) -> str:
@@ -395,7 +395,7 @@ def _resolve(value: str, options: Mapping[str, str]) -> str:
 def _attributes(raw: Any, options: Mapping[str, Mapping[str, str]], ctx: str, level: str) -> dict[str, str]:
     """A VIA 2 `file_attributes`/`region_attributes` object as text values; another JSON type is an error."""
     if not isinstance(raw, dict):
-        raise ViaError(f"{ctx}: field '{level}_attributes' must be an object, got {_kind(raw)}")
+        raise ViaError(f"{ctx}: field '{level}_attributes' must be an object, got {json_kind(raw)}")
     return {str(k): _value(v, options.get(str(k), {}), f"{ctx}: {level} attribute '{k}'") for k, v in raw.items()}
 
 
@@ -403,26 +403,8 @@ def _options(spec: Mapping[str, Any], ctx: str) -> dict[str, str]:
     """An attribute definition's {option id: label}; `options` must be an object when present."""
     options = spec.get("options", {})
     if not isinstance(options, dict):
-        raise ViaError(f"{ctx}: field 'options' must be an object of option id → label, got {_kind(options)}")
+        raise ViaError(f"{ctx}: field 'options' must be an object of option id → label, got {json_kind(options)}")
     return {str(k): str(v) for k, v in options.items()}
-
-
-def _text(text: str, ctx: str) -> str:
-    """`text` unchanged; a string that cannot be written as UTF-8 (a lone surrogate) is an error naming `ctx`."""
-    try:
-        text.encode("utf-8")
-    except UnicodeEncodeError as e:
-        raise ViaError(f"{ctx}: {text!r} holds a lone surrogate ({text[e.start]!r}), which is not text and "
-                       "cannot be written as UTF-8") from None
-    return text
-
-
-def _kind(value: Any) -> str:
-    """The JSON type of a parsed value, for messages."""
-    if isinstance(value, bool):
-        return "a boolean"
-    return {dict: "an object", list: "a list", str: "a string", int: "a number", float: "a number"}.get(
-        type(value), "null")
 
 
 def _flag(value: str, ctx: str) -> bool:

@@ -174,6 +174,11 @@ def plain_coco_oks(images, predictions):
     boxes = {m.id: list(m.bbox) for im in images for m in im.meters}
     results = [{"image_id": p.image_id, "category_id": 1, "keypoints": [*p.tip, 1], "score": p.score,
                 "bbox": boxes[p.meter_id]} for p in predictions]
+    return pycocotools_tip_stats(gt, results)
+
+
+def pycocotools_tip_stats(gt: dict, results: list[dict]) -> dict:
+    """pycocotools' own keypoint evaluation of one-keypoint (tip) results, σ = 0.1, on a ground-truth dict."""
     with contextlib.redirect_stdout(io.StringIO()):
         coco_gt = COCO()
         coco_gt.dataset = gt
@@ -225,21 +230,13 @@ def test_an_exact_tie_goes_where_pycocotools_on_the_file_sends_it():
                             "area": 100 * 100} for a in file["annotations"]]}
     results = [{"image_id": 1, "category_id": 1, "keypoints": [*p.tip, 1], "score": p.score, "bbox": boxes[1]}
                for p in predictions]
-    with contextlib.redirect_stdout(io.StringIO()):
-        coco_gt = COCO()
-        coco_gt.dataset = raw
-        coco_gt.createIndex()
-        evaluator = COCOeval(coco_gt, coco_gt.loadRes(results), "keypoints")
-        evaluator.params.kpt_oks_sigmas = np.array([0.1])
-        evaluator.evaluate()
-        evaluator.accumulate()
-        evaluator.summarize()
+    expected = pycocotools_tip_stats(raw, results)
     images = load_coco(file)
     assert [m.id for m in images[0].meters] == [1, 2]  # the records group pointers by meter
     for engine in ("joint", "cocoeval"):
         got = evaluate(images, predictions, engine=engine)["oks"]
-        assert got["AP"] == pytest.approx(evaluator.stats[0], abs=1e-12) == pytest.approx(0.8505, abs=1e-4)
-        assert got["AR"] == pytest.approx(evaluator.stats[5], abs=1e-12)
+        assert got["AP"] == pytest.approx(expected["AP"], abs=1e-12) == pytest.approx(0.8505, abs=1e-4)
+        assert got["AR"] == pytest.approx(expected["AR"], abs=1e-12)
 
 
 @pytest.mark.parametrize("seed,tied", [(5, False), (6, True), (7, True)])
