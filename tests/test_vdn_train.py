@@ -204,6 +204,18 @@ def test_impossible_settings_are_usage_errors_naming_the_flag(argv, message, roo
     assert not (tmp_path / "x").exists()
 
 
+def test_a_missing_training_image_is_an_error_before_the_run_folder_exists(root, tmp_path, capsys):
+    import shutil
+
+    broken = tmp_path / "broken"
+    shutil.copytree(root, broken)
+    victim = sorted((broken / "images" / "train_pointer").iterdir())[0]
+    victim.unlink()
+    assert main(["--config", "vdn_r18_256", "--data", str(broken), "--out", str(tmp_path / "run")]) == 2
+    assert f"1 image file(s) of train_pointer missing, e.g. {victim.name}" in capsys.readouterr().err
+    assert not (tmp_path / "run").exists()
+
+
 def test_bad_out_pretrained_and_checkpoint_files_are_errors_naming_them(root, tmp_path, capsys):
     blocker = tmp_path / "afile"
     blocker.write_text("x")

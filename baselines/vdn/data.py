@@ -95,7 +95,12 @@ class MeterPatches(Dataset):
 
     @classmethod
     def from_split(cls, root: str | Path, split: str, input_size: int, heatmap_size: int, **kwargs) -> "MeterPatches":
+        """The patches of `split` under `root`; a missing image file is an error now, not an epoch later."""
         records, image_dir = load_split(root, split)
+        missing = [r.file_name for r in records if not (image_dir / r.file_name).is_file()]
+        if missing:
+            raise DatasetError(f"{image_dir}: {len(missing)} image file(s) of {split} missing, e.g. {missing[0]} "
+                               "(python -m pointer10k verify ROOT checks a dataset)")
         return cls(records, image_dir, input_size, heatmap_size, **kwargs)
 
     def __len__(self) -> int:
