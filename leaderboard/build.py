@@ -36,7 +36,7 @@ def build(entries_dir: str | Path = ENTRIES_DIR, readme: str | Path = README, si
     """Write the Markdown table and the HTML page atomically; return the paths written."""
     if not Path(entries_dir).is_dir():  # a mistyped folder would otherwise empty the board
         raise EntryError(f"{entries_dir}: no such entries folder")
-    if Path(readme).absolute() == Path(site).absolute():
+    if Path(readme).resolve() == Path(site).resolve():  # resolved: `a/../board` or a link to the other one
         raise EntryError(f"{readme}: the Markdown table and the HTML page need two different paths")
     texts = render(entries_dir)
     targets = [(Path(readme), texts["markdown"]), (Path(site), texts["html"])]

@@ -6,6 +6,7 @@ only through `slugify`, which refuses path separators and keeps `[a-z0-9-]`.
 
 from __future__ import annotations
 
+import datetime as dt
 import json
 import math
 import re
@@ -34,6 +35,11 @@ URL_PATTERN = r"^https?://[A-Za-z0-9._~:/?#@!$&*+,;=%-]+$"
 CONTENT_HASH_PATTERN = "^[0-9a-f]{8,128}$"  # hex digests only: the hash is printed verbatim in both outputs
 PROTOCOL_PATTERN = "^[0-9A-Za-z._-]{1,40}$"
 CURVE_KINDS = ("scale", "mask_tip", "mask_tail")  # benchmark.curves' perturbation kinds
+MAX_DATASET_NAME_LENGTH = 100
+# Unicode categories no submitted text may hold: control characters (NUL, ESC, …), format characters
+# (the bidirectional overrides and isolates U+202A–U+202E / U+2066–U+2069 that reorder a rendered row, zero-width
+# spaces and joiners that make two names look alike), line and paragraph separators, and lone surrogates.
+FORBIDDEN_TEXT_CATEGORIES = ("Cc", "Cf", "Cs", "Zl", "Zp")
 
 _number = {"type": "number"}
 _stats = {"type": "object", "required": list(STAT_KEYS),
@@ -54,7 +60,7 @@ ENTRY_SCHEMA: dict[str, Any] = {
         "split": {"enum": list(SPLITS)},
         "dataset": {
             "type": "object", "required": ["name", "content_hash"], "additionalProperties": False,
-            "properties": {"name": {"type": "string", "minLength": 1},
+            "properties": {"name": {"type": "string", "minLength": 1, "maxLength": MAX_DATASET_NAME_LENGTH},
                            "source": {"type": ["string", "null"]},
                            "content_hash": {"type": "string", "pattern": CONTENT_HASH_PATTERN}},
         },
@@ -109,8 +115,9 @@ def slugify(name: str) -> str:
         raise EntryError("entry name: must be a non-empty string")
     if len(name) > MAX_NAME_LENGTH:
         raise EntryError(f"entry name {name!r}: longer than {MAX_NAME_LENGTH} characters")
-    if "/" in name or "\\" in name or any(unicodedata.category(c) == "Cc" for c in name):
+    if "/" in name or "\\" in name:
         raise EntryError(f"entry name {name!r}: path separators and control characters are not allowed")
+    check_text(name, f"entry name {name!r}")
     ascii_name = unicodedata.normalize("NFKD", name).encode("ascii", "ignore").decode("ascii")
     slug = re.sub(r"[^a-z0-9]+", "-", ascii_name.lower()).strip("-")
     if not slug:
@@ -137,6 +144,10 @@ def dataset_identity(root: str | Path) -> DatasetIdentity:
     if not isinstance(content_hash, str) or not re.fullmatch(CONTENT_HASH_PATTERN, content_hash):
         raise EntryError(f"{path}: field 'content_hash' is missing or not a hex digest")
     name = meta.get("name") or meta.get("dataset") or Path(root).resolve().name
+    if not isinstance(name, str) or len(name) > MAX_DATASET_NAME_LENGTH:
+        raise EntryError(f"{path}: field 'name': must be text of at most {MAX_DATASET_NAME_LENGTH} characters, "
+                         f"got {str(name)[:60]!r}")
+    check_text(name, f"{path}: field 'name'")
     source = meta.get("source")
     if not isinstance(source, str):
         source = None
@@ -182,9 +193,34 @@ def validate_entry(entry: Any, where: str = "<entry>") -> dict[str, Any]:
         check_curve_row(row, f"{where}: field curves/{i}")
     if entry["curves"]:
         check_curve_grid(entry["curves"], f"{where}: field curves")
-    if entry["slug"] != slugify(entry["name"]):
+    check_metric_ranges(entry["metrics"], where)
+    try:
+        dt.date.fromisoformat(entry["date"])
+    except ValueError:
+        raise EntryError(f"{where}: field date: {entry['date']!r} is not a calendar date (YYYY-MM-DD)") from None
+    for field, text, allow in (("method", entry["method"], ""), ("notes", entry["notes"], "\n\t"),
+                               ("dataset/name", entry["dataset"]["name"], ""),
+                               ("dataset/source", entry["dataset"].get("source"), "")):
+        if text is not None:
+            check_text(text, f"{where}: field {field}", allow)
+    try:
+        slug = slugify(entry["name"])
+    except EntryError as e:
+        raise EntryError(f"{where}: field name: {e}") from None
+    if entry["slug"] != slug:
         raise EntryError(f"{where}: field slug: {entry['slug']!r} is not the slug of name {entry['name']!r}")
     return entry
+
+
+def check_text(text: str, where: str, allow: str = "") -> str:
+    """Text shown on the board may hold no control, format or separator characters (FORBIDDEN_TEXT_CATEGORIES)
+    but those in `allow`: an RTL override would reorder the rendered row, a zero-width space fake another name."""
+    for i, c in enumerate(text):
+        if c not in allow and unicodedata.category(c) in FORBIDDEN_TEXT_CATEGORIES:
+            label = unicodedata.name(c, "control character")
+            raise EntryError(f"{where}: character {i} is U+{ord(c):04X} ({label}); control and invisible "
+                             "formatting characters are not allowed")
+    return text
 
 
 def check_url(url: str, where: str) -> str:
@@ -193,6 +229,23 @@ def check_url(url: str, where: str) -> str:
         raise EntryError(f"{where} {url!r}: must be an http(s) address of letters, digits and "
                          "-._~:/?#@!$&*+,;=% only (percent-encode anything else, e.g. ( as %28)")
     return url
+
+
+def check_metric_ranges(metrics: Mapping[str, Any], where: str) -> None:
+    """The scorer's numbers, as it can make them: APs and ARs in [0, 1] or -1 (COCO's "no such pointers"),
+    errors non-negative, shares (`angle_within_*`, `recall_*`) at most 1. A hand-edited AP of 5 would top the board."""
+    for family in METRIC_FAMILIES:
+        for stat, value in metrics[family].items():
+            if isinstance(value, (int, float)) and not isinstance(value, bool) and value != -1 \
+                    and not 0.0 <= value <= 1.0:
+                raise EntryError(f"{where}: field metrics/{family}/{stat}: {value!r} is not in [0, 1] (or -1)")
+    for key, value in metrics["errors"].items():
+        if value is None:
+            continue
+        share = key.startswith(("angle_within_", "recall_"))
+        if value < 0 or (share and value > 1):
+            raise EntryError(f"{where}: field metrics/errors/{key}: {value!r} is not "
+                             f"{'a share in [0, 1]' if share else 'a non-negative number'}")
 
 
 def check_curve_row(row: Mapping[str, Any], where: str) -> None:

@@ -8,24 +8,29 @@ hash in its `meta.json`, and all entries of one dataset name must share that has
 from __future__ import annotations
 
 import argparse
+import contextlib
 import datetime as dt
 import hashlib
 import json
 import logging
 import math
+import os
 import sys
+import tempfile
 from pathlib import Path
 from typing import Any, Mapping
 
 import pandas as pd
 
-from pointer10k.fileio import atomic_write_json, refuse_inputs_inside
+from pointer10k.fileio import (
+    _make_parents, _remove_empty, atomic_write_json, check_output_path, current_umask, json_bytes, refuse_inputs_inside,
+)
 from pointer10k.groundtruth import DatasetError, load_split
 from pointer10k.protocol import PROTOCOL_VERSION, canonical_split
 
 from .entry import (
-    ENTRIES_DIR, ENTRY_FORMAT, ENTRY_VERSION, MAX_NOTES_LENGTH, DatasetIdentity, EntryError, check_curve_grid,
-    check_curve_row, check_timing_numbers, check_url, dataset_identity, entry_path, load_entries, slugify, validate_entry,
+    ENTRIES_DIR, ENTRY_FORMAT, ENTRY_SCHEMA, ENTRY_VERSION, MAX_NOTES_LENGTH, DatasetIdentity, EntryError,
+    check_curve_grid, check_curve_row, check_text, check_timing_numbers, check_url, dataset_identity, entry_path, load_entries, slugify, validate_entry,
     verify_content_hash,
 )
 
@@ -77,6 +82,11 @@ def submit(predictions: str | Path | Any, name: str, data_root: str | Path | Non
             raise EntryError(f"{predictions}: prediction file not found")
         raw = Path(predictions).read_bytes()
     loaded = load_predictions(predictions, image_ids={im.id for im in images})
+    method = str(loaded.method or "")
+    max_method = ENTRY_SCHEMA["properties"]["method"]["maxLength"]
+    if len(method) > max_method:
+        raise EntryError(f"{predictions}: field method: longer than {max_method} characters")
+    check_text(method, f"{predictions}: field method")
     if loaded.split and loaded.split != split:
         raise EntryError(f"{predictions}: field split: predictions are for {loaded.split!r}, not {split!r}")
     if loaded.image_ids is not None and len(set(loaded.image_ids)) < len(images):
@@ -90,7 +100,7 @@ def submit(predictions: str | Path | Any, name: str, data_root: str | Path | Non
 
     entry = {
         "format": ENTRY_FORMAT, "version": ENTRY_VERSION,
-        "name": name, "slug": slug, "method": str(loaded.method or ""), "split": split,
+        "name": name, "slug": slug, "method": method, "split": split,
         "dataset": dataset.as_dict(), "protocol": PROTOCOL_VERSION, "metrics": metrics,
         "timing": timing_fields,
         "curves": curve_rows,
@@ -100,9 +110,40 @@ def submit(predictions: str | Path | Any, name: str, data_root: str | Path | Non
     if raw is not None:
         entry["predictions_sha256"] = hashlib.sha256(raw).hexdigest()
     validate_entry(entry, str(out))
-    atomic_write_json(out, entry, force=replace, indent=1, inputs=inputs)
+    _write_entry(out, entry, replace, inputs)
     log.info("wrote %s", out)
     return out
+
+
+def _write_entry(out: Path, entry: Mapping[str, Any], replace: bool, inputs: list) -> None:
+    """Write the entry atomically; without `replace`, also exclusively: the file is linked into place, which fails
+    where another submit made the same slug meanwhile (a rename would silently overwrite that one's entry)."""
+    if replace:
+        atomic_write_json(out, entry, force=True, indent=1, inputs=inputs)
+        return
+    check_output_path(out, False, inputs)
+    out = out.absolute()
+    created = _make_parents(out)
+    fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.", suffix=".tmp")
+    try:
+        os.chmod(tmp, 0o666 & ~current_umask())
+        with os.fdopen(fd, "wb") as f:
+            f.write(json_bytes(entry, indent=1))
+            f.flush()
+            os.fsync(f.fileno())
+        try:
+            os.link(tmp, out)
+        except FileExistsError:
+            raise EntryError(f"{out}: an entry named {entry['name']!r} was written meanwhile by another submit; "
+                             "pass --replace to overwrite it") from None
+        except OSError:  # a file system without hard links: the rename, which is atomic but not exclusive
+            os.replace(tmp, out)
+    except BaseException:
+        _remove_empty(created)
+        raise
+    finally:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
 
 
 def submit_run(run_dir: str | Path, name: str, data_root: str | Path | None = None, split: str = "test",
@@ -242,6 +283,8 @@ def _check_url(url: str | None) -> str | None:
 def _check_notes(notes: str | None) -> str | None:
     if notes is not None and len(notes) > MAX_NOTES_LENGTH:
         raise EntryError(f"--notes: longer than {MAX_NOTES_LENGTH} characters")
+    if notes is not None:
+        check_text(notes, "--notes", allow="\n\t")
     return notes
 
 

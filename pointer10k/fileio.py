@@ -70,11 +70,16 @@ def check_output_path(path: str | Path, force: bool = False, inputs: Iterable[st
 
 
 def _refuse_existing(path: Path, force: bool) -> None:
-    if force or not path.exists():
+    if not path.exists() or (path.is_dir() and not any(path.iterdir())):
         return
-    if path.is_dir() and not any(path.iterdir()):
-        return
-    raise OutputExistsError(f"{path}: output already exists (use --force to replace it)")
+    if not force:
+        raise OutputExistsError(f"{path}: output already exists (use --force to replace it)")
+    resolved = path.resolve()
+    here = Path.cwd().resolve()
+    if resolved == here or resolved in here.parents or resolved == Path.home().resolve():
+        # `--out . --force` (or a folder above it, or home) would delete everything in it, not an old output
+        raise OutputPathError(f"{path}: is the current folder, one above it or the home folder, and not empty; "
+                              "--force replaces an earlier output, so give a folder of its own")
 
 
 def _make_parents(path: Path) -> list[Path]:

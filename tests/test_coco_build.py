@@ -188,6 +188,20 @@ def test_atomic_outputs_get_the_permissions_open_and_mkdir_would_give(tmp_path):
     assert (tmp_path / "out").stat().st_mode & 0o777 == 0o755
 
 
+def test_force_never_replaces_the_current_folder_or_one_above_it(tmp_path, monkeypatch):
+    here = tmp_path / "work" / "here"
+    here.mkdir(parents=True)
+    (here / "precious.txt").write_text("mine")
+    monkeypatch.chdir(here)
+    for out in (".", "..", str(here)):
+        with pytest.raises(fileio.OutputPathError, match="is the current folder, one above it"):
+            fileio.check_output_path(out, force=True)
+    assert (here / "precious.txt").read_text() == "mine"
+    (here / "old-run").mkdir()
+    (here / "old-run" / "metrics.json").write_text("{}")
+    fileio.check_output_path("old-run", force=True)  # an earlier output below the current folder: replaceable
+
+
 def test_an_output_where_no_file_can_be_made_is_refused_before_any_work(tmp_path, monkeypatch):
     """Permission bits pass on /proc and read-only mounts; the check tries to make a folder there."""
     def refuse(*args, **kwargs):

@@ -259,3 +259,24 @@ def test_debug_cli_writes_a_few_patches_and_keeps_existing_output(tmp_path, caps
     assert main(argv) == 2 and "--force" in capsys.readouterr().err
     assert main(argv + ["--force", "--limit", "1"]) == 0
     assert sorted(p.name for p in out.glob("*_lines.png")) == ["00000_lines.png"]
+
+
+def test_debug_cli_force_replaces_only_an_earlier_debug_folder(tmp_path, capsys, monkeypatch):
+    """`--force` once replaced whatever the path named: a run's file, a results folder, the current folder."""
+    from baselines.hough.__main__ import main
+
+    data = write_dataset(tmp_path / "data")
+    results = tmp_path / "results"
+    results.mkdir()
+    (results / "predictions.json").write_text("{}")
+    base = ["--data", str(data), "--split", "test", "--limit", "1", "--force"]
+    assert main(["--debug-dir", str(results / "predictions.json"), *base]) == 2
+    assert "is not a folder" in capsys.readouterr().err and (results / "predictions.json").read_text() == "{}"
+    assert main(["--debug-dir", str(results), *base]) == 2
+    assert "'predictions.json', which is not a debug image" in capsys.readouterr().err
+    monkeypatch.chdir(results)
+    assert main(["--debug-dir", ".", *base]) == 2
+    with pytest.raises(SystemExit):  # Path("") is the current folder
+        main(["--debug-dir", "", *base])
+    assert "--debug-dir: empty path" in capsys.readouterr().err
+    assert sorted(p.name for p in results.iterdir()) == ["predictions.json"]

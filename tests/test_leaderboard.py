@@ -59,7 +59,8 @@ def test_slugify_keeps_letters_digits_and_dashes(name, slug):
     assert slugify(name) == slug
 
 
-@pytest.mark.parametrize("name", ["../../etc/passwd", "a/b", "a\\b", "..", "   ", "", "x\ny", "a" * 81])
+@pytest.mark.parametrize("name", ["../../etc/passwd", "a/b", "a\\b", "..", "   ", "", "x\ny", "a" * 81,
+                                  "Hough \u202egnp.exe", "Ho\u200bugh"])
 def test_slugify_refuses_paths_and_empty_names(name):
     with pytest.raises(EntryError, match="entry name"):
         slugify(name)
@@ -489,3 +490,79 @@ def test_curves_tables_without_rows_or_with_a_repeated_perturbation_are_refused(
     pd.DataFrame(rows, columns=list(_curve_rows()[0])).to_csv(curves, index=False)
     with pytest.raises(EntryError, match=message):
         lb_submit.submit(_predictions(), "C", tiny, entries_dir=tmp_path / "entries", curves=curves)
+
+
+@pytest.mark.parametrize("change, message", [
+    ({"name": "Hough \u202egnp.exe", "slug": "hough-gnp-exe"}, "field name: .*U\\+202E \\(RIGHT-TO-LEFT OVERRIDE\\)"),
+    ({"name": "Pla\u200bin", "slug": "plain"}, "field name: .*U\\+200B"),
+    ({"name": "a/b", "slug": "a-b"}, "field name: .*path separators"),
+    ({"method": "m\x00x"}, "field method: .*U\\+0000"),
+    ({"notes": "red \x1b[31m"}, "field notes: .*U\\+001B"),
+    ({"dataset": {"name": "d\n# heading", "source": None, "content_hash": "ab" * 32}}, "field dataset/name"),
+    ({"dataset": {"name": "d" * 101, "source": None, "content_hash": "ab" * 32}}, "field dataset/name"),
+    ({"date": "2026-13-45"}, "field date: '2026-13-45' is not a calendar date"),
+])
+def test_hand_edited_entries_with_invisible_characters_or_bad_dates_are_refused_by_file(tmp_path, change, message):
+    """An RTL override reordered the rendered row, a zero-width space faked a name, NUL and ESC reached both outputs."""
+    entry = {**_entry("Plain", 0.5, 0.5), **change}
+    entries = tmp_path / "entries"
+    entries.mkdir()
+    (entries / "x.json").write_text(json.dumps(entry), encoding="utf-8")
+    with pytest.raises(EntryError, match=f"x.json: {message}"):
+        load_entries(entries)
+
+
+@pytest.mark.parametrize("path, value, message", [
+    (("vector", "AP"), 5.0, "metrics/vector/AP: 5.0 is not in \\[0, 1\\]"),
+    (("oks", "AR"), -0.5, "metrics/oks/AR: -0.5 is not in"),
+    (("errors", "angle_within_5deg"), 80.0, "metrics/errors/angle_within_5deg: 80.0 is not a share"),
+    (("errors", "tip_px_median"), -1.0, "metrics/errors/tip_px_median: -1.0 is not a non-negative"),
+])
+def test_hand_edited_metrics_the_scorer_cannot_make_are_refused(path, value, message):
+    """A hand-edited AP^vec of 5 topped the board."""
+    entry = _entry("A", 0.5, 0.5)
+    entry["metrics"][path[0]][path[1]] = value
+    with pytest.raises(EntryError, match=f"x.json: field {message}"):
+        validate_entry(entry, "x.json")
+    entry["metrics"][path[0]][path[1]] = -1.0 if path[0] != "errors" else None  # COCO's "no such pointers"
+    validate_entry(entry, "x.json")
+
+
+def test_submitted_method_and_notes_are_checked_naming_their_source(tiny, tmp_path):
+    entries = tmp_path / "entries"
+    pred = _write(tmp_path / "p.json", _predictions(method="m" * 201))
+    with pytest.raises(EntryError, match="p.json: field method: longer than 200"):  # not the entry file
+        lb_submit.submit(pred, "A", tiny, entries_dir=entries)
+    pred = _write(tmp_path / "p.json", _predictions(method="ab\u202ecd"))
+    with pytest.raises(EntryError, match="p.json: field method: .*U\\+202E"):
+        lb_submit.submit(pred, "A", tiny, entries_dir=entries)
+    with pytest.raises(EntryError, match="--notes: .*U\\+001B"):
+        lb_submit.submit(_predictions(), "A", tiny, entries_dir=entries, notes="\x1b[31mred")
+    assert not entries.exists() or not any(entries.iterdir())
+
+
+def test_a_submit_racing_another_of_the_same_name_does_not_overwrite_it(tiny, tmp_path, monkeypatch):
+    """Two submits of one new name both passed the existence check, and the later rename replaced the first entry."""
+    entries = tmp_path / "entries"
+    real_write = lb_submit._write_entry
+
+    def other_submit_first(out, entry, replace, inputs):
+        real_write(out, {**entry, "notes": "the other submit"}, replace, inputs)
+        monkeypatch.setattr(lb_submit, "check_output_path", lambda *a, **k: None)  # it passed before the other wrote
+        real_write(out, entry, replace, inputs)
+
+    monkeypatch.setattr(lb_submit, "_write_entry", other_submit_first)
+    with pytest.raises(EntryError, match="written meanwhile by another submit; pass --replace"):
+        lb_submit.submit(_predictions(), "Same", tiny, entries_dir=entries)
+    assert json.loads((entries / "same.json").read_text())["notes"] == "the other submit"
+    assert sorted(p.name for p in entries.iterdir()) == ["same.json"]  # no temporary file left
+
+
+def test_build_refuses_two_spellings_of_one_output_path(tmp_path):
+    """`--readme d/board --site d/sub/../board` wrote the page over the table and reported both."""
+    entries = tmp_path / "entries"
+    _write_entries(entries, [_entry("a", 0.5, 0.5)])
+    (tmp_path / "sub").mkdir()
+    with pytest.raises(EntryError, match="two different paths"):
+        lb_build.build(entries, tmp_path / "board", tmp_path / "sub" / ".." / "board")
+    assert not (tmp_path / "board").exists()

@@ -15,12 +15,20 @@ from pointer10k.groundtruth import DatasetError
 from .debug import debug_split
 
 
+def _folder(text: str) -> Path:
+    """A non-empty path: `Path("")` would be the current folder."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("empty path; give a new folder")
+    return Path(text)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="python -m baselines.hough",
         description="Write, for the first meter patches of a split, the binarised image and skeleton of each "
                     "polarity and the detected lines, centre hypotheses and pointers (true pointers in magenta).")
-    parser.add_argument("--debug-dir", type=Path, required=True, help="output folder (new, or use --force)")
+    parser.add_argument("--debug-dir", type=_folder, required=True,
+                        help="output folder (new, or an earlier debug folder with --force)")
     parser.add_argument("--data", type=Path, help="dataset root (default: the embedded Pointer-Synth set)")
     parser.add_argument("--split", default="val", help="train, val or test (default val)")
     parser.add_argument("--limit", type=positive_int, default=8, help="number of patches (default 8)")

@@ -3,19 +3,21 @@
 from __future__ import annotations
 
 import os
+import re
 from pathlib import Path
 from typing import Sequence
 
 import cv2
 import numpy as np
 
-from pointer10k.fileio import atomic_output_dir
+from pointer10k.fileio import OutputExistsError, OutputPathError, atomic_output_dir
 
 from .params import HoughParams
 from .pipeline import PatchReading, read_patch
 
 Point = tuple[float, float]
 SHIFT = 4  # cv2 drawing with 4 fractional bits, so sub-pixel positions are drawn where they are
+DEBUG_FILE = re.compile(r"\d{5,}_(binary_[a-z]+|skeleton_[a-z]+|lines)\.png")  # the names DebugWriter writes
 
 
 def _cv_point(x: float, y: float) -> tuple[int, int]:
@@ -83,6 +85,22 @@ class DebugWriter:
         self.written += 1
 
 
+def check_debug_target(out: str | os.PathLike, force: bool) -> None:
+    """`--force` replaces an earlier debug folder, nothing else: a file, or a folder holding anything but the debug
+    images (a run's results, the current folder given as `--debug-dir ""` or `.`), is refused even with it."""
+    path = Path(out)
+    if not str(out).strip():  # a str: Path("") is "."
+        raise OutputPathError("--debug-dir: empty path; give a new folder")
+    if path.exists() and not path.is_dir():
+        raise OutputPathError(f"{path}: exists and is not a folder; --debug-dir needs a new folder "
+                              "(--force replaces only an earlier debug folder)")
+    if force and path.is_dir():
+        foreign = sorted(p.name for p in path.iterdir() if not (p.is_file() and DEBUG_FILE.fullmatch(p.name)))
+        if foreign:
+            raise OutputExistsError(f"{path}: holds {foreign[0]!r}{f' and {len(foreign) - 1} more' if len(foreign) > 1 else ''}, "
+                                    "which is not a debug image; --force replaces only an earlier debug folder")
+
+
 def debug_split(data: str | os.PathLike | None, split: str, out: str | os.PathLike, limit: int = 8,
                 size: int = 256, perturb: str | None = None, force: bool = False,
                 params: HoughParams | None = None) -> Path:
@@ -93,6 +111,7 @@ def debug_split(data: str | os.PathLike | None, split: str, out: str | os.PathLi
     from pointer10k.groundtruth import load_split
 
     params = params if params is not None else HoughParams()
+    check_debug_target(out, force)
     perturbation = Perturbation.parse(perturb)
     root = resolve_data(data)
     records, image_dir = load_split(root, split)
