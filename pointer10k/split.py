@@ -89,15 +89,23 @@ def split(records: Sequence[ImageRecord], seed: int = 0, hard_fraction: float = 
                     "--hard-fraction 0)", ", ".join(chosen), n_hard, n, 100 * MAX_TEST_SHARE)
     cap = max(0.0, MAX_TEST_SHARE * n - n_hard)  # non-hard images test may take
     test_target = min(n_hard * (1 - hard_fraction) / hard_fraction, cap) if n_hard else SPLIT_RATIOS[TEST] * n
-    train_val = SPLIT_RATIOS[TRAIN] + SPLIT_RATIOS[VAL]
-    targets = {TRAIN: (n_rest - test_target) * SPLIT_RATIOS[TRAIN] / train_val,
-               VAL: (n_rest - test_target) * SPLIT_RATIOS[VAL] / train_val, TEST: test_target}
-    assignment = _deal(rest, groups, targets, rng)
     if n_hard:
         lo = n_hard * (1 - hard_fraction - tolerance) / (hard_fraction + tolerance)
         hi = n_hard * (1 - hard_fraction + tolerance) / (hard_fraction - tolerance) if hard_fraction > tolerance else n
         hi = min(hi, cap)  # the cap on test wins over the band
         lo = min(lo, hi)
+        # Within the hard share's band, keep test within RATIO_TOLERANCE of its 10 % where the two overlap
+        # (coarse hard types can otherwise put test off 10 % with a perfect hard share).
+        size_lo, size_hi = ((SPLIT_RATIOS[TEST] + d) * n - n_hard for d in (-RATIO_TOLERANCE, RATIO_TOLERANCE))
+        if max(lo, size_lo) <= min(hi, size_hi):
+            lo, hi = max(lo, size_lo), min(hi, size_hi)
+        if not lo <= test_target <= hi:
+            test_target = float(np.clip(SPLIT_RATIOS[TEST] * n - n_hard, lo, hi))
+    train_val = SPLIT_RATIOS[TRAIN] + SPLIT_RATIOS[VAL]
+    targets = {TRAIN: (n_rest - test_target) * SPLIT_RATIOS[TRAIN] / train_val,
+               VAL: (n_rest - test_target) * SPLIT_RATIOS[VAL] / train_val, TEST: test_target}
+    assignment = _deal(rest, groups, targets, rng)
+    if n_hard:
         _tune_test(assignment, groups, targets, lo, hi)
 
     out: dict[str, list[ImageRecord]] = {name: [] for name in SPLITS}
@@ -113,6 +121,9 @@ def split(records: Sequence[ImageRecord], seed: int = 0, hard_fraction: float = 
         log.warning("hard share of the test split is %.1f%%, outside %.0f ± %.0f%%: the meter-type groups are "
                     "too coarse for this dataset", 100 * result.hard_share, 100 * hard_fraction, 100 * tolerance)
     return result
+
+
+RATIO_TOLERANCE = 0.02  # how far a split's share of the images may stray from 7:2:1 (tests/test_split.py)
 
 
 def _candidates(groups: dict[str, list[ImageRecord]], types: list[str], hard_types: Iterable[str] | None) -> list[str]:

@@ -6,7 +6,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from pointer10k import split as splitting
@@ -137,6 +137,8 @@ def test_write_split_writes_three_coco_files_and_a_summary(tmp_path):
 @settings(max_examples=8, deadline=None)
 @given(n_types=st.integers(30, 300), n_untyped=st.integers(0, 400), hard_every=st.integers(2, 15),
        seed=st.integers(0, 2**31 - 1))
+@example(n_types=30, n_untyped=35, hard_every=6, seed=427)  # coarse hard types put test at 7.996 % before
+@example(n_types=34, n_untyped=142, hard_every=14, seed=101979676)  # and at 7.9 %
 def test_band_and_ratios_hold_across_dataset_shapes(n_types, n_untyped, hard_every, seed):
     records = _records(n_types=n_types, n_untyped=n_untyped, hard_every=hard_every, seed=seed % 1000)
     result = splitting.split(records, seed=seed)

@@ -70,10 +70,12 @@ def _worker_init(types: list[MeterType]) -> None:
     """Each worker receives the run's types once (rather than expanding all 240 designs again).
 
     It runs OpenCV's portable code on one thread (one process per core; `pointer10k.portable`), so
-    that its images are the same on every CPU and for any number of workers. Ctrl-C is the parent's
-    to handle: it cancels the chunks not started, and a worker never prints a traceback of its own.
+    that its images are the same on every CPU and for any number of workers. Ctrl-C and SIGTERM (sent
+    to the whole process group) are the parent's to handle: it cancels the chunks not started, the
+    workers end their chunk and exit, and no worker dies under the pool's feet or prints a traceback.
     """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
     use_portable_opencv()
     _TYPES[:] = types
 
