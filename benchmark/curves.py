@@ -105,8 +105,9 @@ def curves_from_dir(directory: str | Path, predictions: str = "predictions.json"
         pred_path = root / predictions
         if not pred_path.is_file():
             raise DatasetError(f"{pred_path}: no prediction file for the exported set {root}")
-        loaded = load_predictions(pred_path, image_ids={r.id for r in load_coco(ann)})
-        records = loaded.covered(load_coco(ann))
+        records = load_coco(ann)
+        loaded = load_predictions(pred_path, image_ids={r.id for r in records})
+        records = loaded.covered(records)
         if loaded.split is not None and loaded.split != split:
             raise DatasetError(f"{pred_path}: field split: predictions for {loaded.split!r}, the set is {split!r}")
         names.add(loaded.method or "submission")

@@ -277,9 +277,10 @@ def _coverage_problems(covered: list[int], records: list[dict[str, Any]],
                        image_ids: Collection[int] | None) -> list[str]:
     """The wrapper's `image_ids`: each once, each an image of the ground truth, every record among them."""
     problems = []
-    repeated = sorted(i for i, n in Counter(covered).items() if n > 1)
+    counts = Counter(covered)
+    repeated = sorted(i for i, n in counts.items() if n > 1)
     if repeated:
-        problems.append(f"field 'image_ids': {repeated[0]} is listed {Counter(covered)[repeated[0]]} times")
+        problems.append(f"field 'image_ids': {repeated[0]} is listed {counts[repeated[0]]} times")
     unknown = [] if image_ids is None else sorted(set(covered) - set(image_ids))
     if unknown:
         problems.append(f"field 'image_ids': {unknown[0]} is not an image of the ground truth"

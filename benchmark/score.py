@@ -61,9 +61,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         predictions = load_predictions(args.pred, image_ids={im.id for im in images})
         if args.gt is None and predictions.split not in (None, args.split):
             log.warning("%s was made for %s but is scored against %s", args.pred, predictions.split, args.split)
-        if predictions.image_ids is not None and len(set(predictions.image_ids)) < len(images):
+        if predictions.image_ids is not None and len(predictions.image_ids) < len(images):  # ids are unique
             log.info("%s covers %d of the %d images (its image_ids, e.g. a --limit run): scored on those",
-                     args.pred, len(set(predictions.image_ids)), len(images))
+                     args.pred, len(predictions.image_ids), len(images))
             images = predictions.covered(images)
         # Every file of the dataset is an input when scoring against it (not only this split's).
         inputs = [args.pred, gt_path] if args.gt is not None else [args.pred, Path(gt_path).parent.parent]

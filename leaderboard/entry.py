@@ -116,7 +116,7 @@ def slugify(name: str) -> str:
     if len(name) > MAX_NAME_LENGTH:
         raise EntryError(f"entry name {name!r}: longer than {MAX_NAME_LENGTH} characters")
     if "/" in name or "\\" in name:
-        raise EntryError(f"entry name {name!r}: path separators and control characters are not allowed")
+        raise EntryError(f"entry name {name!r}: path separators are not allowed")
     check_text(name, f"entry name {name!r}")
     ascii_name = unicodedata.normalize("NFKD", name).encode("ascii", "ignore").decode("ascii")
     slug = re.sub(r"[^a-z0-9]+", "-", ascii_name.lower()).strip("-")

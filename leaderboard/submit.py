@@ -8,30 +8,25 @@ hash in its `meta.json`, and all entries of one dataset name must share that has
 from __future__ import annotations
 
 import argparse
-import contextlib
 import datetime as dt
 import hashlib
 import json
 import logging
 import math
-import os
 import sys
-import tempfile
 from pathlib import Path
 from typing import Any, Mapping
 
 import pandas as pd
 
-from pointer10k.fileio import (
-    _make_parents, _remove_empty, atomic_write_json, check_output_path, current_umask, json_bytes, refuse_inputs_inside,
-)
+from pointer10k.fileio import OutputRaceError, atomic_write_json, refuse_inputs_inside
 from pointer10k.groundtruth import DatasetError, load_split
 from pointer10k.protocol import PROTOCOL_VERSION, canonical_split
 
 from .entry import (
     ENTRIES_DIR, ENTRY_FORMAT, ENTRY_SCHEMA, ENTRY_VERSION, MAX_NOTES_LENGTH, DatasetIdentity, EntryError,
-    check_curve_grid, check_curve_row, check_text, check_timing_numbers, check_url, dataset_identity, entry_path, load_entries, slugify, validate_entry,
-    verify_content_hash,
+    check_curve_grid, check_curve_row, check_text, check_timing_numbers, check_url, dataset_identity, entry_path,
+    load_entries, slugify, validate_entry, verify_content_hash,
 )
 
 log = logging.getLogger(__name__)
@@ -89,8 +84,8 @@ def submit(predictions: str | Path | Any, name: str, data_root: str | Path | Non
     check_text(method, f"{predictions}: field method")
     if loaded.split and loaded.split != split:
         raise EntryError(f"{predictions}: field split: predictions are for {loaded.split!r}, not {split!r}")
-    if loaded.image_ids is not None and len(set(loaded.image_ids)) < len(images):
-        raise EntryError(f"{predictions}: field image_ids: the predictions cover {len(set(loaded.image_ids))} of "
+    if loaded.image_ids is not None and len(loaded.image_ids) < len(images):  # ids are unique (validated)
+        raise EntryError(f"{predictions}: field image_ids: the predictions cover {len(loaded.image_ids)} of "
                          f"the {len(images)} images of {split} (a --limit run cannot be an entry)")
     if timing_fields is not None:
         _check_timing_matches(timing_fields, split, len(images), str(timing))
@@ -116,34 +111,13 @@ def submit(predictions: str | Path | Any, name: str, data_root: str | Path | Non
 
 
 def _write_entry(out: Path, entry: Mapping[str, Any], replace: bool, inputs: list) -> None:
-    """Write the entry atomically; without `replace`, also exclusively: the file is linked into place, which fails
-    where another submit made the same slug meanwhile (a rename would silently overwrite that one's entry)."""
-    if replace:
-        atomic_write_json(out, entry, force=True, indent=1, inputs=inputs)
-        return
-    check_output_path(out, False, inputs)
-    out = out.absolute()
-    created = _make_parents(out)
-    fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.", suffix=".tmp")
+    """Write the entry atomically; without `replace` also exclusively, so that a racing submit of the same
+    slug never has its entry overwritten (`fileio.atomic_write_bytes`)."""
     try:
-        os.chmod(tmp, 0o666 & ~current_umask())
-        with os.fdopen(fd, "wb") as f:
-            f.write(json_bytes(entry, indent=1))
-            f.flush()
-            os.fsync(f.fileno())
-        try:
-            os.link(tmp, out)
-        except FileExistsError:
-            raise EntryError(f"{out}: an entry named {entry['name']!r} was written meanwhile by another submit; "
-                             "pass --replace to overwrite it") from None
-        except OSError:  # a file system without hard links: the rename, which is atomic but not exclusive
-            os.replace(tmp, out)
-    except BaseException:
-        _remove_empty(created)
-        raise
-    finally:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
+        atomic_write_json(out, entry, force=replace, indent=1, inputs=inputs)
+    except OutputRaceError:
+        raise EntryError(f"{out}: an entry named {entry['name']!r} was written meanwhile by another submit; "
+                         "pass --replace to overwrite it") from None
 
 
 def submit_run(run_dir: str | Path, name: str, data_root: str | Path | None = None, split: str = "test",
@@ -220,7 +194,6 @@ def read_curves(source: str | Path | pd.DataFrame) -> list[dict[str, Any]]:
             raise EntryError(f"{where}: rows {first} and {i} are both {row['kind']} = {row['value']}")
     check_curve_grid(rows, where)
     return rows
-
 
 
 def _check_timing_matches(timing: Mapping[str, Any], split: str, n_images: int, where: str) -> None:

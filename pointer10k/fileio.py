@@ -29,6 +29,10 @@ class OutputPathError(OutputExistsError, ValueError):
     existing handler reports it as bad input."""
 
 
+class OutputRaceError(OutputExistsError):
+    """The output did not exist when checked, but another process wrote it before this one could."""
+
+
 class OutputHoldsInputError(OutputPathError):
     """The output path is one of the command's inputs, or a folder that holds one: writing it would destroy it."""
 
@@ -101,7 +105,12 @@ def _remove_empty(folders: list[Path]) -> None:
 
 
 def atomic_write_bytes(path: str | Path, data: bytes, force: bool = False, inputs: Iterable[str | Path] = ()) -> Path:
-    """Write `data` to `path` through a temporary sibling file and a rename; `path` may not be one of `inputs`."""
+    """Write `data` to `path` through a temporary sibling file and a rename; `path` may not be one of `inputs`.
+
+    Without `force` the file is linked into place rather than renamed, so that a file another process
+    wrote there after the check is never replaced (OutputRaceError); on a file system without hard
+    links the rename, atomic but not exclusive, stands in.
+    """
     path = Path(path).absolute()  # `Path("x").parent` is ".", but `Path(".").name` is "": work on absolute paths
     if path.is_dir():
         raise OutputExistsError(f"{path}: is a folder, expected a file path")
@@ -114,13 +123,28 @@ def atomic_write_bytes(path: str | Path, data: bytes, force: bool = False, input
             f.write(data)
             f.flush()
             os.fsync(f.fileno())
-        os.replace(tmp, path)
+        if force:
+            os.replace(tmp, path)
+        else:
+            _link_exclusively(tmp, path)
     except BaseException:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
         _remove_empty(created)
         raise
     return path
+
+
+def _link_exclusively(tmp: str, path: Path) -> None:
+    """Put `tmp` at `path` only if nothing is there (a hard link, then the temporary name goes)."""
+    try:
+        os.link(tmp, path)
+    except FileExistsError:
+        raise OutputRaceError(f"{path}: written meanwhile by another process (use --force to replace it)") from None
+    except OSError:  # no hard links here (some network and FAT file systems)
+        os.replace(tmp, path)
+        return
+    os.unlink(tmp)
 
 
 def current_umask() -> int:

@@ -9,8 +9,9 @@ from __future__ import annotations
 
 import json
 import math
+import posixpath
 from dataclasses import dataclass
-from pathlib import Path, PurePosixPath, PureWindowsPath
+from pathlib import Path
 from typing import Any, Mapping
 
 from .protocol import CATEGORY_ID, IMAGE_NAME_FORMAT, canonical_split
@@ -235,12 +236,22 @@ def utf8_text(text: str, ctx: str, error: type[Exception] = DatasetError) -> str
     return text
 
 
+def inside_folder(name: str) -> str | None:
+    """`name` as a normalised relative POSIX path, or None where it leaves its folder (absolute, a drive,
+    a URL, or climbing above it with ..). VIA labels and COCO files name their images this way."""
+    posix = name.replace("\\", "/")
+    norm = posixpath.normpath(posix)
+    if (not name or posix.startswith("/") or (len(posix) > 1 and posix[1] == ":")
+            or norm == ".." or norm.startswith("../") or "://" in name):
+        return None
+    return norm
+
+
 def _file_name(value: Any, name: str, where: str) -> str:
     """An image file name inside the split's image folder: a relative path that never climbs out of it."""
     if not isinstance(value, str) or not value:
         raise DatasetError(f"{name}: {where}: field 'file_name' must be a non-empty string, got {value!r}")
-    parts = PurePosixPath(value.replace("\\", "/"))
-    if parts.is_absolute() or ".." in parts.parts or PureWindowsPath(value).drive:
+    if inside_folder(value) is None:
         raise DatasetError(f"{name}: {where}: field 'file_name' {value!r} leaves the image folder; "
                            "give a path relative to it")
     return value

@@ -15,12 +15,11 @@ Image sizes are not known here: `coco.to_records` checks tips and tails against 
 from __future__ import annotations
 
 import math
-import posixpath
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterable, Mapping
 
-from .groundtruth import DatasetError, json_kind, read_json, utf8_text
+from .groundtruth import DatasetError, inside_folder, json_kind, read_json, utf8_text
 
 Point = tuple[float, float]
 Box = tuple[float, float, float, float]
@@ -342,10 +341,8 @@ def _pointer(tip: Point, tail: Point, where: str, ctx: str) -> LabelledPointer:
 
 def _safe_name(origin: str, name: str) -> str:
     """The file name as a relative POSIX path inside the image folder; escaping it is an error."""
-    posix = name.replace("\\", "/")
-    norm = posixpath.normpath(posix)
-    if (not name or posix.startswith("/") or (len(posix) > 1 and posix[1] == ":")
-            or norm == ".." or norm.startswith("../") or "://" in name):
+    norm = inside_folder(name)
+    if norm is None:
         raise ViaError(f"{origin}: image '{name}': file name escapes the image folder "
                        "(it must be a relative path inside --images)")
     return norm

@@ -19,6 +19,7 @@ from leaderboard import build as lb_build
 from leaderboard import submit as lb_submit
 from leaderboard.entry import ENTRY_FORMAT, ENTRY_VERSION, EntryError, load_entries, slugify, validate_entry
 from leaderboard.render import GENERATED_MARKER, boards, render_html, render_markdown
+from pointer10k import fileio
 from pointer10k.build import CONTENT_HASH_METHOD
 from pointer10k.fileio import manifest_hash
 from pointer10k.protocol import CATEGORY, PROTOCOL_VERSION, SPLITS, STAT_KEYS
@@ -548,7 +549,7 @@ def test_a_submit_racing_another_of_the_same_name_does_not_overwrite_it(tiny, tm
 
     def other_submit_first(out, entry, replace, inputs):
         real_write(out, {**entry, "notes": "the other submit"}, replace, inputs)
-        monkeypatch.setattr(lb_submit, "check_output_path", lambda *a, **k: None)  # it passed before the other wrote
+        monkeypatch.setattr(fileio, "check_output_path", lambda *a, **k: None)  # it passed before the other wrote
         real_write(out, entry, replace, inputs)
 
     monkeypatch.setattr(lb_submit, "_write_entry", other_submit_first)
