@@ -192,9 +192,9 @@ def test_direction_option_selects_the_readout(checkpoint, patches):
 
 
 def test_auto_precision_follows_the_cpu(checkpoint, monkeypatch):
-    from baselines.vdn import train
+    from baselines.vdn import precision
     for flag in (True, False):
-        monkeypatch.setattr(train, "_has_bf16_flag", lambda: flag)
+        monkeypatch.setattr(precision, "_has_bf16_flag", lambda: flag)
         assert VDNMethod(checkpoint, precision="auto").bf16 is flag
 
 

@@ -28,7 +28,7 @@ from .configs import VDNConfig
 from .fusion import fold_batchnorm, fuse_conv_relu
 from .inference import DIRECTION_READOUTS, RESIDUAL_THRESHOLD, Peak, extract_peaks, peaks_to_image
 from .model import VDN
-from .train import bf16_for
+from .precision import bf16_for
 from .tta import VIEW_SETS, averaged_outputs
 
 log = logging.getLogger(__name__)

@@ -17,9 +17,7 @@ validates, logs and writes checkpoints. Without torchrun (WORLD_SIZE unset or 1)
 from __future__ import annotations
 
 import argparse
-import contextlib
 import hashlib
-import io
 import logging
 import os
 import subprocess
@@ -29,7 +27,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import pandas as pd
 import torch
 import torch.distributed as dist
 import torch.nn.functional as F
@@ -37,7 +34,6 @@ from torch.nn.parallel import DistributedDataParallel
 from torch.utils.data import DataLoader
 from tqdm import tqdm
 
-from benchmark.predictions import Prediction
 from pointer10k import fileio
 from pointer10k.argtypes import int_at_least, positive_float, positive_int
 from pointer10k.groundtruth import read_json
@@ -46,13 +42,13 @@ from .backbones import load_pretrained
 from .checkpoint import checkpoint_config, load_state, make_checkpoint, read_checkpoint, save_checkpoint
 from .configs import CONFIGS, VDNConfig, get_config
 from .data import EpochSampler, MeterPatches, ShardedEpochSampler, worker_init
-from .inference import RESIDUAL_THRESHOLD, extract_peaks, peaks_to_image
+from .distributed import Distributed, setup_distributed
 from .model import VDN
+from .precision import PRECISIONS, autocast, bf16_for
+from .runlog import write_log
+from .validation import validate
 
 log = logging.getLogger(__name__)
-
-LOG_COLUMNS = ["epoch", "lr", "loss", "loss_heatmap", "loss_scalar", "scalar_weight", "ap_kp", "ap_vd", "ap_mean",
-               "seconds"]
 
 
 @dataclass
@@ -73,81 +69,6 @@ class TrainOptions:
     stop_after_steps: int | None = None  # end (as a kill would, after a checkpoint) once this many steps are done
     device: str = "cpu"  # cpu | cuda (under torchrun: cuda:LOCAL_RANK)
     extra_meta: dict[str, Any] = field(default_factory=dict)
-
-
-def use_bf16(precision: str) -> bool:
-    """bf16 autocast where asked, or under `auto` where the CPU has native bf16 (AVX512-BF16 / AMX)."""
-    if precision not in ("auto", "fp32", "bf16"):
-        raise ValueError(f"precision must be auto, fp32 or bf16, not {precision!r}")
-    if precision == "auto":
-        return _has_bf16_flag()
-    return precision == "bf16"
-
-
-def bf16_for(device: torch.device, precision: str) -> bool:
-    """`use_bf16` for `device`: on CUDA, auto means the GPU supports bf16."""
-    if torch.device(device).type == "cuda":
-        use_bf16(precision)  # validates the name
-        return precision == "bf16" or (precision == "auto" and torch.cuda.is_bf16_supported())
-    return use_bf16(precision)
-
-
-def _has_bf16_flag() -> bool:
-    try:
-        flags = Path("/proc/cpuinfo").read_text()
-    except OSError:
-        return False
-    return "avx512_bf16" in flags or "amx_bf16" in flags
-
-
-def autocast(enabled: bool, device_type: str = "cpu"):
-    return torch.autocast(device_type, dtype=torch.bfloat16) if enabled else contextlib.nullcontext()
-
-
-@dataclass(frozen=True)
-class Distributed:
-    """This process's place in a torchrun job: rank, world size, and its device."""
-
-    rank: int = 0
-    world_size: int = 1
-    device: torch.device = torch.device("cpu")
-
-    @property
-    def main(self) -> bool:
-        return self.rank == 0
-
-    def barrier(self) -> None:
-        if self.world_size > 1:
-            dist.barrier()
-
-    def mean(self, values: tuple[float, ...]) -> tuple[float, ...]:
-        """The mean over ranks of each of `values` (the values themselves in a single process)."""
-        if self.world_size == 1:
-            return values
-        t = torch.tensor(values, dtype=torch.float64, device=self.device)
-        dist.all_reduce(t)
-        return tuple((t / self.world_size).tolist())
-
-
-def setup_distributed(device: str = "cpu") -> tuple[Distributed, bool]:
-    """The torchrun environment (RANK, WORLD_SIZE, LOCAL_RANK) as a `Distributed`, joining its process group
-    (gloo on CPU, nccl on CUDA) unless already joined; also whether this call joined it."""
-    world = int(os.environ.get("WORLD_SIZE", "1"))
-    if device not in ("cpu", "cuda"):
-        raise ValueError(f"device must be cpu or cuda, not {device!r}")
-    if device == "cuda" and not torch.cuda.is_available():
-        raise ValueError("device cuda: CUDA is not available here")
-    local = int(os.environ.get("LOCAL_RANK", "0"))
-    where = torch.device("cuda", local) if device == "cuda" else torch.device("cpu")
-    if world == 1:
-        return Distributed(device=where), False
-    joined = False
-    if not dist.is_initialized():
-        if where.type == "cuda":
-            torch.cuda.set_device(where)
-        dist.init_process_group("nccl" if where.type == "cuda" else "gloo")
-        joined = True
-    return Distributed(dist.get_rank(), dist.get_world_size(), where), joined
 
 
 def lr_factor(config: VDNConfig, epoch: int) -> float:
@@ -192,48 +113,6 @@ def train_step(model: VDN, optimizer: torch.optim.Optimizer, batch: dict[str, to
     return loss.item(), lh.item(), lv.item()
 
 
-@torch.inference_mode()
-def predict_dataset(model: VDN, dataset: MeterPatches, config: VDNConfig, batch_size: int, bf16: bool,
-                    workers: int = 0, progress: bool = False) -> list[Prediction]:
-    """Predictions in original image pixels for every meter patch of an un-augmented dataset.
-
-    The network runs as the runner runs it (an eval-mode `InferenceVDN`: fp32 heads), so validation
-    scores what `benchmark.run` will: under bf16 autocast the heads gave a bf16 heatmap, and v2 val
-    AP^kp fell from 0.916 to 0.865 for the same weights.
-    """
-    from .method import InferenceVDN  # method.py imports this module
-
-    network = InferenceVDN(model, torch.bfloat16 if bf16 else torch.float32)
-    loader = DataLoader(dataset, batch_size=batch_size, shuffle=False, num_workers=workers, worker_init_fn=worker_init)
-    predictions = []
-    device = model.mean.device
-    for batch in tqdm(loader, desc="validate", leave=False, disable=not progress):
-        heatmap, scalar = network(model.preprocess(batch["image"].to(device)))
-        peaks = extract_peaks(heatmap.cpu(), scalar.cpu(), config.peak_threshold, config.peak_min_distance,
-                              residual_threshold=RESIDUAL_THRESHOLD, sigma=config.sigma)
-        for index, affine, patch_peaks in zip(batch["index"].tolist(), batch["affine"].numpy(), peaks):
-            meter = dataset.meters[index]
-            for tip, direction, score in peaks_to_image(patch_peaks, config.stride, affine):
-                predictions.append(Prediction(meter.image_id, tip, direction, score, meter.id))
-    return predictions
-
-
-def validate(model: VDN, dataset: MeterPatches, config: VDNConfig, batch_size: int, bf16: bool,
-             workers: int = 0, progress: bool = False) -> dict[str, float] | None:
-    """AP^kp and AP^vd of the suite's own scorer on `dataset`, or None while `benchmark.metrics` is unavailable."""
-    try:
-        from benchmark.metrics import evaluate
-    except ImportError as e:
-        log.warning("validation skipped: benchmark.metrics.evaluate is not available (%s)", e)
-        return None
-    predictions = predict_dataset(model, dataset, config, batch_size, bf16, workers, progress)
-    if not predictions:  # nothing above the threshold yet (early epochs): AP is 0 by definition
-        return {"ap_kp": 0.0, "ap_vd": 0.0, "ap_mean": 0.0}
-    metrics = evaluate(list(dataset.records.values()), predictions)
-    ap_kp, ap_vd = float(metrics["oks"]["AP"]), float(metrics["vds"]["AP"])
-    return {"ap_kp": ap_kp, "ap_vd": ap_vd, "ap_mean": (ap_kp + ap_vd) / 2}
-
-
 def data_hash(root: Path) -> str:
     """The dataset's content hash from meta.json, else the SHA-256 of the train annotation file."""
     meta = root / "meta.json"
@@ -252,30 +131,6 @@ def code_version() -> str:
         return out.stdout.strip() or "unknown"
     except (OSError, subprocess.SubprocessError):
         return "unknown"
-
-
-def write_log(history: list[dict[str, Any]], out: Path) -> None:
-    """log.csv and curves.png, each written atomically."""
-    frame = pd.DataFrame(history, columns=LOG_COLUMNS)
-    fileio.atomic_write_text(out / "log.csv", frame.to_csv(index=False, float_format="%.6g"), force=True)
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    fig, (ax_loss, ax_ap) = plt.subplots(1, 2, figsize=(10, 4))
-    ax_loss.plot(frame["epoch"], frame["loss_heatmap"], label="MSE(H)")
-    ax_loss.plot(frame["epoch"], frame["loss_scalar"], label="MSE(V)")
-    ax_loss.set(xlabel="epoch", ylabel="loss", yscale="log", title="training loss")
-    ax_loss.legend()
-    val = frame.dropna(subset=["ap_kp"])
-    ax_ap.plot(val["epoch"], val["ap_kp"], "o-", label="AP$^{kp}$")
-    ax_ap.plot(val["epoch"], val["ap_vd"], "s-", label="AP$^{vd}$")
-    ax_ap.set(xlabel="epoch", ylabel="AP", ylim=(0, 1), title="validation")
-    ax_ap.legend()
-    fig.tight_layout()
-    png = io.BytesIO()
-    fig.savefig(png, format="png", dpi=100)
-    fileio.atomic_write_bytes(out / "curves.png", png.getvalue(), force=True)
-    plt.close(fig)
 
 
 def train(config: VDNConfig, options: TrainOptions) -> Path:
@@ -312,6 +167,42 @@ def init_weights(model: VDN, config: VDNConfig, path: Path) -> dict[str, Any]:
             "epochs": meta.get("epochs"), "init_from": meta.get("init_from")}
 
 
+def restore_run(last: Path, config: VDNConfig, seed: int, world_size: int, bf16: bool, model: VDN,
+                optimizer: torch.optim.Optimizer, scheduler) -> tuple[dict[str, Any], dict[str, Any] | None]:
+    """Load a run's `last.pt` into the model, optimiser, scheduler and torch RNG, after checking it fits this run.
+
+    Returns the loop's progress (epoch, step, history, best, sums, data_hash) and the provenance of the
+    weights the run started from (`meta["init_from"]`). A checkpoint of another config, seed, process
+    count or precision, or one without a training state (a best.pt), is refused naming the file.
+    """
+    ckpt = read_checkpoint(last)
+    stored = checkpoint_config(last, ckpt)
+    if stored != config:
+        raise ValueError(f"{last}: checkpoint was trained with config {stored} which differs from {config}")
+    if not isinstance(ckpt.get("train"), dict):
+        raise ValueError(f"{last}: not a run's last.pt (no training state; best.pt cannot be resumed)")
+    load_state(model, ckpt["state_dict"], str(last), config.name)
+    state = ckpt["train"]
+    try:
+        optimizer.load_state_dict(state["optimizer"])
+        scheduler.load_state_dict(state["scheduler"])
+        torch.set_rng_state(state["torch_rng"])
+        progress = {"epoch": state["epoch"], "step": state["step"], "history": list(state["history"]),
+                    "best": state["best"], "sums": list(state["sums"]), "data_hash": state.get("data_hash")}
+        run_seed = state["seed"]
+    except (KeyError, TypeError, ValueError, RuntimeError) as e:
+        raise ValueError(f"{last}: malformed training state ({type(e).__name__}: {e})") from None
+    if run_seed != seed:
+        raise ValueError(f"{last}: run used seed {run_seed}, not {seed}")
+    if state.get("world_size", 1) != world_size:
+        raise ValueError(f"{last}: run used {state.get('world_size', 1)} processes, not {world_size}")
+    precision = "bf16" if bf16 else "fp32"
+    if state.get("precision", precision) != precision:
+        raise ValueError(f"{last}: run trained in {state['precision']}, this one would in {precision} "
+                         "(pass the run's --precision; auto resolves per machine)")
+    return progress, ckpt["meta"].get("init_from")
+
+
 def _train(config: VDNConfig, options: TrainOptions, ctx: Distributed) -> Path:
     out = Path(options.out)
     last = out / "last.pt"
@@ -343,32 +234,9 @@ def _train(config: VDNConfig, options: TrainOptions, ctx: Distributed) -> Path:
     resumed_data_hash = None
 
     if options.resume:
-        ckpt = read_checkpoint(last)
-        init_meta = ckpt["meta"].get("init_from")  # provenance of the weights the run started from
-        stored = checkpoint_config(last, ckpt)
-        if stored != config:
-            raise ValueError(f"{last}: checkpoint was trained with config {stored} which differs from {config}")
-        if not isinstance(ckpt.get("train"), dict):
-            raise ValueError(f"{last}: not a run's last.pt (no training state; best.pt cannot be resumed)")
-        load_state(model, ckpt["state_dict"], str(last), config.name)
-        state = ckpt["train"]
-        try:
-            optimizer.load_state_dict(state["optimizer"])
-            scheduler.load_state_dict(state["scheduler"])
-            torch.set_rng_state(state["torch_rng"])
-            epoch, step, history, best = state["epoch"], state["step"], list(state["history"]), state["best"]
-            sums, run_seed = list(state["sums"]), state["seed"]
-        except (KeyError, TypeError, ValueError, RuntimeError) as e:
-            raise ValueError(f"{last}: malformed training state ({type(e).__name__}: {e})") from None
-        if run_seed != options.seed:
-            raise ValueError(f"{last}: run used seed {run_seed}, not {options.seed}")
-        if state.get("world_size", 1) != ctx.world_size:
-            raise ValueError(f"{last}: run used {state.get('world_size', 1)} processes, not {ctx.world_size}")
-        precision = "bf16" if bf16 else "fp32"
-        if state.get("precision", precision) != precision:
-            raise ValueError(f"{last}: run trained in {state['precision']}, this one would in {precision} "
-                             "(pass the run's --precision; auto resolves per machine)")
-        resumed_data_hash = state.get("data_hash")
+        progress, init_meta = restore_run(last, config, options.seed, ctx.world_size, bf16, model, optimizer, scheduler)
+        epoch, step, history, best, sums = (progress[k] for k in ("epoch", "step", "history", "best", "sums"))
+        resumed_data_hash = progress["data_hash"]
         if ctx.main:
             log.info("resumed %s at epoch %d, step %d", out, epoch, step)
     # DDP broadcasts rank 0's weights at construction and all-reduces (averages) gradients in backward.
@@ -486,7 +354,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--workers", type=int_at_least(0), default=1, help="data-loading processes")
     parser.add_argument("--threads", type=positive_int, help="torch intra-op threads (default: torch's choice)")
-    parser.add_argument("--precision", default="auto", choices=["auto", "fp32", "bf16"],
+    parser.add_argument("--precision", default="auto", choices=PRECISIONS,
                         help="bf16 autocast (auto: where the CPU has native bf16)")
     parser.add_argument("--device", default="cpu", choices=["cpu", "cuda"],
                         help="train on the CPU or a GPU (under torchrun: GPU LOCAL_RANK, nccl)")
