@@ -14,9 +14,9 @@ from benchmark.reading import (
     DEGENERATE_HOMOGRAPHY, FEW_KEYPOINTS, NO_POINTER, NO_TEMPLATE, REFINEMENTS, STAGE_AFFINE, STAGE_ECC, STAGE_TRUE,
     EccAligner, HomographyMatcher, HomographyResult, KeypointFit, Scale, assign_boxes, beyond_error,
     box_agreement, eq2_value, fit_circle, load_templates, nearest_dial, plausible_homography, project_points,
-    read_pointer, read_split, reading_error, reading_metrics, scale_crossing, _affine_approximation,
-    default_reading_dir,
+    read_pointer, read_split, reading_error, reading_metrics, scale_crossing, default_reading_dir,
 )
+from benchmark.reading.ecc import _affine_approximation
 from pointer10k.groundtruth import DatasetError, load_split
 
 

@@ -1,0 +1,266 @@
+"""The reading benchmark: every labelled pointer of a split read end to end and scored against its true reading.
+
+`read_split` gives the readings.csv rows, `reading_metrics` the numbers of reading_metrics.json and
+`run_reading` writes both for one configuration (the API under `python -m benchmark.read`).
+"""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+import pandas as pd
+from scipy.optimize import linear_sum_assignment
+from tqdm import tqdm
+
+from benchmark.reading.failures import NO_POINTER, NO_TEMPLATE, OUT_OF_RANGE
+from benchmark.reading.homography import STAGE_TRUE, HomographyMatcher, HomographyResult
+from benchmark.reading.pipeline import INTERPOLATIONS, Candidate, match_meters, read_candidate, template_meters_of
+from benchmark.reading.scale import beyond_error, reading_error
+from benchmark.reading.templates import TEMPLATES_DIR, Template, TemplateMeter, load_templates
+from benchmark.reading.truth import TrueMeter, TruePointer, load_truth
+from pointer10k.groundtruth import DatasetError, ImageRecord, first_images, load_split
+
+log = logging.getLogger(__name__)
+
+
+READING_THRESHOLDS = (0.5, 1.0, 3.0, 5.0)  # % of span: the acceptance check, and the paper's field figures
+COLUMNS = ("image_id", "meter_id", "pointer_id", "meter_type", "dial", "predicted_dial", "true_value",
+           "predicted_value", "beyond", "span", "error_pct", "failure", "homography_stage")
+
+
+def _homographies(record: ImageRecord, image: np.ndarray | None, truth: Mapping[tuple[int, int], TrueMeter],
+                  templates: Mapping[str, Template], matcher: HomographyMatcher | None,
+                  template_images: dict[str, np.ndarray]) -> dict[int, tuple[TemplateMeter | None, HomographyResult]]:
+    """Per meter of `record`: template meter and homography, matched, or the true one where `matcher` is None."""
+    out: dict[int, tuple[TemplateMeter | None, HomographyResult]] = {}
+    by_template: dict[str, list] = {}
+    for meter in record.meters:
+        name = truth[(record.id, meter.id)].template
+        if name not in templates:
+            out[meter.id] = (None, HomographyResult(None, NO_TEMPLATE))
+        else:
+            by_template.setdefault(name, []).append(meter)
+    for name, meters in by_template.items():
+        template, boxes = templates[name], [m.bbox for m in meters]
+        if matcher is None:
+            views = [(None, HomographyResult(None, NO_TEMPLATE)) if k is None else
+                     (template.meters[k], HomographyResult(truth[(record.id, m.id)].homography, stage=STAGE_TRUE))
+                     for m, k in zip(meters, template_meters_of(boxes, template))]
+        else:
+            if name not in template_images:
+                template_images[name] = template.image()
+            views = match_meters(image, boxes, template, matcher, template_images[name])
+        out.update({m.id: view for m, view in zip(meters, views)})
+    return out
+
+
+def _pair(truths: Sequence[TruePointer], candidates: Sequence[Candidate]) -> dict[int, Candidate]:
+    """The k best-scored candidates (k = number of labelled pointers) paired to them by tip distance."""
+    best = sorted(candidates, key=lambda c: -c.score)[:len(truths)]
+    if not best or not truths:
+        return {}
+    cost = np.array([[np.hypot(c.tip[0] - t.tip[0], c.tip[1] - t.tip[1]) for c in best] for t in truths])
+    rows, cols = linear_sum_assignment(cost)
+    return {int(r): best[c] for r, c in zip(rows, cols)}
+
+
+def _row(meter: TrueMeter, truth: TruePointer, t_meter: TemplateMeter | None, homography: HomographyResult,
+         candidate: Candidate | None, interpolation: str = "chord") -> dict:
+    """One readings.csv row: the true reading, the pipeline's reading and its error (or failure)."""
+    row = {"image_id": meter.image_id, "meter_id": meter.meter_id, "pointer_id": truth.pointer_id,
+           "meter_type": meter.template, "dial": truth.dial, "predicted_dial": None, "true_value": truth.value,
+           "predicted_value": None, "beyond": "", "span": None, "error_pct": None, "failure": "",
+           "homography_stage": homography.stage}
+    if t_meter is None or not homography.ok:
+        row["failure"] = homography.reason or NO_TEMPLATE
+        return row
+    if truth.dial >= len(t_meter.dials):
+        raise DatasetError(f"template '{meter.template}': pointer {truth.pointer_id} belongs to dial {truth.dial}, "
+                           f"the template has {len(t_meter.dials)}")
+    true_scale = t_meter.dials[truth.dial]
+    row["span"] = true_scale.span
+    if candidate is None:
+        row["failure"] = NO_POINTER
+        return row
+    reading = read_candidate(t_meter, homography.homography, candidate, interpolation)
+    row["predicted_dial"] = reading.dial
+    if reading.value is None:
+        row["beyond"] = reading.beyond
+        if reading.dial == truth.dial and not true_scale.closed:
+            row["error_pct"] = beyond_error(true_scale, reading.beyond, truth.value)
+        else:
+            row["failure"] = OUT_OF_RANGE
+        return row
+    row["predicted_value"] = reading.value
+    row["error_pct"] = reading_error(true_scale, reading.value, truth.value)
+    return row
+
+
+def read_split(root: str | Path, split: str = "test", method=None, *, oracle_pointers: bool = False,
+               oracle_homography: bool = False, matcher: HomographyMatcher | None = None,
+               templates: Mapping[str, Template] | None = None, limit: int | None = None,
+               batch_size: int = 16, interpolation: str = "chord", progress: bool = True) -> pd.DataFrame:
+    """Read every labelled pointer of `split` end to end and compare with its true reading (readings.csv rows).
+
+    `method` (an ImageMethod or PatchMethod) detects the pointers unless `oracle_pointers` hands the
+    labelled tip and tail over; homographies come from keypoint matching unless `oracle_homography`
+    takes the true ones. The two switches separate pointer errors from matching errors.
+    `interpolation` is "chord" (the paper's Eq. 2 in the image) or "arc" (by angle on circular scales,
+    in the template frame).
+    """
+    if interpolation not in INTERPOLATIONS:
+        raise ValueError(f"interpolation {interpolation!r}: expected one of {', '.join(INTERPOLATIONS)}")
+    root = Path(root)
+    records, image_dir = load_split(root, split)
+    records = first_images(records, limit)
+    truth = load_truth(root, records)
+    templates = load_templates(root / TEMPLATES_DIR) if templates is None else templates
+    if not oracle_homography and matcher is None:
+        matcher = HomographyMatcher()
+    candidates = _truth_candidates(truth) if oracle_pointers else _method_candidates(
+        method, records, image_dir, batch_size, progress)
+    from benchmark.patches import read_image
+
+    rows, template_images = [], {}
+    for record in tqdm(records, desc="reading", unit="image", disable=not progress):
+        image = None if oracle_homography else read_image(image_dir, record)
+        views = _homographies(record, image, truth, templates, None if oracle_homography else matcher,
+                              template_images)
+        for meter in record.meters:
+            true_meter = truth[(record.id, meter.id)]
+            t_meter, homography = views[meter.id]
+            paired = _pair(true_meter.pointers, candidates.get((record.id, meter.id), []))
+            for k, p in enumerate(true_meter.pointers):
+                rows.append(_row(true_meter, p, t_meter, homography, paired.get(k), interpolation))
+    return pd.DataFrame(rows, columns=list(COLUMNS))
+
+
+def _truth_candidates(truth: Mapping[tuple[int, int], TrueMeter]) -> dict[tuple[int, int], list[Candidate]]:
+    """The oracle: every labelled pointer as a candidate, tail included."""
+    return {key: [Candidate(p.tip, (p.tip[0] - p.tail[0], p.tip[1] - p.tail[1]), p.tail) for p in m.pointers]
+            for key, m in truth.items()}
+
+
+def _method_candidates(method, records: Sequence[ImageRecord], image_dir: Path, batch_size: int,
+                       progress: bool) -> dict[tuple[int, int], list[Candidate]]:
+    """The method's pointers per (image id, meter id), in original pixels, via the runner's patch protocol."""
+    if method is None:
+        raise ValueError("a method is needed to detect pointers (or use the pointer oracle)")
+    from benchmark.runner import predict_split
+
+    inference = predict_split(method, records, image_dir, batch_size=batch_size, progress=progress)
+    boxes = {r.id: r.meters for r in records}
+    out: dict[tuple[int, int], list[Candidate]] = {}
+    for p in inference.predictions:
+        if not (np.isfinite([*p.tip, *p.direction]).all() and np.hypot(*p.direction) > 0):
+            log.warning("image %d: a pointer without a usable tip or direction is ignored", p.image_id)
+            continue
+        meter_id = p.meter_id
+        if meter_id is None:  # a whole-image method that did not say: the smallest box holding the tip
+            inside = [m for m in boxes[p.image_id] if m.bbox[0] <= p.tip[0] <= m.bbox[0] + m.bbox[2]
+                      and m.bbox[1] <= p.tip[1] <= m.bbox[1] + m.bbox[3]]
+            if not inside:
+                continue
+            meter_id = min(inside, key=lambda m: m.area).id
+        out.setdefault((p.image_id, meter_id), []).append(Candidate(p.tip, p.direction, None, p.score))
+    return out
+
+
+def reading_metrics(rows: pd.DataFrame) -> dict:
+    """reading_metrics.json: median |error| (% of span), shares within ±0.5/1/3/5 %, failure rate and reasons.
+
+    Shares count every labelled pointer (a failure is never within); a meter is within when all its
+    pointers are. The median is over the pointers that were read.
+    """
+    error = pd.to_numeric(rows["error_pct"], errors="coerce").abs()
+    failed = rows["failure"].fillna("") != ""
+    stage = rows["homography_stage"].fillna("") if "homography_stage" in rows else pd.Series("", index=rows.index)
+    meters = rows.assign(abs_error=error.fillna(np.inf)).groupby(["image_id", "meter_id"])["abs_error"].max()
+    share = lambda mask: float(mask.mean()) if len(mask) else None  # noqa: E731
+    return {
+        "n_pointers": int(len(rows)),
+        "n_meters": int(len(meters)),
+        "median_abs_error_pct": float(error.median()) if error.notna().any() else None,
+        "mean_abs_error_pct": float(error.mean()) if error.notna().any() else None,
+        "within_pct": {f"{t:g}": share(error.fillna(np.inf) <= t) for t in READING_THRESHOLDS},
+        "meters_within_pct": {f"{t:g}": share(meters <= t) for t in READING_THRESHOLDS},
+        "failure_rate": share(failed),
+        "failures": {str(k): int(v) for k, v in rows.loc[failed, "failure"].value_counts().sort_index().items()},
+        "wrong_dial": int(((rows["predicted_dial"].notna()) & (rows["predicted_dial"] != rows["dial"])).sum()),
+        "homography_stages": {str(k): int(v) for k, v in
+                              rows.loc[stage != "", "homography_stage"].value_counts().sort_index().items()},
+    }
+
+
+def metrics_frame(metrics: Mapping[str, Any], label: str) -> pd.DataFrame:
+    """One table row for people: pointers, median |error|, shares within ±0.5/1/3/5 % of span, failure rate."""
+    def pct(v):
+        return None if v is None else 100.0 * v
+
+    row = {"pointers": metrics["n_pointers"], "median |err| %": metrics["median_abs_error_pct"],
+           **{f"±{k}%": pct(v) for k, v in metrics["within_pct"].items()},
+           "meters ±0.5%": pct(metrics["meters_within_pct"]["0.5"]), "failed %": pct(metrics["failure_rate"])}
+    return pd.DataFrame([row], index=pd.Index([label], name="reading"))
+
+
+def default_reading_dir(label: str, split: str, oracle_homography: bool, interpolation: str,
+                        detector: str = "sift+orb", refine: str = "ecc") -> Path:
+    """`results/reading-<method>-<split>[-oracle-h][-<detector>][-refine-<refine>][-arc]`: every setting that
+    changes the numbers names the folder, so that runs with other settings never overwrite each other."""
+    name = f"reading-{label.replace(':', '-').replace('.', '-')}-{split}"
+    if oracle_homography:
+        name += "-oracle-h"
+    else:
+        name += ("" if detector == "sift+orb" else "-" + detector.replace("+", "-")) + \
+            ("" if refine == "ecc" else "-refine-" + refine.replace("+", "-"))
+    return Path("results") / (name + ("-arc" if interpolation == "arc" else ""))
+
+
+def run_reading(method: str | None = None, data: str | Path | None = None, split: str = "test", *,
+                oracle_pointers: bool = False, oracle_homography: bool = False, out: str | Path | None = None,
+                checkpoint: str | Path | None = None, device: str | None = None, batch_size: int = 16,
+                detector: str = "sift+orb", refine: str = "ecc", interpolation: str = "chord",
+                limit: int | None = None, force: bool = False, progress: bool = True,
+                method_options: dict | None = None) -> tuple[pd.DataFrame, dict, Path]:
+    """The reading benchmark of one configuration: rows and metrics, written to `out` atomically."""
+    from benchmark.method import load_method
+    from benchmark.runner import resolve_data, run_inputs
+    from pointer10k import fileio
+    from pointer10k.protocol import canonical_split
+
+    split = canonical_split(split)
+    if not oracle_pointers and not method:
+        raise ValueError("--method is required unless --oracle-pointers is given")
+    label = "oracle" if oracle_pointers else str(method)
+    short = split.replace("_pointer", "")
+    out_dir = Path(out) if out is not None else default_reading_dir(label, short, oracle_homography, interpolation,
+                                                                  detector, refine)
+    root = resolve_data(data)
+    model = None if oracle_pointers else load_method(method, method_options, checkpoint=checkpoint, device=device,
+                                                     batch_size=batch_size)
+    inputs = run_inputs(root, model)
+    fileio.check_output_path(out_dir, force, inputs=inputs)  # before the readings, not after them
+    matcher = None if oracle_homography else HomographyMatcher(detector=detector, refine=refine)
+    rows = read_split(root, split, model, oracle_pointers=oracle_pointers, oracle_homography=oracle_homography,
+                      matcher=matcher, limit=limit, batch_size=batch_size, interpolation=interpolation,
+                      progress=progress)
+    metrics = {
+        **reading_metrics(rows),
+        "method": label, "split": split, "data": str(root),
+        "method_options": method_options or {},
+        "oracle_pointers": oracle_pointers, "oracle_homography": oracle_homography,
+        "matcher": None if matcher is None else matcher.parameters(),
+        "interpolation": interpolation,
+        "reading": ("Eq. 2 on the chord between consecutive scale points, in image pixels (Sec. III-A)"
+                    if interpolation == "chord" else
+                    "by angle between consecutive scale points on the fitted scale circle, in the template frame "
+                    "(Eq. 2 on the chord where the points are not concyclic)"),
+    }
+    with fileio.atomic_output_dir(out_dir, force=force, inputs=inputs) as tmp:
+        rows.to_csv(Path(tmp) / "readings.csv", index=False, float_format="%.6g")
+        fileio.atomic_write_json(Path(tmp) / "reading_metrics.json", metrics, indent=2)
+    log.info("wrote %s", out_dir)
+    return rows, metrics, out_dir
