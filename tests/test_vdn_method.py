@@ -142,7 +142,9 @@ def test_fitted_model_reads_the_same_in_bf16_fp32_and_after_fp16_export(tmp_path
     torch.manual_seed(0)
     model = VDN.from_config(TINY).train()
     optimizer = torch.optim.Adam(model.parameters(), lr=2e-3)
-    for _ in range(100):
+    # 200 steps: after 100 the fit still depended on the CPU's fp32 kernels (every tip < 4 px off on
+    # the machines of sessions 1-14, one 5.3 px off on an AVX-512 EPYC); after 200 all are within 1.1 px there.
+    for _ in range(200):
         train_step(model, optimizer, batch, 1.0, bf16=False)
     save_checkpoint(make_checkpoint(TINY, model, {}), tmp_path / "fitted.pt")
     export_checkpoint(tmp_path / "fitted.pt", tmp_path / "fitted16.pt")
