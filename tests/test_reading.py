@@ -16,7 +16,7 @@ from benchmark.reading import (
     box_agreement, eq2_value, fit_circle, load_templates, nearest_dial, plausible_homography, project_points,
     read_pointer, read_split, reading_error, reading_metrics, scale_crossing, default_reading_dir,
 )
-from benchmark.reading.ecc import _affine_approximation
+from benchmark.reading.ecc import _affine_approximation, _without_shading
 from pointer10k.groundtruth import DatasetError, load_split
 
 
@@ -220,6 +220,34 @@ def test_ecc_recovers_a_small_blurred_meter_where_keypoints_fail(scale, seed, bl
     assert error.max() < 0.02 * max(box[2:]), error
 
 
+@pytest.mark.parametrize("scale, seed, blur", [(0.22, 3, 2.5), (0.28, 1, 3.0), (0.25, 2, 2.0)])
+def test_ecc_aligns_a_small_meter_under_uneven_light_only_without_its_shading(scale, seed, blur):
+    """Light falling off by ±10 % across the meter: raw ECC diverges or slides off; without shading it aligns."""
+    template, t_box = _dial_template(), (20.0, 20.0, 360.0, 360.0)
+    image, truth, box = _small_blurred_view(scale, seed, blur)
+    ramp = np.clip(0.9 + 0.2 * (np.arange(image.shape[1]) - box[0]) / box[2], 0.2, 1.6)
+    shaded = np.clip(image * ramp[None, :, None], 0, 255).astype(np.uint8)
+    scale_points = _arc_scale(np.arange(11), centre=(200.0, 200.0), radius=150.0).points
+
+    def aligned(aligner):
+        return [c for c, h in aligner.align(template, t_box, shaded, box, aligner.starts(t_box, box))
+                if np.hypot(*(project_points(h, scale_points) - project_points(truth, scale_points)).T).max()
+                < 0.02 * max(box[2:])]
+
+    assert not aligned(EccAligner(highpass=0.0))
+    assert max(aligned(EccAligner()), default=0.0) >= 0.6
+
+
+def test_without_shading_removes_a_ramp_and_keeps_a_tick():
+    ramp = np.tile(np.linspace(50.0, 150.0, 64, dtype=np.float32), (64, 1))
+    tick = ramp.copy()
+    tick[:, 31:33] += 80.0
+    flat = _without_shading(ramp, 3.2)[8:-8, 8:-8]  # away from the border, where the blur pads
+    assert np.abs(flat).max() < 0.05  # of a ramp that rises 100 over the patch
+    assert _without_shading(tick, 3.2)[32, 31:33].min() > 50.0
+    np.testing.assert_array_equal(_without_shading(tick, 0.0), tick)
+
+
 def test_ecc_started_on_a_tilted_view_stays_on_it():
     """A 40°-tilted meter: ECC's affine pyramid levels must fold the start's perspective in, not drop it."""
     template, t_box = _dial_template(), (20.0, 20.0, 360.0, 360.0)
@@ -232,7 +260,9 @@ def test_ecc_started_on_a_tilted_view_stays_on_it():
     (correlation, fitted), *_ = EccAligner().align(template, t_box, image, box, [truth])
     scale_points = _arc_scale(np.arange(11), centre=(200.0, 200.0), radius=150.0).points
     error = np.hypot(*(project_points(fitted, scale_points) - project_points(truth, scale_points)).T)
-    assert correlation > 0.9 and error.max() < 0.01 * max(box[2:]), error
+    # The correlation is that of the patches without their shading (`EccAligner.highpass`): 0.89 here,
+    # 0.6 is the matcher's bar; the point of the test is the fit staying on the view.
+    assert correlation > 0.85 and error.max() < 0.01 * max(box[2:]), error
 
 
 def test_affine_approximation_keeps_affine_maps_and_fits_a_homography_over_the_patch():
