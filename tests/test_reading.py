@@ -16,6 +16,7 @@ from benchmark.reading import (
     box_agreement, eq2_value, fit_circle, load_templates, nearest_dial, plausible_homography, project_points,
     read_pointer, read_split, reading_error, reading_metrics, scale_crossing, default_reading_dir,
 )
+from benchmark.reading import ecc as ecc_module
 from benchmark.reading.ecc import _affine_approximation, _without_shading
 from pointer10k.groundtruth import DatasetError, load_split
 
@@ -236,6 +237,30 @@ def test_ecc_aligns_a_small_meter_under_uneven_light_only_without_its_shading(sc
 
     assert not aligned(EccAligner(highpass=0.0))
     assert max(aligned(EccAligner()), default=0.0) >= 0.6
+
+
+@pytest.mark.parametrize("failing, aligned", [("coarsest", True), ("finest", False)])
+def test_ecc_start_goes_on_past_a_diverged_coarse_level(monkeypatch, failing, aligned):
+    """A coarse pyramid level that diverges hands its start on to the next level; a diverged finest level ends it."""
+    template, t_box = _dial_template(), (20.0, 20.0, 360.0, 360.0)
+    image, truth, box = _small_blurred_view(0.28, seed=1, blur=1.0)
+    aligner = EccAligner()
+    size = int(np.clip(round(1.25 * max(box[2:])), aligner.min_size, aligner.max_size))
+    failing_side = {"coarsest": max(int(round(size / 4)), 8), "finest": size}[failing]  # 3 levels, halving
+    real_ecc = ecc_module._ecc
+
+    def ecc_failing_on_one_level(template_level, *args):
+        if template_level.shape[0] == failing_side:
+            raise cv2.error("diverged")
+        return real_ecc(template_level, *args)
+
+    monkeypatch.setattr(ecc_module, "_ecc", ecc_failing_on_one_level)
+    found = aligner.align(template, t_box, image, box, aligner.starts(t_box, box))
+    scale_points = _arc_scale(np.arange(11), centre=(200.0, 200.0), radius=150.0).points
+    near = [c for c, h in found
+            if np.hypot(*(project_points(h, scale_points) - project_points(truth, scale_points)).T).max()
+            < 0.02 * max(box[2:])]
+    assert bool(near) == aligned and bool(found) == aligned
 
 
 def test_without_shading_removes_a_ramp_and_keeps_a_tick():

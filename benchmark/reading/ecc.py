@@ -70,7 +70,8 @@ def _without_shading(gray: np.ndarray, sigma: float) -> np.ndarray:
     Ticks, numerals and rims stay; the slow shading that an uneven light, haze or a glare spot lays over
     a capture (and the clean template lacks) goes. On the Pointer-Synth v5 val meters whose homography
     came from ECC or failed, σ = 0.05 × the patch size read 202 of their 379 true pointers within ±5 %
-    of span against 136 without it (0.03: 188, 0.08: 181).
+    of span against 136 without it (0.03: 188, 0.08: 181; a diverged coarse level then still ended its
+    start, which took 202 to 228 when it stopped doing so).
     """
     if sigma <= 0:
         return gray
@@ -212,8 +213,11 @@ class EccAligner:
                     correlation, level_warp = _ecc(t_level, i_level, t_mask_level, i_valid_level, level_warp,
                                                    motion, criteria, self.gauss_filt_size)
                 except cv2.error:
-                    correlation = None  # ECC diverged, or the image has no contrast to align on
-                    break
+                    # ECC diverged, or this level has too little contrast: a coarse level hands its start
+                    # on to the next (a 60 px meter's coarsest level is 19 px); a failed finest level
+                    # leaves no correlation, so the start gives no result.
+                    correlation = None
+                    continue
                 warp = np.linalg.inv(shrink) @ _FROM_OPENCV @ level_warp.astype(np.float64) @ _TO_OPENCV @ shrink
             if correlation is None or not np.isfinite(correlation) or abs(np.linalg.det(warp)) < 1e-12:
                 continue
