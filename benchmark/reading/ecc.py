@@ -68,10 +68,8 @@ def _without_shading(gray: np.ndarray, sigma: float) -> np.ndarray:
     """`gray` minus its Gaussian blur of `sigma` px (a high-pass; `sigma` ≤ 0 leaves it as it is).
 
     Ticks, numerals and rims stay; the slow shading that an uneven light, haze or a glare spot lays over
-    a capture (and the clean template lacks) goes. On the Pointer-Synth v5 val meters whose homography
-    came from ECC or failed, σ = 0.05 × the patch size read 202 of their 379 true pointers within ±5 %
-    of span against 136 without it (0.03: 188, 0.08: 181; a diverged coarse level then still ended its
-    start, which took 202 to 228 when it stopped doing so).
+    a capture (and the clean template lacks) goes. σ = 0.05 × the patch size; `benchmarks/ecc_variants.py`
+    compares other values.
     """
     if sigma <= 0:
         return gray

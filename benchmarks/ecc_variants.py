@@ -1,0 +1,106 @@
+"""How do the ECC stage's settings read the meters keypoints leave to it? True pointers, one setting per row.
+
+The meters come from a readings.csv of `benchmark.read --oracle-pointers` on the same split: those whose
+homography came from ECC or failed there. Each is matched again by the full matcher with the ECC settings of
+each `--variant` and read with its true pointers; every row counts the pointers within ±5 % and ±1 % of
+span, failed, and read more than 5 % off (or out of range):
+
+    python -m benchmark.read --oracle-pointers --split val --out results/read/oracle-pointers-val
+    nice -n 10 python benchmarks/ecc_variants.py --readings results/read/oracle-pointers-val/readings.csv \\
+        --variant default --variant highpass=0 --variant highpass=0.03 --variant rotations=0,-10,10,-20,20
+
+A variant is `default` or comma-free `name=value` settings of `EccAligner` joined by `;` (a tuple setting
+takes comma-separated numbers, `motions` names). Session 15 chose `highpass = 0.05` and the handing-on of
+diverged pyramid levels this way, on the val readings of session 11's matcher (commit d2b92dc).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+from pathlib import Path
+
+import cv2
+import pandas as pd
+from tqdm import tqdm
+
+from benchmark import reading
+from benchmark.reading.evaluation import _homographies, _pair, _row, _truth_candidates
+from benchmark.runner import resolve_data
+from pointer10k.groundtruth import load_split
+
+HANDED_TO_ECC = ("ecc", "")  # homography_stage of the meters the dense stage decides
+
+
+def parse_variant(text: str) -> dict:
+    """`default` → {}; `highpass=0.03;rotations=0,-15,15` → EccAligner keyword arguments."""
+    if text == "default":
+        return {}
+    fields = {f.name: f for f in dataclasses.fields(reading.EccAligner)}
+    out = {}
+    for part in text.split(";"):
+        name, _, value = part.partition("=")
+        if name not in fields or not value:
+            raise SystemExit(f"--variant {text!r}: {part!r} is not name=value of an EccAligner setting "
+                             f"({', '.join(fields)})")
+        default = getattr(reading.EccAligner(), name)
+        if isinstance(default, tuple):
+            items = value.split(",")
+            out[name] = tuple(items) if name == "motions" else tuple(float(v) for v in items)
+        else:
+            out[name] = type(default)(value)
+    return out
+
+
+def reread(root: Path, split: str, readings: pd.DataFrame, ecc: dict, progress: bool) -> pd.DataFrame:
+    """readings.csv rows of the selected meters, matched with `ecc` settings and read with true pointers."""
+    records, image_dir = load_split(root, split)
+    keys = set(zip(readings.image_id, readings.meter_id))
+    records = [r for r in records if any((r.id, m.id) in keys for m in r.meters)]
+    truth = reading.load_truth(root, records)
+    templates = reading.load_templates(root / reading.TEMPLATES_DIR)
+    matcher = reading.HomographyMatcher(ecc=reading.EccAligner(**ecc))
+    oracle = _truth_candidates(truth)
+    template_images, rows = {}, []
+    for record in tqdm(records, disable=not progress, desc="images", leave=False):
+        image = cv2.imread(str(image_dir / record.file_name), cv2.IMREAD_COLOR)
+        views = _homographies(record, image, truth, templates, matcher, template_images)
+        for meter in (m for m in record.meters if (record.id, m.id) in keys):
+            true_meter = truth[(record.id, meter.id)]
+            t_meter, view = views[meter.id]
+            paired = _pair(true_meter.pointers, oracle[(record.id, meter.id)])
+            rows += [_row(true_meter, p, t_meter, view, paired.get(k)) for k, p in enumerate(true_meter.pointers)]
+    return pd.DataFrame(rows)
+
+
+def counts(rows: pd.DataFrame) -> dict:
+    error = pd.to_numeric(rows.error_pct, errors="coerce").abs()
+    failure = rows.failure.fillna("").astype(str)
+    failed = failure != ""
+    return {"pointers": len(rows), "within ±5 %": int((error <= 5).sum()), "within ±1 %": int((error <= 1).sum()),
+            "failed": int((failed & (failure != reading.OUT_OF_RANGE)).sum()),
+            "wrong": int(((error > 5) | (failure == reading.OUT_OF_RANGE)).sum())}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--readings", type=Path, required=True, help="readings.csv of benchmark.read --oracle-pointers")
+    parser.add_argument("--data", type=Path, help="dataset root (default: the embedded Pointer-Synth set)")
+    parser.add_argument("--split", default="val")
+    parser.add_argument("--variant", action="append", default=[], help="default, or name=value[;name=value]")
+    parser.add_argument("--quiet", action="store_true")
+    args = parser.parse_args(argv)
+    variants = [(v, parse_variant(v)) for v in (args.variant or ["default"])]
+    baseline = pd.read_csv(args.readings, keep_default_na=False)
+    selected = baseline[baseline.homography_stage.isin(HANDED_TO_ECC)]
+    root = resolve_data(args.data)
+    table = {"readings.csv as given": counts(selected)}
+    for name, ecc in variants:
+        table[name] = counts(reread(root, args.split, selected, ecc, not args.quiet))
+    print(pd.DataFrame(table).T.to_string())
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
