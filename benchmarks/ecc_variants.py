@@ -21,14 +21,10 @@ import dataclasses
 import sys
 from pathlib import Path
 
-import cv2
 import pandas as pd
-from tqdm import tqdm
 
 from benchmark import reading
-from benchmark.reading.evaluation import _homographies, _pair, _row, _truth_candidates
 from benchmark.runner import resolve_data
-from pointer10k.groundtruth import load_split
 
 HANDED_TO_ECC = ("ecc", "")  # homography_stage of the meters the dense stage decides
 
@@ -37,7 +33,7 @@ def parse_variant(text: str) -> dict:
     """`default` → {}; `highpass=0.03;rotations=0,-15,15` → EccAligner keyword arguments."""
     if text == "default":
         return {}
-    fields = {f.name: f for f in dataclasses.fields(reading.EccAligner)}
+    fields = [f.name for f in dataclasses.fields(reading.EccAligner)]
     out = {}
     for part in text.split(";"):
         name, _, value = part.partition("=")
@@ -53,25 +49,10 @@ def parse_variant(text: str) -> dict:
     return out
 
 
-def reread(root: Path, split: str, readings: pd.DataFrame, ecc: dict, progress: bool) -> pd.DataFrame:
-    """readings.csv rows of the selected meters, matched with `ecc` settings and read with true pointers."""
-    records, image_dir = load_split(root, split)
-    keys = set(zip(readings.image_id, readings.meter_id))
-    records = [r for r in records if any((r.id, m.id) in keys for m in r.meters)]
-    truth = reading.load_truth(root, records)
-    templates = reading.load_templates(root / reading.TEMPLATES_DIR)
+def reread(root: Path, split: str, meters: set[tuple[int, int]], ecc: dict, progress: bool) -> pd.DataFrame:
+    """readings.csv rows of `meters`, matched with the `ecc` settings and read with their true pointers."""
     matcher = reading.HomographyMatcher(ecc=reading.EccAligner(**ecc))
-    oracle = _truth_candidates(truth)
-    template_images, rows = {}, []
-    for record in tqdm(records, disable=not progress, desc="images", leave=False):
-        image = cv2.imread(str(image_dir / record.file_name), cv2.IMREAD_COLOR)
-        views = _homographies(record, image, truth, templates, matcher, template_images)
-        for meter in (m for m in record.meters if (record.id, m.id) in keys):
-            true_meter = truth[(record.id, meter.id)]
-            t_meter, view = views[meter.id]
-            paired = _pair(true_meter.pointers, oracle[(record.id, meter.id)])
-            rows += [_row(true_meter, p, t_meter, view, paired.get(k)) for k, p in enumerate(true_meter.pointers)]
-    return pd.DataFrame(rows)
+    return reading.read_split(root, split, oracle_pointers=True, matcher=matcher, meters=meters, progress=progress)
 
 
 def counts(rows: pd.DataFrame) -> dict:
@@ -95,9 +76,10 @@ def main(argv: list[str] | None = None) -> int:
     baseline = pd.read_csv(args.readings, keep_default_na=False)
     selected = baseline[baseline.homography_stage.isin(HANDED_TO_ECC)]
     root = resolve_data(args.data)
+    meters = set(zip(selected.image_id, selected.meter_id))
     table = {"readings.csv as given": counts(selected)}
     for name, ecc in variants:
-        table[name] = counts(reread(root, args.split, selected, ecc, not args.quiet))
+        table[name] = counts(reread(root, args.split, meters, ecc, not args.quiet))
     print(pd.DataFrame(table).T.to_string())
     return 0
 

@@ -763,6 +763,15 @@ def test_keypoint_homography_reads_within_one_percent(dataset):
     assert rows["error_pct"].abs().max() < 1.0
 
 
+def test_read_split_restricted_to_some_meters_gives_their_rows_of_the_full_read(dataset):
+    full = read_split(dataset, "test", oracle_pointers=True, oracle_homography=True, progress=False)
+    chosen = {(int(i), int(m)) for i, m in full[["image_id", "meter_id"]].drop_duplicates().values[1:]}
+    some = read_split(dataset, "test", oracle_pointers=True, oracle_homography=True, meters=chosen, progress=False)
+    expected = full[[(i, m) in chosen for i, m in zip(full.image_id, full.meter_id)]].reset_index(drop=True)
+    assert 0 < len(some) < len(full)
+    pd.testing.assert_frame_equal(some, expected)
+
+
 def test_method_pointers_are_paired_by_tip_and_missing_ones_reported(dataset):
     h, values = SCENES[0]
     found = []

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import logging
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any, Collection, Mapping, Sequence
 
 import numpy as np
 import pandas as pd
@@ -102,20 +102,24 @@ def _row(meter: TrueMeter, truth: TruePointer, t_meter: TemplateMeter | None, ho
 def read_split(root: str | Path, split: str = "test", method=None, *, oracle_pointers: bool = False,
                oracle_homography: bool = False, matcher: HomographyMatcher | None = None,
                templates: Mapping[str, Template] | None = None, limit: int | None = None,
-               batch_size: int = 16, interpolation: str = "chord", progress: bool = True) -> pd.DataFrame:
+               batch_size: int = 16, interpolation: str = "chord", progress: bool = True,
+               meters: Collection[tuple[int, int]] | None = None) -> pd.DataFrame:
     """Read every labelled pointer of `split` end to end and compare with its true reading (readings.csv rows).
 
     `method` (an ImageMethod or PatchMethod) detects the pointers unless `oracle_pointers` hands the
     labelled tip and tail over; homographies come from keypoint matching unless `oracle_homography`
     takes the true ones. The two switches separate pointer errors from matching errors.
     `interpolation` is "chord" (the paper's Eq. 2 in the image) or "arc" (by angle on circular scales,
-    in the template frame).
+    in the template frame). `meters`, where given, restricts the reading to those (image id, meter id).
     """
     if interpolation not in INTERPOLATIONS:
         raise ValueError(f"interpolation {interpolation!r}: expected one of {', '.join(INTERPOLATIONS)}")
     root = Path(root)
     records, image_dir = load_split(root, split)
     records = first_images(records, limit)
+    if meters is not None:
+        meters = set(meters)
+        records = [r for r in records if any((r.id, m.id) in meters for m in r.meters)]
     truth = load_truth(root, records)
     templates = load_templates(root / TEMPLATES_DIR) if templates is None else templates
     if not oracle_homography and matcher is None:
@@ -130,6 +134,8 @@ def read_split(root: str | Path, split: str = "test", method=None, *, oracle_poi
         views = _homographies(record, image, truth, templates, None if oracle_homography else matcher,
                               template_images)
         for meter in record.meters:
+            if meters is not None and (record.id, meter.id) not in meters:
+                continue
             true_meter = truth[(record.id, meter.id)]
             t_meter, homography = views[meter.id]
             paired = _pair(true_meter.pointers, candidates.get((record.id, meter.id), []))
