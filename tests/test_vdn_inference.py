@@ -150,3 +150,19 @@ def test_residual_pass_keeps_the_peak_readout_and_the_peak_cap():
 
 def test_residual_peaks_of_no_peaks_is_empty():
     assert residual_peaks(np.ones((8, 8)), np.zeros((0, 3)), 3.0, 0.1) == []
+
+
+def test_joint_score_ranks_a_doubtful_direction_below_a_sure_one():
+    """The default score multiplies the heatmap value by the (α, β) length (capped at 1) and re-sorts."""
+    h = torch.zeros(1, 1, 32, 32)
+    v = torch.zeros(1, 2, 32, 32)
+    h[0, 0, 8, 8], h[0, 0, 24, 24] = 0.9, 0.6
+    v[0, 0, :16, :16] = 0.5     # the stronger peak's direction is half a unit long: a blend or a doubt
+    v[0, 1, 16:, 16:] = -1.5    # a length above 1 counts as 1
+    [heat] = extract_peaks(h, v, threshold=0.1, direction="peak", score="heatmap")
+    [joint] = extract_peaks(h, v, threshold=0.1, direction="peak")
+    assert [(int(p.x), p.score) for p in heat] == [(8, pytest.approx(0.9)), (24, pytest.approx(0.6))]
+    assert [(int(p.x), p.score) for p in joint] == [(24, pytest.approx(0.6)), (8, pytest.approx(0.45))]
+    assert [(p.alpha, p.beta) for p in joint] == [(0.0, -1.5), (0.5, 0.0)]
+    with pytest.raises(ValueError, match="score rule"):
+        extract_peaks(h, v, score="mean")

@@ -193,6 +193,22 @@ def test_direction_option_selects_the_readout(checkpoint, patches):
         VDNMethod(checkpoint, direction="mean")
 
 
+def test_score_option_selects_the_ranking(checkpoint, patches):
+    """`score="heatmap"` reports the heatmap peak values; the default "joint" scales each by its (α, β)
+    length, capped at 1, so it never exceeds the heatmap score of the same pointer."""
+    heat = VDNMethod(checkpoint, score="heatmap").predict_patches(patches)
+    joint = VDNMethod(checkpoint).predict_patches(patches)
+    assert sum(e.score for p in joint for e in p) < sum(e.score for p in heat for e in p)
+    for h_patch, j_patch in zip(heat, joint):
+        by_tip = {e.tip: e for e in h_patch}
+        assert sorted(by_tip) == sorted(e.tip for e in j_patch)
+        for e in j_patch:
+            assert e.score == pytest.approx(by_tip[e.tip].score * min(1.0, float(np.hypot(*e.direction))), rel=1e-6)
+        assert [e.score for e in j_patch] == sorted((e.score for e in j_patch), reverse=True)
+    with pytest.raises(ValueError, match="score"):
+        VDNMethod(checkpoint, score="tip")
+
+
 def test_auto_precision_follows_the_cpu(checkpoint, monkeypatch):
     from baselines.vdn import precision
     for flag in (True, False):

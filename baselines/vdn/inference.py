@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import torch
@@ -25,12 +25,13 @@ class Peak:
 
 
 DIRECTION_READOUTS = ("disk", "peak")
+SCORE_RULES = ("joint", "heatmap")
 RESIDUAL_THRESHOLD = 0.1  # second-pass tips: chosen on v3 val, re-checked on v4 val (docs/sections/vdn.md)
 
 
 def extract_peaks(heatmap: Tensor, scalar: Tensor, threshold: float = 0.1, min_distance: int = 3,
                   max_peaks: int = 20, direction: str = "disk", residual_threshold: float | None = None,
-                  sigma: float = 3.0) -> list[list[Peak]]:
+                  sigma: float = 3.0, score: str = "joint") -> list[list[Peak]]:
     """Local maxima of each N×1×h×w heatmap above `threshold`, at least `min_distance` px (Chebyshev) apart.
 
     Each peak is refined by a parabola through the log-heatmap along x and y (exact for the
@@ -41,9 +42,14 @@ def extract_peaks(heatmap: Tensor, scalar: Tensor, threshold: float = 0.1, min_d
     (α, β): "disk" (default) inverts the training target, which holds at each pixel the mean
     unit vector of every pointer whose disk of radius 3σ (the target's `sigma`) covers it
     (`disk_directions`); "peak" reads the scalar map at the peak pixel, as the paper does.
+    `score`: "heatmap" is the heatmap's value at the peak (the paper's); "joint" (default) multiplies
+    it by the length of the peak's (α, β), capped at 1 (`joint_score`), and each patch's peaks
+    come out sorted by the score they end with.
     """
     if direction not in DIRECTION_READOUTS:
         raise ValueError(f"direction read-out {direction!r}: expected one of {', '.join(DIRECTION_READOUTS)}")
+    if score not in SCORE_RULES:
+        raise ValueError(f"score rule {score!r}: expected one of {', '.join(SCORE_RULES)}")
     heatmap = heatmap.float()
     disk_radius = 3 * sigma
     n, _, h, w = heatmap.shape
@@ -71,18 +77,31 @@ def extract_peaks(heatmap: Tensor, scalar: Tensor, threshold: float = 0.1, min_d
         else:
             vectors = [v for _, _, _, v in refined]
         if residual_threshold is not None and refined:
-            found = np.array([(px, py, score) for px, py, score, _ in refined])
+            found = np.array([(px, py, value) for px, py, value, _ in refined])
             extra = residual_peaks(heatmap[b, 0].cpu().numpy(), found, sigma, residual_threshold, min_distance)
-            extra = [(px, py, score, vb[:, int(py), int(px)]) for px, py, score in extra][:max_peaks - len(refined)]
+            extra = [(px, py, value, vb[:, int(py), int(px)]) for px, py, value in extra][:max_peaks - len(refined)]
             if direction == "disk" and extra:
                 joint = disk_directions(np.array([(px, py) for px, py, _, _ in refined + extra]), vb, disk_radius)
                 vectors += list(joint[len(refined):])
             else:
                 vectors += [v for _, _, _, v in extra]
             refined += extra
-        results.append([Peak(px, py, score, float(v[0]), float(v[1]))
-                        for (px, py, score, _), v in zip(refined, vectors)])
+        peaks = [Peak(px, py, value, float(v[0]), float(v[1])) for (px, py, value, _), v in zip(refined, vectors)]
+        if score == "joint":
+            peaks = sorted((replace(p, score=joint_score(p)) for p in peaks), key=lambda p: -p.score)
+        results.append(peaks)
     return results
+
+
+def joint_score(peak: Peak) -> float:
+    """The heatmap score times the length of the peak's (α, β), capped at 1.
+
+    The scalar map holds a unit vector where the network is sure of one pointer's direction and a
+    shorter one where it blends or doubts (close tips, peaks on no pointer), so a peak's length
+    ranks it by how much its direction can be trusted as well as its tip (v5 val, shipped weights:
+    AP^vd 0.841 → 0.849, AP^kp 0.969 → 0.968; docs/sections/vdn.md).
+    """
+    return peak.score * min(1.0, float(np.hypot(peak.alpha, peak.beta)))
 
 
 def explained_heatmap(peaks: np.ndarray, sigma: float, h: int, w: int) -> np.ndarray:

@@ -26,7 +26,7 @@ from benchmark.method import PatchMethod, PointerEstimate
 from .checkpoint import load_model
 from .configs import VDNConfig
 from .fusion import fold_batchnorm, fuse_conv_relu
-from .inference import DIRECTION_READOUTS, RESIDUAL_THRESHOLD, Peak, extract_peaks, peaks_to_image
+from .inference import DIRECTION_READOUTS, RESIDUAL_THRESHOLD, SCORE_RULES, Peak, extract_peaks, peaks_to_image
 from .model import VDN
 from .precision import bf16_for
 from .tta import VIEW_SETS, averaged_outputs
@@ -49,14 +49,17 @@ class VDNMethod(PatchMethod):
     views of each patch (`baselines.vdn.tta`), "none" is the paper's single pass; `direction` is the
     (α, β) read-out of `inference.extract_peaks`: "disk" (default) or the paper's "peak" pixel;
     `residual_threshold` is the second pass that finds tips merged into a neighbour's maximum
-    (`inference.residual_peaks`), None for DESIGN's NMS peaks alone.
+    (`inference.residual_peaks`), None for DESIGN's NMS peaks alone; `score` ranks the pointers:
+    "joint" (default) by heatmap value times the length of their (α, β), "heatmap" by the heatmap
+    value alone, as the paper does (`inference.extract_peaks`).
     """
 
     name = "vdn"
 
     def __init__(self, checkpoint: str | Path | None = None, device: str = "cpu", batch_size: int = 8,
                  precision: str = "auto", threshold: float | None = None, min_distance: int | None = None,
-                 tta: str = "none", direction: str = "disk", residual_threshold: float | None = RESIDUAL_THRESHOLD):
+                 tta: str = "none", direction: str = "disk", residual_threshold: float | None = RESIDUAL_THRESHOLD,
+                 score: str = "joint"):
         path = Path(checkpoint) if checkpoint is not None else DEFAULT_CHECKPOINT
         if not path.is_file():
             raise ValueError(
@@ -66,28 +69,30 @@ class VDNMethod(PatchMethod):
         model, config, meta = load_model(path)
         self.checkpoint = path
         self._setup(model, config, meta, device, batch_size, precision, threshold, min_distance, tta, direction,
-                    residual_threshold)
+                    residual_threshold, score)
 
     @classmethod
     def from_model(cls, model: torch.nn.Module, config: VDNConfig, device: str = "cpu", batch_size: int = 8,
                    precision: str = "auto", threshold: float | None = None,
                    min_distance: int | None = None, tta: str = "none", direction: str = "disk",
-                   residual_threshold: float | None = RESIDUAL_THRESHOLD) -> "VDNMethod":
+                   residual_threshold: float | None = RESIDUAL_THRESHOLD, score: str = "joint") -> "VDNMethod":
         """A method around an in-memory network: a `VDN`, or any module with its `preprocess` and outputs."""
         method = cls.__new__(cls)
         method.checkpoint = None
         method._setup(model, config, {}, device, batch_size, precision, threshold, min_distance, tta, direction,
-                      residual_threshold)
+                      residual_threshold, score)
         return method
 
     def _setup(self, model, config, meta, device, batch_size, precision, threshold, min_distance, tta,
-               direction, residual_threshold) -> None:
+               direction, residual_threshold, score) -> None:
         if precision not in PRECISIONS:
             raise ValueError(f"precision must be one of {', '.join(PRECISIONS)}, not {precision!r}")
         if tta not in VIEW_SETS:
             raise ValueError(f"tta must be one of {', '.join(VIEW_SETS)}, not {tta!r}")
         if direction not in DIRECTION_READOUTS:
             raise ValueError(f"direction must be one of {', '.join(DIRECTION_READOUTS)}, not {direction!r}")
+        if score not in SCORE_RULES:
+            raise ValueError(f"score must be one of {', '.join(SCORE_RULES)}, not {score!r}")
         if isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1:
             raise ValueError(f"batch_size must be a positive integer, not {batch_size!r}")
         for name, value in (("threshold", threshold), ("residual_threshold", residual_threshold)):
@@ -107,7 +112,7 @@ class VDNMethod(PatchMethod):
             raise ValueError(f"device {device!r}: CUDA is not available here")
         self.config, self.meta = config, meta
         self.name = config.name.replace("_", "-") + ("" if tta == "none" else f"+{tta}")
-        self.tta, self.views, self.direction = tta, VIEW_SETS[tta], direction
+        self.tta, self.views, self.direction, self.score = tta, VIEW_SETS[tta], direction, score
         self.input_size = config.input_size
         self.batch_size = batch_size
         self.threshold = config.peak_threshold if threshold is None else float(threshold)
@@ -157,7 +162,7 @@ class VDNMethod(PatchMethod):
     def peaks(self, heatmap: Tensor, scalar: Tensor) -> list[list[Peak]]:
         """This method's read-out of network outputs: its peak settings applied by `inference.extract_peaks`."""
         return extract_peaks(heatmap, scalar, self.threshold, self.min_distance, direction=self.direction,
-                             residual_threshold=self.residual_threshold, sigma=self.config.sigma)
+                             residual_threshold=self.residual_threshold, sigma=self.config.sigma, score=self.score)
 
     def model_size_mb(self) -> float:
         """Parameters and buffers at 4 bytes each, in MiB (Table II's "Size (MB)": 59 for ResNet-18)."""
@@ -184,11 +189,12 @@ class VDNFlipMethod(VDNMethod):
 
     def __init__(self, checkpoint: str | Path | None = None, device: str = "cpu", batch_size: int = 8,
                  precision: str = "auto", threshold: float | None = None, min_distance: int | None = None,
-                 tta: str = "flip", direction: str = "disk", residual_threshold: float | None = RESIDUAL_THRESHOLD):
+                 tta: str = "flip", direction: str = "disk", residual_threshold: float | None = RESIDUAL_THRESHOLD,
+                 score: str = "joint"):
         if tta == "none":
             raise ValueError("vdn-tta with tta=none is the plain VDN: use --method vdn")
         super().__init__(checkpoint, device, batch_size, precision, threshold, min_distance, tta, direction,
-                         residual_threshold)
+                         residual_threshold, score)
 
 
 class InferenceVDN(nn.Module):
