@@ -1,12 +1,12 @@
-"""Accuracy of the VDN read-out per peak setting: NMS distance and the second (residual) pass, on one split.
+"""Accuracy of the VDN read-out per peak setting: NMS distance, the second (residual) pass and the score rule.
 
     python benchmarks/peak_passes.py --split val [--data ROOT] [--checkpoint FILE] [--tta none|flip]
-        [--thresholds 0.1,0.05] [--residuals none,0.05,0.1] [--min-distances 3,1]
+        [--thresholds 0.1,0.05] [--residuals none,0.05,0.1] [--min-distances 3,1] [--scores heatmap,joint]
 
 The network runs once over the split's patches (as `VDNMethod(tta=...)` runs it); each setting is
 then read from the same maps by `inference.extract_peaks` and scored with the suite's `evaluate`.
 `residual_threshold` None is DESIGN §9's NMS peaks alone. This is how the default first-pass and
-second-pass thresholds were chosen (docs/sections/vdn.md).
+second-pass thresholds and the score rule were chosen (docs/sections/vdn.md).
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from pathlib import Path
 import pandas as pd
 import torch
 
-from baselines.vdn.inference import extract_peaks, peaks_to_image
+from baselines.vdn.inference import SCORE_RULES, extract_peaks, peaks_to_image
 from baselines.vdn.method import VDNMethod
 from baselines.vdn.tta import VIEW_SETS, averaged_outputs
 from benchmark.metrics import evaluate
@@ -43,6 +43,8 @@ def main() -> int:
                         help="second-pass thresholds, 'none' for NMS alone (default none,0.05,0.1,0.15,0.2)")
     parser.add_argument("--min-distances", type=lambda s: tuple(int(v) for v in s.split(",")), default=MIN_DISTANCES,
                         help="NMS distances in heatmap px (default 3,1)")
+    parser.add_argument("--scores", type=_score_rules, default=("joint",),
+                        help=f"score rules ({', '.join(SCORE_RULES)}; default joint)")
     args = parser.parse_args()
     records, image_dir = load_split(resolve_data(args.data), args.split)
     method = VDNMethod(args.checkpoint, tta=args.tta)
@@ -53,20 +55,31 @@ def main() -> int:
     stride = method.input_size / heatmap.shape[-1]
     rows = []
     thresholds = args.thresholds or (method.threshold,)
-    for threshold, min_distance, residual in itertools.product(thresholds, args.min_distances, args.residuals):
+    for threshold, min_distance, residual, score in itertools.product(thresholds, args.min_distances, args.residuals,
+                                                                       args.scores):
         peaks = extract_peaks(heatmap, scalar, threshold, min_distance, residual_threshold=residual,
-                              sigma=method.config.sigma)
+                              sigma=method.config.sigma, score=score)
         predictions = [Prediction(patch.image_id, tip, direction, score, patch.meter_id)
                        for patch, patch_peaks in zip(patches, peaks)
                        for tip, direction, score in peaks_to_image(patch_peaks, stride, patch.affine)]
         metrics = evaluate(records, predictions)
-        rows.append({"threshold": threshold, "min_distance": min_distance, "residual_threshold": "none" if residual is None else residual,
+        rows.append({"threshold": threshold, "min_distance": min_distance,
+                     "residual_threshold": "none" if residual is None else residual, "score": score,
                      "detections": len(predictions), "AP_kp": metrics["oks"]["AP"], "AP_vd": metrics["vds"]["AP"],
                      "AP_vec": metrics["vector"]["AP"], "recall_oks50": metrics["errors"]["recall_oks50"]})
     print(f"{args.split}: {len(patches)} patches, {sum(len(m.pointers) for r in records for m in r.meters)} pointers, "
           f"tta {args.tta}, {method.checkpoint}")
     print(pd.DataFrame(rows).to_string(index=False, float_format=lambda v: f"{v:.3f}"))
     return 0
+
+
+def _score_rules(text: str) -> tuple[str, ...]:
+    """'heatmap,joint' as a tuple of score rules of `inference.extract_peaks`."""
+    rules = tuple(v.strip() for v in text.split(","))
+    unknown = [r for r in rules if r not in SCORE_RULES]
+    if unknown:
+        raise argparse.ArgumentTypeError(f"unknown score rule {unknown[0]!r}: expected {', '.join(SCORE_RULES)}")
+    return rules
 
 
 def _numbers(text: str) -> tuple[float | None, ...]:

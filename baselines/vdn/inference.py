@@ -99,7 +99,7 @@ def joint_score(peak: Peak) -> float:
     The scalar map holds a unit vector where the network is sure of one pointer's direction and a
     shorter one where it blends or doubts (close tips, peaks on no pointer), so a peak's length
     ranks it by how much its direction can be trusted as well as its tip (v5 val, shipped weights:
-    AP^vd 0.841 → 0.849, AP^kp 0.969 → 0.968; docs/sections/vdn.md).
+    AP^vd 0.841 → 0.848, AP^kp 0.969 → 0.968; docs/sections/vdn.md).
     """
     return peak.score * min(1.0, float(np.hypot(peak.alpha, peak.beta)))
 
@@ -121,7 +121,8 @@ def residual_peaks(heatmap: np.ndarray, peaks: np.ndarray, sigma: float, thresho
     peaks explain (`explained_heatmap`) leaves the other standing. The residual's local maxima,
     `min_distance` apart as in the first pass, above `threshold` and between 1 px and 3σ from a
     found peak, are returned best first, at pixel centres. Each is scored by its residual (at most
-    1) times the weakest found peak's score, so it ranks below every peak the first pass found.
+    1) times the weakest found peak's score, so it ranks below every peak the first pass found
+    (before `extract_peaks` weighs scores by direction length, under its default `score="joint"`).
     """
     if len(peaks) == 0:
         return []
