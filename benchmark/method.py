@@ -75,7 +75,7 @@ def add_method_option_argument(parser: argparse.ArgumentParser) -> None:
     """The repeatable `--method-option KEY=VALUE` flag of the CLIs that build a method (run, read, curves)."""
     parser.add_argument("--method-option", action="append", metavar="KEY=VALUE",
                         help="a constructor option of the method, repeatable (vdn: tta=flip, min_distance=1, "
-                             "residual_threshold=null, precision=fp32)")
+                             "residual_threshold=null, score=heatmap, precision=fp32)")
 
 
 def parse_method_options(items: Sequence[str] | None) -> dict[str, Any]:
