@@ -55,16 +55,16 @@ def main() -> int:
     stride = method.input_size / heatmap.shape[-1]
     rows = []
     thresholds = args.thresholds or (method.threshold,)
-    for threshold, min_distance, residual, score in itertools.product(thresholds, args.min_distances, args.residuals,
-                                                                       args.scores):
+    for threshold, min_distance, residual, rule in itertools.product(thresholds, args.min_distances, args.residuals,
+                                                                      args.scores):
         peaks = extract_peaks(heatmap, scalar, threshold, min_distance, residual_threshold=residual,
-                              sigma=method.config.sigma, score=score)
+                              sigma=method.config.sigma, score=rule)
         predictions = [Prediction(patch.image_id, tip, direction, score, patch.meter_id)
                        for patch, patch_peaks in zip(patches, peaks)
                        for tip, direction, score in peaks_to_image(patch_peaks, stride, patch.affine)]
         metrics = evaluate(records, predictions)
         rows.append({"threshold": threshold, "min_distance": min_distance,
-                     "residual_threshold": "none" if residual is None else residual, "score": score,
+                     "residual_threshold": "none" if residual is None else residual, "score": rule,
                      "detections": len(predictions), "AP_kp": metrics["oks"]["AP"], "AP_vd": metrics["vds"]["AP"],
                      "AP_vec": metrics["vector"]["AP"], "recall_oks50": metrics["errors"]["recall_oks50"]})
     print(f"{args.split}: {len(patches)} patches, {sum(len(m.pointers) for r in records for m in r.meters)} pointers, "
