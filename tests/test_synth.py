@@ -393,3 +393,18 @@ def test_a_render_worker_loads_albumentations_without_torch_and_torch_still_impo
             "print('torch' in sys.modules); import torch; print(torch.zeros(1).numel())")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.split() == ["False", "1"]
+
+
+def test_types_by_range_reach_beyond_the_default_pool():
+    from pointer10k.synth import N_TYPES, select_types
+
+    chosen = select_types(f"3-5,{N_TYPES}-{N_TYPES + 2},window")
+    ids = [t.type_id for t in chosen]
+    assert ids[:3] == [3, 4, 5] and {N_TYPES, N_TYPES + 1, N_TYPES + 2} <= set(ids)
+    assert all(t.family == "window" for t in chosen if t.type_id not in (3, 4, 5) and t.type_id < N_TYPES)
+    extra = {t.type_id: t for t in chosen}[N_TYPES + 1]
+    assert extra == make_type(N_TYPES + 1) and not extra.hard  # not in the default pool, so never held out
+    assert select_types("7")[0] == meter_types()[7]  # a default id keeps its hard flag
+    for bad in ("5-3", "1-2-3", "100000", "-4"):
+        with pytest.raises(ValueError, match="unknown meter type"):
+            select_types(bad)

@@ -22,7 +22,7 @@ from ..portable import numpy_baseline_env, use_portable_opencv
 from ..protocol import SPLITS
 from .export import EXTRAS_FORMAT, EXTRAS_VERSION, extras_entry, template_jpeg, via_entry, via_project, write_templates
 from .render import choose_type, render_image
-from .types import FAMILIES, GENERATOR_VERSION, N_TYPES, TEMPLATE_SIZE, MeterType, meter_types
+from .types import FAMILIES, GENERATOR_VERSION, N_TYPES, TEMPLATE_SIZE, MeterType, make_type, meter_types
 
 log = logging.getLogger(__name__)
 
@@ -31,6 +31,7 @@ VIA_FILE = "via_project.json"
 EXTRAS_FILE = "extras.json"
 TEMPLATES_DIR = "templates"
 _CHUNK = 8
+MAX_TYPE_ID = 99_999  # designs beyond the default pool that `--types` may name (extra training data)
 
 
 def image_name(index: int) -> str:
@@ -38,7 +39,12 @@ def image_name(index: int) -> str:
 
 
 def select_types(spec: str | Sequence[str | int] | None) -> list[MeterType]:
-    """Meter types by family name, type name (`synth-round-007`) or id; None: all default types."""
+    """Meter types by family name, type name (`synth-round-007`), id or id range (`240-739`); None: all default types.
+
+    Families name types of the default pool (ids 0–N_TYPES−1). Ids and ranges may go beyond it, up to
+    MAX_TYPE_ID: those designs expand the same way but are in no default dataset, so a training set
+    rendered from them adds designs that the default val and test splits never hold.
+    """
     all_types = meter_types()
     if spec is None:
         return all_types
@@ -50,17 +56,29 @@ def select_types(spec: str | Sequence[str | int] | None) -> list[MeterType]:
         key = str(item)
         if key in FAMILIES:
             matched = [t for t in all_types if t.family == key]
-        elif key.isdigit():
-            matched = [all_types[int(key)]] if int(key) < N_TYPES else []
+        elif _id_range(key) is not None:
+            lo, hi = _id_range(key)
+            matched = [all_types[i] if i < N_TYPES else make_type(i) for i in range(lo, hi + 1)]
         else:
             matched = [t for t in all_types if t.name == key]
         if not matched:
-            raise ValueError(f"unknown meter type {key!r}: expected a family ({', '.join(FAMILIES)}), a type id "
-                             f"0–{N_TYPES - 1} or a name like synth-round-007")
+            raise ValueError(f"unknown meter type {key!r}: expected a family ({', '.join(FAMILIES)}), a type id or "
+                             f"range of ids in 0–{MAX_TYPE_ID} (0–{N_TYPES - 1} are the default pool), or a name "
+                             "like synth-round-007")
         chosen.update({t.type_id: t for t in matched})
     if not chosen:
         raise ValueError(f"--types {spec!r} names no meter type: give families, type ids or names, separated by commas")
     return [chosen[k] for k in sorted(chosen)]
+
+
+def _id_range(key: str) -> tuple[int, int] | None:
+    """(first, last) of a type id `7` or range `240-739` within 0–MAX_TYPE_ID; None where `key` is neither."""
+    lo, _, hi = key.partition("-")
+    hi = hi if _ else lo
+    if not (lo.isdigit() and hi.isdigit()):
+        return None
+    first, last = int(lo), int(hi)
+    return (first, last) if first <= last <= MAX_TYPE_ID else None
 
 
 _TYPES: list[MeterType] = []  # the run's meter types, in this process (set per run, or per worker)
