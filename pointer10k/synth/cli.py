@@ -38,7 +38,8 @@ def _common(p, metavar: str, help_out: str) -> None:
     p.add_argument("--seed", type=int_at_least(0), default=0,
                    help="seed ≥ 0 (default 0); same seed and arguments, same bytes")
     p.add_argument("--types", default=None, metavar="T,...",
-                   help="meter families (round, square, window, dual, water), type ids or names (default: all)")
+                   help="meter families (round, square, window, dual, water), type ids, id ranges (240-739) or names; "
+                        "ids past 239 are designs outside the default pool (default: the 240 default types)")
     p.add_argument("--workers", type=positive_int, default=None, help="worker processes (default: CPU count)")
     p.add_argument("--force", action="store_true", help="replace an existing non-empty output folder")
 
