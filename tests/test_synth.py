@@ -16,7 +16,7 @@ import pytest
 
 from pointer10k.groundtruth import load_split
 from pointer10k.portable import numpy_baseline_env, portable_opencv
-from pointer10k.synth import make_synthetic, make_type, meter_types, synthesize
+from pointer10k.synth import N_TYPES, make_synthetic, make_type, meter_types, select_types, synthesize
 from pointer10k.synth import pointers as ptr
 from pointer10k.synth.render import render_image
 from pointer10k.synth.mount import draw_case_side
@@ -396,8 +396,6 @@ def test_a_render_worker_loads_albumentations_without_torch_and_torch_still_impo
 
 
 def test_types_by_range_reach_beyond_the_default_pool():
-    from pointer10k.synth import N_TYPES, select_types
-
     chosen = select_types(f"3-5,{N_TYPES}-{N_TYPES + 2},window")
     ids = [t.type_id for t in chosen]
     assert ids[:3] == [3, 4, 5] and {N_TYPES, N_TYPES + 1, N_TYPES + 2} <= set(ids)

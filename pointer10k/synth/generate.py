@@ -56,8 +56,8 @@ def select_types(spec: str | Sequence[str | int] | None) -> list[MeterType]:
         key = str(item)
         if key in FAMILIES:
             matched = [t for t in all_types if t.family == key]
-        elif _id_range(key) is not None:
-            lo, hi = _id_range(key)
+        elif (ids := _id_range(key)) is not None:
+            lo, hi = ids
             matched = [all_types[i] if i < N_TYPES else make_type(i) for i in range(lo, hi + 1)]
         else:
             matched = [t for t in all_types if t.name == key]
@@ -73,8 +73,8 @@ def select_types(spec: str | Sequence[str | int] | None) -> list[MeterType]:
 
 def _id_range(key: str) -> tuple[int, int] | None:
     """(first, last) of a type id `7` or range `240-739` within 0–MAX_TYPE_ID; None where `key` is neither."""
-    lo, _, hi = key.partition("-")
-    hi = hi if _ else lo
+    lo, dash, hi = key.partition("-")
+    hi = hi if dash else lo
     if not (lo.isdigit() and hi.isdigit()):
         return None
     first, last = int(lo), int(hi)
