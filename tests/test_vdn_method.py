@@ -301,3 +301,33 @@ def test_export_refuses_a_checkpoint_whose_weights_do_not_fit_and_a_folder_as_ou
     save_checkpoint(make_checkpoint(TINY, VDN.from_config(TINY), {}), tmp_path / "good.pt")
     (tmp_path / "folder").mkdir()
     assert export_main(["--checkpoint", str(tmp_path / "good.pt"), "--out", str(tmp_path / "folder"), "--force"]) == 2
+
+
+def test_export_of_several_checkpoints_averages_their_weights(tmp_path):
+    first, second = tmp_path / "stage1.pt", tmp_path / "stage2.pt"
+    later = VDNConfig("vdn_tiny", "resnet18", input_size=64, deconv_filters=16, epochs=3, lr=1e-4)
+    save_checkpoint(make_checkpoint(TINY, lively_model(seed=0), {"epochs": 1}), first)
+    save_checkpoint(make_checkpoint(later, lively_model(seed=1), {"epochs": 3}), second)
+    out = tmp_path / "soup.pt"
+    assert export_main(["--checkpoint", str(first), str(second), "--out", str(out)]) == 0
+    soup, a, b = (read_checkpoint(p)["state_dict"] for p in (out, first, second))
+    mean = (a["deconv.0.weight"] + b["deconv.0.weight"]) / 2
+    assert torch.allclose(soup["deconv.0.weight"].float(), mean, atol=1e-3)
+    assert not torch.allclose(mean, a["deconv.0.weight"], atol=1e-3)
+    assert torch.allclose(soup["backbone.bn1.running_mean"], (a["backbone.bn1.running_mean"] + b["backbone.bn1.running_mean"]) / 2)
+    meta = read_checkpoint(out)["meta"]
+    assert meta["averaged_from"] == [str(first), str(second)] and meta["epochs"] == 3
+    assert read_checkpoint(out)["config"] == later.to_dict()
+
+
+def test_averaging_refuses_checkpoints_of_other_configs_by_name(tmp_path):
+    save_checkpoint(make_checkpoint(TINY, lively_model(), {}), tmp_path / "tiny.pt")
+    other = VDNConfig("vdn_other", "resnet18", input_size=64, deconv_filters=16)
+    save_checkpoint(make_checkpoint(other, VDN.from_config(other), {}), tmp_path / "other.pt")
+    with pytest.raises(ValueError, match=r"other\.pt: config 'vdn_other' differs from 'vdn_tiny'"):
+        export_checkpoint([tmp_path / "other.pt", tmp_path / "tiny.pt"], tmp_path / "out.pt")
+    wider = VDNConfig("vdn_tiny", "resnet18", input_size=64, deconv_filters=32)
+    save_checkpoint(make_checkpoint(wider, VDN.from_config(wider), {}), tmp_path / "wider.pt")
+    with pytest.raises(ValueError, match="wider.pt does not fit config vdn_tiny"):
+        export_checkpoint([tmp_path / "wider.pt", tmp_path / "tiny.pt"], tmp_path / "out.pt")
+    assert not (tmp_path / "out.pt").exists()
