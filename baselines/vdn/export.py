@@ -42,7 +42,8 @@ def read_fitting_checkpoint(path: Path) -> dict[str, Any]:
 def average_checkpoints(sources: Sequence[Path], ckpts: Sequence[dict[str, Any]]) -> dict[str, Any]:
     """The checkpoint whose floating tensors are the mean of `ckpts`' (in fp32). All must share a config
     name and fit the last's config (its training fields, e.g. epochs and lr, may differ); config,
-    integer buffers and meta come from the last, and `meta["averaged_from"]` names every source."""
+    integer buffers and meta (its `val` too: the last's own validation) come from the last, and
+    `meta["averaged_from"]` names every source."""
     last = ckpts[-1]
     model = VDN.from_config(checkpoint_config(sources[-1], last))
     for path, ckpt in zip(sources, ckpts):
