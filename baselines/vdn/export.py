@@ -31,26 +31,24 @@ def half_state(state: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
             for k, v in state.items()}
 
 
-def read_fitting_checkpoint(path: Path) -> dict[str, Any]:
-    """The checkpoint at `path`, checked to hold weights that fit its own config (else a ValueError naming it)."""
-    ckpt = read_checkpoint(path)
-    config = checkpoint_config(path, ckpt)
-    load_state(VDN.from_config(config), ckpt["state_dict"], f"{path} (config {config.name})", config.name)
-    return ckpt
+def check_weights_fit(sources: Sequence[Path], ckpts: Sequence[dict[str, Any]]) -> None:
+    """Every checkpoint shares the last one's config name and its weights fit that config (its training
+    fields, e.g. epochs and lr, may differ); else a ValueError naming the file."""
+    config = checkpoint_config(sources[-1], ckpts[-1])
+    model = VDN.from_config(config)
+    for path, ckpt in zip(sources, ckpts):
+        name = checkpoint_config(path, ckpt).name
+        if name != config.name:
+            raise ValueError(f"{path}: config {name!r} differs from {config.name!r} of {sources[-1]}; "
+                             "only checkpoints of one config can be averaged")
+        load_state(model, ckpt["state_dict"], str(path), config.name)
 
 
 def average_checkpoints(sources: Sequence[Path], ckpts: Sequence[dict[str, Any]]) -> dict[str, Any]:
-    """The checkpoint whose floating tensors are the mean of `ckpts`' (in fp32). All must share a config
-    name and fit the last's config (its training fields, e.g. epochs and lr, may differ); config,
-    integer buffers and meta (its `val` too: the last's own validation) come from the last, and
-    `meta["averaged_from"]` names every source."""
+    """The checkpoint whose floating tensors are the mean of `ckpts`' (in fp32), for checkpoints that
+    pass `check_weights_fit`; config, integer buffers and meta (its `val` too: the last's own
+    validation) come from the last, and `meta["averaged_from"]` names every source."""
     last = ckpts[-1]
-    model = VDN.from_config(checkpoint_config(sources[-1], last))
-    for path, ckpt in zip(sources, ckpts):
-        if ckpt["config"]["name"] != last["config"]["name"]:
-            raise ValueError(f"{path}: config {ckpt['config']['name']!r} differs from {last['config']['name']!r} "
-                             f"of {sources[-1]}; only checkpoints of one config can be averaged")
-        load_state(model, ckpt["state_dict"], str(path), last["config"]["name"])
     state = {k: torch.stack([c["state_dict"][k].float() for c in ckpts]).mean(0) if v.is_floating_point() else v
              for k, v in last["state_dict"].items()}
     return {"config": last["config"], "state_dict": state,
@@ -61,7 +59,8 @@ def export_checkpoint(source: str | Path | Sequence[str | Path], out: str | Path
     """Write the fp16 shipping checkpoint of `source` (one path, or several to average) to `out` atomically; returns it."""
     sources = [Path(source)] if isinstance(source, (str, Path)) else [Path(p) for p in source]
     out = Path(out)
-    ckpts = [read_fitting_checkpoint(path) for path in sources]  # bad sources are named before the output is looked at
+    ckpts = [read_checkpoint(path) for path in sources]  # bad sources are named before the output is looked at
+    check_weights_fit(sources, ckpts)
     if out.is_dir():
         raise ValueError(f"{out}: is a folder; --out must be the checkpoint file to write")
     if out.exists() and not force:
