@@ -24,7 +24,10 @@ def build_parser() -> argparse.ArgumentParser:
                     "Eq. 1 projection of the scale points, Eq. 2 reading) and compare with the true readings of "
                     "extras.json. Writes readings.csv and reading_metrics.json to the output folder.")
     parser.add_argument("--method", help="vdn, vdn-tta (flip test-time augmentation), hough, or a plugin as "
-                                         "package.module:ClassName (not needed with --oracle-pointers)")
+                                         "package.module:ClassName (not with --pred or --oracle-pointers)")
+    parser.add_argument("--pred", type=Path,
+                        help="read the pointers of this prediction file (DESIGN §5, as benchmark.run writes it) "
+                             "instead of running a method; it is read as data, nothing in it runs")
     parser.add_argument("--data", type=Path, help="dataset root with extras.json and templates/ "
                                                   "(default: the embedded Pointer-Synth set)")
     parser.add_argument("--split", default="test", help="train, val or test (default test)")
@@ -64,7 +67,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             oracle_homography=args.oracle_homography, out=args.out, checkpoint=args.checkpoint, device=args.device,
             batch_size=args.batch_size, detector=args.detector, refine=args.refine, interpolation=args.interpolation,
             limit=args.limit, force=args.force, progress=not args.quiet,
-            method_options=parse_method_options(args.method_option))
+            method_options=parse_method_options(args.method_option), predictions=args.pred)
     except (DatasetError, ValueError, FileExistsError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

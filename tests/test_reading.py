@@ -1018,3 +1018,48 @@ def test_read_refuses_an_output_that_is_a_file(dataset, tmp_path, capsys):
     argv = ["--oracle-pointers", "--oracle-homography", "--data", str(dataset), "--out", str(blocker), "--quiet"]
     assert read.main(argv) == 2
     assert "already exists" in capsys.readouterr().err and blocker.read_text() == "mine"
+
+
+def _true_predictions(dataset, path, method="true-vectors", drop_image=None):
+    """A prediction file holding every labelled pointer's tip and tail → tip direction (DESIGN §5)."""
+    from benchmark.predictions import Prediction, save_predictions
+
+    records, _ = load_split(dataset, "test")
+    found = [Prediction(r.id, p.tip, (p.tip[0] - p.tail[0], p.tip[1] - p.tail[1]), 0.9, m.id)
+             for r in records if r.id != drop_image for m in r.meters for p in m.pointers]
+    return save_predictions(path, found, method, "test", force=True)
+
+
+def test_a_prediction_file_is_read_like_the_method_that_made_it(dataset, tmp_path):
+    pred = _true_predictions(dataset, tmp_path / "pred.json", drop_image=2)
+    answers = {}
+    for p in json.loads(pred.read_text())["predictions"]:
+        answers.setdefault(p["meter_id"], []).append((p["tip"], p["direction"], p["score"]))
+    from_file = read_split(dataset, "test", predictions=pred, oracle_homography=True, progress=False)
+    from_method = read_split(dataset, "test", FixedPointers(answers), oracle_homography=True, progress=False)
+    pd.testing.assert_frame_equal(from_file, from_method)
+    assert from_file.loc[from_file.image_id != 2, "error_pct"].abs().max() < 0.1
+    assert list(from_file.loc[from_file.image_id == 2, "failure"]) == [NO_POINTER]
+
+
+def test_cli_reads_a_prediction_file_and_refuses_a_bad_one_or_two_sources(dataset, tmp_path, capsys):
+    from benchmark.read import main
+
+    pred = _true_predictions(dataset, tmp_path / "pred.json")
+    out = tmp_path / "run"
+    assert main(["--data", str(dataset), "--pred", str(pred), "--oracle-homography", "--out", str(out), "--quiet"]) == 0
+    assert "pred-true-vectors + true homography" in capsys.readouterr().out
+    metrics = json.loads((out / "reading_metrics.json").read_text())
+    assert metrics["within_pct"]["0.5"] == 1.0 and metrics["predictions"] == str(pred)
+    assert metrics["method"] == "pred-true-vectors"
+    doc = json.loads(pred.read_text())
+    doc["predictions"][1]["image_id"] = 99
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps(doc))
+    assert main(["--data", str(dataset), "--pred", str(bad), "--oracle-homography", "--out", str(tmp_path / "b"),
+                 "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "bad.json" in err and "99" in err and not (tmp_path / "b").exists()
+    assert main(["--data", str(dataset), "--pred", str(pred), "--method", "hough", "--out", str(tmp_path / "c"),
+                 "--quiet"]) == 2
+    assert "--method and --pred" in capsys.readouterr().err

@@ -1,7 +1,8 @@
 """The reading benchmark: every labelled pointer of a split read end to end and scored against its true reading.
 
 `read_split` gives the readings.csv rows, `reading_metrics` the numbers of reading_metrics.json and
-`run_reading` writes both for one configuration (the API under `python -m benchmark.read`).
+`run_reading` writes both for one configuration (the API under `python -m benchmark.read`). The
+pointers come from a method run here, from a prediction file (DESIGN §5, read as data), or from the labels.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ import pandas as pd
 from scipy.optimize import linear_sum_assignment
 from tqdm import tqdm
 
+from benchmark.predictions import Prediction, PredictionFile, load_predictions
 from benchmark.reading.failures import NO_POINTER, NO_TEMPLATE, OUT_OF_RANGE
 from benchmark.reading.homography import STAGE_TRUE, HomographyMatcher, HomographyResult
 from benchmark.reading.pipeline import INTERPOLATIONS, Candidate, match_meters, read_candidate, template_meters_of
@@ -103,12 +105,14 @@ def read_split(root: str | Path, split: str = "test", method=None, *, oracle_poi
                oracle_homography: bool = False, matcher: HomographyMatcher | None = None,
                templates: Mapping[str, Template] | None = None, limit: int | None = None,
                batch_size: int = 16, interpolation: str = "chord", progress: bool = True,
-               meters: Collection[tuple[int, int]] | None = None) -> pd.DataFrame:
+               meters: Collection[tuple[int, int]] | None = None,
+               predictions: str | Path | PredictionFile | None = None) -> pd.DataFrame:
     """Read every labelled pointer of `split` end to end and compare with its true reading (readings.csv rows).
 
-    `method` (an ImageMethod or PatchMethod) detects the pointers unless `oracle_pointers` hands the
-    labelled tip and tail over; homographies come from keypoint matching unless `oracle_homography`
-    takes the true ones. The two switches separate pointer errors from matching errors.
+    `method` (an ImageMethod or PatchMethod) detects the pointers, unless `predictions` (a prediction
+    file or its path) holds them or `oracle_pointers` hands the labelled tip and tail over; a prediction
+    file that covers part of the split (its `image_ids`) is read on those images only. Homographies come
+    from keypoint matching unless `oracle_homography` takes the true ones. The two switches separate pointer errors from matching errors.
     `interpolation` is "chord" (the paper's Eq. 2 in the image) or "arc" (by angle on circular scales,
     in the template frame). `meters`, where given, restricts the reading to those (image id, meter id).
     """
@@ -116,6 +120,12 @@ def read_split(root: str | Path, split: str = "test", method=None, *, oracle_poi
         raise ValueError(f"interpolation {interpolation!r}: expected one of {', '.join(INTERPOLATIONS)}")
     root = Path(root)
     records, image_dir = load_split(root, split)
+    if isinstance(predictions, (str, Path)):
+        predictions = load_predictions(predictions, image_ids={r.id for r in records})
+    if predictions is not None:
+        if predictions.split not in (None, split):
+            log.warning("the predictions were made for %s but are read against %s", predictions.split, split)
+        records = predictions.covered(records)
     records = first_images(records, limit)
     if meters is not None:
         meters = set(meters)
@@ -124,8 +134,12 @@ def read_split(root: str | Path, split: str = "test", method=None, *, oracle_poi
     templates = load_templates(root / TEMPLATES_DIR) if templates is None else templates
     if not oracle_homography and matcher is None:
         matcher = HomographyMatcher()
-    candidates = _truth_candidates(truth) if oracle_pointers else _method_candidates(
-        method, records, image_dir, batch_size, progress)
+    if oracle_pointers:
+        candidates = _truth_candidates(truth)
+    elif predictions is not None:
+        candidates = prediction_candidates(predictions.predictions, records)
+    else:
+        candidates = _method_candidates(method, records, image_dir, batch_size, progress)
     from benchmark.patches import read_image
 
     rows, template_images = [], {}
@@ -158,9 +172,18 @@ def _method_candidates(method, records: Sequence[ImageRecord], image_dir: Path, 
     from benchmark.runner import predict_split
 
     inference = predict_split(method, records, image_dir, batch_size=batch_size, progress=progress)
+    return prediction_candidates(inference.predictions, records)
+
+
+def prediction_candidates(predictions: Sequence[Prediction], records: Sequence[ImageRecord]
+                          ) -> dict[tuple[int, int], list[Candidate]]:
+    """Predicted pointers per (image id, meter id) of `records`; one without a meter id goes to the smallest box
+    holding its tip, and one without a usable tip or direction is left out with a warning."""
     boxes = {r.id: r.meters for r in records}
     out: dict[tuple[int, int], list[Candidate]] = {}
-    for p in inference.predictions:
+    for p in predictions:
+        if p.image_id not in boxes:
+            continue
         if not (np.isfinite([*p.tip, *p.direction]).all() and np.hypot(*p.direction) > 0):
             log.warning("image %d: a pointer without a usable tip or direction is ignored", p.image_id)
             continue
@@ -230,32 +253,48 @@ def run_reading(method: str | None = None, data: str | Path | None = None, split
                 checkpoint: str | Path | None = None, device: str | None = None, batch_size: int = 16,
                 detector: str = "sift+orb", refine: str = "ecc", interpolation: str = "chord",
                 limit: int | None = None, force: bool = False, progress: bool = True,
-                method_options: dict | None = None) -> tuple[pd.DataFrame, dict, Path]:
-    """The reading benchmark of one configuration: rows and metrics, written to `out` atomically."""
+                method_options: dict | None = None,
+                predictions: str | Path | None = None) -> tuple[pd.DataFrame, dict, Path]:
+    """The reading benchmark of one configuration: rows and metrics, written to `out` atomically.
+
+    The pointers come from `method`, from the prediction file `predictions`, or, with `oracle_pointers`,
+    from the labels: exactly one of the three.
+    """
     from benchmark.method import load_method
     from benchmark.runner import resolve_data, run_inputs
     from pointer10k import fileio
     from pointer10k.protocol import canonical_split
 
     split = canonical_split(split)
-    if not oracle_pointers and not method:
-        raise ValueError("--method is required unless --oracle-pointers is given")
-    label = "oracle" if oracle_pointers else str(method)
+    sources = [name for name, given in (("--method", bool(method)), ("--pred", predictions is not None),
+                                        ("--oracle-pointers", oracle_pointers)) if given]
+    if len(sources) != 1:
+        raise ValueError("give one source of pointers: --method, --pred or --oracle-pointers" +
+                         (f" (got {' and '.join(sources)})" if sources else ""))
+    root = resolve_data(data)
+    records, _ = load_split(root, split)
+    loaded = None if predictions is None else load_predictions(predictions, image_ids={r.id for r in records})
+    if oracle_pointers:
+        label = "oracle"
+    elif loaded is not None:
+        label = "pred-" + (loaded.method or Path(predictions).stem)
+    else:
+        label = str(method)
     short = split.replace("_pointer", "")
     out_dir = Path(out) if out is not None else default_reading_dir(label, short, oracle_homography, interpolation,
                                                                   detector, refine)
-    root = resolve_data(data)
-    model = None if oracle_pointers else load_method(method, method_options, checkpoint=checkpoint, device=device,
-                                                     batch_size=batch_size)
-    inputs = run_inputs(root, model)
+    model = None if oracle_pointers or loaded is not None else load_method(
+        method, method_options, checkpoint=checkpoint, device=device, batch_size=batch_size)
+    inputs = run_inputs(root, model) + ([] if predictions is None else [Path(predictions)])
     fileio.check_output_path(out_dir, force, inputs=inputs)  # before the readings, not after them
     matcher = None if oracle_homography else HomographyMatcher(detector=detector, refine=refine)
     rows = read_split(root, split, model, oracle_pointers=oracle_pointers, oracle_homography=oracle_homography,
                       matcher=matcher, limit=limit, batch_size=batch_size, interpolation=interpolation,
-                      progress=progress)
+                      progress=progress, predictions=loaded)
     metrics = {
         **reading_metrics(rows),
         "method": label, "split": split, "data": str(root),
+        "predictions": None if predictions is None else str(predictions),
         "method_options": method_options or {},
         "oracle_pointers": oracle_pointers, "oracle_homography": oracle_homography,
         "matcher": None if matcher is None else matcher.parameters(),
