@@ -112,7 +112,8 @@ def read_split(root: str | Path, split: str = "test", method=None, *, oracle_poi
     `method` (an ImageMethod or PatchMethod) detects the pointers, unless `predictions` (a prediction
     file or its path) holds them or `oracle_pointers` hands the labelled tip and tail over; a prediction
     file that covers part of the split (its `image_ids`) is read on those images only. Homographies come
-    from keypoint matching unless `oracle_homography` takes the true ones. The two switches separate pointer errors from matching errors.
+    from keypoint matching unless `oracle_homography` takes the true ones. The two switches separate
+    pointer errors from matching errors.
     `interpolation` is "chord" (the paper's Eq. 2 in the image) or "arc" (by angle on circular scales,
     in the template frame). `meters`, where given, restricts the reading to those (image id, meter id).
     """
