@@ -49,3 +49,8 @@ def canonical_split(name: str) -> str:
     if split not in SPLITS:
         raise ValueError(f"unknown split {name!r}: expected one of {', '.join(SPLITS)} or {', '.join(SPLIT_ALIASES)}")
     return split
+
+
+def same_split(a: str, b: str) -> bool:
+    """Whether two split names (canonical, alias or any other text) name the same split."""
+    return SPLIT_ALIASES.get(a, a) == SPLIT_ALIASES.get(b, b)

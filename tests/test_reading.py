@@ -1,6 +1,7 @@
 """The reading pipeline of Sec. III-A: Eq. 2, ray/scale crossings, box assignment, homography recovery."""
 
 import json
+import logging
 import shutil
 from pathlib import Path
 
@@ -1040,6 +1041,20 @@ def test_a_prediction_file_is_read_like_the_method_that_made_it(dataset, tmp_pat
     pd.testing.assert_frame_equal(from_file, from_method)
     assert from_file.loc[from_file.image_id != 2, "error_pct"].abs().max() < 0.1
     assert list(from_file.loc[from_file.image_id == 2, "failure"]) == [NO_POINTER]
+
+
+def test_a_prediction_file_warns_only_when_made_for_another_split(dataset, tmp_path, caplog):
+    pred = _true_predictions(dataset, tmp_path / "pred.json")  # saved as test_pointer
+    with caplog.at_level(logging.WARNING, logger="benchmark.reading.evaluation"):
+        read_split(dataset, "test", predictions=pred, oracle_homography=True, progress=False, limit=1)
+    assert "were made for" not in caplog.text
+    doc = json.loads(pred.read_text())
+    doc["split"] = "val"
+    other = tmp_path / "val.json"
+    other.write_text(json.dumps(doc))
+    with caplog.at_level(logging.WARNING, logger="benchmark.reading.evaluation"):
+        read_split(dataset, "test", predictions=other, oracle_homography=True, progress=False, limit=1)
+    assert "were made for val_pointer but are read against test" in caplog.text
 
 
 def test_cli_reads_a_prediction_file_and_refuses_a_bad_one_or_two_sources(dataset, tmp_path, capsys):

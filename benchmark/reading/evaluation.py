@@ -24,6 +24,7 @@ from benchmark.reading.scale import beyond_error, reading_error
 from benchmark.reading.templates import TEMPLATES_DIR, Template, TemplateMeter, load_templates
 from benchmark.reading.truth import TrueMeter, TruePointer, load_truth
 from pointer10k.groundtruth import DatasetError, ImageRecord, first_images, load_split
+from pointer10k.protocol import canonical_split, same_split
 
 log = logging.getLogger(__name__)
 
@@ -124,7 +125,7 @@ def read_split(root: str | Path, split: str = "test", method=None, *, oracle_poi
     if isinstance(predictions, (str, Path)):
         predictions = load_predictions(predictions, image_ids={r.id for r in records})
     if predictions is not None:
-        if predictions.split not in (None, split):
+        if predictions.split is not None and not same_split(predictions.split, split):
             log.warning("the predictions were made for %s but are read against %s", predictions.split, split)
         records = predictions.covered(records)
     records = first_images(records, limit)
@@ -264,7 +265,6 @@ def run_reading(method: str | None = None, data: str | Path | None = None, split
     from benchmark.method import load_method
     from benchmark.runner import resolve_data, run_inputs
     from pointer10k import fileio
-    from pointer10k.protocol import canonical_split
 
     split = canonical_split(split)
     sources = [name for name, given in (("--method", bool(method)), ("--pred", predictions is not None),
