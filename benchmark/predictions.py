@@ -116,6 +116,16 @@ def save_predictions(path: str | Path, predictions: Iterable[Prediction], method
     return atomic_write_json(path, doc, force=force)
 
 
+def check_predictions(predictions: Sequence[Prediction], image_ids: Collection[int],
+                      name: str = "predictions") -> None:
+    """The checks of a prediction file on predictions made in memory (a method run, not a file): every
+    image among `image_ids`, tip, direction and score finite, the direction non-zero; PredictionError
+    naming each bad record otherwise, so that nothing invalid is scored by any path."""
+    problems = _semantic_problems([_record(p) for p in predictions], image_ids)
+    if problems:
+        raise PredictionError(_summary(name, problems))
+
+
 def _validate(doc: Any, name: str, image_ids: Collection[int] | None) -> tuple[str, list[Any]]:
     """The form ('wrapped' or 'bare') and the records of a valid document; PredictionError otherwise."""
     if isinstance(doc, list):

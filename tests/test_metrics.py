@@ -124,8 +124,20 @@ def test_no_predictions_and_unknown_images():
     metrics = evaluate(images, [])
     assert metrics["oks"]["AP"] == 0.0 and metrics["errors"]["tip_px_median"] is None
     assert metrics["errors"]["recall_oks50"] == 0.0
-    with pytest.raises(PredictionError, match=r"prediction #0 \(image_id 8\)"):
+    with pytest.raises(PredictionError, match=r"record #0 \(image_id 8\): field 'image_id'"):
         evaluate(images, [Prediction(8, (1.0, 1.0), (1.0, 0.0), 0.5)])
+
+
+@pytest.mark.parametrize("engine", ["joint", "cocoeval"])
+def test_predictions_made_in_memory_are_checked_like_a_file(engine):
+    """A zero direction would match every pointer at VDS 1, a NaN tip would match in pycocotools."""
+    images = two_meter_image()
+    right = images[0].meters[0].pointers[0]
+    good = Prediction(7, right.tip, right.direction, 0.9)
+    with pytest.raises(PredictionError, match=r"record #1 \(image_id 7\): field 'direction': zero vector"):
+        evaluate(images, [good, Prediction(7, right.tip, (0.0, 0.0), 0.9)], engine=engine)
+    with pytest.raises(PredictionError, match=r"record #0 \(image_id 7\): field 'tip'.*not finite"):
+        evaluate(images, [Prediction(7, (float("nan"), 1.0), right.direction, 0.9)], engine=engine)
 
 
 def test_error_summary_of_known_offsets():

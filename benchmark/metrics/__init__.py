@@ -18,7 +18,7 @@ from pointer10k.fileio import atomic_write_json
 from pointer10k.groundtruth import ImageRecord
 from pointer10k.protocol import PROTOCOL_VERSION
 
-from ..predictions import Prediction, PredictionError
+from ..predictions import Prediction, check_predictions
 from .errors import ERROR_KEYS, error_summary
 from .joint import METRICS, joint_evaluate
 from .oks import (PointerEval, coco_ground_truth, coco_results, detection_boxes, load_results, scoring_order,
@@ -37,13 +37,10 @@ def evaluate(images: Sequence[ImageRecord], predictions: Sequence[Prediction], e
 
     `engine="joint"` (default) runs the three metrics in one vectorised pass; `"cocoeval"` runs three
     pycocotools COCOeval objects (plain OKS, `VDSeval`, `VectorEval`). Both give the same numbers.
+    Predictions are checked as a prediction file is (DESIGN §5): a bad one raises PredictionError.
     """
     images = sorted_images(images)
-    known = {im.id for im in images}
-    for k, p in enumerate(predictions):
-        if p.image_id not in known:
-            raise PredictionError(f"prediction #{k} (image_id {p.image_id}): field 'image_id': "
-                                  "not an image of the ground truth")
+    check_predictions(predictions, {im.id for im in images})
     _warn_directionless(images)
     boxes = detection_boxes(images, predictions)
 
