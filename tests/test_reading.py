@@ -13,7 +13,7 @@ import pytest
 from benchmark.method import ImageMethod, PointerEstimate
 from benchmark.reading import (
     DEGENERATE_HOMOGRAPHY, FEW_KEYPOINTS, NO_POINTER, NO_TEMPLATE, REFINEMENTS, STAGE_AFFINE, STAGE_ECC, STAGE_TRUE,
-    EccAligner, HomographyMatcher, HomographyResult, KeypointFit, Scale, assign_boxes, beyond_error,
+    STAGE_WEAK, EccAligner, HomographyMatcher, HomographyResult, KeypointFit, Scale, assign_boxes, beyond_error,
     box_agreement, eq2_value, fit_circle, load_templates, nearest_dial, plausible_homography, project_points,
     read_pointer, read_split, reading_error, reading_metrics, scale_crossing, default_reading_dir,
 )
@@ -115,6 +115,28 @@ def test_pointer_on_several_dials_is_read_on_the_nearest():
     assert nearest_dial([upper, lower], (80.0, 30.0)) == 0
     with pytest.raises(ValueError):
         nearest_dial([], (0.0, 0.0))
+
+
+def test_a_pointer_read_on_another_dial_is_a_wrong_dial_failure_whether_it_crosses_it_or_not():
+    from benchmark.reading import WRONG_DIAL, Candidate, TemplateMeter, TrueMeter, TruePointer
+    from benchmark.reading.evaluation import _row
+
+    upper = _arc_scale([0, 1, 2, 3], centre=(100.0, 60.0), radius=40.0)
+    lower = _arc_scale([0, 10, 20, 30], centre=(100.0, 200.0), radius=40.0)
+    t_meter = TemplateMeter(bbox=(0.0, 0.0, 200.0, 260.0), dials=(upper, lower))
+    truth = TruePointer(pointer_id=1, dial=0, value=1.5, tip=(100.0, 25.0), tail=(100.0, 60.0))
+    meter = TrueMeter(image_id=1, meter_id=1, bbox=t_meter.bbox, template="t", homography=np.eye(3),
+                      pointers=(truth,))
+    oracle = HomographyResult(np.eye(3), stage=STAGE_TRUE)
+    on_lower = lower.points[2]  # crosses the lower scale at 20
+    crossing = Candidate(tuple(on_lower), tuple(on_lower - np.array([100.0, 200.0])), (100.0, 200.0))
+    missing = Candidate((100.0, 230.0), (0.0, 1.0), (100.0, 200.0))  # into the lower dial's gap
+    for candidate in (crossing, missing):
+        row = _row(meter, truth, t_meter, oracle, candidate)
+        assert row["failure"] == WRONG_DIAL and row["predicted_dial"] == 1 and row["error_pct"] is None
+    assert _row(meter, truth, t_meter, oracle, crossing)["predicted_value"] == pytest.approx(20.0)
+    right = Candidate(tuple(upper.points[1]), tuple(upper.points[1] - np.array([100.0, 60.0])), (100.0, 60.0))
+    assert _row(meter, truth, t_meter, oracle, right)["error_pct"] == pytest.approx(-50.0 / 3)
 
 
 # --- Eq. 1 and box assignment ------------------------------------------------------------------------
@@ -353,7 +375,7 @@ def test_affine_fallback_fits_the_matches_and_must_fill_the_box():
 @pytest.mark.parametrize("fits, stage", [
     ({"sift": "weak", "orb": "sure"}, "orb"),           # a sure model of any detector comes first
     ({"sift": "weak+affine", "orb": "weak"}, "sift" + STAGE_AFFINE),  # then an affine model that fills the box
-    ({"sift": "none", "orb": "weak"}, "orb"),           # then the first weaker homography
+    ({"sift": "none", "orb": "weak"}, "orb" + STAGE_WEAK),  # then the first weaker homography, marked
     ({"sift": "none", "orb": "none"}, ""),              # else a failure (refine="none": no dense stage)
 ])
 def test_a_sure_homography_beats_the_affine_fallback_which_beats_a_weak_one(monkeypatch, fits, stage):
@@ -374,7 +396,7 @@ def test_a_sure_homography_beats_the_affine_fallback_which_beats_a_weak_one(monk
     assert result.ok or result.reason == DEGENERATE_HOMOGRAPHY
 
 
-@pytest.mark.parametrize("refine, stage", [("ecc", STAGE_ECC), ("none", "sift")])
+@pytest.mark.parametrize("refine, stage", [("ecc", STAGE_ECC), ("none", "sift" + STAGE_WEAK)])
 def test_a_weak_homography_gives_way_to_the_dense_stage_where_it_passes(monkeypatch, refine, stage):
     template, t_box = _dial_template(), (20.0, 20.0, 360.0, 360.0)
     image, truth, box = _small_blurred_view(0.22, seed=3, blur=2.5)

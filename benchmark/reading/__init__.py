@@ -23,7 +23,7 @@ importable from this package.
 
 from benchmark.reading.coordinates import Box, Point
 from benchmark.reading.failures import (DEGENERATE_HOMOGRAPHY, FAILURES, FEW_KEYPOINTS, FEW_MATCHES, NO_HOMOGRAPHY,
-                                        NO_POINTER, NO_TEMPLATE, OUT_OF_RANGE)
+                                        NO_POINTER, NO_TEMPLATE, OUT_OF_RANGE, WRONG_DIAL)
 from benchmark.reading.scale import (CIRCLE_TOLERANCE, CLOSED_TOLERANCE, RAY_BACKOFF, Crossing, PointerReading, Scale,
                                      arc_value, beyond_error, eq2_value, first_crossing, fit_circle, nearest_dial,
                                      pointer_ray, project_points, read_pointer, reading_error, scale_crossing)
@@ -31,7 +31,7 @@ from benchmark.reading.assignment import assign_boxes, box_centres
 from benchmark.reading.plausibility import box_agreement, plausible_homography
 from benchmark.reading.ecc import MOTIONS, EccAligner
 from benchmark.reading.homography import (DETECTORS, REFINEMENTS, ROBUST_ESTIMATORS, STAGE_AFFINE, STAGE_ECC,
-                                          STAGE_POLISHED, STAGE_TRUE, HomographyMatcher, HomographyResult,
+                                          STAGE_POLISHED, STAGE_TRUE, STAGE_WEAK, HomographyMatcher, HomographyResult,
                                           KeypointFit)
 from benchmark.reading.templates import (DIAL_ATTRIBUTE, POINT_BOX_TOLERANCE, TEMPLATES_DIR, TYPE_ATTRIBUTE,
                                          VALUE_ATTRIBUTE, Template, TemplateMeter, load_templates)
@@ -43,7 +43,7 @@ from benchmark.reading.evaluation import (COLUMNS, READING_THRESHOLDS, default_r
 
 __all__ = [
     "Point", "Box",
-    "OUT_OF_RANGE", "NO_POINTER", "NO_TEMPLATE", "FEW_KEYPOINTS", "FEW_MATCHES", "NO_HOMOGRAPHY",
+    "OUT_OF_RANGE", "WRONG_DIAL", "NO_POINTER", "NO_TEMPLATE", "FEW_KEYPOINTS", "FEW_MATCHES", "NO_HOMOGRAPHY",
     "DEGENERATE_HOMOGRAPHY", "FAILURES",
     "RAY_BACKOFF", "CLOSED_TOLERANCE", "CIRCLE_TOLERANCE", "first_crossing", "Scale", "project_points", "Crossing",
     "eq2_value", "pointer_ray", "scale_crossing", "reading_error", "beyond_error", "PointerReading", "fit_circle",
@@ -51,7 +51,8 @@ __all__ = [
     "box_centres", "assign_boxes",
     "box_agreement", "plausible_homography",
     "MOTIONS", "EccAligner",
-    "STAGE_TRUE", "STAGE_ECC", "STAGE_POLISHED", "STAGE_AFFINE", "HomographyResult", "DETECTORS", "ROBUST_ESTIMATORS",
+    "STAGE_TRUE", "STAGE_ECC", "STAGE_POLISHED", "STAGE_AFFINE", "STAGE_WEAK",
+    "HomographyResult", "DETECTORS", "ROBUST_ESTIMATORS",
     "REFINEMENTS", "KeypointFit", "HomographyMatcher",
     "TEMPLATES_DIR", "VALUE_ATTRIBUTE", "DIAL_ATTRIBUTE", "TYPE_ATTRIBUTE", "POINT_BOX_TOLERANCE", "TemplateMeter",
     "Template", "load_templates",

@@ -17,7 +17,7 @@ from scipy.optimize import linear_sum_assignment
 from tqdm import tqdm
 
 from benchmark.predictions import Prediction, PredictionFile, load_predictions
-from benchmark.reading.failures import NO_POINTER, NO_TEMPLATE, OUT_OF_RANGE
+from benchmark.reading.failures import NO_POINTER, NO_TEMPLATE, OUT_OF_RANGE, WRONG_DIAL
 from benchmark.reading.homography import STAGE_TRUE, HomographyMatcher, HomographyResult
 from benchmark.reading.pipeline import INTERPOLATIONS, Candidate, match_meters, read_candidate, template_meters_of
 from benchmark.reading.scale import beyond_error, reading_error
@@ -90,14 +90,16 @@ def _row(meter: TrueMeter, truth: TruePointer, t_meter: TemplateMeter | None, ho
         return row
     reading = read_candidate(t_meter, homography.homography, candidate, interpolation)
     row["predicted_dial"] = reading.dial
-    if reading.value is None:
-        row["beyond"] = reading.beyond
-        if reading.dial == truth.dial and not true_scale.closed:
-            row["error_pct"] = beyond_error(true_scale, reading.beyond, truth.value)
-        else:
-            row["failure"] = OUT_OF_RANGE
+    row["predicted_value"], row["beyond"] = reading.value, reading.beyond
+    if reading.dial != truth.dial:  # another dial's value or miss says nothing of this one's reading
+        row["failure"] = WRONG_DIAL
         return row
-    row["predicted_value"] = reading.value
+    if reading.value is None:
+        if true_scale.closed:
+            row["failure"] = OUT_OF_RANGE
+        else:
+            row["error_pct"] = beyond_error(true_scale, reading.beyond, truth.value)
+        return row
     row["error_pct"] = reading_error(true_scale, reading.value, truth.value)
     return row
 

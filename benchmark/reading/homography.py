@@ -25,14 +25,16 @@ STAGE_TRUE = "oracle"  # the true homography (--oracle-homography)
 STAGE_ECC = "ecc"      # dense intensity alignment (EccAligner), where keypoints failed
 STAGE_POLISHED = "+ecc"  # suffix: a keypoint homography polished by ECC
 STAGE_AFFINE = "-affine"  # suffix: an affine model fitted to a detector's matches (no homography was sure)
+STAGE_WEAK = "-weak"  # suffix: a homography that fills the box less well than a sure one (no better model)
 
 
 @dataclass(frozen=True)
 class HomographyResult:
     """A template → image homography in full-image coordinates, or the reason there is none.
 
-    `stage` says what produced it: a keypoint detector ("sift", "orb"), "ecc", a keypoint detector
-    polished by ECC ("sift+ecc"), or "oracle" (the true one); empty on a failure. `correlation` is the
+    `stage` says what produced it: a keypoint detector ("sift", "orb"; "sift-affine" for its affine
+    model, "sift-weak" for a model short of sure), "ecc", a keypoint detector polished by ECC
+    ("sift+ecc"), or "oracle" (the true one); empty on a failure. `correlation` is the
     final ECC coefficient where ECC ran to the accepted homography.
     """
 
@@ -225,7 +227,7 @@ class HomographyMatcher:
             set_aside += fit.rejected
             if fit.affine is not None:
                 affines.append(replace(fit.affine, stage=name + STAGE_AFFINE))
-            weaks += [replace(weak, stage=name) for weak in fit.weak]
+            weaks += [replace(weak, stage=name + STAGE_WEAK) for weak in fit.weak]
         # No detector was sure: an affine model that fills the box, else the first weaker homography,
         # which the dense stage (started from it and from the box) replaces where it passes its checks.
         if affines:
