@@ -486,6 +486,18 @@ def test_via2_template_groups_scale_points_by_box_and_dial(tmp_path):
     assert outer.dials[0].span == 2.0
 
 
+def test_template_skips_a_pointer_labelled_as_tip_and_tail_points_but_not_a_point_that_is_both(tmp_path):
+    def keypoint(x, y, role, value=""):
+        return {"shape_attributes": {"name": "point", "cx": x, "cy": y},
+                "region_attributes": {"value": value, "keypoint": role, "pointer": "1"}}
+
+    scale = [_rect(0, 0, 200, 100), _point(20, 60, 0), _point(40, 40, 4)]
+    (template,) = load_templates(_via2(tmp_path, scale + [keypoint(30, 45, "tip"), keypoint(60, 80, "Tail")])).values()
+    assert len(template.meters[0].dials[0].values) == 2
+    with pytest.raises(DatasetError, match=r"region #3 \(point\): .*keypoint' = tip is a pointer's tip.*'value'"):
+        load_templates(_via2(tmp_path, scale + [keypoint(30, 45, "tip", value="2")]))
+
+
 def _via3_project():
     return {"project": {"data_format_version": "3.1.1"}, "config": {},
             "attribute": {"1": {"aname": "value", "anchor_id": "FILE1_Z0_XY1"}},

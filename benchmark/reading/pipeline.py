@@ -83,6 +83,8 @@ def read_meters(image: np.ndarray, boxes: Sequence[Box], template: Template,
     """
     matcher = HomographyMatcher() if matcher is None else matcher
     out = []
+    if len(candidates) != len(boxes):
+        raise ValueError(f"{len(boxes)} meter boxes but candidates for {len(candidates)}: give one list per box")
     for (t_meter, homography), found in zip(match_meters(image, boxes, template, matcher), candidates):
         readings = [read_candidate(t_meter, homography.homography, c, interpolation) for c in found] \
             if homography.ok else []

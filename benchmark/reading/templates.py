@@ -17,6 +17,7 @@ from benchmark.reading.coordinates import Box, Point
 from benchmark.reading.fields import _number, _text, _typed
 from benchmark.reading.scale import Scale
 from pointer10k.groundtruth import DatasetError, read_json
+from pointer10k.via import KEYPOINT_ATTRIBUTE, KEYPOINT_ROLES
 
 
 TEMPLATES_DIR = "templates"
@@ -58,7 +59,7 @@ def load_templates(source: str | Path) -> dict[str, Template]:
     """Templates by name from a VIA project (or a folder of them) labelled with the convention below.
 
     Per image: `rect` regions are meters; `point` regions carrying a numeric `value` region attribute
-    are scale points, each belonging to the smallest box that contains it (else the box it lies just
+    are scale points (a point whose `keypoint` attribute says tip or tail is a pointer, and skipped), each belonging to the smallest box that contains it (else the box it lies just
     outside of, within POINT_BOX_TOLERANCE of the box size) and grouped into dials by
     an optional `dial` region attribute; the file attribute `meter_type` names the template (else the
     image's file stem). Image paths are relative to the project file's folder, and the image must exist.
@@ -204,6 +205,8 @@ def _template(path: Path, image: str, file_attributes: Mapping, regions: list) -
                 raise DatasetError(f"{ctx}: meter box has zero or negative size ({w} x {h})")
             boxes.append((x, y, w, h))
         elif shape == "point":
+            if _is_pointer_keypoint(attributes, ctx):
+                continue  # a pointer labelled as tip/tail points (DESIGN §3) in the template's image
             if len(coords) != 2:
                 raise DatasetError(f"{ctx}: a scale point needs cx, cy")
             if VALUE_ATTRIBUTE not in attributes:
@@ -242,6 +245,19 @@ def _template(path: Path, image: str, file_attributes: Mapping, regions: list) -
     if not image_path.is_file():
         raise DatasetError(f"{ctx}: template image {image_path} not found")
     return Template(name=name, image_path=image_path, meters=tuple(meters))
+
+
+def _is_pointer_keypoint(attributes: Mapping, ctx: str) -> bool:
+    """Whether a point region is a pointer's tip or tail (region attribute `keypoint`) and carries no scale
+    value; a point that claims both is a DatasetError, since it cannot be both."""
+    role = _label(attributes.get(KEYPOINT_ATTRIBUTE, ""), ctx, KEYPOINT_ATTRIBUTE).lower()
+    if role not in KEYPOINT_ROLES:
+        return False
+    value = attributes.get(VALUE_ATTRIBUTE)
+    if value is not None and str(value).strip():
+        raise DatasetError(f"{ctx}: a point region with region attribute '{KEYPOINT_ATTRIBUTE}' = {role} "
+                           f"is a pointer's {role}, not a scale point: it cannot also have '{VALUE_ATTRIBUTE}'")
+    return True
 
 
 def _distinct_values(labelled: Sequence[tuple[str, Point, float]], ctx: str) -> None:
