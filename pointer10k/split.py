@@ -117,6 +117,11 @@ def split(records: Sequence[ImageRecord], seed: int = 0, hard_fraction: float = 
     out = {name: sorted((replace(r, hard=r.meter_type in hard) for r in rs), key=lambda r: r.id)
            for name, rs in out.items()}
     result = SplitResult(splits=out, hard_types=tuple(sorted(chosen)), seed=seed, hard_fraction=hard_fraction)
+    empty = [name for name in SPLITS if not out[name]]
+    if empty:
+        log.warning("%s %s empty: the split goes by meter type and %d type(s) cannot fill all three (label more "
+                    "types, or pass --hard-fraction 0 to hold none out)", " and ".join(empty),
+                    "is" if len(empty) == 1 else "are", len(groups))
     if n_hard and abs(result.hard_share - hard_fraction) > tolerance:
         log.warning("hard share of the test split is %.1f%%, outside %.0f ± %.0f%%: the meter-type groups are "
                     "too coarse for this dataset", 100 * result.hard_share, 100 * hard_fraction, 100 * tolerance)

@@ -100,6 +100,14 @@ def test_tiny_dataset_keeps_every_split_non_empty():
     assert [r.meter_type for r in result.splits[TEST]] == ["c"]
 
 
+def test_too_few_types_for_three_splits_say_which_split_is_empty(caplog):
+    records = [ImageRecord(id=i, file_name=f"{i}.jpg", width=10, height=10, meters=(), meter_type=t, hard=False)
+               for i, t in enumerate("aabb", start=1)]
+    result = splitting.split(records, seed=0)
+    empty = [s for s in SPLITS if not result.splits[s]]
+    assert empty and f"{empty[0]} " in caplog.text and "2 type(s) cannot fill all three" in caplog.text
+
+
 def _typed(sizes: dict[str, tuple[int, bool]]) -> list[ImageRecord]:
     """`count` images of each named type, flagged hard or not."""
     kinds = [(t, hard) for t, (count, hard) in sizes.items() for _ in range(count)]
