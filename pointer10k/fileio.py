@@ -172,8 +172,8 @@ def atomic_write_json(path: str | Path, obj: Any, force: bool = False, indent: i
 def atomic_output_dir(path: str | Path, force: bool = False, inputs: Iterable[str | Path] = ()) -> Iterator[Path]:
     """Yield a temporary sibling folder to fill; on success it replaces `path`, on any failure it vanishes.
 
-    A non-empty existing `path` is refused unless `force`; with `force` it is replaced only once the
-    new content is complete. A `path` that is one of `inputs` or holds one is refused even with `force`.
+    A non-empty existing `path` is refused unless `force`, at the start and again at the end (another
+    process may have written it meanwhile); with `force` it is replaced only once the new content is complete. A `path` that is one of `inputs` or holds one is refused even with `force`.
     """
     check_output_path(path, force, inputs)
     path = Path(path).absolute()
@@ -182,6 +182,8 @@ def atomic_output_dir(path: str | Path, force: bool = False, inputs: Iterable[st
     try:
         os.chmod(tmp, 0o777 & ~current_umask())  # mkdtemp makes 0700; give what mkdir() would
         yield tmp
+        if not force and (path.is_symlink() or (path.exists() and not (path.is_dir() and not any(path.iterdir())))):
+            raise OutputRaceError(f"{path}: written meanwhile by another process (use --force to replace it)")
         old = None
         if path.exists() or path.is_symlink():
             old = path.parent / f".{path.name}.{tmp.name.rsplit('.', 2)[-2]}.old"

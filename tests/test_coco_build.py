@@ -188,6 +188,20 @@ def test_atomic_outputs_get_the_permissions_open_and_mkdir_would_give(tmp_path):
     assert (tmp_path / "out").stat().st_mode & 0o777 == 0o755
 
 
+def test_an_output_folder_written_meanwhile_by_another_process_is_kept_without_force(tmp_path):
+    out = tmp_path / "out"
+    with pytest.raises(fileio.OutputRaceError, match="written meanwhile"):
+        with fileio.atomic_output_dir(out) as tmp:
+            (tmp / "mine.txt").write_text("new")
+            out.mkdir()
+            (out / "theirs.txt").write_text("other")
+    assert [p.name for p in out.iterdir()] == ["theirs.txt"]
+    assert [p.name for p in tmp_path.iterdir()] == ["out"]  # the temporary folder is gone
+    with fileio.atomic_output_dir(out, force=True) as tmp:
+        (tmp / "mine.txt").write_text("new")
+    assert [p.name for p in out.iterdir()] == ["mine.txt"]
+
+
 def test_force_never_replaces_the_current_folder_or_one_above_it(tmp_path, monkeypatch):
     here = tmp_path / "work" / "here"
     here.mkdir(parents=True)
