@@ -57,6 +57,7 @@ def _size(e: dict[str, Any]) -> float | None:
     return (e.get("timing") or {}).get("model_size_mb")
 
 
+SUBMITTED_TEXT = ("name", "method")  # columns whose text comes from a submission
 COLUMNS = (
     Column("rank", "#", "#", lambda e: None, 0, "rank by AP^vec, then AP^kp"),
     Column("name", "Entry", "Entry", lambda e: e["name"]),
@@ -136,6 +137,14 @@ def _md_text(text: str) -> str:
     return re.sub(r"([\\`*_\[\]|#])", r"\\\1", text)
 
 
+def _md_code(text: str) -> str:
+    """Submitted text as a code span for a table cell: nothing in it becomes Markdown, HTML or a link
+    (GitHub links bare urls and `www.` names in plain text, whatever is escaped around them)."""
+    text = " ".join(str(text).split()).replace("|", "\\|")
+    fence = "`" * (1 + max((len(run) for run in re.findall(r"`+", text)), default=0))
+    return f"{fence} {text} {fence}"
+
+
 def render_markdown(entries: Sequence[dict[str, Any]]) -> str:
     """The leaderboard README: one ranked table per dataset and split."""
     lines = [f"<!-- {GENERATED_MARKER} -->", "", "# Leaderboard", "",
@@ -162,7 +171,8 @@ def _markdown_table(board: Board) -> list[str]:
     for entry, (_, row) in zip(board.entries, table.iterrows()):
         cells = []
         for c in COLUMNS:
-            text = _md_text(format_value(row[c.key], c.digits))
+            value = format_value(row[c.key], c.digits)
+            text = _md_code(value) if c.key in SUBMITTED_TEXT else _md_text(value)
             if c.key == "name" and entry.get("url"):
                 text = f"[{text}]({entry['url']})"
             cells.append(text)

@@ -115,12 +115,14 @@ def test_boards_group_by_dataset_and_split_and_rank_by_ap_vec_then_ap_kp():
 
 
 def test_markdown_has_one_ranked_table_per_board_with_escaped_names():
-    entries = [_entry("plain", 0.4, 0.5), _entry("pipe | *star* <b>", 0.7, 0.5, url="https://example.org/x")]
+    entries = [_entry("plain ``x``", 0.4, 0.5), _entry("pipe | *star* <b>", 0.7, 0.5, url="https://example.org/x"),
+               _entry("see www.evil.example ~~s~~", 0.1, 0.5)]
     text = render_markdown(entries)
     assert text.count("| # | Entry | Method | AP^vec | AP^kp | AP^vd |") == 1
-    rows = [line for line in text.splitlines() if line.startswith("| 1 ") or line.startswith("| 2 ")]
-    assert rows[0].startswith("| 1 | [pipe \\| \\*star\\* &lt;b&gt;](https://example.org/x) | m | 0.700 | 0.500 |")
-    assert rows[1].startswith("| 2 | plain | m | 0.400 | 0.500 |")
+    rows = [line for line in text.splitlines() if line[:4] in ("| 1 ", "| 2 ", "| 3 ")]
+    assert rows[0].startswith("| 1 | [` pipe \\| *star* <b> `](https://example.org/x) | ` m ` | 0.700 | 0.500 |")
+    assert rows[1].startswith("| 2 | ``` plain ``x`` ``` | ` m ` | 0.400 | 0.500 |")
+    assert rows[2].startswith("| 3 | ` see www.evil.example ~~s~~ ` |")  # a code span: no link, no strikethrough
     assert all(row.count(" | ") == rows[0].count(" | ") for row in rows)  # no cell broke the table
 
 
@@ -152,7 +154,7 @@ def test_build_writes_both_outputs_and_refuses_foreign_files(tmp_path):
     _write_entries(entries, [_entry("C", 0.9, 0.5)])
     assert lb_build.stale_outputs(entries, readme, site) == [readme, site]
     assert lb_build.main(["--entries", str(entries), "--readme", str(readme), "--site", str(site)]) == 0
-    assert "| 1 | C |" in readme.read_text()
+    assert "| 1 | ` C ` |" in readme.read_text()
     site.write_bytes(b"\xa0\xff binary")
     assert lb_build.main(["--entries", str(entries), "--readme", str(readme), "--site", str(site), "--check"]) == 1
 
@@ -268,8 +270,8 @@ def test_submit_scores_writes_an_entry_and_build_ranks_it(tiny, tmp_path, capsys
     readme, site = tmp_path / "README.md", tmp_path / "index.html"
     lb_build.build(entries, readme, site)
     text = readme.read_text()
-    assert text.index("| 1 | [Oracle One](https://example.org/o) | oracle | 1.000 | 1.000 | 1.000 |") \
-        < text.index("| 2 | Shifted | oracle |")
+    assert text.index("| 1 | [` Oracle One `](https://example.org/o) | ` oracle ` | 1.000 | 1.000 | 1.000 |") \
+        < text.index("| 2 | ` Shifted ` | ` oracle ` |")
     assert "## tiny-synth · test\\_pointer" in text and meta["content_hash"] in text
     page = site.read_text()
     assert page.count('<tr data-slug="') == 2 and page.count("data:image/png;base64,") == 1
