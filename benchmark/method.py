@@ -123,4 +123,7 @@ def load_method(spec: str, method_options: dict[str, Any] | None = None, **optio
         takes = ", ".join(k for k, p in params.items() if p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD))
         raise ValueError(f"method {spec!r} takes no option {', '.join(map(repr, unknown))} (it takes: {takes})")
     kwargs.update(method_options or {})
-    return cls(**kwargs)
+    try:
+        return cls(**kwargs)
+    except TypeError as e:  # an option of a type the constructor cannot take (a list where it wants a name …)
+        raise ValueError(f"method {spec!r}: its options were refused: {e}") from None

@@ -83,6 +83,13 @@ def test_method_options_reach_the_constructor_and_the_timing_record(tiny, tmp_pa
     assert run_cli.main(["--method", "hough", "--data", str(tiny), "--out", str(tmp_path / "h"),
                      "--method-option", "input_size", "--quiet"]) == 2
     assert "expected KEY=VALUE" in capsys.readouterr().err
+    for method, option, message in (("vdn", "tta=[1]", "tta must be one of"),
+                                    ("hough", "debug_limit=abc", "debug_limit must be a non-negative integer"),
+                                    ("hough", 'params={"x": 1}', "params: HoughParams")):
+        extra = ["--checkpoint", str(checkpoint)] if method == "vdn" else []
+        assert run_cli.main(["--method", method, "--data", str(tiny), *extra, "--out", str(tmp_path / "t"),
+                             "--method-option", option, "--quiet"]) == 2
+        assert message in capsys.readouterr().err and not (tmp_path / "t").exists()
     for option in ("batch_size=4", "checkpoint=x.pt", "device=cpu"):
         assert run_cli.main(["--method", "vdn", "--data", str(tiny), "--checkpoint", str(checkpoint),
                              "--out", str(tmp_path / "b"), "--method-option", option, "--quiet"]) == 2

@@ -29,7 +29,18 @@ class HoughMethod(PatchMethod):
         if not isinstance(input_size, int) or input_size < 32:
             raise ValueError(f"input_size must be an integer of at least 32 pixels, got {input_size!r}")
         self.input_size = input_size
+        if isinstance(params, dict):  # from --method-option params={...}
+            try:
+                params = HoughParams(**params)
+            except TypeError as e:
+                raise ValueError(f"params: {e}") from None
+        if params is not None and not isinstance(params, HoughParams):
+            raise ValueError(f"params must be HoughParams or a JSON object of its fields, got {params!r}")
         self.params = params if params is not None else HoughParams()
+        if debug_dir is not None and not isinstance(debug_dir, str):
+            raise ValueError(f"debug_dir must be a folder name, got {debug_dir!r}")
+        if isinstance(debug_limit, bool) or not isinstance(debug_limit, int) or debug_limit < 0:
+            raise ValueError(f"debug_limit must be a non-negative integer, got {debug_limit!r}")
         self.debug = DebugWriter(debug_dir, debug_limit) if debug_dir is not None else None
 
     def predict_patches(self, patches: np.ndarray) -> list[list[PointerEstimate]]:

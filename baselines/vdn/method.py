@@ -85,13 +85,13 @@ class VDNMethod(PatchMethod):
 
     def _setup(self, model, config, meta, device, batch_size, precision, threshold, min_distance, tta,
                direction, residual_threshold, score) -> None:
-        if precision not in PRECISIONS:
+        if not isinstance(precision, str) or precision not in PRECISIONS:
             raise ValueError(f"precision must be one of {', '.join(PRECISIONS)}, not {precision!r}")
-        if tta not in VIEW_SETS:
+        if not isinstance(tta, str) or tta not in VIEW_SETS:
             raise ValueError(f"tta must be one of {', '.join(VIEW_SETS)}, not {tta!r}")
-        if direction not in DIRECTION_READOUTS:
+        if not isinstance(direction, str) or direction not in DIRECTION_READOUTS:
             raise ValueError(f"direction must be one of {', '.join(DIRECTION_READOUTS)}, not {direction!r}")
-        if score not in SCORE_RULES:
+        if not isinstance(score, str) or score not in SCORE_RULES:
             raise ValueError(f"score must be one of {', '.join(SCORE_RULES)}, not {score!r}")
         if isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1:
             raise ValueError(f"batch_size must be a positive integer, not {batch_size!r}")
