@@ -1,7 +1,7 @@
 """`python -m benchmark.score`: score a prediction file against a split, print Table I, write metrics.json.
 
 Exit status 0 on success, 2 on invalid input (the message names the file, record, field and image
-id), 1 when the output exists and --force was not given.
+id) and when the output exists and --force was not given.
 """
 
 from __future__ import annotations
@@ -65,8 +65,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             log.info("%s covers %d of the %d images (its image_ids, e.g. a --limit run): scored on those",
                      args.pred, len(predictions.image_ids), len(images))
             images = predictions.covered(images)
-        # Every file of the dataset is an input when scoring against it (not only this split's).
-        inputs = [args.pred, gt_path] if args.gt is not None else [args.pred, Path(gt_path).parent.parent]
+        # Every file of the dataset is an input when scoring against it (not only this split's), also when
+        # --gt names one of its annotation files (DESIGN §2: ROOT/annotations/ann_*.json).
+        in_dataset = args.gt is None or Path(gt_path).absolute().parent.name == "annotations"
+        inputs = [args.pred, Path(gt_path).absolute().parent.parent if in_dataset else gt_path]
         if args.out is not None:
             check_output_path(args.out, args.force, inputs=inputs)  # before the scoring
             if Path(args.out).is_dir():

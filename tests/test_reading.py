@@ -946,6 +946,9 @@ def test_default_reading_folders_keep_runs_with_other_settings_apart():
         Path("results/reading-oracle-test-sift")
     assert default_reading_dir("vdn", "val", False, "arc", refine="none") == Path("results/reading-vdn-val-refine-none-arc")
     assert default_reading_dir("vdn", "test", True, "chord", detector="orb") == Path("results/reading-vdn-test-oracle-h")
+    # A label from a prediction file's `method` is data: it names no folder outside results/.
+    assert default_reading_dir("pred-../../tmp/x y", "test", True, "chord") == \
+        Path("results/reading-pred-------tmp-x-y-test-oracle-h")
 
 
 def _pointer0(meter):

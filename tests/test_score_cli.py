@@ -80,6 +80,11 @@ def test_out_may_be_neither_a_folder_nor_a_file_of_the_dataset(tmp_path, capsys)
     assert main([*args, "--out", str(other), "--force"]) == 2
     assert "lies inside the input folder" in capsys.readouterr().err
     assert other.read_bytes() == ann.read_bytes() and folder.is_dir()
+    gt = ["--pred", str(pred), "--gt", str(ann)]  # --gt on a dataset's annotation file guards the dataset too
+    assert main([*gt, "--out", str(tmp_path / "data" / "annotations" / "metrics.json")]) == 2
+    assert "lies inside the input folder" in capsys.readouterr().err
+    assert sorted(p.name for p in ann.parent.iterdir()) == ["ann_test_pointer.json", "ann_train_pointer.json"]
+    assert main([*gt, "--out", str(tmp_path / "metrics.json")]) == 0
 
 
 def test_gt_file_markdown_and_output_protection(tmp_path, capsys):

@@ -1,5 +1,7 @@
 """VDNMethod (the patch interface around a trained VDN) and the fp16 export of the shipped checkpoint."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import torch
@@ -331,3 +333,21 @@ def test_averaging_refuses_checkpoints_of_other_configs_by_name(tmp_path):
     with pytest.raises(ValueError, match="wider.pt does not fit config vdn_tiny"):
         export_checkpoint([tmp_path / "wider.pt", tmp_path / "tiny.pt"], tmp_path / "out.pt")
     assert not (tmp_path / "out.pt").exists()
+
+
+class _Payload:
+    """An object a pickle would rebuild by calling `Path.touch`: what an untrusted checkpoint could run."""
+
+    def __init__(self, marker):
+        self.marker = marker
+
+    def __reduce__(self):
+        return (Path.touch, (self.marker,))
+
+
+def test_a_checkpoint_holding_code_is_refused_without_running_it_or_advising_to(tmp_path):
+    marker, evil = tmp_path / "ran", tmp_path / "evil.pt"
+    torch.save({"config": {}, "state_dict": {}, "meta": {}, "payload": _Payload(marker)}, evil)
+    with pytest.raises(ValueError, match="evil.pt: not a loadable VDN checkpoint: it holds objects") as info:
+        read_checkpoint(evil)
+    assert not marker.exists() and "weights_only=False" not in str(info.value)

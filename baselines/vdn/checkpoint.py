@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import io
+import pickle
 from pathlib import Path
 from typing import Any
 
@@ -39,7 +40,12 @@ def read_checkpoint(path: str | Path) -> dict[str, Any]:
     try:
         ckpt = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as e:  # corrupt file or disallowed (non-tensor) content
-        raise ValueError(f"{path}: not a loadable VDN checkpoint: {str(e) or type(e).__name__}") from None
+        if isinstance(e, pickle.UnpicklingError):  # torch's own message advises weights_only=False: not here
+            reason = ("it holds objects other than tensors and plain data, which are never loaded "
+                      "(checkpoints load with weights_only=True)")
+        else:
+            reason = str(e) or type(e).__name__
+        raise ValueError(f"{path}: not a loadable VDN checkpoint: {reason}") from None
     if not isinstance(ckpt, dict) or not {"config", "state_dict", "meta"} <= set(ckpt):
         raise ValueError(f"{path}: not a VDN checkpoint (expected a dict with config, state_dict, meta)")
     state = ckpt["state_dict"]

@@ -8,6 +8,7 @@ pointers come from a method run here, from a prediction file (DESIGN §5, read a
 from __future__ import annotations
 
 import logging
+import re
 from pathlib import Path
 from typing import Any, Collection, Mapping, Sequence
 
@@ -243,7 +244,7 @@ def default_reading_dir(label: str, split: str, oracle_homography: bool, interpo
                         detector: str = "sift+orb", refine: str = "ecc") -> Path:
     """`results/reading-<method>-<split>[-oracle-h][-<detector>][-refine-<refine>][-arc]`: every setting that
     changes the numbers names the folder, so that runs with other settings never overwrite each other."""
-    name = f"reading-{label.replace(':', '-').replace('.', '-')}-{split}"
+    name = f"reading-{re.sub(r'[^A-Za-z0-9_+-]', '-', label)}-{split}"  # a label from a prediction file is data
     if oracle_homography:
         name += "-oracle-h"
     else:
