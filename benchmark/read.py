@@ -47,7 +47,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--checkpoint", type=Path, help="model weights for methods that take them (vdn)")
     add_method_option_argument(parser)
     parser.add_argument("--device", help="cpu or cuda (methods that use torch)")
-    parser.add_argument("--batch-size", type=int, default=16, help="patches per method call (default 16)")
+    parser.add_argument("--batch-size", type=positive_int, default=16, help="patches per method call (default 16)")
     parser.add_argument("--limit", type=positive_int, help="only the first N images of the split")
     parser.add_argument("--out", type=Path,
                         help="output folder (default results/reading-<method>-<split>[-oracle-h][-<detector>]"

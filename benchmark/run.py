@@ -33,7 +33,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_method_option_argument(parser)
     parser.add_argument("--perturb", metavar="KIND=V", help="scale=0.5, mask_tip=5 or mask_tail=11 (DESIGN §7)")
     parser.add_argument("--limit", type=positive_int, help="only the first N images of the split")
-    parser.add_argument("--batch-size", type=int, default=DEFAULT_BATCH_SIZE,
+    parser.add_argument("--batch-size", type=positive_int, default=DEFAULT_BATCH_SIZE,
                         help=f"patches per method call (default {DEFAULT_BATCH_SIZE})")
     parser.add_argument("--device", help="cpu or cuda (methods that use torch)")
     parser.add_argument("--out", type=Path,

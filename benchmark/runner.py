@@ -20,7 +20,7 @@ import pandas as pd
 from tqdm import tqdm
 
 from pointer10k import fileio
-from pointer10k.groundtruth import ImageRecord, first_images, load_split, split_paths
+from pointer10k.groundtruth import DatasetError, ImageRecord, first_images, load_split, split_paths
 from pointer10k.protocol import SPLIT_ALIASES, canonical_split
 
 from .geometry import Perturbation
@@ -211,6 +211,8 @@ def run(method: str | ImageMethod | PatchMethod = "vdn", data: str | Path | None
     exported = load_export(split_paths(root, split)[0])
     if exported is not None and perturbation.kind != "none":
         raise ValueError(f"{root} is already a perturbed set ({exported.perturbation.label}); run it without --perturb")
+    if not records:
+        raise DatasetError(f"{root}: split {split} has no images: nothing to run or score")
     records = first_images(records, limit)
     model = method if isinstance(method, (ImageMethod, PatchMethod)) else load_method(
         method, method_options, checkpoint=checkpoint, device=device, batch_size=batch_size)

@@ -70,6 +70,18 @@ def test_vdn_end_to_end_with_a_tiny_checkpoint(tiny, tmp_path):
     assert timing["method_options"] == {}
 
 
+def test_a_split_without_images_is_refused_before_anything_is_written(tiny, tmp_path, capsys):
+    import shutil
+
+    empty = tmp_path / "empty"
+    shutil.copytree(tiny, empty)
+    ann = empty / "annotations" / "ann_test_pointer.json"
+    doc = json.loads(ann.read_text())
+    ann.write_text(json.dumps({**doc, "images": [], "annotations": [], "meters": []}))
+    assert run_cli.main(["--method", "hough", "--data", str(empty), "--out", str(tmp_path / "r"), "--quiet"]) == 2
+    assert "split test_pointer has no images" in capsys.readouterr().err and not (tmp_path / "r").exists()
+
+
 def test_method_options_reach_the_constructor_and_the_timing_record(tiny, tmp_path, capsys):
     checkpoint = _tiny_vdn_checkpoint(tmp_path)
     out = tmp_path / "vdn-md1"
