@@ -56,6 +56,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.submit and (args.limit or Perturbation.parse(args.perturb).kind != "none"):
             print("error: --submit needs a full, unperturbed run (no --limit, no --perturb)", file=sys.stderr)
             return 2
+        if args.submit:  # a bad or taken name is refused before the run, not after it
+            from leaderboard.submit import new_entry_path
+
+            new_entry_path(args.submit, *([args.entries] if args.entries else []))
         result = run(args.method, args.data, args.split, checkpoint=args.checkpoint, perturb=args.perturb,
                      limit=args.limit, batch_size=args.batch_size, device=args.device, out=args.out,
                      visualize=args.visualize, force=args.force, progress=not args.quiet,

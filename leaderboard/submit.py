@@ -35,6 +35,15 @@ CURVE_REQUIRED_COLUMNS = ("kind", "value", "AP_kp", "AP_vd", "n_pointers")
 TIMING_DROPPED = ("data",)  # the runner's local dataset path: the entry names the dataset by its hash instead
 
 
+def new_entry_path(name: str, entries_dir: str | Path = ENTRIES_DIR, replace: bool = False) -> Path:
+    """Where entry `name` goes; EntryError for a bad name, or one already taken unless `replace`.
+    Cheap, so that `benchmark.run --submit` can check it before the run."""
+    out = entry_path(slugify(name), entries_dir)
+    if out.exists() and not replace:
+        raise EntryError(f"{out}: an entry named {name!r} already exists; pass --replace to overwrite it")
+    return out
+
+
 def submit(predictions: str | Path | Any, name: str, data_root: str | Path | None = None,
            split: str = "test", *, url: str | None = None, notes: str | None = None,
            timing: str | Path | Mapping | None = None, curves: str | Path | pd.DataFrame | None = None,
@@ -48,10 +57,8 @@ def submit(predictions: str | Path | Any, name: str, data_root: str | Path | Non
     from benchmark.metrics import evaluate
     from benchmark.predictions import load_predictions
 
-    slug = slugify(name)
-    out = entry_path(slug, entries_dir)
-    if out.exists() and not replace:
-        raise EntryError(f"{out}: an entry named {name!r} already exists; pass --replace to overwrite it")
+    out = new_entry_path(name, entries_dir, replace)
+    slug = out.stem
     split = canonical_split(split)
     url, notes = _check_url(url), _check_notes(notes)
     timing_fields = read_timing(timing) if timing is not None else None

@@ -459,6 +459,11 @@ def test_benchmark_run_submit_shortcut(tiny, tmp_path, capsys):
     metrics = json.loads((out / "metrics.json").read_text())
     assert entry["metrics"] == metrics  # the entry is rescored from predictions.json, with the same result
     assert entry["timing"]["patches_per_s"] > 0 and entry["method"] == "radial-ray"
+    for name, message in (("Radial ray", "already exists"), ("a/b", "path separators")):  # refused before the run
+        again = tmp_path / f"run-{len(message)}"
+        assert benchmark_run.main(["--method", "examples.radial_ray:RadialRayMethod", "--data", str(tiny), "--out",
+                                   str(again), "--quiet", "--submit", name, "--entries", str(entries)]) == 2
+        assert message in capsys.readouterr().err and not again.exists()
 
 
 def test_build_refuses_a_missing_entries_folder_and_one_path_for_both_outputs(tmp_path):
