@@ -139,6 +139,19 @@ def test_a_pointer_read_on_another_dial_is_a_wrong_dial_failure_whether_it_cross
     assert _row(meter, truth, t_meter, oracle, right)["error_pct"] == pytest.approx(-50.0 / 3)
 
 
+def test_the_pointer_oracle_leaves_out_a_labelled_pointer_without_length(caplog):
+    from benchmark.reading import TrueMeter, TruePointer
+    from benchmark.reading.evaluation import _truth_candidates
+
+    good = TruePointer(pointer_id=1, dial=0, value=1.0, tip=(10.0, 5.0), tail=(10.0, 20.0))
+    flat = TruePointer(pointer_id=2, dial=0, value=1.0, tip=(12.0, 5.0), tail=(12.0, 5.0))
+    meter = TrueMeter(image_id=3, meter_id=4, bbox=(0.0, 0.0, 30.0, 30.0), template="t", homography=np.eye(3),
+                      pointers=(good, flat))
+    (found,) = _truth_candidates({(3, 4): meter})[(3, 4)]
+    assert found.tip == good.tip and found.direction == (0.0, -15.0)
+    assert "image 3, meter 4: labelled pointer 2 has its tail on its tip" in caplog.text
+
+
 # --- Eq. 1 and box assignment ------------------------------------------------------------------------
 
 def test_projected_scale_is_eq1_and_reading_is_invariant_to_the_homography():

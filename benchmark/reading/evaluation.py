@@ -164,9 +164,18 @@ def read_split(root: str | Path, split: str = "test", method=None, *, oracle_poi
 
 
 def _truth_candidates(truth: Mapping[tuple[int, int], TrueMeter]) -> dict[tuple[int, int], list[Candidate]]:
-    """The oracle: every labelled pointer as a candidate, tail included."""
-    return {key: [Candidate(p.tip, (p.tip[0] - p.tail[0], p.tip[1] - p.tail[1]), p.tail) for p in m.pointers]
-            for key, m in truth.items()}
+    """The oracle: every labelled pointer as a candidate, tail included; one whose tail is its tip has no
+    direction to read, so it is left out (a `no_pointer` row) with a warning instead of stopping the run."""
+    out: dict[tuple[int, int], list[Candidate]] = {}
+    for key, m in truth.items():
+        for p in m.pointers:
+            direction = (p.tip[0] - p.tail[0], p.tip[1] - p.tail[1])
+            if direction == (0.0, 0.0):
+                log.warning("image %d, meter %d: labelled pointer %d has its tail on its tip: not read",
+                            key[0], key[1], p.pointer_id)
+                continue
+            out.setdefault(key, []).append(Candidate(p.tip, direction, p.tail))
+    return out
 
 
 def _method_candidates(method, records: Sequence[ImageRecord], image_dir: Path, batch_size: int,
