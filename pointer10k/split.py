@@ -76,6 +76,11 @@ def split(records: Sequence[ImageRecord], seed: int = 0, hard_fraction: float = 
         candidates = _candidates(groups, types, hard_types)
         if candidates:
             chosen = _pick_hard(candidates, groups, hard_fraction * SPLIT_RATIOS[TEST] * n, rng)
+            flagged_left = sorted(t for t in set(candidates) - set(chosen) if any(r.hard for r in groups[t]))
+            if flagged_left:
+                log.info("types flagged hard but not held out (test's %.0f%% hard share is filled without them; "
+                         "name the ones to hold out with --hard-types): %s", 100 * hard_fraction,
+                         ", ".join(flagged_left))
         else:
             log.warning("no meter types to hold out: the test split has no hard images")
     hard = set(chosen)
