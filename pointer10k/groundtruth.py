@@ -137,6 +137,11 @@ def load_coco(source: str | Path | Mapping[str, Any]) -> list[ImageRecord]:
         if not isinstance(kp, list) or len(kp) != 9:
             raise DatasetError(f"{name}: {where}: field 'keypoints' must hold 9 numbers (tip, mid, tail)")
         tip_x, tip_y, tail_x, tail_y = (_number(kp[i], name, where, "keypoints") for i in (0, 1, 6, 7))
+        for label, i in (("tip", 2), ("tail", 8)):  # COCO's v = 0: not labelled, the coordinates mean nothing
+            if _number(kp[i], name, where, "keypoints") == 0:
+                raise DatasetError(f"{name}: {where}: field 'keypoints': the {label} has visibility 0 (not "
+                                   f"labelled); every pointer needs its tip and tail (DESIGN §2, the tail by the "
+                                   f"visible-end rule)")
         if _integer(ann.get("iscrowd", 0), name, where, "iscrowd") != 0:
             raise DatasetError(f"{name}: {where}: field 'iscrowd' is {ann['iscrowd']}: a crowd region is not a "
                                "pointer; every pointer is one annotation with iscrowd 0 (DESIGN §2)")
