@@ -72,7 +72,11 @@ class TrainOptions:
 
 
 def lr_factor(config: VDNConfig, epoch: int) -> float:
-    """×`lr_factor` at each milestone (fractions of the epochs): the paper's 140/190 of 200."""
+    """×`lr_factor` at each milestone (fractions of the epochs): the paper's 140/190 of 200.
+
+    A milestone is the 0-based epoch round(m × epochs) (Python's round, half to even), so with 10 or
+    fewer epochs the 95 % milestone falls at `epochs` itself and only the first drop happens.
+    """
     passed = sum(epoch >= round(m * config.epochs) for m in config.lr_milestones)
     return config.lr_factor ** passed
 

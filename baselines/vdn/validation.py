@@ -24,9 +24,10 @@ def predict_dataset(model: VDN, dataset: MeterPatches, config: VDNConfig, batch_
                     workers: int = 0, progress: bool = False) -> list[Prediction]:
     """Predictions in original image pixels for every meter patch of an un-augmented dataset.
 
-    The network runs as the runner runs it (an eval-mode `InferenceVDN`: fp32 heads), so validation
-    scores what `benchmark.run` will: under bf16 autocast the heads gave a bf16 heatmap, and v2 val
-    AP^kp fell from 0.916 to 0.865 for the same weights.
+    The network runs as the runner runs it (an eval-mode `InferenceVDN`: fp32 heads; under bf16
+    autocast the heads gave a bf16 heatmap, and v2 val AP^kp fell from 0.916 to 0.865 for the same
+    weights). The pixels differ for large meters: `MeterPatches` decodes a JPEG at a DCT reduction
+    where the patch side is over twice the input size, the runner at full size (docs/sections/vdn.md).
     """
     network = InferenceVDN(model, torch.bfloat16 if bf16 else torch.float32)
     loader = DataLoader(dataset, batch_size=batch_size, shuffle=False, num_workers=workers, worker_init_fn=worker_init)
