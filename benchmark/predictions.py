@@ -76,16 +76,18 @@ def _validator(form: str) -> jsonschema.Draft202012Validator:
     return jsonschema.Draft202012Validator({"$ref": f"#/$defs/{form}", "$defs": schema["$defs"]})
 
 
-def load_predictions(source: str | Path | Any, image_ids: Collection[int] | None = None) -> PredictionFile:
-    """Load and validate predictions from a path or an already-parsed JSON object.
+def load_predictions(source: str | Path | Any, image_ids: Collection[int] | None = None,
+                     name: str | None = None) -> PredictionFile:
+    """Load and validate predictions from a path or an already-parsed JSON object (`name`: what the
+    messages call it, e.g. the file it was parsed from).
 
     `image_ids`, when given, is the set of ground-truth image ids; a record naming another id is
     an error. Raises PredictionError naming the file, record index, field and image id.
     """
     if isinstance(source, (str, Path)):
-        name, doc = str(source), read_json(Path(source), PredictionError)
+        name, doc = name or str(source), read_json(Path(source), PredictionError)
     else:
-        name, doc = "<predictions>", source
+        name, doc = name or "<predictions>", source
 
     form, records = _validate(doc, name, image_ids)
     predictions = [_prediction(r) for r in records]

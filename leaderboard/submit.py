@@ -55,7 +55,7 @@ def submit(predictions: str | Path | Any, name: str, data_root: str | Path | Non
     PredictionError (a malformed prediction, named by record).
     """
     from benchmark.metrics import evaluate
-    from benchmark.predictions import load_predictions
+    from benchmark.predictions import PredictionError, load_predictions
 
     out = new_entry_path(name, entries_dir, replace)
     slug = out.stem
@@ -78,12 +78,16 @@ def submit(predictions: str | Path | Any, name: str, data_root: str | Path | Non
         images, _ = load_split(root, split)
     except DatasetError as e:
         raise EntryError(str(e)) from None
-    raw = None
-    if isinstance(predictions, (str, Path)):
+    raw, doc = None, predictions
+    if isinstance(predictions, (str, Path)):  # read once: the hash recorded is of the bytes scored
         if not Path(predictions).is_file():
             raise EntryError(f"{predictions}: prediction file not found")
         raw = Path(predictions).read_bytes()
-    loaded = load_predictions(predictions, image_ids={im.id for im in images})
+        try:
+            doc = json.loads(raw.decode("utf-8-sig"))
+        except (ValueError, RecursionError) as e:  # bad UTF-8 or JSON, a too-deep or too-long number
+            raise PredictionError(f"{predictions}: malformed JSON: {e}") from None
+    loaded = load_predictions(doc, image_ids={im.id for im in images}, name=str(predictions))
     method = str(loaded.method or "")
     max_method = ENTRY_SCHEMA["properties"]["method"]["maxLength"]
     if len(method) > max_method:
