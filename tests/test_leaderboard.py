@@ -305,6 +305,17 @@ def test_malformed_predictions_are_rejected_naming_the_record(tiny, tmp_path, ca
     assert not entries.exists() or not any(entries.iterdir())
 
 
+def test_a_prediction_file_that_is_not_json_is_named(tiny, tmp_path):
+    pred = tmp_path / "broken.json"
+    pred.write_bytes(b'{"predictions": [')
+    with pytest.raises(PredictionError, match="broken.json: malformed JSON"):
+        lb_submit.submit(pred, "Broken", tiny, entries_dir=tmp_path / "entries")
+    doc = _predictions()
+    with pytest.raises(PredictionError, match=r"^.*bad.json: 1 problem"):
+        bad = _write(tmp_path / "bad.json", {**doc, "predictions": [{**doc["predictions"][0], "image_id": 99}]})
+        lb_submit.submit(bad, "Bad", tiny, entries_dir=tmp_path / "entries")
+
+
 def test_nan_in_a_prediction_file_is_rejected(tiny, tmp_path):
     pred = tmp_path / "nan.json"
     pred.write_text(json.dumps(_predictions()).replace('"score": 0.9', '"score": NaN', 1), encoding="utf-8")
