@@ -69,6 +69,9 @@ class ImageRecord:
         return tuple(p for m in self.meters for p in m.pointers)
 
 
+_BOX_TOLERANCE = 0.01  # px: a meter's box written twice may differ by rounding, not more
+
+
 def split_paths(root: str | Path, split: str) -> tuple[Path, Path]:
     """(annotation file, image folder) of `split` under dataset `root`."""
     split = canonical_split(split)
@@ -157,7 +160,10 @@ def load_coco(source: str | Path | Mapping[str, Any]) -> list[ImageRecord]:
         if meter_image.setdefault(meter_id, image_id) != image_id:
             raise DatasetError(f"{name}: {where}: field 'meter_id' {meter_id} names a meter of image "
                                f"{meter_image[meter_id]}, not of its image {image_id}")
-        meter_boxes[image_id].setdefault(meter_id, box)
+        known = meter_boxes[image_id].setdefault(meter_id, box)
+        if max(abs(a - b) for a, b in zip(known, box)) > _BOX_TOLERANCE:
+            raise DatasetError(f"{name}: {where}: field 'bbox' {list(box)} differs from the box {list(known)} of its "
+                               f"meter {meter_id}; the pointers of a meter share its box (DESIGN §2)")
         if "category_id" in ann and _integer(ann["category_id"], name, where, "category_id") != CATEGORY_ID:
             raise DatasetError(f"{name}: {where}: field 'category_id' is {ann['category_id']}; pointers are "
                                f"category {CATEGORY_ID} (DESIGN §2)")

@@ -106,6 +106,8 @@ MALFORMED = {
     "keypoint text": (_set(["annotations", 0, "keypoints", 1], "x"), "field 'keypoints' must hold finite numbers"),
     "keypoint NaN": (_set(["annotations", 0, "keypoints", 6], float("nan")), "field 'keypoints'"),
     "keypoint beyond float": (_set(["annotations", 0, "keypoints", 7], 10 ** 400), "field 'keypoints'"),
+    "pointer box off its meter's": (_set(["annotations", 0, "bbox"], [0, 0, 40, 50]),
+                                    "annotation #0 .*field 'bbox' .* differs from the box"),
     "tail not labelled": (_set(["annotations", 0, "keypoints", 8], 0), "field 'keypoints': the tail has visibility 0"),
     "image id text": (_set(["annotations", 0, "image_id"], "one"), "field 'image_id' must be an integer"),
     "meter of no image": (_set(["meters", 0, "image_id"], 7), "meter #0 .*field 'image_id' 7 is not in 'images'"),
