@@ -464,6 +464,10 @@ def test_full_circle_scales_wrap_the_error():
     assert reading_error(closed, 0.1, 9.9) == pytest.approx(2.0)
     open_scale = _arc_scale(np.arange(11.0))
     assert not open_scale.closed and reading_error(open_scale, 9.9, 0.1) == pytest.approx(98.0)
+    # A pointer off the dial, pointing away from it: a miss, which on a circle has no end to name.
+    miss = read_pointer([closed], tip=(400.0, 400.0), direction=(1.0, 1.0))
+    assert miss.value is None and miss.beyond == ""
+    assert read_pointer([open_scale], tip=(400.0, 400.0), direction=(1.0, 1.0)).beyond in ("below", "above")
 
 
 # --- templates from VIA ------------------------------------------------------------------------------

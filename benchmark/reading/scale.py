@@ -272,7 +272,8 @@ def arc_value(scale: Scale, crossing: Crossing, tip, direction, tail=None) -> fl
 def read_pointer(dials: Sequence[Scale], tip, direction, tail=None, arc: bool = False) -> PointerReading:
     """Read a pointer on the nearest dial's scale (Eq. 2, or by angle on a circular scale where `arc`).
 
-    A miss says on which end of the scale the pointer lies.
+    A miss says on which end of the scale the pointer lies; a full-circle scale has no end, so a miss
+    there says nothing (`beyond` empty).
     """
     k = nearest_dial(dials, tip)
     scale = dials[k]
@@ -280,6 +281,8 @@ def read_pointer(dials: Sequence[Scale], tip, direction, tail=None, arc: bool = 
     if crossing is not None:
         value = arc_value(scale, crossing, tip, direction, tail) if arc else None
         return PointerReading(k, crossing.value if value is None else value)
+    if scale.closed:
+        return PointerReading(k, None)
     tip = np.asarray(tip, dtype=np.float64)
     first_nearer = np.hypot(*(tip - scale.points[0])) <= np.hypot(*(tip - scale.points[-1]))
     end_value = scale.values[0] if first_nearer else scale.values[-1]
