@@ -34,6 +34,7 @@ VIA3_SHAPES = {1: "point", 2: "rect", 3: "circle", 4: "ellipse", 5: "line", 6: "
 POINTER_SHAPES = ("polyline", "polygon", "line")
 VIA3_CHECKBOX = 2  # attribute type code
 
+HARD_ATTRIBUTE = "hard"  # the file attribute that marks an image of a hard meter type
 _TRUE = {"true", "1", "yes", "y", "hard"}
 _FALSE = {"false", "0", "no", "n", ""}
 
@@ -239,7 +240,8 @@ def _load_via3(origin: str, data: dict) -> list[LabelledImage]:
         av: dict[str, str] = {}
         for k, v in (m.get("av") or {}).items():
             name = names.get(str(k), str(k))
-            av[name] = _value(v, options.get(str(k), {}), f"{ctx}: attribute '{name}'", checkbox.get(str(k), False))
+            read = _flag_value if name == HARD_ATTRIBUTE else _value
+            av[name] = read(v, options.get(str(k), {}), f"{ctx}: attribute '{name}'", checkbox.get(str(k), False))
         xy = m.get("xy") or []
         if not isinstance(xy, list):
             raise ViaError(f"{ctx}: field 'xy' must be a list: [shape code, coordinates…]")
@@ -327,7 +329,7 @@ def _assemble(origin: str, image: str, regions: list[_Region], file_attributes: 
     return LabelledImage(
         file_name=file_name, meters=meters,
         meter_type=file_attributes.get("meter_type", "").strip() or None,
-        hard=_flag(file_attributes.get("hard", ""), f"{ctx}: file attribute 'hard'"),
+        hard=_flag(file_attributes.get(HARD_ATTRIBUTE, ""), f"{ctx}: file attribute '{HARD_ATTRIBUTE}'"),
         source=file_attributes.get("source", "").strip() or None,
         origin=origin,
     )
@@ -389,11 +391,30 @@ def _resolve(value: str, options: Mapping[str, str]) -> str:
     return options[value]
 
 
+def _flag_value(value: Any, options: Mapping[str, str], ctx: str, checkbox: bool = False) -> str:
+    """The `hard` flag's stored value as text for `_flag`: an option id that is itself a flag word is
+    kept (VIA 2 ids are the labeller's words, its labels free descriptions), else a label that is one;
+    a ticked checkbox option that names neither reads as true."""
+    words = _TRUE | _FALSE
+    if not isinstance(value, dict) and not checkbox:
+        text = _value(value, {}, ctx)  # bool, number or text; another JSON type is an error
+        label = options.get(text, "").strip()
+        return label if text.strip().lower() not in words and label.lower() in words else text
+    ticked = [str(k) for k, v in value.items() if v] if isinstance(value, dict) else \
+        [part for part in _value(value, {}, ctx).split(",") if part]
+    read = []
+    for option in ticked:
+        label = options.get(option, "").strip()
+        read.append(option if option.strip().lower() in words else label if label.lower() in words else "true")
+    return ",".join(read) or "false"
+
+
 def _attributes(raw: Any, options: Mapping[str, Mapping[str, str]], ctx: str, level: str) -> dict[str, str]:
     """A VIA 2 `file_attributes`/`region_attributes` object as text values; another JSON type is an error."""
     if not isinstance(raw, dict):
         raise ViaError(f"{ctx}: field '{level}_attributes' must be an object, got {json_kind(raw)}")
-    return {str(k): _value(v, options.get(str(k), {}), f"{ctx}: {level} attribute '{k}'") for k, v in raw.items()}
+    return {str(k): (_flag_value if str(k) == HARD_ATTRIBUTE else _value)(
+        v, options.get(str(k), {}), f"{ctx}: {level} attribute '{k}'") for k, v in raw.items()}
 
 
 def _options(spec: Mapping[str, Any], ctx: str) -> dict[str, str]:

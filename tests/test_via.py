@@ -151,6 +151,20 @@ def test_checkbox_attributes_map_option_ids(tmp_path):
     assert a.meter_type == "manometer"
 
 
+@pytest.mark.parametrize("options, stored, hard", [
+    ({"yes": "Hard meter type"}, {"yes": True}, True),   # the id is the flag word, the label a description
+    ({"h": "Hard meter type"}, {"h": True}, True),       # neither is: a ticked checkbox reads as true
+    ({"h": "Hard meter type"}, {"h": False}, False),     # nothing ticked
+    ({"opt": "no"}, {"opt": True}, False),               # the label is the flag word
+])
+def test_the_hard_checkbox_reads_the_same_from_a_project_and_its_export(tmp_path, options, stored, hard):
+    project = via2_project()
+    project["_via_attributes"]["file"]["hard"] = {"type": "checkbox", "options": options, "default_options": {}}
+    project["_via_img_metadata"]["a.jpg1234"]["file_attributes"]["hard"] = stored
+    a = next(im for im in via.load(write_json(tmp_path / "v2.json", project)) if im.file_name == "a.jpg")
+    assert a.hard is hard
+
+
 def test_pointers_are_numbered_in_region_order_whatever_their_shape(tmp_path):
     regions = [RECT, _point(20, 20, keypoint="tip", pointer="p"), _point(50, 50, keypoint="tail", pointer="p"),
                _line([80, 50], [30, 50])]
