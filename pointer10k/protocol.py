@@ -30,7 +30,7 @@ PREDICTION_VERSION = 1
 # Metrics (DESIGN §6).
 OKS_SIGMA = 0.1  # pycocotools convention: variance is (2σ)² · area
 VDS_KAPPA = 0.2  # radians
-MAX_DETS = 20
+MAX_DETS = 20  # COCO's keypoint maxDets; pycocotools' summarize() asks for exactly 20, so this is not a setting
 STAT_KEYS = ("AP", "AP50", "AP75", "APm", "APl", "AR", "AR50", "AR75", "ARm", "ARl")
 MATCH_OKS = 0.5  # detections matched at OKS ≥ this feed the human-readable error summary
 
