@@ -36,13 +36,16 @@ class PredictionError(ValueError):
 
 @dataclass(frozen=True)
 class Prediction:
-    """One predicted pointer in original image pixels; `direction` is tail → tip, any non-zero length."""
+    """One predicted pointer in original image pixels; `direction` is tail → tip, any non-zero length.
+    `tail` is kept where a file gave one (the reading benchmark casts its ray from there); scoring uses
+    only the tip and the direction."""
 
     image_id: int
     tip: Point
     direction: Point
     score: float
     meter_id: int | None = None
+    tail: Point | None = None
 
 
 @dataclass(frozen=True)
@@ -155,13 +158,15 @@ def _record(p: Prediction) -> dict[str, Any]:
 
 def _prediction(r: dict[str, Any]) -> Prediction:
     tip = (float(r["tip"][0]), float(r["tip"][1]))
+    tail = None
     if "direction" in r:
         direction = (float(r["direction"][0]), float(r["direction"][1]))
     else:
-        direction = (tip[0] - float(r["tail"][0]), tip[1] - float(r["tail"][1]))
+        tail = (float(r["tail"][0]), float(r["tail"][1]))
+        direction = (tip[0] - tail[0], tip[1] - tail[1])
     meter_id = r.get("meter_id")
     return Prediction(image_id=int(r["image_id"]), tip=tip, direction=direction, score=float(r["score"]),
-                      meter_id=None if meter_id is None else int(meter_id))
+                      meter_id=None if meter_id is None else int(meter_id), tail=tail)
 
 
 def _schema_problems(doc: Any, form: str) -> list[str]:

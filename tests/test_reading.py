@@ -1097,6 +1097,25 @@ def test_a_prediction_file_is_read_like_the_method_that_made_it(dataset, tmp_pat
     assert list(from_file.loc[from_file.image_id == 2, "failure"]) == [NO_POINTER]
 
 
+def test_a_prediction_file_with_tails_is_read_from_its_tails_as_the_pointer_oracle_is(dataset, tmp_path, monkeypatch):
+    import benchmark.reading.evaluation as evaluation
+
+    records, _ = load_split(dataset, "test")
+    with_tails = [{"image_id": r.id, "meter_id": m.id, "tip": list(p.tip), "tail": list(p.tail), "score": 0.9}
+                  for r in records for m in r.meters for p in m.pointers]
+    pred = tmp_path / "tails.json"
+    pred.write_text(json.dumps({"format": "pointer10k-predictions", "version": 1, "method": "tails",
+                                "split": "test_pointer", "predictions": with_tails}))
+    from_file = read_split(dataset, "test", predictions=pred, oracle_homography=True, progress=False)
+    oracle = read_split(dataset, "test", oracle_pointers=True, oracle_homography=True, progress=False)
+    pd.testing.assert_frame_equal(from_file, oracle)
+    seen = []
+    original = evaluation.read_candidate
+    monkeypatch.setattr(evaluation, "read_candidate", lambda *a, **k: seen.append(a[2].tail) or original(*a, **k))
+    read_split(dataset, "test", predictions=pred, oracle_homography=True, progress=False, limit=1)
+    assert seen and all(t is not None for t in seen)  # the ray starts at the tail the file gave
+
+
 def test_a_prediction_file_warns_only_when_made_for_another_split(dataset, tmp_path, caplog):
     pred = _true_predictions(dataset, tmp_path / "pred.json")  # saved as test_pointer
     with caplog.at_level(logging.WARNING, logger="benchmark.reading.evaluation"):

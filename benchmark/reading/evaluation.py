@@ -208,7 +208,7 @@ def prediction_candidates(predictions: Sequence[Prediction], records: Sequence[I
             if not inside:
                 continue
             meter_id = min(inside, key=lambda m: m.area).id
-        out.setdefault((p.image_id, meter_id), []).append(Candidate(p.tip, p.direction, None, p.score))
+        out.setdefault((p.image_id, meter_id), []).append(Candidate(p.tip, p.direction, p.tail, p.score))
     return out
 
 
