@@ -27,6 +27,8 @@ _EMBEDDED_PNG = re.compile(r"data:image/png;base64,[A-Za-z0-9+/=]+")
 
 def render(entries_dir: str | Path = ENTRIES_DIR) -> dict[str, str]:
     """The two outputs' text, keyed "markdown" and "html", from the entries of `entries_dir`."""
+    if not Path(entries_dir).is_dir():  # a mistyped folder would otherwise render (or check) an empty board
+        raise EntryError(f"{entries_dir}: no such entries folder")
     entries = load_entries(entries_dir)
     return {"markdown": render_markdown(entries), "html": render_html(entries)}
 
@@ -34,8 +36,6 @@ def render(entries_dir: str | Path = ENTRIES_DIR) -> dict[str, str]:
 def build(entries_dir: str | Path = ENTRIES_DIR, readme: str | Path = README, site: str | Path = SITE,
           force: bool = False) -> list[Path]:
     """Write the Markdown table and the HTML page atomically; return the paths written."""
-    if not Path(entries_dir).is_dir():  # a mistyped folder would otherwise empty the board
-        raise EntryError(f"{entries_dir}: no such entries folder")
     if Path(readme).resolve() == Path(site).resolve():  # resolved: `a/../board` or a link to the other one
         raise EntryError(f"{readme}: the Markdown table and the HTML page need two different paths")
     texts = render(entries_dir)

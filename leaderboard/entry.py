@@ -292,6 +292,8 @@ def load_entries(entries_dir: str | Path = ENTRIES_DIR) -> list[dict[str, Any]]:
     """All entries of `entries_dir`, validated, in file-name order; each file must be named after its slug."""
     entries = []
     for path in sorted(Path(entries_dir).glob("*.json")):
+        if not path.is_file():
+            raise EntryError(f"{path}: not a file; the entries folder holds one JSON file per entry")
         try:
             entry = json.loads(path.read_text(encoding="utf-8-sig"))
         except (json.JSONDecodeError, UnicodeDecodeError) as e:

@@ -485,6 +485,10 @@ def test_build_refuses_a_missing_entries_folder_and_one_path_for_both_outputs(tm
     with pytest.raises(EntryError, match="two different paths"):
         lb_build.build(tmp_path / "entries", tmp_path / "board", tmp_path / "board")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["entries"]
+    assert lb_build.main(["--check", "--entries", str(tmp_path / "nonexistent")]) == 2  # not "out of date"
+    (tmp_path / "entries" / "x.json").mkdir()
+    with pytest.raises(EntryError, match="x.json: not a file"):
+        lb_build.build(tmp_path / "entries", tmp_path / "README.md", tmp_path / "index.html")
 
 
 def test_predictions_of_part_of_the_split_are_refused(tiny, tmp_path):
