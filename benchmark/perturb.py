@@ -176,6 +176,12 @@ def load_export(source: str | Path | Mapping[str, Any]) -> ExportedSet | None:
                                    "field 'affine' must be a finite 2 × 3 matrix")
             origins[int(o["image_id"])] = PatchOrigin(int(o["source_image_id"]), int(o["source_meter_id"]), affine)
         source_records = load_coco(block["source"])
+        meters = {(r.id, m.id) for r in source_records for m in r.meters}
+        for k, (image_id, o) in enumerate(origins.items()):
+            if (o.source_image_id, o.source_meter_id) not in meters:
+                raise DatasetError(f"{name}: perturbed_patches.patches[{k}] (image {image_id}): fields "
+                                   f"'source_image_id' {o.source_image_id} and 'source_meter_id' {o.source_meter_id} "
+                                   "name no meter of the 'source' block")
         return ExportedSet(Perturbation(p["kind"], float(p["value"])), int(block["patch_size"]), origins,
                            source_records, str(block["source_split"]))
     except (KeyError, TypeError, ValueError) as e:

@@ -12,7 +12,7 @@ from benchmark.geometry import Perturbation, patch_affine, warp_patch
 from benchmark.method import PointerEstimate
 from benchmark.patches import identity_box, meter_patch, to_original, transform_meter
 from benchmark.predictions import Prediction
-from pointer10k.groundtruth import Meter, Pointer, load_split
+from pointer10k.groundtruth import DatasetError, Meter, Pointer, load_split
 from runner_tiny import DarkestPixelImageMethod, DarkestPixelMethod, make_dataset
 
 BOX = (100.0, 50.0, 200.0, 100.0)  # centre (200, 100); patch square side 1.25 · 200 = 250 px
@@ -128,6 +128,10 @@ def test_to_source_maps_patch_predictions_to_source_pixels(tiny, tmp_path):
     # A partial set keeps only the source meters its patches show.
     gt_part, _ = perturb.to_source([], exported, image_ids=[records[0].id])
     assert sum(len(r.meters) for r in gt_part) == 1
+    doc = json.loads((out / "annotations" / "ann_test_pointer.json").read_text())
+    doc["perturbed_patches"]["patches"][0]["source_meter_id"] = 999
+    with pytest.raises(DatasetError, match=r"patches\[0\] .*'source_meter_id' 999 name no meter"):
+        perturb.load_export(doc)
 
 
 def test_export_refuses_existing_output_and_reexport(tiny, tmp_path):
