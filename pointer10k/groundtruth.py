@@ -192,7 +192,7 @@ def load_coco(source: str | Path | Mapping[str, Any]) -> list[ImageRecord]:
             meters=meters, meter_type=_text(im.get("meter_type"), name, where, "meter_type"),
             hard=_flag(im.get("hard", False), name, where, "hard"), source=_text(im.get("source"), name, where, "source"),
         ))
-        other = files.setdefault(records[-1].file_name, image_id)
+        other = files.setdefault(inside_folder(records[-1].file_name), image_id)  # ./a.jpg is a.jpg
         if other != image_id:
             raise DatasetError(f"{name}: {where}: field 'file_name' {records[-1].file_name!r} is image {other}'s too")
     return records

@@ -148,6 +148,9 @@ def test_repeated_annotation_ids_and_file_names_are_errors():
     coco["images"].append({**coco["images"][0], "id": 2})
     with pytest.raises(DatasetError, match="image 2: field 'file_name' 'a.jpg' is image 1's too"):
         load_coco(coco)
+    coco["images"][1]["file_name"] = "./a.jpg"  # the same file, written another way
+    with pytest.raises(DatasetError, match="image 2: field 'file_name' './a.jpg' is image 1's too"):
+        load_coco(coco)
 
 
 def test_a_folder_given_as_the_file_is_an_error_naming_it(tmp_path):
