@@ -14,6 +14,7 @@ import inspect
 import json
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
@@ -55,6 +56,10 @@ class ImageMethod(ABC):
     def predict(self, image_bgr: np.ndarray, meters: Sequence[MeterBox]) -> list[PointerEstimate]:
         """Pointers of all `meters` of one image, in original image pixels."""
 
+    def side_outputs(self) -> list[Path]:
+        """Folders the method itself writes (a debug folder), for the runner to check like its own output."""
+        return []
+
 
 class PatchMethod(ABC):
     """A method that reads meter patches of `input_size`² pixels (BGR uint8), in batches."""
@@ -69,6 +74,10 @@ class PatchMethod(ABC):
     def model_size_mb(self) -> float | None:
         """Size of the method's parameters in MB (Table II), or None where it has none."""
         return None
+
+    def side_outputs(self) -> list[Path]:
+        """Folders the method itself writes (a debug folder), for the runner to check like its own output."""
+        return []
 
 
 def add_method_option_argument(parser: argparse.ArgumentParser) -> None:

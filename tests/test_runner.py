@@ -82,6 +82,14 @@ def test_a_split_without_images_is_refused_before_anything_is_written(tiny, tmp_
     assert "split test_pointer has no images" in capsys.readouterr().err and not (tmp_path / "r").exists()
 
 
+def test_a_methods_own_output_folder_may_be_neither_in_the_run_folder_nor_in_the_data(tiny, tmp_path, capsys):
+    out = tmp_path / "run"
+    for debug, message in ((out / "dbg", "lies in the run folder"), (tiny / "dbg", "inside the input folder")):
+        assert run_cli.main(["--method", "hough", "--data", str(tiny), "--out", str(out), "--quiet",
+                             "--method-option", f"debug_dir={debug}"]) == 2
+        assert message in capsys.readouterr().err and not debug.exists() and not out.exists()
+
+
 def test_method_options_reach_the_constructor_and_the_timing_record(tiny, tmp_path, capsys):
     checkpoint = _tiny_vdn_checkpoint(tmp_path)
     out = tmp_path / "vdn-md1"

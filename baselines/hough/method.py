@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+from pathlib import Path
 
 import numpy as np
 
@@ -42,6 +43,9 @@ class HoughMethod(PatchMethod):
         if isinstance(debug_limit, bool) or not isinstance(debug_limit, int) or debug_limit < 0:
             raise ValueError(f"debug_limit must be a non-negative integer, got {debug_limit!r}")
         self.debug = DebugWriter(debug_dir, debug_limit) if debug_dir is not None else None
+
+    def side_outputs(self) -> list[Path]:
+        return [] if self.debug is None else [self.debug.folder]
 
     def predict_patches(self, patches: np.ndarray) -> list[list[PointerEstimate]]:
         """For an N × S × S × 3 uint8 BGR batch, the pointers of each patch, strongest first."""
