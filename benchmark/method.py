@@ -47,7 +47,15 @@ class PointerEstimate:
     meter_id: int | None = None
 
 
-class ImageMethod(ABC):
+class _Method(ABC):
+    """What every method may declare beside its predictions."""
+
+    def side_outputs(self) -> list[Path]:
+        """Folders the method itself writes (a debug folder), for the runner to check like its own output."""
+        return []
+
+
+class ImageMethod(_Method):
     """A method that reads whole images."""
 
     name: str = "image-method"
@@ -56,12 +64,8 @@ class ImageMethod(ABC):
     def predict(self, image_bgr: np.ndarray, meters: Sequence[MeterBox]) -> list[PointerEstimate]:
         """Pointers of all `meters` of one image, in original image pixels."""
 
-    def side_outputs(self) -> list[Path]:
-        """Folders the method itself writes (a debug folder), for the runner to check like its own output."""
-        return []
 
-
-class PatchMethod(ABC):
+class PatchMethod(_Method):
     """A method that reads meter patches of `input_size`² pixels (BGR uint8), in batches."""
 
     name: str = "patch-method"
@@ -74,10 +78,6 @@ class PatchMethod(ABC):
     def model_size_mb(self) -> float | None:
         """Size of the method's parameters in MB (Table II), or None where it has none."""
         return None
-
-    def side_outputs(self) -> list[Path]:
-        """Folders the method itself writes (a debug folder), for the runner to check like its own output."""
-        return []
 
 
 def add_method_option_argument(parser: argparse.ArgumentParser) -> None:

@@ -224,8 +224,8 @@ def run(method: str | ImageMethod | PatchMethod = "vdn", data: str | Path | None
         out_dir = Path(out) if out is not None else default_out_dir(method_slug(method, model), split, perturbation)
         fileio.check_output_path(out_dir, force, inputs=inputs)  # before the inference, not after it
     for extra in model.side_outputs():  # a method's own folder may neither land in the run folder nor in the data
-        if out_dir is not None and (Path(extra).resolve() == out_dir.resolve()
-                                    or out_dir.resolve() in Path(extra).resolve().parents):
+        here = Path(extra).resolve()
+        if out_dir is not None and out_dir.resolve() in (here, *here.parents):
             raise ValueError(f"{extra}: the method's own output folder lies in the run folder {out_dir}; "
                              "choose one outside it")
         fileio.check_output_path(extra, inputs=inputs)

@@ -20,7 +20,7 @@ from typing import Any, Mapping
 import pandas as pd
 
 from pointer10k.fileio import OutputRaceError, atomic_write_json, refuse_inputs_inside
-from pointer10k.groundtruth import DatasetError, load_split
+from pointer10k.groundtruth import DatasetError, load_split, parse_json
 from pointer10k.protocol import PROTOCOL_VERSION, canonical_split
 
 from .entry import (
@@ -83,10 +83,7 @@ def submit(predictions: str | Path | Any, name: str, data_root: str | Path | Non
         if not Path(predictions).is_file():
             raise EntryError(f"{predictions}: prediction file not found")
         raw = Path(predictions).read_bytes()
-        try:
-            doc = json.loads(raw.decode("utf-8-sig"))
-        except (ValueError, RecursionError) as e:  # bad UTF-8 or JSON, a too-deep or too-long number
-            raise PredictionError(f"{predictions}: malformed JSON: {e}") from None
+        doc = parse_json(raw, str(predictions), PredictionError)
     loaded = load_predictions(doc, image_ids={im.id for im in images}, name=str(predictions))
     method = str(loaded.method or "")
     max_method = ENTRY_SCHEMA["properties"]["method"]["maxLength"]

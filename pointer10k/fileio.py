@@ -73,8 +73,13 @@ def check_output_path(path: str | Path, force: bool = False, inputs: Iterable[st
         raise OutputPathError(f"{path}: cannot be created: {ancestor} does not take new files ({e.strerror})") from None
 
 
+def _holds_something(path: Path) -> bool:
+    """Whether `path` is taken: a file, or a folder that is not empty (an empty one may be filled)."""
+    return path.exists() and not (path.is_dir() and not any(path.iterdir()))
+
+
 def _refuse_existing(path: Path, force: bool) -> None:
-    if not path.exists() or (path.is_dir() and not any(path.iterdir())):
+    if not _holds_something(path):
         return
     if not force:
         raise OutputExistsError(f"{path}: output already exists (use --force to replace it)")
@@ -173,7 +178,8 @@ def atomic_output_dir(path: str | Path, force: bool = False, inputs: Iterable[st
     """Yield a temporary sibling folder to fill; on success it replaces `path`, on any failure it vanishes.
 
     A non-empty existing `path` is refused unless `force`, at the start and again at the end (another
-    process may have written it meanwhile); with `force` it is replaced only once the new content is complete. A `path` that is one of `inputs` or holds one is refused even with `force`.
+    process may have written it meanwhile); with `force` it is replaced only once the new content is
+    complete. A `path` that is one of `inputs` or holds one is refused even with `force`.
     """
     check_output_path(path, force, inputs)
     path = Path(path).absolute()
@@ -182,7 +188,7 @@ def atomic_output_dir(path: str | Path, force: bool = False, inputs: Iterable[st
     try:
         os.chmod(tmp, 0o777 & ~current_umask())  # mkdtemp makes 0700; give what mkdir() would
         yield tmp
-        if not force and (path.is_symlink() or (path.exists() and not (path.is_dir() and not any(path.iterdir())))):
+        if not force and (path.is_symlink() or _holds_something(path)):
             raise OutputRaceError(f"{path}: written meanwhile by another process (use --force to replace it)")
         old = None
         if path.exists() or path.is_symlink():

@@ -87,14 +87,20 @@ def read_json(path: str | Path, error: type[Exception] = DatasetError) -> Any:
     """Read a JSON file (UTF-8, BOM tolerated); raise `error` naming the file if it is missing or malformed."""
     path = Path(path)
     try:
-        with open(path, encoding="utf-8-sig") as f:
-            return json.load(f)
+        raw = path.read_bytes()
     except FileNotFoundError:
         raise error(f"{path}: file not found") from None
     except OSError as e:  # a folder, no permission
         raise error(f"{path}: cannot read: {e.strerror or e}") from None
+    return parse_json(raw, str(path), error)
+
+
+def parse_json(raw: bytes, name: str, error: type[Exception] = DatasetError) -> Any:
+    """JSON from the bytes of file `name` (UTF-8, BOM tolerated); `error` naming it if they are not JSON."""
+    try:
+        return json.loads(raw.decode("utf-8-sig"))
     except (ValueError, RecursionError) as e:  # JSONDecodeError, bad UTF-8, an integer of > 4300 digits
-        raise error(f"{path}: malformed JSON: {e}") from None
+        raise error(f"{name}: malformed JSON: {e}") from None
 
 
 def load_coco(source: str | Path | Mapping[str, Any]) -> list[ImageRecord]:

@@ -395,18 +395,20 @@ def _flag_value(value: Any, options: Mapping[str, str], ctx: str, checkbox: bool
     """The `hard` flag's stored value as text for `_flag`: an option id that is itself a flag word is
     kept (VIA 2 ids are the labeller's words, its labels free descriptions), else a label that is one;
     a ticked checkbox option that names neither reads as true."""
-    words = _TRUE | _FALSE
-    if not isinstance(value, dict) and not checkbox:
+    ticks = isinstance(value, dict) or checkbox
+    if isinstance(value, dict):
+        stored = [str(k) for k, v in value.items() if v]
+    else:
         text = _value(value, {}, ctx)  # bool, number or text; another JSON type is an error
-        label = options.get(text, "").strip()
-        return label if text.strip().lower() not in words and label.lower() in words else text
-    ticked = [str(k) for k, v in value.items() if v] if isinstance(value, dict) else \
-        [part for part in _value(value, {}, ctx).split(",") if part]
-    read = []
-    for option in ticked:
+        stored = [part for part in text.split(",") if part] if checkbox else [text]
+
+    def word(option: str) -> str:
         label = options.get(option, "").strip()
-        read.append(option if option.strip().lower() in words else label if label.lower() in words else "true")
-    return ",".join(read) or "false"
+        if option.strip().lower() in _TRUE | _FALSE:
+            return option
+        return label if label.lower() in _TRUE | _FALSE else ("true" if ticks else option)
+
+    return ",".join(map(word, stored)) or "false"
 
 
 def _attributes(raw: Any, options: Mapping[str, Mapping[str, str]], ctx: str, level: str) -> dict[str, str]:

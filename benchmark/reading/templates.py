@@ -59,7 +59,8 @@ def load_templates(source: str | Path) -> dict[str, Template]:
     """Templates by name from a VIA project (or a folder of them) labelled with the convention below.
 
     Per image: `rect` regions are meters; `point` regions carrying a numeric `value` region attribute
-    are scale points (a point whose `keypoint` attribute says tip or tail is a pointer, and skipped), each belonging to the smallest box that contains it (else the box it lies just
+    are scale points (a point whose `keypoint` attribute says tip or tail is a pointer, and skipped),
+    each belonging to the smallest box that contains it (else the box it lies just
     outside of, within POINT_BOX_TOLERANCE of the box size) and grouped into dials by
     an optional `dial` region attribute; the file attribute `meter_type` names the template (else the
     image's file stem). Image paths are relative to the project file's folder, and the image must exist.
