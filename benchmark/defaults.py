@@ -1,7 +1,7 @@
-"""The embedded default dataset: Pointer-Synth v5, generated once (seed 0) into a cache folder and reused.
+"""The embedded default dataset: Pointer-Synth v6, generated once (seed 0) into a cache folder and reused.
 
-`default_dataset_root()` names the folder (`$POINTER10K_CACHE/pointer-synth-v5`, default
-`~/.cache/pointer10k/pointer-synth-v5`); `ensure_default_dataset()` builds it when missing. Two
+`default_dataset_root()` names the folder (`$POINTER10K_CACHE/pointer-synth-v6`, default
+`~/.cache/pointer10k/pointer-synth-v6`); `ensure_default_dataset()` builds it when missing. Two
 processes asking at once are serialised by a lock file, and the dataset is generated into a
 temporary folder that is renamed at the end, so nobody ever sees half a dataset.
 """
@@ -16,7 +16,7 @@ from pathlib import Path
 
 log = logging.getLogger(__name__)
 
-DEFAULT_DATASET_NAME = "pointer-synth-v5"  # follows pointer10k.synth.types.GENERATOR_VERSION
+DEFAULT_DATASET_NAME = "pointer-synth-v6"  # follows pointer10k.synth.types.GENERATOR_VERSION
 DEFAULT_N_IMAGES = 5440
 DEFAULT_SEED = 0
 CACHE_ENV = "POINTER10K_CACHE"

@@ -363,11 +363,11 @@ def test_default_dataset_is_built_once_into_the_cache(tiny, tmp_path, monkeypatc
         shutil.copytree(tiny, out_root, dirs_exist_ok=True)
         return Path(out_root)
 
-    root_path = tmp_path / "cache" / "pointer-synth-v5"
+    root_path = tmp_path / "cache" / defaults.DEFAULT_DATASET_NAME
     monkeypatch.setenv(defaults.CACHE_ENV, str(tmp_path / "cache"))
     monkeypatch.setitem(sys.modules, "pointer10k.synth", types.SimpleNamespace(make_synthetic=fake_make_synthetic))
     root = defaults.ensure_default_dataset()
-    assert root == tmp_path / "cache" / "pointer-synth-v5" and defaults.is_complete(root)
+    assert root == tmp_path / "cache" / defaults.DEFAULT_DATASET_NAME and defaults.is_complete(root)
     assert calls == [(root.parent, 5440, 0)]
     assert defaults.ensure_default_dataset() == root and len(calls) == 1
     result = run(DarkestPixelMethod(64), None, "test", write=False, progress=False)

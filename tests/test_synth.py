@@ -21,6 +21,7 @@ from pointer10k.synth import pointers as ptr
 from pointer10k.synth.render import render_image
 from pointer10k.synth.mount import draw_case_side
 from pointer10k.synth.scene import camera_homography, camera_pose, composite, project
+from pointer10k.synth.dial import DISC_RING_WIDTH, WINDOW_RIM_WIDTH, fill_poly, rounded_rect
 from pointer10k.synth.types import MOUNTS, TEMPLATE_SIZE, PointerSpec
 
 T = TEMPLATE_SIZE
@@ -60,7 +61,7 @@ def test_disc_over_pointer_hides_the_inner_part():
     spec = PointerSpec("needle", (0, 0, 0), 2.0, 1.0, 0.25, "main")
     _, tip, tail = ptr.place(dial, 0, spec, dial.values[-1])
     vis = ptr.visible_tail(m, dial, tail, tip)
-    assert abs(np.linalg.norm(vis - np.asarray(dial.pivot)) - 100.0) < 1e-6
+    assert abs(np.linalg.norm(vis - np.asarray(dial.pivot)) - (100.0 + DISC_RING_WIDTH / 2)) < 1e-6  # past its ring
     # The visible end lies between the pivot and the tip (the tail side beyond the pivot is all under the disc).
     assert np.dot(vis - np.asarray(dial.pivot), tip - np.asarray(dial.pivot)) > 0
 
@@ -72,7 +73,56 @@ def test_window_meter_tail_on_window_edge():
     _, tip, tail = ptr.place(dial, 0, spec, 0.5 * (dial.values[0] + dial.values[-1]))
     assert ptr.visible(m, dial, tip) and not ptr.visible(m, dial, tail)
     vis = ptr.visible_tail(m, dial, tail, tip)
-    assert abs(vis[1] - m.window[3]) < 1e-6  # enters the window through its lower edge
+    assert abs(vis[1] - (m.window[3] - WINDOW_RIM_WIDTH / 2)) < 1e-6  # enters the window past its lower rim
+
+
+def test_drag_tail_under_the_main_pointer_is_where_its_axis_leaves_it():
+    """A main pointer drawn on top hides the drag pointer's tail: the label moves to the first point it uncovers."""
+    m = _round_type(cap_radius=8.0, disc_radius=0.0, disc_over=False)
+    dial = m.dials[0]
+    main = PointerSpec("fat", (0, 0, 0), 40.0, 1.0, 0.0, "main")
+    drag = PointerSpec("needle", (0, 0, 200), 2.0, 0.9, 0.0, "drag")  # true tail at the pivot, under the cap
+    value = dial.values[0] + 0.4 * (dial.values[-1] - dial.values[0])
+    _, main_tip, main_tail = ptr.place(dial, 0, main, value)
+    _, tip, tail = ptr.place(dial, 0, drag, value + 0.02 * (dial.values[-1] - dial.values[0]))
+    pivot = np.asarray(dial.pivot, float)
+    covers = ptr.outline(main, main_tip, pivot, main_tail)
+    alone, under = ptr.visible_tail(m, dial, tail, tip), ptr.visible_tail(m, dial, tail, tip, covers)
+    assert abs(np.linalg.norm(alone - pivot) - dial.cap_radius) < 1e-6
+    direction = (tip - tail) / np.linalg.norm(tip - tail)
+    assert np.linalg.norm(under - pivot) > dial.cap_radius + 5.0
+    assert ptr.visible(m, dial, under + 1e-3 * direction, covers)
+    assert not ptr.visible(m, dial, under - 1e-3 * direction, covers)
+
+
+def test_no_pointer_shape_reaches_past_its_true_tail():
+    """The counterweight disc stays inside the tail: the true tail is the last point of the pointer on its axis."""
+    for m in meter_types():
+        for dial in m.dials:
+            for spec in dial.pointers:
+                _, tip, tail = ptr.place(dial, 0, spec, dial.values[0])
+                pivot = np.asarray(dial.pivot, float)
+                back = (tail - tip) / np.linalg.norm(tail - tip)
+                for shape in ptr.outline(spec, tip, pivot, tail):
+                    if isinstance(shape, tuple):
+                        assert (shape[1] - tail) @ back + shape[2] <= 1e-9, (m.name, spec)
+                    else:
+                        assert ((shape - tail) @ back).max() <= 1e-9, (m.name, spec)
+
+
+def test_rect_plate_box_is_that_of_its_rounded_corners():
+    """The meter box of a rounded rectangular plate bounds the drawn plate, not its sharp corners, after a tilt."""
+    m = next(t for t in meter_types() if t.plate == "rect" and t.corner > 30)
+    h = camera_homography(np.random.default_rng(4), m, (450, 450), 360.0, image_width=900)
+    h = h @ np.array([[1, 0.08, 0], [0.05, 1, 0], [0, 0, 1]])  # a shear: corners move unequally
+    plate = np.zeros((T, T), np.uint8)
+    fill_poly(plate, rounded_rect(m.plate_centre, m.plate_size, m.corner, n=64), 255)
+    warped = cv2.warpPerspective(plate, h, (900, 900), flags=cv2.INTER_LINEAR)
+    ys, xs = np.nonzero(warped > 127)
+    drawn = np.array([xs.min(), ys.min(), xs.max() + 1, ys.max() + 1], float)
+    outline = project(h, m.plate_outline())
+    box = np.r_[outline.min(axis=0), outline.max(axis=0)]
+    assert np.abs(box - drawn).max() < 1.5, (box, drawn)
 
 
 @pytest.mark.parametrize("style", ["needle", "blade", "arrow", "fat"])
@@ -406,3 +456,42 @@ def test_types_by_range_reach_beyond_the_default_pool():
     for bad in ("5-3", "1-2-3", "100000", "-4"):
         with pytest.raises(ValueError, match="unknown meter type"):
             select_types(bad)
+
+
+def test_default_dataset_is_named_after_the_generator_version():
+    from benchmark.defaults import DEFAULT_DATASET_NAME
+    from pointer10k.synth.types import GENERATOR_VERSION
+    assert DEFAULT_DATASET_NAME == f"pointer-synth-v{GENERATOR_VERSION}"
+
+
+def test_camera_effects_do_not_move_the_image_under_its_labels():
+    """Every transform of the camera pipeline, forced on, leaves a round blob's centroid in place (< 0.1 px on
+    average): labels come from the geometry, so no degradation may shift pixels."""
+    import copy
+
+    import albumentations as A
+
+    from pointer10k.synth.degrade import camera_pipeline
+    image = np.full((121, 121, 3), 40, np.uint8)
+    cv2.circle(image, (60, 60), 6, (230, 230, 230), -1, cv2.LINE_AA)
+    ys, xs = np.mgrid[0:121, 0:121]
+
+    def centroid(img):
+        w = np.clip(img.astype(float).mean(axis=2) - 100, 0, None)
+        return np.array([(w * xs).sum(), (w * ys).sum()]) / w.sum()
+
+    def leaves(transforms):
+        for t in transforms:
+            yield from leaves(t.transforms) if isinstance(t, A.OneOf) else [t]
+
+    c0 = centroid(image)
+    for t in leaves(camera_pipeline().transforms):
+        t = copy.deepcopy(t)
+        t.p = 1.0
+        pipeline = A.Compose([t])
+        shifts = []
+        for seed in range(40):
+            pipeline.set_random_seed(seed)
+            shifts.append(centroid(pipeline(image=image)["image"]) - c0)
+        assert np.linalg.norm(np.mean(shifts, axis=0)) < 0.1 and np.abs(shifts).max() < 1.5, (type(t).__name__,
+                                                                                               np.mean(shifts, axis=0))

@@ -43,11 +43,13 @@ def albumentations_pipeline(aug: Augmentation) -> A.Compose:
     """Flips, then blur, noise, contrast/brightness, colour and JPEG artefacts, as real photographs have them.
 
     Keypoints go in and out in albumentations' convention (integer = pixel centre): see `patch`.
+    Motion blur uses centred, symmetric kernels: the default ones shift the image while the keypoints stay.
     """
     return A.Compose([
         A.HorizontalFlip(p=aug.hflip_p),
         A.VerticalFlip(p=aug.vflip_p),
-        A.OneOf([A.GaussianBlur(blur_limit=(3, 5)), A.MotionBlur(blur_limit=(3, 7))], p=0.3),
+        A.OneOf([A.GaussianBlur(blur_limit=(3, 5)),
+                 A.MotionBlur(blur_limit=(3, 7), allow_shifted=False, direction_range=(0.0, 0.0))], p=0.3),
         A.GaussNoise(std_range=(0.01, 0.06), p=0.3),
         A.RandomBrightnessContrast(brightness_limit=0.25, contrast_limit=0.25, p=0.5),
         A.HueSaturationValue(hue_shift_limit=10, sat_shift_limit=25, val_shift_limit=15, p=0.3),

@@ -149,6 +149,13 @@ def _sensor_noise_transform(A):
     return SensorNoise
 
 
+# albumentations' defaults move image content while the labels stay: a MotionBlur kernel may be shifted
+# off centre or weighted towards one end (median 1.1 px, up to 4.6 px), and Downscale's nearest/nearest
+# round trip shifts the image by about +1.6 px. Centred kernels and area-down/linear-up keep labels exact.
+CENTRED_MOTION_BLUR = {"allow_shifted": False, "direction_range": (0.0, 0.0)}
+CENTRED_DOWNSCALE = {"downscale": cv2.INTER_AREA, "upscale": cv2.INTER_LINEAR}
+
+
 def camera_pipeline() -> A.Compose:
     """Photometric camera effects (no geometry: labels come exactly from the homography).
 
@@ -163,9 +170,9 @@ def camera_pipeline() -> A.Compose:
                  A.RandomGamma(gamma_limit=(70, 150))], p=0.8),
         A.OneOf([A.RGBShift(r_shift_limit=14, g_shift_limit=10, b_shift_limit=14),
                  A.HueSaturationValue(hue_shift_limit=6, sat_shift_limit=20, val_shift_limit=15)], p=0.6),
-        A.OneOf([A.GaussianBlur(blur_limit=(3, 9)), A.MotionBlur(blur_limit=(3, 13)),
+        A.OneOf([A.GaussianBlur(blur_limit=(3, 9)), A.MotionBlur(blur_limit=(3, 13), **CENTRED_MOTION_BLUR),
                  A.Defocus(radius=(2, 5), alias_blur=(0.1, 0.3))], p=0.45),
-        A.Downscale(scale_range=(0.3, 0.7), p=0.15),
+        A.Downscale(scale_range=(0.3, 0.7), interpolation_pair=CENTRED_DOWNSCALE, p=0.15),
         SensorNoise(std_range=(0.01, 0.06), p=0.6),
     ])
 

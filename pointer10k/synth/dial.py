@@ -40,6 +40,11 @@ def ring(img, centre, radius, width, colour) -> None:
                cv2.LINE_AA, SHIFT)
 
 
+WINDOW_CORNER = 6.0  # corner radius of an arrester monitor's window, template px
+WINDOW_RIM_WIDTH = 3  # the dark rim drawn on the window's edge (half of it falls inside the window)
+DISC_RING_WIDTH = 2  # the ring drawn on the edge of an inner disc over the pointers
+
+
 def rounded_rect(centre, half, corner, n: int = 8) -> np.ndarray:
     """Polygon of a rounded rectangle."""
     cx, cy = centre
@@ -179,7 +184,7 @@ def render_layers(type_id: int, meter: MeterType | None = None) -> tuple[np.ndar
     for dial in m.dials:
         if dial.disc_radius > 0 and dial.disc_over:
             _over_circle(over, dial.pivot, dial.disc_radius, dial.disc_colour)
-            ring(over, dial.pivot, dial.disc_radius, 2, (*[int(v * 0.6) for v in dial.disc_colour], 255))
+            ring(over, dial.pivot, dial.disc_radius, DISC_RING_WIDTH, (*[int(v * 0.6) for v in dial.disc_colour], 255))
         if dial.cap_radius > 0:
             _cap(over, dial, light)
     bezel_mask = cv2.subtract(sil, plate_mask) > 0
@@ -249,7 +254,8 @@ def _housing(over: np.ndarray, m: MeterType, plate_mask: np.ndarray, rng, fs: in
     wx0, wy0, wx1, wy1 = m.window
     c = m.plate_centre
     win = np.zeros_like(plate_mask)
-    fill_poly(win, rounded_rect(((wx0 + wx1) / 2, (wy0 + wy1) / 2), ((wx1 - wx0) / 2, (wy1 - wy0) / 2), 6), 255)
+    pts = rounded_rect(((wx0 + wx1) / 2, (wy0 + wy1) / 2), ((wx1 - wx0) / 2, (wy1 - wy0) / 2), WINDOW_CORNER)
+    fill_poly(win, pts, 255)
     housing = cv2.subtract(plate_mask, win)
     hc = np.asarray(m.bezel_colour if m.bezel == "painted" else paint(rng), np.float32)
     shade = (1.0 - 0.12 * (_YY[:, :1] - wy0) / _T)[..., None]  # depends on y only
@@ -265,8 +271,7 @@ def _housing(over: np.ndarray, m: MeterType, plate_mask: np.ndarray, rng, fs: in
     over[..., :3][keep] = colour[keep]
     over[..., 3] = np.maximum(over[..., 3], housing)
     # The window's inner edge: a dark rim where the plate's thickness shows.
-    pts = rounded_rect(((wx0 + wx1) / 2, (wy0 + wy1) / 2), ((wx1 - wx0) / 2, (wy1 - wy0) / 2), 6)
-    cv2.polylines(over, [cv_points(pts)], True, (30, 30, 30, 255), 3, cv2.LINE_AA, SHIFT)
+    cv2.polylines(over, [cv_points(pts)], True, (30, 30, 30, 255), WINDOW_RIM_WIDTH, cv2.LINE_AA, SHIFT)
 
 
 def _over_circle(over, centre, radius, colour) -> None:

@@ -82,6 +82,24 @@ def _readings(rng, m: MeterType, dial: DialSpec) -> list[tuple[float, float]]:
     return out
 
 
+def place_pointers(rng, m: MeterType) -> tuple[list[ptr.PlacedPointer], list[tuple]]:
+    """Every pointer of the meter at a drawn reading with its labels, and the draw list (spec, tip, pivot, tail)
+    in drawing order: main pointers on top of drag/max pointers, whose tails they may hide like a cap does."""
+    at = []  # (dial index, spec, reading, angle, tip, tail) per pointer, in dial order
+    for di, dial in enumerate(m.dials):
+        for spec, (reading, angle) in zip(dial.pointers, _readings(rng, m, dial)):
+            _, tip, tail = ptr.place(dial, di, spec, reading)
+            at.append((di, spec, reading, angle, tip, tail))
+    order = sorted(range(len(at)), key=lambda i: at[i][1].role == "main")
+    draws = [(at[i][1], at[i][4], np.asarray(m.dials[at[i][0]].pivot, float), at[i][5]) for i in order]
+    placed = []
+    for i, (di, spec, reading, angle, tip, tail) in enumerate(at):
+        covers = [shape for d in draws[order.index(i) + 1:] for shape in ptr.outline(*d)]
+        placed.append(ptr.PlacedPointer(spec, di, reading, angle, tip, tail,
+                                        ptr.visible_tail(m, m.dials[di], tail, tip, covers)))
+    return placed, draws
+
+
 LEVELS = (160, 320, 640)  # working resolutions of the dial frame; the smallest ≥ 1.25 × the meter's size is used
 
 
@@ -97,16 +115,8 @@ def _render_meter(rng, m: MeterType, side: int) -> tuple[np.ndarray, np.ndarray,
     k = side / TEMPLATE_SIZE
     face, over, sil = layers_at(m.type_id, m, side)
     img = face.copy()
-    placed: list[ptr.PlacedPointer] = []
-    draws = []
-    for di, dial in enumerate(m.dials):
-        for spec, (reading, angle) in zip(dial.pointers, _readings(rng, m, dial)):
-            _, tip, tail = ptr.place(dial, di, spec, reading)
-            vis = ptr.visible_tail(m, dial, tail, tip)
-            placed.append(ptr.PlacedPointer(spec, di, reading, angle, tip, tail, vis))
-            draws.append((spec, tip, np.asarray(dial.pivot, float), tail))
-    # Main pointers on top of drag/max pointers; every pointer casts a soft shadow on the dial.
-    draws.sort(key=lambda d: d[0].role == "main")
+    placed, draws = place_pointers(rng, m)
+    # Every pointer casts a soft shadow on the dial.
     off = rng.normal(0, 3.0, 2)
     shadow = np.zeros(img.shape[:2], np.uint8)
     for spec, tip, pivot, tail in draws:

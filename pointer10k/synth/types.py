@@ -7,7 +7,7 @@ from typing import Sequence
 
 import numpy as np
 
-GENERATOR_VERSION = 5  # bumped whenever the same seed renders different images (the dataset name follows it)
+GENERATOR_VERSION = 6  # bumped whenever the same seed renders different images (the dataset name follows it)
 TEMPLATE_SIZE = 640  # side of the square template canvas (dial frame), px
 N_TYPES = 240
 FAMILIES = ("round", "square", "window", "dual", "water")
@@ -153,7 +153,12 @@ class MeterType:
             r = self.plate_size[0]
             return np.stack([cx + r * np.cos(t), cy + r * np.sin(t)], axis=1)
         hw, hh = self.plate_size
-        return np.array([[cx - hw, cy - hh], [cx + hw, cy - hh], [cx + hw, cy + hh], [cx - hw, cy + hh]], float)
+        r = min(self.corner, hw, hh)  # the plate is drawn with rounded corners: so is its outline
+        arcs = []
+        for sx, sy, a0 in ((1, 1, 0), (-1, 1, 90), (-1, -1, 180), (1, -1, 270)):
+            a = np.deg2rad(np.linspace(a0, a0 + 90, max(2, n // 4)))
+            arcs.append(np.stack([cx + sx * (hw - r) + r * np.cos(a), cy + sy * (hh - r) + r * np.sin(a)], axis=1))
+        return np.concatenate(arcs)
 
     def outer_outline(self, n: int = 96) -> np.ndarray:
         """Outline including the bezel or housing (the silhouette composited onto the scene)."""
