@@ -31,15 +31,33 @@ def _plate_outlines(box: Box) -> tuple[np.ndarray, np.ndarray]:
     return ellipse, corners
 
 
+ROUNDED_CORNERS = (0.1, 0.2, 0.35)  # corner radii tried for rectangular plates, × half the box's shorter side
+
+
+def _rounded_outlines(box: Box) -> list[np.ndarray]:
+    """Rounded rectangles inscribed in the box: rectangular plates mostly have rounded corners, and under
+    perspective their box is tighter than that of the sharp corners."""
+    x, y, w, h = box
+    a = np.linspace(0.0, np.pi / 2, 16)
+    out = []
+    for fraction in ROUNDED_CORNERS:
+        r = fraction * min(w, h) / 2
+        arcs = [np.stack([cx + sx * r * np.cos(a), cy + sy * r * np.sin(a)], axis=1)
+                for cx, cy, sx, sy in ((x + w - r, y + h - r, 1, 1), (x + r, y + h - r, -1, 1),
+                                       (x + r, y + r, -1, -1), (x + w - r, y + r, 1, -1))]
+        out.append(np.concatenate(arcs))
+    return out
+
+
 def box_agreement(homography: np.ndarray, template_box: Box, image_box: Box) -> float:
     """How well the template meter, seen through `homography`, fills the image meter box (IoU, 0…1).
 
-    The plate is either the template box (square and window meters) or the ellipse inscribed in it
-    (round meters); the better of the two projected outlines' boxes is compared with the image box.
+    The plate is the template box (square and window meters), a rounded rectangle in it, or the ellipse
+    inscribed in it (round meters); the best of the projected outlines' boxes is compared with the image box.
     """
     target = np.array([image_box[0], image_box[1], image_box[0] + image_box[2], image_box[1] + image_box[3]])
     best = 0.0
-    for outline in _plate_outlines(template_box):
+    for outline in (*_plate_outlines(template_box), *_rounded_outlines(template_box)):
         q = project_points(homography, outline)
         best = max(best, _iou(np.r_[q.min(axis=0), q.max(axis=0)], target))
     return best
