@@ -186,8 +186,12 @@ def _gain_at(gain: np.ndarray, point) -> float:
 _PIPELINE = None
 
 
-def render_image(seed: int, index: int, types: list[MeterType]) -> tuple[np.ndarray, ImageLabel]:
-    """Render image `index` of a run with `seed` (BGR uint8) and its exact labels."""
+def render_image(seed: int, index: int, types: list[MeterType], camera=None) -> tuple[np.ndarray, ImageLabel]:
+    """Render image `index` of a run with `seed` (BGR uint8) and its exact labels.
+
+    `camera` replaces the camera pipeline by an equivalent callable (one that records which effects an
+    image got, say); it receives the same random seed.
+    """
     global _PIPELINE
     rng = np.random.default_rng([seed, index])
     m = types[int(rng.integers(len(types)))]
@@ -219,8 +223,9 @@ def render_image(seed: int, index: int, types: list[MeterType]) -> tuple[np.ndar
         labels.append(MeterLabel(m, hm, (float(x0), float(y0), float(x1 - x0), float(y1 - y0)), image_ptrs))
     if _PIPELINE is None:
         _PIPELINE = camera_pipeline()
-    _PIPELINE.set_random_seed(int(rng.integers(2**31 - 1)))
-    image = _PIPELINE(image=image)["image"]
+    camera = _PIPELINE if camera is None else camera
+    camera.set_random_seed(int(rng.integers(2**31 - 1)))
+    image = camera(image=image)["image"]
     quality = int(rng.choice([int(rng.integers(30, 60)), int(rng.integers(60, 96))], p=(0.25, 0.75)))
     return image, ImageLabel(w, h, labels, quality)
 
