@@ -44,6 +44,8 @@ def audit(trials: int) -> pd.DataFrame:
             placed, draws = place_pointers(np.random.default_rng([99, m.type_id, trial]), m)
             masks = [ptr.pointer_mask(shape, *d) > 127 for d in draws]
             for p in placed:
+                if p.tail_visible is None:
+                    continue
                 pivot = np.asarray(m.dials[p.dial_index].pivot, float)
                 rank = next(i for i, d in enumerate(draws) if d[0] is p.spec and np.array_equal(d[1], p.tip))
                 later = np.zeros(shape, bool)
@@ -51,8 +53,6 @@ def audit(trials: int) -> pd.DataFrame:
                     later |= mask
                 seen = ptr.pointer_mask(shape, p.spec, p.tip, pivot, p.tail_true) > 127
                 seen &= ~hidden & ~later
-                if p.tail_visible is None:
-                    continue
                 nearest = _nearest(seen, p.tail_true)
                 rows.append({"family": m.family, "role": p.spec.role, "style": p.spec.style,
                              "error_px": float(np.linalg.norm(p.tail_visible - p.tail_true)) - nearest})

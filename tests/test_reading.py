@@ -894,22 +894,17 @@ def test_box_agreement_is_one_for_the_true_view_and_low_for_a_shifted_one():
 def test_box_agreement_knows_rounded_plates_seen_in_perspective():
     """A rounded rectangular plate, tilted, has a tighter box than its sharp corners: the true view still agrees."""
     from benchmark.reading import box_agreement
-    from benchmark.reading.plausibility import _plate_outlines
-    from pointer10k.synth.dial import rounded_rect
+    from benchmark.reading.plausibility import _iou, _plate_outlines
+    from pointer10k.synth.types import rounded_rect
 
     t_box = (40.0, 40.0, 560.0, 560.0)
     h = np.array([[0.9, 0.25, 40.0], [-0.1, 0.8, 60.0], [0.0008, 0.0006, 1.0]])
     plate = project_points(h, rounded_rect((320.0, 320.0), (280.0, 280.0), 90.0, n=32))
     i_box = (*plate.min(axis=0), *(plate.max(axis=0) - plate.min(axis=0)))
-    corners_only = max(_iou_of(project_points(h, o), i_box) for o in _plate_outlines(t_box))
+    target = np.array([i_box[0], i_box[1], i_box[0] + i_box[2], i_box[1] + i_box[3]])
+    corners_only = max(_iou(np.r_[q.min(axis=0), q.max(axis=0)], target)
+                       for q in (project_points(h, o) for o in _plate_outlines(t_box)))
     assert corners_only < 0.95 < box_agreement(h, t_box, i_box)
-
-
-def _iou_of(points: np.ndarray, box) -> float:
-    a = np.r_[points.min(axis=0), points.max(axis=0)]
-    b = np.array([box[0], box[1], box[0] + box[2], box[1] + box[3]])
-    inter = max(0.0, min(a[2], b[2]) - max(a[0], b[0])) * max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
-    return inter / ((a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter)
 
 
 def test_a_dataset_without_true_readings_is_refused_with_a_clear_message(dataset, tmp_path):

@@ -21,8 +21,8 @@ from pointer10k.synth import pointers as ptr
 from pointer10k.synth.render import render_image
 from pointer10k.synth.mount import draw_case_side
 from pointer10k.synth.scene import camera_homography, camera_pose, composite, project
-from pointer10k.synth.dial import DISC_RING_WIDTH, WINDOW_RIM_WIDTH, fill_poly, rounded_rect
-from pointer10k.synth.types import MOUNTS, TEMPLATE_SIZE, PointerSpec
+from pointer10k.synth.dial import DISC_RING_WIDTH, WINDOW_RIM_WIDTH, fill_poly
+from pointer10k.synth.types import MOUNTS, TEMPLATE_SIZE, PointerSpec, rounded_rect
 
 T = TEMPLATE_SIZE
 

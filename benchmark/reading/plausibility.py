@@ -11,6 +11,7 @@ import numpy as np
 
 from benchmark.reading.coordinates import Box
 from benchmark.reading.scale import project_points
+from pointer10k.synth.types import rounded_rect
 
 
 def _iou(a: np.ndarray, b: np.ndarray) -> float:
@@ -38,15 +39,8 @@ def _rounded_outlines(box: Box) -> list[np.ndarray]:
     """Rounded rectangles inscribed in the box: rectangular plates mostly have rounded corners, and under
     perspective their box is tighter than that of the sharp corners."""
     x, y, w, h = box
-    a = np.linspace(0.0, np.pi / 2, 16)
-    out = []
-    for fraction in ROUNDED_CORNERS:
-        r = fraction * min(w, h) / 2
-        arcs = [np.stack([cx + sx * r * np.cos(a), cy + sy * r * np.sin(a)], axis=1)
-                for cx, cy, sx, sy in ((x + w - r, y + h - r, 1, 1), (x + r, y + h - r, -1, 1),
-                                       (x + r, y + r, -1, -1), (x + w - r, y + r, 1, -1))]
-        out.append(np.concatenate(arcs))
-    return out
+    return [rounded_rect((x + w / 2, y + h / 2), (w / 2, h / 2), fraction * min(w, h) / 2, n=16)
+            for fraction in ROUNDED_CORNERS]
 
 
 def box_agreement(homography: np.ndarray, template_box: Box, image_box: Box) -> float:

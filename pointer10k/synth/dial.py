@@ -11,7 +11,7 @@ import cv2
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
-from .types import TEMPLATE_SIZE, DialSpec, MeterType, make_type, paint
+from .types import TEMPLATE_SIZE, DialSpec, MeterType, make_type, paint, rounded_rect
 
 SHIFT = 4  # OpenCV sub-pixel bits
 _ONE = 1 << SHIFT
@@ -43,19 +43,6 @@ def ring(img, centre, radius, width, colour) -> None:
 WINDOW_CORNER = 6.0  # corner radius of an arrester monitor's window, template px
 WINDOW_RIM_WIDTH = 3  # the dark rim drawn on the window's edge (half of it falls inside the window)
 DISC_RING_WIDTH = 2  # the ring drawn on the edge of an inner disc over the pointers
-
-
-def rounded_rect(centre, half, corner, n: int = 8) -> np.ndarray:
-    """Polygon of a rounded rectangle."""
-    cx, cy = centre
-    hw, hh = half
-    r = min(corner, hw, hh)
-    pts = []
-    for (sx, sy, a0) in ((1, 1, 0), (-1, 1, 90), (-1, -1, 180), (1, -1, 270)):
-        ox, oy = cx + sx * (hw - r), cy + sy * (hh - r)
-        for a in np.deg2rad(np.linspace(a0, a0 + 90, n)):
-            pts.append((ox + r * np.cos(a), oy + r * np.sin(a)))
-    return np.array(pts)
 
 
 @lru_cache(maxsize=16)

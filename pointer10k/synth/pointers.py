@@ -6,8 +6,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .dial import DISC_RING_WIDTH, WINDOW_CORNER, WINDOW_RIM_WIDTH, fill_circle, fill_poly, rounded_rect
-from .types import DialSpec, MeterType, PointerSpec
+from .dial import DISC_RING_WIDTH, WINDOW_CORNER, WINDOW_RIM_WIDTH, fill_circle, fill_poly
+from .types import DialSpec, MeterType, PointerSpec, rounded_rect
 
 
 @dataclass(frozen=True)

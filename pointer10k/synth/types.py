@@ -114,6 +114,19 @@ class DialSpec:
         return np.array([self.fraction(v) for v in self.values]) if hi > lo else np.zeros(0)
 
 
+def rounded_rect(centre, half, corner, n: int = 8) -> np.ndarray:
+    """Polygon of a rounded rectangle: `n` points per quarter-circle corner (radius clipped to the half sides)."""
+    cx, cy = centre
+    hw, hh = half
+    r = min(corner, hw, hh)
+    pts = []
+    for (sx, sy, a0) in ((1, 1, 0), (-1, 1, 90), (-1, -1, 180), (1, -1, 270)):
+        ox, oy = cx + sx * (hw - r), cy + sy * (hh - r)
+        for a in np.deg2rad(np.linspace(a0, a0 + 90, n)):
+            pts.append((ox + r * np.cos(a), oy + r * np.sin(a)))
+    return np.array(pts)
+
+
 @dataclass(frozen=True)
 class MeterType:
     """A meter design: family, plate outline, face, bezel and housing, text and dials."""
@@ -152,13 +165,7 @@ class MeterType:
             t = np.linspace(0, 2 * np.pi, n, endpoint=False)
             r = self.plate_size[0]
             return np.stack([cx + r * np.cos(t), cy + r * np.sin(t)], axis=1)
-        hw, hh = self.plate_size
-        r = min(self.corner, hw, hh)  # the plate is drawn with rounded corners: so is its outline
-        arcs = []
-        for sx, sy, a0 in ((1, 1, 0), (-1, 1, 90), (-1, -1, 180), (1, -1, 270)):
-            a = np.deg2rad(np.linspace(a0, a0 + 90, max(2, n // 4)))
-            arcs.append(np.stack([cx + sx * (hw - r) + r * np.cos(a), cy + sy * (hh - r) + r * np.sin(a)], axis=1))
-        return np.concatenate(arcs)
+        return rounded_rect(self.plate_centre, self.plate_size, self.corner, n=max(2, n // 4))  # drawn rounded
 
     def outer_outline(self, n: int = 96) -> np.ndarray:
         """Outline including the bezel or housing (the silhouette composited onto the scene)."""
