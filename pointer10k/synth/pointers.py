@@ -107,7 +107,8 @@ def _occluding_circles(m: MeterType, dial: DialSpec) -> list[float]:
 
 
 def _in_polygon(p: np.ndarray, poly: np.ndarray) -> bool:
-    """Even-odd point-in-polygon test."""
+    """Even-odd point-in-polygon test in float64 (OpenCV's `pointPolygonTest` works in float32, too coarse for
+    `visible_tail`'s steps of 1e-7 of the axis past a boundary)."""
     x, y = p
     inside = False
     for (xa, ya), (xb, yb) in zip(poly, np.roll(poly, -1, axis=0)):
