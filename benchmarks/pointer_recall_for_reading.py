@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from benchmark.breakdown import meter_family
 from benchmark.defaults import default_dataset_root
 from benchmark.predictions import load_predictions
 from benchmark.reading.evaluation import _pair, prediction_candidates
@@ -31,12 +32,6 @@ from pointer10k import fileio
 from pointer10k.groundtruth import ImageRecord, load_split, read_json
 
 OUTCOMES = ("used", "found, not used", "missed")
-
-
-def family(record: ImageRecord) -> str:
-    """`round` for `synth-round-204`; the meter type itself for other names."""
-    parts = (record.meter_type or "?").split("-")
-    return parts[1] if len(parts) == 3 and parts[0] == "synth" else record.meter_type or "?"
 
 
 def outcomes(records: list[ImageRecord], candidates: dict, tolerance: float) -> pd.DataFrame:
@@ -51,7 +46,7 @@ def outcomes(records: list[ImageRecord], candidates: dict, tolerance: float) -> 
             for k, p in enumerate(meter.pointers):
                 near = [c for c in found if np.hypot(c.tip[0] - p.tip[0], c.tip[1] - p.tip[1]) <= limit]
                 used = k in paired and np.hypot(paired[k].tip[0] - p.tip[0], paired[k].tip[1] - p.tip[1]) <= limit
-                rows.append({"family": family(record), "outcome": OUTCOMES[0] if used else OUTCOMES[1 if near else 2]})
+                rows.append({"family": meter_family(record.meter_type), "outcome": OUTCOMES[0] if used else OUTCOMES[1 if near else 2]})
     return pd.DataFrame(rows)
 
 
