@@ -1,0 +1,181 @@
+"""`python -m benchmark.reading_figure RUN…`: one figure of `benchmark.read` outputs — accuracy curves and outcomes.
+
+The reading table gives the shares within four tolerances. The figure shows the whole curve (the
+share of labelled pointers read within ±x % of span, for x from 0 to `max_error`) of every run given,
+and, per meter family of the first run, where the pointers went: read within ±5 %, read outside it,
+or lost to each failure reason. It reads the run folders as data (`readings.csv`,
+`reading_metrics.json`) and runs nothing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import io
+import json
+import sys
+from pathlib import Path
+from typing import BinaryIO, Mapping, Sequence
+
+import numpy as np
+import pandas as pd
+
+from pointer10k import fileio
+
+from .breakdown import meter_family
+
+READINGS_FILE = "readings.csv"
+METRICS_FILE = "reading_metrics.json"
+NEEDED_COLUMNS = ("meter_type", "error_pct", "failure")
+OUTCOME_TOLERANCE = 5.0  # % of span: the paper's first-line requirement
+
+
+class ReadingRunError(ValueError):
+    """A folder that is not a usable `benchmark.read` output."""
+
+
+def load_run(folder: str | Path) -> tuple[pd.DataFrame, dict]:
+    """(readings.csv rows, reading_metrics.json) of one `benchmark.read` output folder, checked."""
+    folder = Path(folder)
+    csv, metrics_path = folder / READINGS_FILE, folder / METRICS_FILE
+    for path in (csv, metrics_path):
+        if not path.is_file():
+            raise ReadingRunError(f"{folder}: no {path.name} (a `python -m benchmark.read` output folder holds "
+                                  f"{READINGS_FILE} and {METRICS_FILE})")
+    try:
+        rows = pd.read_csv(csv, keep_default_na=False, na_values={"error_pct": [""]})
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as e:
+        raise ReadingRunError(f"{csv}: not a readings table ({e})") from None
+    missing = [c for c in NEEDED_COLUMNS if c not in rows.columns]
+    if missing:
+        raise ReadingRunError(f"{csv}: missing column(s) {', '.join(missing)}")
+    error = pd.to_numeric(rows["error_pct"], errors="coerce")
+    bad = rows.index[error.isna() & rows["error_pct"].notna()]
+    if len(bad):
+        raise ReadingRunError(f"{csv}: row {int(bad[0]) + 2}, field error_pct: {rows['error_pct'][bad[0]]!r} "
+                              "is not a number")
+    rows = rows.assign(error_pct=error, failure=rows["failure"].astype(str))
+    try:
+        metrics = json.loads(metrics_path.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise ReadingRunError(f"{metrics_path}: not JSON ({e})") from None
+    if not isinstance(metrics, dict):
+        raise ReadingRunError(f"{metrics_path}: expected a JSON object")
+    return rows, metrics
+
+
+def run_label(metrics: Mapping, folder: Path) -> str:
+    """What produced a run, in the README's words: the pointers' source, and the homography if it was the truth."""
+    if metrics.get("oracle_pointers"):
+        source = "true pointers"
+    elif metrics.get("method"):
+        source = str(metrics["method"])
+    else:
+        source = folder.name
+    return source + (", true homography" if metrics.get("oracle_homography") else "")
+
+
+def within_curve(rows: pd.DataFrame, limits: np.ndarray) -> np.ndarray:
+    """Share of all labelled pointers read within ±limit % of span, per limit; a failure is never within
+    (as `reading_metrics` counts them, so the curve passes through its `within_pct`)."""
+    error = rows["error_pct"].abs().fillna(np.inf).to_numpy()
+    if not len(error):
+        return np.zeros(len(limits))
+    return (error[None, :] <= np.asarray(limits, dtype=float)[:, None]).mean(axis=1)
+
+
+def outcomes_by_family(rows: pd.DataFrame, tolerance: float = OUTCOME_TOLERANCE) -> pd.DataFrame:
+    """Pointers per meter family (rows) and outcome (columns): within ±tolerance, outside it, each failure reason."""
+    failed = rows["failure"] != ""
+    within = ~failed & (rows["error_pct"].abs() <= tolerance)
+    outcome = np.where(failed, "failed: " + rows["failure"],
+                       np.where(within, f"within ±{tolerance:g} %", f"outside ±{tolerance:g} %"))
+    table = pd.crosstab(rows["meter_type"].map(meter_family).to_numpy(), outcome, rownames=["family"], colnames=["outcome"])
+    ordered = [c for c in (f"within ±{tolerance:g} %", f"outside ±{tolerance:g} %") if c in table.columns]
+    return table[ordered + sorted(c for c in table.columns if c not in ordered)]
+
+
+def plot_readings(runs: Sequence[tuple[str, pd.DataFrame]], out: BinaryIO, max_error: float = 10.0) -> None:
+    """A PNG into `out`. Left: the within-±x % curve of every run; right: the first run's outcomes per family."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    limits = np.linspace(0.0, max_error, 401)
+    fig, (curves, bars) = plt.subplots(1, 2, figsize=(11.0, 4.2), dpi=150, gridspec_kw={"width_ratios": [1.1, 1]})
+    for label, rows in runs:
+        curves.plot(limits, 100.0 * within_curve(rows, limits), label=label)
+    for x in (0.5, 1, 3, 5):
+        curves.axvline(x, color="grey", lw=0.6, ls=":")
+    curves.set_xlabel("|reading error| (% of span)")
+    curves.set_ylabel("pointers read within (%)")
+    curves.set_xlim(0, max_error)
+    curves.set_ylim(0, 100.5)
+    curves.grid(alpha=0.3)
+    curves.legend(loc="lower right", fontsize="small")
+    curves.set_title("share of labelled pointers within ±x % of span")
+
+    label, rows = runs[0]
+    table = outcomes_by_family(rows)
+    share = 100.0 * table.div(table.sum(axis=1), axis=0)
+    colours = {"within": "#2e7d32", "outside": "#f9a825"}
+    failure_colours = iter(plt.get_cmap("Reds")(np.linspace(0.45, 0.9, max(1, len(table.columns) - 2))))
+    left = np.zeros(len(share))
+    for column in share.columns:
+        colour = colours.get(column.split(" ")[0]) or next(failure_colours)
+        bars.barh(share.index, share[column], left=left, color=colour, label=column)
+        left += share[column].to_numpy()
+    for y, n in enumerate(table.sum(axis=1)):
+        bars.text(101, y, f"{n}", va="center", fontsize="small")
+    bars.set_xlim(0, 112)
+    bars.invert_yaxis()
+    bars.set_xlabel("pointers of the family (%); right: how many")
+    bars.legend(loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=3, fontsize="x-small", frameon=False)
+    bars.set_title(f"outcomes per family: {label}")
+    fig.tight_layout()
+    fig.savefig(out, format="png")
+    plt.close(fig)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="python -m benchmark.reading_figure",
+        description="Plot `benchmark.read` outputs: the share of pointers read within ±x %% of span for every run "
+                    "folder given, and the first run's outcomes per meter family, into one PNG.")
+    parser.add_argument("runs", nargs="+", type=Path, help="output folders of python -m benchmark.read")
+    parser.add_argument("--label", action="append", default=[],
+                        help="a curve's legend label, once per run in order (default: from reading_metrics.json)")
+    parser.add_argument("--max-error", type=float, default=10.0, help="right end of the x axis, %% of span (default 10)")
+    parser.add_argument("--out", type=Path, default=Path("results") / "readings.png", help="PNG to write")
+    parser.add_argument("--force", action="store_true", help="replace an existing output file")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.label and len(args.label) != len(args.runs):
+        parser.error(f"--label was given {len(args.label)} time(s) for {len(args.runs)} run(s): give one per run or none")
+    if not args.max_error > 0:
+        parser.error(f"--max-error must be > 0, got {args.max_error:g}")
+    try:
+        fileio.check_output_path(args.out, force=args.force, inputs=args.runs)
+        loaded = [load_run(folder) for folder in args.runs]
+        labels = args.label or [run_label(metrics, folder) for (_, metrics), folder in zip(loaded, args.runs)]
+        runs = [(label, rows) for label, (rows, _) in zip(labels, loaded)]
+        png = io.BytesIO()
+        plot_readings(runs, png, args.max_error)
+        fileio.atomic_write_bytes(args.out, png.getvalue(), force=args.force, inputs=args.runs)
+    except (ReadingRunError, FileExistsError, ValueError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    tolerances = np.array([0.5, 1, 3, 5])
+    shares = pd.DataFrame([100.0 * within_curve(rows, tolerances) for _, rows in runs],
+                          index=pd.Index(labels, name="reading"), columns=[f"±{x:g}%" for x in tolerances])
+    print(shares.to_string(float_format=lambda v: f"{v:.2f}"))
+    print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
