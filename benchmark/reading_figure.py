@@ -89,7 +89,8 @@ def outcomes_by_family(rows: pd.DataFrame, tolerance: float = OUTCOME_TOLERANCE)
     within = ~failed & (rows["error_pct"].abs() <= tolerance)
     outcome = np.where(failed, "failed: " + rows["failure"],
                        np.where(within, f"within ±{tolerance:g} %", f"outside ±{tolerance:g} %"))
-    table = pd.crosstab(rows["meter_type"].map(meter_family).to_numpy(), outcome, rownames=["family"], colnames=["outcome"])
+    families = rows["meter_type"].map(meter_family).to_numpy()
+    table = pd.crosstab(families, outcome, rownames=["family"], colnames=["outcome"])
     ordered = [c for c in (f"within ±{tolerance:g} %", f"outside ±{tolerance:g} %") if c in table.columns]
     return table[ordered + sorted(c for c in table.columns if c not in ordered)]
 
@@ -145,7 +146,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("runs", nargs="+", type=Path, help="output folders of python -m benchmark.read")
     parser.add_argument("--label", action="append", default=[],
                         help="a curve's legend label, once per run in order (default: from reading_metrics.json)")
-    parser.add_argument("--max-error", type=float, default=10.0, help="right end of the x axis, %% of span (default 10)")
+    parser.add_argument("--max-error", type=float, default=10.0,
+                        help="right end of the x axis, %% of span (default 10)")
     parser.add_argument("--out", type=Path, default=Path("results") / "readings.png", help="PNG to write")
     parser.add_argument("--force", action="store_true", help="replace an existing output file")
     return parser
@@ -155,7 +157,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.label and len(args.label) != len(args.runs):
-        parser.error(f"--label was given {len(args.label)} time(s) for {len(args.runs)} run(s): give one per run or none")
+        parser.error(f"--label was given {len(args.label)} time(s) for {len(args.runs)} run(s): "
+                     "give one per run or none")
     if not args.max_error > 0:
         parser.error(f"--max-error must be > 0, got {args.max_error:g}")
     try:
