@@ -26,7 +26,7 @@ class Peak:
 
 DIRECTION_READOUTS = ("disk", "peak")
 SCORE_RULES = ("joint", "heatmap")
-RESIDUAL_THRESHOLD = 0.1  # second-pass tips: chosen on v3 val, re-checked on v4 val (docs/sections/vdn.md)
+RESIDUAL_THRESHOLD = 0.05  # second-pass tips: 0.1 until session 24, then 0.05 by v6 val AP^kp (docs/sections/vdn.md)
 
 
 def extract_peaks(heatmap: Tensor, scalar: Tensor, threshold: float = 0.1, min_distance: int = 3,
