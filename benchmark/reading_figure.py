@@ -22,9 +22,8 @@ import pandas as pd
 from pointer10k import fileio
 
 from .breakdown import meter_family
+from .reading.evaluation import METRICS_FILE, READING_THRESHOLDS, READINGS_FILE, within_shares
 
-READINGS_FILE = "readings.csv"
-METRICS_FILE = "reading_metrics.json"
 NEEDED_COLUMNS = ("meter_type", "error_pct", "failure")
 OUTCOME_TOLERANCE = 5.0  # % of span: the paper's first-line requirement
 
@@ -74,13 +73,7 @@ def run_label(metrics: Mapping, folder: Path) -> str:
     return source + (", true homography" if metrics.get("oracle_homography") else "")
 
 
-def within_curve(rows: pd.DataFrame, limits: np.ndarray) -> np.ndarray:
-    """Share of all labelled pointers read within ±limit % of span, per limit; a failure is never within
-    (as `reading_metrics` counts them, so the curve passes through its `within_pct`)."""
-    error = rows["error_pct"].abs().fillna(np.inf).to_numpy()
-    if not len(error):
-        return np.zeros(len(limits))
-    return (error[None, :] <= np.asarray(limits, dtype=float)[:, None]).mean(axis=1)
+within_curve = within_shares  # the curve counts as `reading_metrics` does, so it passes through its `within_pct`
 
 
 def outcomes_by_family(rows: pd.DataFrame, tolerance: float = OUTCOME_TOLERANCE) -> pd.DataFrame:
@@ -106,7 +99,7 @@ def plot_readings(runs: Sequence[tuple[str, pd.DataFrame]], out: BinaryIO, max_e
     fig, (curves, bars) = plt.subplots(1, 2, figsize=(11.0, 4.2), dpi=150, gridspec_kw={"width_ratios": [1.1, 1]})
     for label, rows in runs:
         curves.plot(limits, 100.0 * within_curve(rows, limits), label=label)
-    for x in (0.5, 1, 3, 5):
+    for x in READING_THRESHOLDS:
         curves.axvline(x, color="grey", lw=0.6, ls=":")
     curves.set_xlabel("|reading error| (% of span)")
     curves.set_ylabel("pointers read within (%)")
@@ -172,7 +165,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (ReadingRunError, FileExistsError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    tolerances = np.array([0.5, 1, 3, 5])
+    tolerances = np.array(READING_THRESHOLDS)
     shares = pd.DataFrame([100.0 * within_curve(rows, tolerances) for _, rows in runs],
                           index=pd.Index(labels, name="reading"), columns=[f"±{x:g}%" for x in tolerances])
     print(shares.to_string(float_format=lambda v: f"{v:.2f}"))

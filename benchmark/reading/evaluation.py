@@ -31,6 +31,8 @@ log = logging.getLogger(__name__)
 
 
 READING_THRESHOLDS = (0.5, 1.0, 3.0, 5.0)  # % of span: the acceptance check, and the paper's field figures
+READINGS_FILE = "readings.csv"
+METRICS_FILE = "reading_metrics.json"
 COLUMNS = ("image_id", "meter_id", "pointer_id", "meter_type", "dial", "predicted_dial", "true_value",
            "predicted_value", "beyond", "span", "error_pct", "failure", "homography_stage")
 
@@ -212,6 +214,14 @@ def prediction_candidates(predictions: Sequence[Prediction], records: Sequence[I
     return out
 
 
+def within_shares(rows: pd.DataFrame, limits: Sequence[float]) -> np.ndarray:
+    """Share of all labelled pointers read within ±limit % of span, per limit; a failure is never within."""
+    error = pd.to_numeric(rows["error_pct"], errors="coerce").abs().fillna(np.inf).to_numpy()
+    if not len(error):
+        return np.zeros(len(limits))
+    return (error[None, :] <= np.asarray(limits, dtype=float)[:, None]).mean(axis=1)
+
+
 def reading_metrics(rows: pd.DataFrame) -> dict:
     """reading_metrics.json: median |error| (% of span), shares within ±0.5/1/3/5 %, failure rate and reasons.
 
@@ -228,7 +238,8 @@ def reading_metrics(rows: pd.DataFrame) -> dict:
         "n_meters": int(len(meters)),
         "median_abs_error_pct": float(error.median()) if error.notna().any() else None,
         "mean_abs_error_pct": float(error.mean()) if error.notna().any() else None,
-        "within_pct": {f"{t:g}": share(error.fillna(np.inf) <= t) for t in READING_THRESHOLDS},
+        "within_pct": {f"{t:g}": float(s) if len(rows) else None
+                       for t, s in zip(READING_THRESHOLDS, within_shares(rows, READING_THRESHOLDS))},
         "meters_within_pct": {f"{t:g}": share(meters <= t) for t in READING_THRESHOLDS},
         "failure_rate": share(failed),
         "failures": {str(k): int(v) for k, v in rows.loc[failed, "failure"].value_counts().sort_index().items()},
@@ -318,7 +329,7 @@ def run_reading(method: str | None = None, data: str | Path | None = None, split
                     "(Eq. 2 on the chord where the points are not concyclic)"),
     }
     with fileio.atomic_output_dir(out_dir, force=force, inputs=inputs) as tmp:
-        rows.to_csv(Path(tmp) / "readings.csv", index=False, float_format="%.6g")
-        fileio.atomic_write_json(Path(tmp) / "reading_metrics.json", metrics, indent=2)
+        rows.to_csv(Path(tmp) / READINGS_FILE, index=False, float_format="%.6g")
+        fileio.atomic_write_json(Path(tmp) / METRICS_FILE, metrics, indent=2)
     log.info("wrote %s", out_dir)
     return rows, metrics, out_dir
