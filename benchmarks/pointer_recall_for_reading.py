@@ -46,7 +46,8 @@ def outcomes(records: list[ImageRecord], candidates: dict, tolerance: float) -> 
             for k, p in enumerate(meter.pointers):
                 near = [c for c in found if np.hypot(c.tip[0] - p.tip[0], c.tip[1] - p.tip[1]) <= limit]
                 used = k in paired and np.hypot(paired[k].tip[0] - p.tip[0], paired[k].tip[1] - p.tip[1]) <= limit
-                rows.append({"family": meter_family(record.meter_type), "outcome": OUTCOMES[0] if used else OUTCOMES[1 if near else 2]})
+                outcome = OUTCOMES[0] if used else OUTCOMES[1 if near else 2]
+                rows.append({"family": meter_family(record.meter_type), "outcome": outcome})
     return pd.DataFrame(rows)
 
 
