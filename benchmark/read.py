@@ -44,6 +44,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help="dense stage after the keypoints: ecc aligns template and image by intensity (ECC) "
                              "where keypoint matching fails (default); ecc+polish also polishes keypoint "
                              "homographies; none: keypoints only")
+    parser.add_argument("--no-equalize", dest="equalize", action="store_false",
+                        help="no second round of keypoints on contrast-equalised (CLAHE) patches, which is tried "
+                             "where no detector is sure on the plain ones (the matcher before session 25)")
     parser.add_argument("--checkpoint", type=Path, help="model weights for methods that take them (vdn)")
     add_method_option_argument(parser)
     parser.add_argument("--device", help="cpu or cuda (methods that use torch)")
@@ -51,7 +54,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--limit", type=positive_int, help="only the first N images of the split")
     parser.add_argument("--out", type=Path,
                         help="output folder (default results/reading-<method>-<split>[-oracle-h][-<detector>]"
-                             "[-refine-<refine>][-arc], each part only where it differs from the default)")
+                             "[-refine-<refine>][-no-eq][-arc], each part only where it differs from the default)")
     parser.add_argument("--force", action="store_true", help="replace an existing output folder")
     parser.add_argument("--quiet", action="store_true", help="no progress bars or log lines, only the table")
     return parser
@@ -65,8 +68,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         _, metrics, out_dir = run_reading(
             args.method, args.data, args.split, oracle_pointers=args.oracle_pointers,
             oracle_homography=args.oracle_homography, out=args.out, checkpoint=args.checkpoint, device=args.device,
-            batch_size=args.batch_size, detector=args.detector, refine=args.refine, interpolation=args.interpolation,
-            limit=args.limit, force=args.force, progress=not args.quiet,
+            batch_size=args.batch_size, detector=args.detector, refine=args.refine, equalize=args.equalize,
+            interpolation=args.interpolation, limit=args.limit, force=args.force, progress=not args.quiet,
             method_options=parse_method_options(args.method_option), predictions=args.pred)
     except (DatasetError, ValueError, FileExistsError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)

@@ -32,8 +32,9 @@ def candidates(root, split: str, limit: int | None, progress: bool) -> pd.DataFr
     truth = reading.load_truth(root, records)
     templates = reading.load_templates(root / "templates")
     # Nothing is sure, every physical model is kept, the affine model is always returned: all candidates.
+    # The plain patches only, as when the policies were chosen (session 9; the equalised round came in session 25).
     matcher = reading.HomographyMatcher(refine="none", sure_box_iou=2.0, min_box_iou=0.0, affine_box_iou=0.0,
-                                        affine_min_inliers=0)
+                                        affine_min_inliers=0, equalize=None)
     template_images, rows = {}, []
     for record in tqdm(records, disable=not progress, desc="meters"):
         image = cv2.imread(str(image_dir / record.file_name), cv2.IMREAD_COLOR)
@@ -49,9 +50,10 @@ def candidates(root, split: str, limit: int | None, progress: bool) -> pd.DataFr
             rows.append({"meter": meter.id, "size": size, "detector": "", "kind": "", "order": -1,
                          "iou": reading.box_agreement(true.homography, t_box, box)})  # the true view's IoU
             seen_at = matcher.seen_at(box)
-            for d, (name, features, norm) in enumerate(matcher._extractors):
-                fit = matcher._match(matcher._describe(features, template_images[true.template], t_box, seen_at),
-                                     matcher._describe(features, image, box), norm, t_box, box)
+            for d, (name, features, norm, equalized) in enumerate(matcher._extractors):
+                template_image = template_images[true.template]
+                fit = matcher._match(matcher._describe(features, template_image, t_box, seen_at, equalized),
+                                     matcher._describe(features, image, box, equalized=equalized), norm, t_box, box)
                 found = [("homography", k, h) for k, h in enumerate(fit.weak)]
                 found += [("affine", 0, fit.affine)] if fit.affine is not None else []
                 for kind, k, h in found:

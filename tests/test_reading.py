@@ -13,8 +13,8 @@ import pytest
 from benchmark.method import ImageMethod, PointerEstimate
 from benchmark.reading import (
     DEGENERATE_HOMOGRAPHY, FEW_KEYPOINTS, NO_POINTER, NO_TEMPLATE, REFINEMENTS, STAGE_AFFINE, STAGE_ECC, STAGE_TRUE,
-    STAGE_WEAK, EccAligner, HomographyMatcher, HomographyResult, KeypointFit, Scale, assign_boxes, beyond_error,
-    box_agreement, eq2_value, fit_circle, load_templates, nearest_dial, plausible_homography, project_points,
+    STAGE_EQUALIZED, STAGE_WEAK, EccAligner, HomographyMatcher, HomographyResult, KeypointFit, Scale, assign_boxes,
+    beyond_error, box_agreement, eq2_value, fit_circle, load_templates, nearest_dial, plausible_homography, project_points,
     read_pointer, read_split, reading_error, reading_metrics, scale_crossing, default_reading_dir,
 )
 from benchmark.reading import ecc as ecc_module
@@ -248,9 +248,9 @@ def test_ecc_recovers_a_small_blurred_meter_where_keypoints_fail(scale, seed, bl
     template, t_box = _dial_template(), (20.0, 20.0, 360.0, 360.0)
     image, truth, box = _small_blurred_view(scale, seed, blur)
     assert 85.0 < max(box[2:]) < 120.0
-    keypoints = HomographyMatcher(refine="none").match(template, t_box, image, box)
+    keypoints = HomographyMatcher(refine="none", equalize=None).match(template, t_box, image, box)
     assert not keypoints.ok and keypoints.stage == ""  # SIFT and ORB both give up on this view
-    result = HomographyMatcher(refine="ecc").match(template, t_box, image, box)
+    result = HomographyMatcher(refine="ecc", equalize=None).match(template, t_box, image, box)
     assert result.ok and result.stage == STAGE_ECC and result.correlation >= 0.6
     scale_points = _arc_scale(np.arange(11), centre=(200.0, 200.0), radius=150.0).points
     error = np.hypot(*(project_points(result.homography, scale_points) - project_points(truth, scale_points)).T)
@@ -386,10 +386,13 @@ def test_affine_fallback_fits_the_matches_and_must_fill_the_box():
 
 
 @pytest.mark.parametrize("fits, stage", [
-    ({"sift": "weak", "orb": "sure"}, "orb"),           # a sure model of any detector comes first
-    ({"sift": "weak+affine", "orb": "weak"}, "sift" + STAGE_AFFINE),  # then an affine model that fills the box
-    ({"sift": "none", "orb": "weak"}, "orb" + STAGE_WEAK),  # then the first weaker homography, marked
-    ({"sift": "none", "orb": "none"}, ""),              # else a failure (refine="none": no dense stage)
+    ({"sift": "weak", "orb": "sure", "sift-eq": "none", "orb-eq": "none"}, "orb"),  # a sure model comes first
+    ({"sift": "weak+affine", "orb": "weak", "sift-eq": "sure", "orb-eq": "none"}, "sift-eq"),  # equalised too
+    ({"sift": "weak+affine", "orb": "weak", "sift-eq": "none", "orb-eq": "none"}, "sift" + STAGE_AFFINE),
+    ({"sift": "none", "orb": "weak", "sift-eq": "affine", "orb-eq": "none"}, "orb" + STAGE_WEAK),  # plain first
+    ({"sift": "none", "orb": "none", "sift-eq": "weak", "orb-eq": "affine"}, "orb-eq" + STAGE_AFFINE),
+    ({"sift": "none", "orb": "none", "sift-eq": "none", "orb-eq": "weak"}, "orb-eq" + STAGE_WEAK),
+    ({"sift": "none", "orb": "none", "sift-eq": "none", "orb-eq": "none"}, ""),  # else a failure (no dense stage)
 ])
 def test_a_sure_homography_beats_the_affine_fallback_which_beats_a_weak_one(monkeypatch, fits, stage):
     def fit_of(kind, h):
@@ -416,13 +419,34 @@ def test_a_weak_homography_gives_way_to_the_dense_stage_where_it_passes(monkeypa
     off = np.array([[1.0, 0.0, 0.08 * box[2]], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]) @ truth  # 8 % of the box aside
     fits = iter([KeypointFit(HomographyResult(None, DEGENERATE_HOMOGRAPHY), weak=[HomographyResult(off, n_inliers=11)]),
                  KeypointFit(HomographyResult(None, FEW_KEYPOINTS))])
-    matcher = HomographyMatcher(refine=refine)
+    matcher = HomographyMatcher(refine=refine, equalize=None)
     monkeypatch.setattr(matcher, "_match", lambda *args: next(fits))
     result = matcher.match(template, t_box, image, box)
     assert result.ok and result.stage == stage
     scale_points = _arc_scale(np.arange(11), centre=(200.0, 200.0), radius=150.0).points
     error = np.hypot(*(project_points(result.homography, scale_points) - project_points(truth, scale_points)).T)
     assert (error.max() < 0.02 * max(box[2:])) == (refine == "ecc"), error
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_a_hazy_low_contrast_meter_is_matched_on_contrast_equalised_patches(seed):
+    template, t_box = _dial_template(), (20.0, 20.0, 360.0, 360.0)
+    truth = np.array([[0.55, 0.12, 300.0], [-0.08, 0.6, 180.0], [2.5e-4, 1.5e-4, 1.0]])
+    rng = np.random.default_rng(seed)
+    scene = cv2.GaussianBlur(rng.integers(0, 255, size=(720, 1000, 3), dtype=np.uint8), (0, 0), 3)
+    warped = cv2.warpPerspective(template, _to_opencv_h(truth), (1000, 720), flags=cv2.INTER_LINEAR,
+                                 borderMode=cv2.BORDER_TRANSPARENT, dst=scene)
+    # Haze over the glass: 5 % of the contrast left, on a light murk.
+    hazy = np.clip(0.05 * warped + 0.95 * 190.0 + rng.normal(0.0, 1.0, warped.shape), 0, 255).astype(np.uint8)
+    corners = project_points(truth, [(20, 20), (380, 20), (380, 380), (20, 380)])
+    box = (*corners.min(axis=0), *(corners.max(axis=0) - corners.min(axis=0)))
+    plain = HomographyMatcher(refine="none", equalize=None).match(template, t_box, hazy, box)
+    assert not plain.ok
+    result = HomographyMatcher(refine="none").match(template, t_box, hazy, box)
+    assert result.ok and result.stage == "sift" + STAGE_EQUALIZED, result
+    scale_points = _arc_scale(np.arange(11), centre=(200.0, 200.0), radius=150.0).points
+    error = np.hypot(*(project_points(result.homography, scale_points) - project_points(truth, scale_points)).T)
+    assert error.max() < 2.0, error
 
 
 def test_unknown_detector_is_refused():
@@ -432,6 +456,8 @@ def test_unknown_detector_is_refused():
         HomographyMatcher(detector="sift+")
     with pytest.raises(ValueError, match="refinement 'lucas-kanade'"):
         HomographyMatcher(refine="lucas-kanade")
+    with pytest.raises(ValueError, match="CLAHE clip limit"):
+        HomographyMatcher(equalize=0.0)
 
 
 @pytest.mark.parametrize("refine", REFINEMENTS)
@@ -975,6 +1001,8 @@ def test_a_checkpoint_template_pairs_meters_box_to_box():
 
 def test_default_reading_folders_keep_runs_with_other_settings_apart():
     assert default_reading_dir("oracle", "test", False, "chord") == Path("results/reading-oracle-test")
+    assert default_reading_dir("oracle", "test", False, "chord", equalize=False) == \
+        Path("results/reading-oracle-test-no-eq")
     assert default_reading_dir("oracle", "test", False, "chord", detector="sift") == \
         Path("results/reading-oracle-test-sift")
     assert default_reading_dir("vdn", "val", False, "arc", refine="none") == Path("results/reading-vdn-val-refine-none-arc")

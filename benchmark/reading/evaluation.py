@@ -261,29 +261,30 @@ def metrics_frame(metrics: Mapping[str, Any], label: str) -> pd.DataFrame:
 
 
 def default_reading_dir(label: str, split: str, oracle_homography: bool, interpolation: str,
-                        detector: str = "sift+orb", refine: str = "ecc") -> Path:
-    """`results/reading-<method>-<split>[-oracle-h][-<detector>][-refine-<refine>][-arc]`: every setting that
-    changes the numbers names the folder, so that runs with other settings never overwrite each other."""
+                        detector: str = "sift+orb", refine: str = "ecc", equalize: bool = True) -> Path:
+    """`results/reading-<method>-<split>[-oracle-h][-<detector>][-refine-<refine>][-no-eq][-arc]`: every setting
+    that changes the numbers names the folder, so that runs with other settings never overwrite each other."""
     name = f"reading-{re.sub(r'[^A-Za-z0-9_+-]', '-', label)}-{split}"  # a label from a prediction file is data
     if oracle_homography:
         name += "-oracle-h"
     else:
         name += ("" if detector == "sift+orb" else "-" + detector.replace("+", "-")) + \
-            ("" if refine == "ecc" else "-refine-" + refine.replace("+", "-"))
+            ("" if refine == "ecc" else "-refine-" + refine.replace("+", "-")) + ("" if equalize else "-no-eq")
     return Path("results") / (name + ("-arc" if interpolation == "arc" else ""))
 
 
 def run_reading(method: str | None = None, data: str | Path | None = None, split: str = "test", *,
                 oracle_pointers: bool = False, oracle_homography: bool = False, out: str | Path | None = None,
                 checkpoint: str | Path | None = None, device: str | None = None, batch_size: int = 16,
-                detector: str = "sift+orb", refine: str = "ecc", interpolation: str = "chord",
-                limit: int | None = None, force: bool = False, progress: bool = True,
+                detector: str = "sift+orb", refine: str = "ecc", equalize: bool = True,
+                interpolation: str = "chord", limit: int | None = None, force: bool = False, progress: bool = True,
                 method_options: dict | None = None,
                 predictions: str | Path | None = None) -> tuple[pd.DataFrame, dict, Path]:
     """The reading benchmark of one configuration: rows and metrics, written to `out` atomically.
 
     The pointers come from `method`, from the prediction file `predictions`, or, with `oracle_pointers`,
-    from the labels: exactly one of the three.
+    from the labels: exactly one of the three. `equalize`: the matcher's round of keypoints on
+    contrast-equalised patches (`HomographyMatcher.equalize`, on by default).
     """
     from benchmark.method import load_method
     from benchmark.runner import resolve_data, run_inputs
@@ -306,12 +307,13 @@ def run_reading(method: str | None = None, data: str | Path | None = None, split
         label = str(method)
     short = split.replace("_pointer", "")
     out_dir = Path(out) if out is not None else default_reading_dir(label, short, oracle_homography, interpolation,
-                                                                  detector, refine)
+                                                                  detector, refine, equalize)
     model = None if oracle_pointers or loaded is not None else load_method(
         method, method_options, checkpoint=checkpoint, device=device, batch_size=batch_size)
     inputs = run_inputs(root, model) + ([] if predictions is None else [Path(predictions)])
     fileio.check_output_path(out_dir, force, inputs=inputs)  # before the readings, not after them
-    matcher = None if oracle_homography else HomographyMatcher(detector=detector, refine=refine)
+    matcher = None if oracle_homography else HomographyMatcher(
+        detector=detector, refine=refine, **({} if equalize else {"equalize": None}))
     rows = read_split(root, split, model, oracle_pointers=oracle_pointers, oracle_homography=oracle_homography,
                       matcher=matcher, limit=limit, batch_size=batch_size, interpolation=interpolation,
                       progress=progress, predictions=loaded)

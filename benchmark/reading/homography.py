@@ -26,16 +26,17 @@ STAGE_ECC = "ecc"      # dense intensity alignment (EccAligner), where keypoints
 STAGE_POLISHED = "+ecc"  # suffix: a keypoint homography polished by ECC
 STAGE_AFFINE = "-affine"  # suffix: an affine model fitted to a detector's matches (no homography was sure)
 STAGE_WEAK = "-weak"  # suffix: a homography that fills the box less well than a sure one (no better model)
+STAGE_EQUALIZED = "-eq"  # suffix of a detector: its keypoints of contrast-equalised patches (CLAHE)
 
 
 @dataclass(frozen=True)
 class HomographyResult:
     """A template → image homography in full-image coordinates, or the reason there is none.
 
-    `stage` says what produced it: a keypoint detector ("sift", "orb"; "sift-affine" for its affine
-    model, "sift-weak" for a model short of sure), "ecc", a keypoint detector polished by ECC
-    ("sift+ecc"), or "oracle" (the true one); empty on a failure. `correlation` is the
-    final ECC coefficient where ECC ran to the accepted homography.
+    `stage` says what produced it: a keypoint detector ("sift", "orb"; "sift-eq" on contrast-equalised
+    patches; "sift-affine" for its affine model, "sift-weak" for a model short of sure), "ecc", a
+    keypoint detector polished by ECC ("sift+ecc"), or "oracle" (the true one); empty on a failure.
+    `correlation` is the final ECC coefficient where ECC ran to the accepted homography.
     """
 
     homography: np.ndarray | None
@@ -121,6 +122,10 @@ class HomographyMatcher:
     if it holds `affine_min_inliers` inliers and an IoU of `affine_box_iou`; else the first physical
     model with an IoU of at least `min_box_iou`, unless the dense stage, started from it and from the
     box, passes its checks; if none holds, the meter is reported as degenerate rather than read.
+    `equalize` (a CLAHE clip limit, over `equalize_tiles` × `equalize_tiles` tiles; None: off) adds a
+    second round of the detectors on contrast-equalised gray patches of both meters, tried only where
+    no detector was sure on the plain ones: haze, glare and low light flatten a capture's local
+    contrast, which SIFT's and ORB's thresholds need.
     `refine` adds the dense stage
     (`ecc`, an EccAligner): "ecc" runs it where every keypoint detector failed, from the box-to-box map
     and from each model the keypoint fit set aside, and in place of a weak model where it passes; "ecc+polish" also polishes keypoint homographies
@@ -150,6 +155,8 @@ class HomographyMatcher:
     refine: str = "ecc"
     match_resolution: bool = True
     resolution_step: int = 16
+    equalize: float | None = 4.0
+    equalize_tiles: int = 4
     ecc: EccAligner = field(default_factory=EccAligner)
     _extractors: list = field(default_factory=list, init=False, repr=False)
     _cache: dict = field(default_factory=dict, init=False, repr=False)
@@ -163,12 +170,17 @@ class HomographyMatcher:
         if not names or any(n not in DETECTORS for n in names):
             raise ValueError(f"keypoint detector {self.detector!r}: expected one of {', '.join(DETECTORS)} "
                              "or a fallback chain such as 'sift+orb'")
-        for name in names:
-            if name == "sift":
-                features = cv2.SIFT_create(nfeatures=self.max_features, contrastThreshold=self.contrast_threshold)
-                self._extractors.append((name, features, cv2.NORM_L2))
-            else:
-                self._extractors.append((name, cv2.ORB_create(nfeatures=self.max_features), cv2.NORM_HAMMING))
+        if self.equalize is not None and not (self.equalize > 0 and self.equalize_tiles >= 1):
+            raise ValueError(f"equalize {self.equalize!r} over {self.equalize_tiles!r} tiles: expected a positive "
+                             "CLAHE clip limit and at least one tile (or equalize=None)")
+        for equalized in (False, True) if self.equalize is not None else (False,):
+            for name in names:
+                if name == "sift":
+                    features = cv2.SIFT_create(nfeatures=self.max_features, contrastThreshold=self.contrast_threshold)
+                    norm = cv2.NORM_L2
+                else:
+                    features, norm = cv2.ORB_create(nfeatures=self.max_features), cv2.NORM_HAMMING
+                self._extractors.append((name + STAGE_EQUALIZED if equalized else name, features, norm, equalized))
 
     def parameters(self) -> dict:
         """The matcher's settings as plain values (for reading_metrics.json)."""
@@ -185,7 +197,8 @@ class HomographyMatcher:
         native = int(round(PATCH_SCALE * max(image_box[2], image_box[3]) / self.resolution_step)) * self.resolution_step
         return max(native, self.resolution_step) if native < self.patch_size else None
 
-    def _describe(self, features, image: np.ndarray, bbox: Box, seen_at: int | None = None):
+    def _describe(self, features, image: np.ndarray, bbox: Box, seen_at: int | None = None,
+                  equalized: bool = False):
         affine = patch_affine(bbox, self.patch_size)
         if seen_at is None:
             patch = warp_patch(image, affine, self.patch_size)
@@ -196,6 +209,8 @@ class HomographyMatcher:
                                interpolation=cv2.INTER_AREA)
             patch = cv2.resize(patch, (self.patch_size, self.patch_size), interpolation=cv2.INTER_LINEAR)
         gray = cv2.cvtColor(patch, cv2.COLOR_BGR2GRAY) if patch.ndim == 3 else patch
+        if equalized:
+            gray = cv2.createCLAHE(self.equalize, (self.equalize_tiles, self.equalize_tiles)).apply(gray)
         mask = _box_mask(self.patch_size, affine, bbox, self.box_margin)
         keypoints, descriptors = features.detectAndCompute(gray, mask)
         # OpenCV keypoints sit on pixel centres at integers; the suite's points at i + 0.5.
@@ -206,32 +221,42 @@ class HomographyMatcher:
               template_key: object = None) -> HomographyResult:
         """The homography mapping template pixels to image pixels of one meter, or a failure reason.
 
-        With a fallback chain ('sift+orb') the next detector is tried when one fails, then the dense
-        stage (`refine`); the reason reported is the first detector's. A hashable `template_key` lets
-        the template's keypoints be computed once and reused.
+        Each detector of the chain ('sift+orb') is tried on the plain patches, then on contrast-equalised
+        ones (`equalize`), and the first sure model is taken. Where none is sure, the plain detectors'
+        fallbacks come first (`_fallback`, with the dense stage of `refine`), then the equalised ones'
+        without the dense stage from the box: on Pointer-Synth val, equalised affine models were wrong
+        more often than the dense results they would have replaced. The reason reported is the first
+        detector's. A hashable `template_key` lets the template's keypoints be computed once and reused.
         """
-        first, set_aside, affines, weaks = None, [], [], []
         seen_at = self.seen_at(image_box)
-        for name, features, norm in self._extractors:
+        fits: dict[bool, list[tuple[str, KeypointFit]]] = {False: [], True: []}
+        for name, features, norm, equalized in self._extractors:
             if template_key is None:
-                described = self._describe(features, template_image, template_box, seen_at)
+                described = self._describe(features, template_image, template_box, seen_at, equalized)
             else:
                 key = (name, template_key, tuple(template_box), seen_at)
                 if key not in self._cache:
-                    self._cache[key] = self._describe(features, template_image, template_box, seen_at)
+                    self._cache[key] = self._describe(features, template_image, template_box, seen_at, equalized)
                 described = self._cache[key]
-            fit = self._match(described, self._describe(features, image, image_box), norm, template_box, image_box)
+            fit = self._match(described, self._describe(features, image, image_box, equalized=equalized), norm,
+                              template_box, image_box)
             if fit.sure is not None:
                 return self._polished(replace(fit.sure, stage=name), template_image, template_box, image, image_box)
-            first = first or fit.failure
-            set_aside += fit.rejected
-            if fit.affine is not None:
-                affines.append(replace(fit.affine, stage=name + STAGE_AFFINE))
-            weaks += [replace(weak, stage=name + STAGE_WEAK) for weak in fit.weak]
-        # No detector was sure: an affine model that fills the box, else the first weaker homography,
-        # which the dense stage (started from it and from the box) replaces where it passes its checks.
+            fits[equalized].append((name, fit))
+        found = self._fallback(fits[False], template_image, template_box, image, image_box, from_box=True)
+        if found is None and fits[True]:
+            found = self._fallback(fits[True], template_image, template_box, image, image_box, from_box=False)
+        return fits[False][0][1].failure if found is None else found
+
+    def _fallback(self, named_fits: Sequence[tuple[str, KeypointFit]], template_image: np.ndarray, template_box: Box,
+                  image: np.ndarray, image_box: Box, from_box: bool) -> HomographyResult | None:
+        """Where no detector was sure: an affine model that fills the box, else the first weaker homography,
+        which the dense stage (started from it and from the box) replaces where it passes its checks; with
+        `from_box`, else the dense stage from the box and the models set aside. None where nothing holds."""
+        affines = [replace(fit.affine, stage=name + STAGE_AFFINE) for name, fit in named_fits if fit.affine is not None]
         if affines:
             return self._polished(affines[0], template_image, template_box, image, image_box)
+        weaks = [replace(weak, stage=name + STAGE_WEAK) for name, fit in named_fits for weak in fit.weak]
         if weaks:
             weak = weaks[0]
             if self.refine != "none":
@@ -240,11 +265,12 @@ class HomographyMatcher:
                 if dense is not None:
                     return replace(dense, n_matches=weak.n_matches, n_inliers=weak.n_inliers)
             return weak
-        if self.refine == "none":
-            return first
-        starts = self.ecc.starts(template_box, image_box) + set_aside
+        if not from_box or self.refine == "none":
+            return None
+        first = named_fits[0][1].failure
+        starts = self.ecc.starts(template_box, image_box) + [h for _, fit in named_fits for h in fit.rejected]
         dense = self._dense(template_image, template_box, image, image_box, starts)
-        return first if dense is None else replace(dense, n_matches=first.n_matches, n_inliers=first.n_inliers)
+        return None if dense is None else replace(dense, n_matches=first.n_matches, n_inliers=first.n_inliers)
 
     def _polished(self, result: HomographyResult, template_image: np.ndarray, template_box: Box,
                   image: np.ndarray, image_box: Box) -> HomographyResult:
