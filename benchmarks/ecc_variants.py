@@ -1,7 +1,8 @@
 """How do the ECC stage's settings read the meters keypoints leave to it? True pointers, one setting per row.
 
 The meters come from a readings.csv of `benchmark.read --oracle-pointers` on the same split: those whose
-homography came from ECC or failed there. Each is matched again by the full matcher with the ECC settings of
+homography came from ECC or failed there (since session 25 also those that fell through ECC to an equalised
+keypoint round's affine or weak model). Each is matched again by the full matcher with the ECC settings of
 each `--variant` and read with its true pointers; every row counts the pointers within ±5 % and ±1 % of
 span, failed, and read more than 5 % off (or out of range):
 
@@ -27,6 +28,14 @@ from benchmark import reading
 from benchmark.runner import resolve_data
 
 HANDED_TO_ECC = ("ecc", "")  # homography_stage of the meters the dense stage decides
+# Since session 25, a meter that reaches the equalised round's affine or weak model went through the dense
+# stage from the box first, and it failed there.
+AFTER_ECC = ("-eq-affine", "-eq-weak")
+
+
+def decided_by_ecc(stages: pd.Series) -> pd.Series:
+    """Which readings.csv rows the dense stage decided (it gave the homography or failed before a fallback)."""
+    return stages.isin(HANDED_TO_ECC) | stages.str.contains("|".join(AFTER_ECC), regex=True)
 
 
 def parse_variant(text: str) -> dict:
@@ -74,7 +83,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     variants = [(v, parse_variant(v)) for v in (args.variant or ["default"])]
     baseline = pd.read_csv(args.readings, keep_default_na=False)
-    selected = baseline[baseline.homography_stage.isin(HANDED_TO_ECC)]
+    selected = baseline[decided_by_ecc(baseline.homography_stage)]
     root = resolve_data(args.data)
     meters = set(zip(selected.image_id, selected.meter_id))
     table = {"readings.csv as given": counts(selected)}

@@ -12,9 +12,10 @@ import pytest
 
 from benchmark.method import ImageMethod, PointerEstimate
 from benchmark.reading import (
-    DEGENERATE_HOMOGRAPHY, FEW_KEYPOINTS, NO_POINTER, NO_TEMPLATE, REFINEMENTS, STAGE_AFFINE, STAGE_ECC, STAGE_TRUE,
-    STAGE_EQUALIZED, STAGE_WEAK, EccAligner, HomographyMatcher, HomographyResult, KeypointFit, Scale, assign_boxes,
-    beyond_error, box_agreement, eq2_value, fit_circle, load_templates, nearest_dial, plausible_homography, project_points,
+    DEGENERATE_HOMOGRAPHY, FEW_KEYPOINTS, FEW_MATCHES, NO_HOMOGRAPHY, NO_POINTER, NO_TEMPLATE, REFINEMENTS,
+    STAGE_AFFINE, STAGE_ECC, STAGE_EQUALIZED, STAGE_TRUE, STAGE_WEAK, EccAligner, HomographyMatcher, HomographyResult,
+    KeypointFit, Scale, assign_boxes, beyond_error, box_agreement, eq2_value, fit_circle, load_templates, nearest_dial,
+    plausible_homography, project_points,
     read_pointer, read_split, reading_error, reading_metrics, scale_crossing, default_reading_dir,
 )
 from benchmark.reading import ecc as ecc_module
@@ -250,6 +251,7 @@ def test_ecc_recovers_a_small_blurred_meter_where_keypoints_fail(scale, seed, bl
     assert 85.0 < max(box[2:]) < 120.0
     keypoints = HomographyMatcher(refine="none", equalize=None).match(template, t_box, image, box)
     assert not keypoints.ok and keypoints.stage == ""  # SIFT and ORB both give up on this view
+    # Without the equalised round, which finds a sure model on one of these views.
     result = HomographyMatcher(refine="ecc", equalize=None).match(template, t_box, image, box)
     assert result.ok and result.stage == STAGE_ECC and result.correlation >= 0.6
     scale_points = _arc_scale(np.arange(11), centre=(200.0, 200.0), radius=150.0).points
@@ -395,21 +397,50 @@ def test_affine_fallback_fits_the_matches_and_must_fill_the_box():
     ({"sift": "none", "orb": "none", "sift-eq": "none", "orb-eq": "none"}, ""),  # else a failure (no dense stage)
 ])
 def test_a_sure_homography_beats_the_affine_fallback_which_beats_a_weak_one(monkeypatch, fits, stage):
-    def fit_of(kind, h):
+    reasons = {"sift": DEGENERATE_HOMOGRAPHY, "orb": NO_HOMOGRAPHY, "sift-eq": FEW_KEYPOINTS, "orb-eq": FEW_MATCHES}
+
+    def fit_of(name, kind, h):
         ok = HomographyResult(h, n_inliers=20)
-        return KeypointFit(HomographyResult(None, DEGENERATE_HOMOGRAPHY), sure=ok if kind == "sure" else None,
-                           weak=[ok] if "weak" in kind else [], affine=ok if "affine" in kind else None)
+        return KeypointFit(HomographyResult(None, reasons[name], n_matches=len(name)),
+                           sure=ok if kind == "sure" else None, weak=[ok] if "weak" in kind else [],
+                           affine=ok if "affine" in kind else None)
     matcher = HomographyMatcher(refine="none")
     calls = iter(fits.items())
 
     def stub(*args):
         name, kind = next(calls)
-        return fit_of(kind, np.diag([1.0, 1.0, 1.0]) * (1 + len(name)))
+        return fit_of(name, kind, np.diag([1.0, 1.0, 1.0]) * (1 + len(name)))
     monkeypatch.setattr(matcher, "_match", stub)
     image = np.full((64, 64, 3), 128, np.uint8)
     result = matcher.match(image, (0.0, 0.0, 64.0, 64.0), image, (0.0, 0.0, 64.0, 64.0))
     assert result.stage == stage and result.ok == bool(stage)
-    assert result.ok or result.reason == DEGENERATE_HOMOGRAPHY
+    assert result.ok or (result.reason == DEGENERATE_HOMOGRAPHY and result.n_matches == len("sift"))  # SIFT's
+
+
+@pytest.mark.parametrize("dense_passes, stage", [(True, STAGE_ECC), (False, "sift" + STAGE_EQUALIZED + STAGE_AFFINE)])
+def test_the_dense_stage_comes_before_the_equalised_rounds_fallbacks(monkeypatch, dense_passes, stage):
+    plain_aside, equalised_aside = np.diag([3.0, 3.0, 1.0]), np.diag([5.0, 5.0, 1.0])
+    fits = iter([KeypointFit(HomographyResult(None, DEGENERATE_HOMOGRAPHY, n_matches=30), rejected=[plain_aside]),
+                 KeypointFit(HomographyResult(None, FEW_KEYPOINTS)),
+                 KeypointFit(HomographyResult(None, DEGENERATE_HOMOGRAPHY), rejected=[equalised_aside],
+                             affine=HomographyResult(np.diag([2.0, 2.0, 1.0]), n_inliers=20)),
+                 KeypointFit(HomographyResult(None, FEW_KEYPOINTS))])
+    matcher = HomographyMatcher(refine="ecc")
+    monkeypatch.setattr(matcher, "_match", lambda *args: next(fits))
+    runs = []
+
+    def dense(template_image, template_box, image, image_box, starts):
+        runs.append(starts)
+        return HomographyResult(np.eye(3), stage=STAGE_ECC, correlation=0.9) if dense_passes else None
+    monkeypatch.setattr(matcher, "_dense", dense)
+    image = np.full((64, 64, 3), 128, np.uint8)
+    result = matcher.match(image, (0.0, 0.0, 64.0, 64.0), image, (0.0, 0.0, 64.0, 64.0))
+    assert result.stage == stage
+    assert result.n_matches == (30 if dense_passes else 0)
+    # One dense run, from the box and the plain round's set-aside model; the equalised round's is no start.
+    assert len(runs) == 1
+    assert any(np.array_equal(h, plain_aside) for h in runs[0])
+    assert not any(np.array_equal(h, equalised_aside) for h in runs[0])
 
 
 @pytest.mark.parametrize("refine, stage", [("ecc", STAGE_ECC), ("none", "sift" + STAGE_WEAK)])
@@ -447,6 +478,12 @@ def test_a_hazy_low_contrast_meter_is_matched_on_contrast_equalised_patches(seed
     scale_points = _arc_scale(np.arange(11), centre=(200.0, 200.0), radius=150.0).points
     error = np.hypot(*(project_points(result.homography, scale_points) - project_points(truth, scale_points)).T)
     assert error.max() < 2.0, error
+    # The template's keypoints, cached as the pipeline caches them, are kept apart per round.
+    cached = HomographyMatcher(refine="none")
+    for _ in range(2):
+        again = cached.match(template, t_box, hazy, box, template_key="dial")
+        assert again.stage == result.stage and np.array_equal(again.homography, result.homography)
+    assert {key[0] for key in cached._cache} == {"sift", "orb", "sift" + STAGE_EQUALIZED}
 
 
 def test_unknown_detector_is_refused():
@@ -456,8 +493,9 @@ def test_unknown_detector_is_refused():
         HomographyMatcher(detector="sift+")
     with pytest.raises(ValueError, match="refinement 'lucas-kanade'"):
         HomographyMatcher(refine="lucas-kanade")
-    with pytest.raises(ValueError, match="CLAHE clip limit"):
-        HomographyMatcher(equalize=0.0)
+    for settings in ({"equalize": 0.0}, {"equalize": True}, {"equalize_tiles": 4.0}, {"equalize_tiles": 0}):
+        with pytest.raises(ValueError, match="CLAHE clip limit"):
+            HomographyMatcher(**settings)
 
 
 @pytest.mark.parametrize("refine", REFINEMENTS)

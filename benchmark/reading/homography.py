@@ -125,13 +125,16 @@ class HomographyMatcher:
     `equalize` (a CLAHE clip limit, over `equalize_tiles` × `equalize_tiles` tiles; None: off) adds a
     second round of the detectors on contrast-equalised gray patches of both meters, tried only where
     no detector was sure on the plain ones: haze, glare and low light flatten a capture's local
-    contrast, which SIFT's and ORB's thresholds need.
-    `refine` adds the dense stage
-    (`ecc`, an EccAligner): "ecc" runs it where every keypoint detector failed, from the box-to-box map
-    and from each model the keypoint fit set aside, and in place of a weak model where it passes; "ecc+polish" also polishes keypoint homographies
-    with it; "none" is keypoints only. A dense result passes the same checks plus ECC's correlation
-    threshold; where every stage fails, the first detector's reason is reported. Defaults were tuned on
-    Pointer-Synth train and val meters (docs/sections/reading.md).
+    contrast, which SIFT's and ORB's thresholds need. Its sure models rank with the plain ones; its
+    affine and weak models come only after every fallback of the plain round, the dense stage included.
+    `refine` adds the dense stage (`ecc`, an EccAligner): "ecc" runs it where the plain detectors give
+    no affine or weak model and neither round a sure one, from the box-to-box map and from each model
+    the plain fit set aside, and in place of a weak model of either round where it passes; "ecc+polish"
+    also polishes keypoint homographies with it; "none" is keypoints only. A dense result passes the
+    same checks plus ECC's correlation threshold; where every stage fails, the first detector's reason
+    is reported. The detectors are made from the settings at construction, so change a setting by
+    making a new matcher (`dataclasses.replace`). Defaults were tuned on Pointer-Synth train and val
+    meters (docs/sections/reading.md).
     """
 
     detector: str = "sift+orb"
@@ -170,9 +173,10 @@ class HomographyMatcher:
         if not names or any(n not in DETECTORS for n in names):
             raise ValueError(f"keypoint detector {self.detector!r}: expected one of {', '.join(DETECTORS)} "
                              "or a fallback chain such as 'sift+orb'")
-        if self.equalize is not None and not (self.equalize > 0 and self.equalize_tiles >= 1):
+        if self.equalize is not None and (isinstance(self.equalize, bool) or not self.equalize > 0 or
+                                          not isinstance(self.equalize_tiles, int) or self.equalize_tiles < 1):
             raise ValueError(f"equalize {self.equalize!r} over {self.equalize_tiles!r} tiles: expected a positive "
-                             "CLAHE clip limit and at least one tile (or equalize=None)")
+                             "CLAHE clip limit and a whole number of tiles ≥ 1 (or equalize=None)")
         for equalized in (False, True) if self.equalize is not None else (False,):
             for name in names:
                 if name == "sift":
@@ -224,8 +228,9 @@ class HomographyMatcher:
         Each detector of the chain ('sift+orb') is tried on the plain patches, then on contrast-equalised
         ones (`equalize`), and the first sure model is taken. Where none is sure, the plain detectors'
         fallbacks come first (`_fallback`, with the dense stage of `refine`), then the equalised ones'
-        without the dense stage from the box: on Pointer-Synth val, equalised affine models were wrong
-        more often than the dense results they would have replaced. The reason reported is the first
+        without the dense stage's last resort (the box starts and set-aside models on their own): on
+        Pointer-Synth val, equalised affine models were wrong more often than the dense results they
+        would have replaced. The reason reported is the first
         detector's. A hashable `template_key` lets the template's keypoints be computed once and reused.
         """
         seen_at = self.seen_at(image_box)
