@@ -162,6 +162,7 @@ class HomographyMatcher:
     equalize_tiles: int = 4
     ecc: EccAligner = field(default_factory=EccAligner)
     _extractors: list = field(default_factory=list, init=False, repr=False)
+    _clahe: object = field(default=None, init=False, repr=False)
     _cache: dict = field(default_factory=dict, init=False, repr=False)
 
     def __post_init__(self):
@@ -177,14 +178,13 @@ class HomographyMatcher:
                                           not isinstance(self.equalize_tiles, int) or self.equalize_tiles < 1):
             raise ValueError(f"equalize {self.equalize!r} over {self.equalize_tiles!r} tiles: expected a positive "
                              "CLAHE clip limit and a whole number of tiles ≥ 1 (or equalize=None)")
-        for equalized in (False, True) if self.equalize is not None else (False,):
-            for name in names:
-                if name == "sift":
-                    features = cv2.SIFT_create(nfeatures=self.max_features, contrastThreshold=self.contrast_threshold)
-                    norm = cv2.NORM_L2
-                else:
-                    features, norm = cv2.ORB_create(nfeatures=self.max_features), cv2.NORM_HAMMING
-                self._extractors.append((name + STAGE_EQUALIZED if equalized else name, features, norm, equalized))
+        detectors = [(name, cv2.SIFT_create(nfeatures=self.max_features, contrastThreshold=self.contrast_threshold),
+                      cv2.NORM_L2) if name == "sift" else (name, cv2.ORB_create(nfeatures=self.max_features),
+                                                           cv2.NORM_HAMMING) for name in names]
+        self._extractors = [(name, features, norm, False) for name, features, norm in detectors]
+        if self.equalize is not None:  # the same detectors again, on equalised patches
+            self._clahe = cv2.createCLAHE(self.equalize, (self.equalize_tiles, self.equalize_tiles))
+            self._extractors += [(name + STAGE_EQUALIZED, features, norm, True) for name, features, norm in detectors]
 
     def parameters(self) -> dict:
         """The matcher's settings as plain values (for reading_metrics.json)."""
@@ -214,7 +214,7 @@ class HomographyMatcher:
             patch = cv2.resize(patch, (self.patch_size, self.patch_size), interpolation=cv2.INTER_LINEAR)
         gray = cv2.cvtColor(patch, cv2.COLOR_BGR2GRAY) if patch.ndim == 3 else patch
         if equalized:
-            gray = cv2.createCLAHE(self.equalize, (self.equalize_tiles, self.equalize_tiles)).apply(gray)
+            gray = self._clahe.apply(gray)
         mask = _box_mask(self.patch_size, affine, bbox, self.box_margin)
         keypoints, descriptors = features.detectAndCompute(gray, mask)
         # OpenCV keypoints sit on pixel centres at integers; the suite's points at i + 0.5.
@@ -230,8 +230,8 @@ class HomographyMatcher:
         fallbacks come first (`_fallback`, with the dense stage of `refine`), then the equalised ones'
         without the dense stage's last resort (the box starts and set-aside models on their own): on
         Pointer-Synth val, equalised affine models were wrong more often than the dense results they
-        would have replaced. The reason reported is the first
-        detector's. A hashable `template_key` lets the template's keypoints be computed once and reused.
+        would have replaced. The reason reported is the first detector's. A hashable `template_key` lets
+        the template's keypoints be computed once and reused.
         """
         seen_at = self.seen_at(image_box)
         fits: dict[bool, list[tuple[str, KeypointFit]]] = {False: [], True: []}
