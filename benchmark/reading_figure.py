@@ -1,9 +1,10 @@
 """`python -m benchmark.reading_figure RUN…`: one figure of `benchmark.read` outputs — accuracy curves and outcomes.
 
 The reading table gives the shares within four tolerances. The figure shows the whole curve (the
-share of labelled pointers read within ±x % of span, for x from 0 to `max_error`) of every run given,
-and, per meter family of the first run, where the pointers went: read within ±5 %, read outside it,
-or lost to each failure reason. It reads the run folders as data (`readings.csv`,
+share of labelled pointers read within ±x % of span, for x from 0 to `max_error`) of every run given;
+per meter family of the first run, where the pointers went: read within ±5 %, read outside it,
+or lost to each failure reason; and, for the runs whose rows give the meter size (`meter_px`, since
+session 26), the share within ±5 % per meter size. It reads the run folders as data (`readings.csv`,
 `reading_metrics.json`) and runs nothing.
 """
 
@@ -22,7 +23,8 @@ import pandas as pd
 from pointer10k import fileio
 
 from .breakdown import meter_family
-from .reading.evaluation import METRICS_FILE, READING_THRESHOLDS, READINGS_FILE, within_shares
+from .reading.evaluation import (METRICS_FILE, READING_THRESHOLDS, READINGS_FILE, by_meter_size, meter_size_labels,
+                                 within_shares)
 
 NEEDED_COLUMNS = ("meter_type", "error_pct", "failure")
 OUTCOME_TOLERANCE = 5.0  # % of span: the paper's first-line requirement
@@ -89,14 +91,19 @@ def outcomes_by_family(rows: pd.DataFrame, tolerance: float = OUTCOME_TOLERANCE)
 
 
 def plot_readings(runs: Sequence[tuple[str, pd.DataFrame]], out: BinaryIO, max_error: float = 10.0) -> None:
-    """A PNG into `out`. Left: the within-±x % curve of every run; right: the first run's outcomes per family."""
+    """A PNG into `out`. Left: the within-±x % curve of every run; middle: the first run's outcomes per family;
+    right, where rows give the meter size: the share within ±5 % per meter size of every such run."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     limits = np.linspace(0.0, max_error, 401)
-    fig, (curves, bars) = plt.subplots(1, 2, figsize=(11.0, 4.2), dpi=150, gridspec_kw={"width_ratios": [1.1, 1]})
+    sized = [(label, parts) for label, parts in ((label, by_meter_size(rows)) for label, rows in runs) if parts]
+    widths = [1.1, 1, 0.9] if sized else [1.1, 1]
+    fig, axes = plt.subplots(1, len(widths), figsize=(5.0 * sum(widths), 4.2), dpi=150,
+                             gridspec_kw={"width_ratios": widths})
+    curves, bars = axes[:2]
     for label, rows in runs:
         curves.plot(limits, 100.0 * within_curve(rows, limits), label=label)
     for x in READING_THRESHOLDS:
@@ -126,9 +133,29 @@ def plot_readings(runs: Sequence[tuple[str, pd.DataFrame]], out: BinaryIO, max_e
     bars.set_xlabel("pointers of the family (%); right: how many")
     bars.legend(loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=3, fontsize="x-small", frameon=False)
     bars.set_title(f"outcomes per family: {label}")
+    if sized:
+        _plot_by_size(axes[2], sized)
     fig.tight_layout()
     fig.savefig(out, format="png")
     plt.close(fig)
+
+
+def _plot_by_size(ax, sized: Sequence[tuple[str, dict]], tolerance: float = OUTCOME_TOLERANCE) -> None:
+    """The share within ±tolerance per meter size bin, one line per run, the pointers per bin of the first run."""
+    bins = [b for b in meter_size_labels() if any(b in parts for _, parts in sized)]
+    x = np.arange(len(bins))
+    for label, parts in sized:
+        ax.plot(x, [100.0 * parts[b]["within_pct"][f"{tolerance:g}"] if b in parts else np.nan for b in bins],
+                marker="o", label=label)
+    for k, b in enumerate(bins):
+        if b in sized[0][1]:
+            ax.text(k, 1.5, f"{sized[0][1][b]['n_pointers']}", ha="center", fontsize="x-small", color="grey")
+    ax.set_xticks(x, [b.replace(" px", "") for b in bins], fontsize="small")
+    ax.set_xlabel("meter size (px, longer side of its box); grey: pointers")
+    ax.set_ylabel(f"pointers read within ±{tolerance:g} % (%)")
+    ax.set_ylim(0, 100.5)
+    ax.grid(alpha=0.3)
+    ax.set_title(f"within ±{tolerance:g} % by meter size")
 
 
 def build_parser() -> argparse.ArgumentParser:

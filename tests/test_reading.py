@@ -14,9 +14,9 @@ from benchmark.method import ImageMethod, PointerEstimate
 from benchmark.reading import (
     DEGENERATE_HOMOGRAPHY, FEW_KEYPOINTS, FEW_MATCHES, NO_HOMOGRAPHY, NO_POINTER, NO_TEMPLATE, REFINEMENTS,
     STAGE_AFFINE, STAGE_ECC, STAGE_EQUALIZED, STAGE_TRUE, STAGE_WEAK, EccAligner, HomographyMatcher, HomographyResult,
-    KeypointFit, Scale, assign_boxes, beyond_error, box_agreement, eq2_value, fit_circle, load_templates, nearest_dial,
-    plausible_homography, project_points,
-    read_pointer, read_split, reading_error, reading_metrics, scale_crossing, default_reading_dir,
+    KeypointFit, Scale, assign_boxes, beyond_error, box_agreement, by_meter_size, eq2_value, fit_circle, load_templates,
+    meter_size_frame, meter_size_labels, nearest_dial, plausible_homography, project_points,
+    read_pointer, read_split, reading_error, reading_metrics, scale_crossing, default_reading_dir, COLUMNS,
 )
 from benchmark.reading import ecc as ecc_module
 from benchmark.reading.ecc import _affine_approximation, _without_shading
@@ -918,6 +918,11 @@ def test_cli_writes_readings_and_metrics_and_refuses_to_overwrite(dataset, tmp_p
     assert "oracle + true homography" in printed and "±5%" in printed
     csv = pd.read_csv(out / "readings.csv")
     assert list(csv.columns[:3]) == ["image_id", "meter_id", "pointer_id"] and len(csv) == 4
+    records, _ = load_split(dataset, "test")
+    longer_side = {(r.id, m.id): max(m.bbox[2], m.bbox[3]) for r in records for m in r.meters}
+    assert list(csv["meter_px"]) == pytest.approx([longer_side[k] for k in zip(csv["image_id"], csv["meter_id"])],
+                                                 abs=1e-3)  # written with 6 significant digits
+    assert "meter size" in printed
     assert list(csv["homography_stage"]) == [STAGE_TRUE] * 4
     metrics = json.loads((out / "reading_metrics.json").read_text())
     assert metrics["within_pct"]["5"] == 1.0 and metrics["oracle_homography"] is True
@@ -1233,3 +1238,20 @@ def test_cli_reads_a_prediction_file_and_refuses_a_bad_one_or_two_sources(datase
     assert main(["--data", str(dataset), "--pred", str(pred), "--method", "hough", "--out", str(tmp_path / "c"),
                  "--quiet"]) == 2
     assert "--method and --pred" in capsys.readouterr().err
+
+
+def test_by_meter_size_bins_by_the_longer_side_and_counts_as_reading_metrics_does():
+    rows = pd.DataFrame({c: [None] * 7 for c in COLUMNS}).assign(
+        image_id=range(7), meter_id=range(7), meter_px=[60.0, 99.9, 100.0, 149.0, 400.0, 1200.0, None],
+        error_pct=[0.2, 7.0, 4.0, None, 0.4, -2.0, 0.1], failure=["", "", "", NO_POINTER, "", "", ""])
+    parts = by_meter_size(rows)
+    assert list(parts) == ["< 100 px", "100–150 px", "≥ 400 px"]  # empty bins and unknown sizes are left out
+    assert parts["< 100 px"] == {"n_pointers": 2, "within_pct": {"0.5": 0.5, "1": 0.5, "3": 0.5, "5": 0.5},
+                                 "failure_rate": 0.0}
+    assert parts["100–150 px"]["within_pct"]["5"] == 0.5 and parts["100–150 px"]["failure_rate"] == 0.5
+    assert parts["≥ 400 px"]["within_pct"] == {"0.5": 0.5, "1": 0.5, "3": 1.0, "5": 1.0}
+    assert meter_size_labels((0, 50, 200)) == ["< 50 px", "50–200 px", "≥ 200 px"]
+    assert reading_metrics(rows)["by_meter_size"] == parts
+    assert by_meter_size(rows.drop(columns="meter_px")) == {}
+    table = meter_size_frame({"by_meter_size": parts})
+    assert list(table.index) == list(parts) and table.loc["100–150 px", "failed %"] == 50.0

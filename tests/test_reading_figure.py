@@ -94,3 +94,21 @@ def test_the_cli_wants_one_label_per_run(rows, tmp_path, capsys):
     with pytest.raises(SystemExit):
         reading_figure.main([str(a), str(a), "--label", "x", "--out", str(tmp_path / "f.png")])
     assert "one per run" in capsys.readouterr().err
+
+
+def test_the_size_panel_is_drawn_only_from_runs_that_give_meter_sizes(rows, tmp_path, monkeypatch):
+    drawn = []
+    monkeypatch.setattr(reading_figure, "_plot_by_size", lambda ax, sized: drawn.append([label for label, _ in sized]))
+    sized = rows.assign(meter_px=[80.0, 80.0, 120.0, 120.0, 300.0, 300.0, 500.0, 500.0])
+    reading_figure.plot_readings([("sized", sized), ("old", rows.drop(columns="meter_px")), ("unknown", rows)],
+                                 (tmp_path / "a.png").open("wb"))
+    assert drawn == [["sized"]]
+    reading_figure.plot_readings([("old", rows.drop(columns="meter_px"))], (tmp_path / "b.png").open("wb"))
+    assert drawn == [["sized"]]  # no run gives sizes: the two panels of before
+
+
+def test_the_size_panel_draws_a_png(rows, tmp_path, capsys):
+    a = _write_run(tmp_path / "a", rows.assign(meter_px=[80.0, 80.0, 120.0, 120.0, 300.0, 300.0, 500.0, 500.0]))
+    out = tmp_path / "fig.png"
+    assert reading_figure.main([str(a), "--out", str(out)]) == 0
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

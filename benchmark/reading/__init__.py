@@ -38,7 +38,8 @@ from benchmark.reading.templates import (DIAL_ATTRIBUTE, POINT_BOX_TOLERANCE, TE
 from benchmark.reading.truth import EXTRAS_FILE, TrueMeter, TruePointer, load_truth
 from benchmark.reading.pipeline import (INTERPOLATIONS, Candidate, match_meters, read_candidate, read_meters,
                                         template_meters_of)
-from benchmark.reading.evaluation import (COLUMNS, READING_THRESHOLDS, default_reading_dir, metrics_frame,
+from benchmark.reading.evaluation import (COLUMNS, METER_SIZE_EDGES, READING_THRESHOLDS, by_meter_size,
+                                          default_reading_dir, meter_size_frame, meter_size_labels, metrics_frame,
                                           read_split, reading_metrics, run_reading)
 
 __all__ = [
@@ -59,5 +60,5 @@ __all__ = [
     "EXTRAS_FILE", "TruePointer", "TrueMeter", "load_truth",
     "INTERPOLATIONS", "Candidate", "template_meters_of", "match_meters", "read_candidate", "read_meters",
     "READING_THRESHOLDS", "COLUMNS", "read_split", "reading_metrics", "metrics_frame", "default_reading_dir",
-    "run_reading",
+    "run_reading", "METER_SIZE_EDGES", "meter_size_labels", "by_meter_size", "meter_size_frame",
 ]

@@ -33,8 +33,10 @@ log = logging.getLogger(__name__)
 READING_THRESHOLDS = (0.5, 1.0, 3.0, 5.0)  # % of span: the acceptance check, and the paper's field figures
 READINGS_FILE = "readings.csv"
 METRICS_FILE = "reading_metrics.json"
-COLUMNS = ("image_id", "meter_id", "pointer_id", "meter_type", "dial", "predicted_dial", "true_value",
+COLUMNS = ("image_id", "meter_id", "pointer_id", "meter_type", "meter_px", "dial", "predicted_dial", "true_value",
            "predicted_value", "beyond", "span", "error_pct", "failure", "homography_stage")
+# Meter sizes (px, the longer side of the box) of `by_meter_size`: how close a robot must get to read a meter.
+METER_SIZE_EDGES = (0, 100, 150, 250, 400)
 
 
 def _homographies(record: ImageRecord, image: np.ndarray | None, truth: Mapping[tuple[int, int], TrueMeter],
@@ -77,7 +79,7 @@ def _row(meter: TrueMeter, truth: TruePointer, t_meter: TemplateMeter | None, ho
          candidate: Candidate | None, interpolation: str = "chord") -> dict:
     """One readings.csv row: the true reading, the pipeline's reading and its error (or failure)."""
     row = {"image_id": meter.image_id, "meter_id": meter.meter_id, "pointer_id": truth.pointer_id,
-           "meter_type": meter.template, "dial": truth.dial, "predicted_dial": None, "true_value": truth.value,
+           "meter_type": meter.template, "meter_px": max(meter.bbox[2], meter.bbox[3]), "dial": truth.dial, "predicted_dial": None, "true_value": truth.value,
            "predicted_value": None, "beyond": "", "span": None, "error_pct": None, "failure": "",
            "homography_stage": homography.stage}
     if t_meter is None or not homography.ok:
@@ -222,6 +224,37 @@ def within_shares(rows: pd.DataFrame, limits: Sequence[float]) -> np.ndarray:
     return (error[None, :] <= np.asarray(limits, dtype=float)[:, None]).mean(axis=1)
 
 
+def meter_size_labels(edges: Sequence[float] = METER_SIZE_EDGES) -> list[str]:
+    """Names of the meter size bins: "< 100 px", "100–150 px", …, "≥ 400 px"."""
+    return [f"< {edges[1]:g} px", *(f"{a:g}–{b:g} px" for a, b in zip(edges[1:], edges[2:])), f"≥ {edges[-1]:g} px"]
+
+
+def by_meter_size(rows: pd.DataFrame, edges: Sequence[float] = METER_SIZE_EDGES) -> dict[str, dict]:
+    """Per meter size bin (the box's longer side in px) that holds pointers: their count, shares within
+    ±0.5/1/3/5 % of span and failure rate, counted as `reading_metrics` counts them."""
+    if "meter_px" not in rows:
+        return {}
+    size = pd.to_numeric(rows["meter_px"], errors="coerce").to_numpy()
+    bins = np.where(np.isnan(size), -1, np.searchsorted(np.asarray(edges[1:], dtype=float), size, side="right"))
+    out = {}
+    for k, label in enumerate(meter_size_labels(edges)):
+        part = rows[bins == k]
+        if len(part):
+            out[label] = {"n_pointers": int(len(part)),
+                          "within_pct": {f"{t:g}": float(v) for t, v in
+                                         zip(READING_THRESHOLDS, within_shares(part, READING_THRESHOLDS))},
+                          "failure_rate": float((part["failure"].fillna("") != "").mean())}
+    return out
+
+
+def meter_size_frame(metrics: Mapping[str, Any]) -> pd.DataFrame:
+    """The `by_meter_size` part of reading_metrics.json as a table for people (shares in %)."""
+    parts = metrics.get("by_meter_size", {})
+    return pd.DataFrame([{"pointers": part["n_pointers"], **{f"±{k}%": 100.0 * v for k, v in part["within_pct"].items()},
+                          "failed %": 100.0 * part["failure_rate"]} for part in parts.values()],
+                        index=pd.Index(list(parts), name="meter size"))
+
+
 def reading_metrics(rows: pd.DataFrame) -> dict:
     """reading_metrics.json: median |error| (% of span), shares within ±0.5/1/3/5 %, failure rate and reasons.
 
@@ -246,6 +279,7 @@ def reading_metrics(rows: pd.DataFrame) -> dict:
         "wrong_dial": int(((rows["predicted_dial"].notna()) & (rows["predicted_dial"] != rows["dial"])).sum()),
         "homography_stages": {str(k): int(v) for k, v in
                               rows.loc[stage != "", "homography_stage"].value_counts().sort_index().items()},
+        "by_meter_size": by_meter_size(rows),
     }
 
 
