@@ -18,6 +18,7 @@ from typing import Any, Mapping
 import jsonschema
 
 from benchmark.geometry import paper_perturbations
+from benchmark.reading.evaluation import READING_THRESHOLDS
 from pointer10k.fileio import manifest_hash
 from pointer10k.groundtruth import DatasetError, read_json
 from pointer10k.protocol import SPLITS, STAT_KEYS
@@ -42,9 +43,12 @@ MAX_DATASET_NAME_LENGTH = 100
 FORBIDDEN_TEXT_CATEGORIES = ("Cc", "Cf", "Cs", "Zl", "Zp")
 
 _number = {"type": "number"}
+READING_THRESHOLD_KEYS = tuple(f"{t:g}" for t in READING_THRESHOLDS)  # as reading_metrics.json names them
 _stats = {"type": "object", "required": list(STAT_KEYS),
           "properties": {k: _number for k in STAT_KEYS}}
 _scalar = {"type": ["number", "string", "boolean", "null"]}
+_share_or_null = {"type": ["number", "null"], "minimum": 0, "maximum": 1}
+_shares = {"type": "object", "required": list(READING_THRESHOLD_KEYS), "additionalProperties": _share_or_null}
 
 ENTRY_SCHEMA: dict[str, Any] = {
     "type": "object",
@@ -86,6 +90,21 @@ ENTRY_SCHEMA: dict[str, Any] = {
         "url": {"type": ["string", "null"], "pattern": URL_PATTERN},
         "notes": {"type": ["string", "null"], "maxLength": MAX_NOTES_LENGTH},
         "predictions_sha256": {"type": "string", "pattern": "^[0-9a-f]{64}$"},
+        "reading": {  # optional: `submit --read`, the reading benchmark's reading_metrics.json numbers
+            "type": "object", "required": ["n_pointers", "within_pct", "failure_rate", "median_abs_error_pct"],
+            "properties": {
+                "n_pointers": {"type": "integer", "minimum": 0},
+                "within_pct": _shares,
+                "meters_within_pct": _shares,
+                "failure_rate": _share_or_null,
+                "median_abs_error_pct": {"type": ["number", "null"], "minimum": 0},
+                "mean_abs_error_pct": {"type": ["number", "null"], "minimum": 0},
+                "by_meter_size": {"type": "object", "additionalProperties": {
+                    "type": "object", "required": ["n_pointers", "within_pct", "failure_rate"],
+                    "properties": {"n_pointers": {"type": "integer", "minimum": 0}, "within_pct": _shares,
+                                   "failure_rate": _share_or_null}}},
+            },
+        },
     },
 }
 

@@ -57,6 +57,13 @@ def _size(e: dict[str, Any]) -> float | None:
     return (e.get("timing") or {}).get("model_size_mb")
 
 
+def _read_within(tolerance: str) -> Callable[[dict[str, Any]], float | None]:
+    def value(e: dict[str, Any]) -> float | None:
+        share = (e.get("reading") or {}).get("within_pct", {}).get(tolerance)
+        return None if share is None else 100.0 * share
+    return value
+
+
 SUBMITTED_TEXT = ("name", "method")  # columns whose text comes from a submission
 COLUMNS = (
     Column("rank", "#", "#", lambda e: None, 0, "rank by AP^vec, then AP^kp"),
@@ -73,6 +80,9 @@ COLUMNS = (
            "share of matched pointers within 5°"),
     Column("tip", "tip err (px)", "tip err (px)", _error("tip_px_median"), 1,
            "median tip error of pointers matched at OKS ≥ 0.5"),
+    Column("read5", "read ±5 % (%)", "read ±5 % (%)", _read_within("5"), 1,
+           "share of the labelled pointers read within ±5 % of span end to end: keypoint homography to the "
+           "meter's template, Eq. 2 (submit --read; – where not read)"),
     Column("fps", "fps", "fps", _rate, 1, "patches per second of the method alone (Table II)"),
     Column("size", "size (MiB)", "size (MiB)", _size, 1,
            "fp32 parameters and BN statistics in MiB (2^20 bytes), as the paper's Table II counts its 'MB'"),

@@ -1,7 +1,9 @@
 """`python -m leaderboard.submit`: validate and score a prediction JSON, and record it as a leaderboard entry.
 
 The suite's own scorer computes every number; the submission only supplies predictions (and,
-optionally, the runner's `timing.json` and `curves.csv`). The dataset is identified by the content
+optionally, the runner's `timing.json` and `curves.csv`). With `read`, the suite also reads the
+submission's pointers end to end (`benchmark.read --pred`: keypoint homography, Eq. 2) on a split whose
+true readings are known, and the entry records those reading metrics. The dataset is identified by the content
 hash in its `meta.json`, and all entries of one dataset name must share that hash.
 """
 
@@ -48,11 +50,15 @@ def submit(predictions: str | Path | Any, name: str, data_root: str | Path | Non
            split: str = "test", *, url: str | None = None, notes: str | None = None,
            timing: str | Path | Mapping | None = None, curves: str | Path | pd.DataFrame | None = None,
            expected_hash: str | None = None, verify_hash: bool = True, replace: bool = False,
-           entries_dir: str | Path = ENTRIES_DIR, date: dt.date | None = None) -> Path:
+           entries_dir: str | Path = ENTRIES_DIR, date: dt.date | None = None, read: bool = False,
+           progress: bool = True) -> Path:
     """Score `predictions` (a path or loaded JSON) on `split` of `data_root` and write the entry; return its path.
 
-    Raises EntryError (bad name, url, timing, curves, dataset hash, existing entry) or the scorer's
-    PredictionError (a malformed prediction, named by record).
+    `read`: also read every labelled pointer end to end from the predicted pointers (the reading
+    benchmark's default matcher and Eq. 2; it needs the dataset's extras.json and templates/, which
+    Pointer-Synth writes) and record the reading metrics under `reading`.
+    Raises EntryError (bad name, url, timing, curves, dataset hash, existing entry, a dataset without
+    true readings) or the scorer's PredictionError (a malformed prediction, named by record).
     """
     from benchmark.metrics import evaluate
     from benchmark.predictions import PredictionError, load_predictions
@@ -101,6 +107,8 @@ def submit(predictions: str | Path | Any, name: str, data_root: str | Path | Non
     if curve_rows is not None:
         _check_curves_match(curve_rows, metrics["n_pointers"], str(curves))
 
+    reading = read_entry(root, split, loaded, progress) if read else None
+
     entry = {
         "format": ENTRY_FORMAT, "version": ENTRY_VERSION,
         "name": name, "slug": slug, "method": method, "split": split,
@@ -110,12 +118,28 @@ def submit(predictions: str | Path | Any, name: str, data_root: str | Path | Non
         "date": (date or dt.datetime.now(dt.timezone.utc).date()).isoformat(),
         "url": url, "notes": notes,
     }
+    if reading is not None:
+        entry["reading"] = reading
     if raw is not None:
         entry["predictions_sha256"] = hashlib.sha256(raw).hexdigest()
     validate_entry(entry, str(out))
     _write_entry(out, entry, replace, inputs)
     log.info("wrote %s", out)
     return out
+
+
+def read_entry(root: Path, split: str, predictions, progress: bool = True) -> dict[str, Any]:
+    """The entry's `reading`: the predicted pointers read end to end on `split`, as `python -m benchmark.read
+    --pred` reads them (the default matcher, Eq. 2 on the chord), with the matcher's parameters."""
+    from benchmark.reading.evaluation import read_split, reading_metrics
+    from benchmark.reading.homography import HomographyMatcher
+
+    matcher = HomographyMatcher()
+    try:
+        rows = read_split(root, split, predictions=predictions, matcher=matcher, progress=progress)
+    except DatasetError as e:
+        raise EntryError(f"--read: {e}") from None
+    return {**reading_metrics(rows), "matcher": matcher.parameters(), "interpolation": "chord"}
 
 
 def _write_entry(out: Path, entry: Mapping[str, Any], replace: bool, inputs: list) -> None:
@@ -293,6 +317,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="trust meta.json's content hash instead of recomputing it from the files")
     p.add_argument("--entries", type=Path, default=ENTRIES_DIR, help="entries folder (default: %(default)s)")
     p.add_argument("--replace", action="store_true", help="overwrite an existing entry of the same name")
+    p.add_argument("--read", action="store_true",
+                   help="also read the pointers end to end (benchmark.read --pred; needs the dataset's "
+                        "extras.json and templates/, which Pointer-Synth writes) and record the readings")
+    p.add_argument("--quiet", action="store_true", help="no progress bar while reading")
     return p
 
 
@@ -302,13 +330,15 @@ def main(argv: list[str] | None = None) -> int:
     try:
         out = submit(args.pred, args.name, args.data, args.split, url=args.url, notes=args.notes,
                      timing=args.timing, curves=args.curves, expected_hash=args.dataset_hash,
-                     verify_hash=args.verify_hash, replace=args.replace, entries_dir=args.entries)
+                     verify_hash=args.verify_hash, replace=args.replace, entries_dir=args.entries,
+                     read=args.read, progress=not args.quiet)
     except (ValueError, FileExistsError) as e:  # EntryError, the scorer's PredictionError, a bad split
         print(f"error: {e}", file=sys.stderr)
         return 2
     entry = json.loads(out.read_text(encoding="utf-8"))
     m = entry["metrics"]
-    print(f"{out}: AP^vec {m['vector']['AP']:.3f}  AP^kp {m['oks']['AP']:.3f}  AP^vd {m['vds']['AP']:.3f}")
+    print(f"{out}: AP^vec {m['vector']['AP']:.3f}  AP^kp {m['oks']['AP']:.3f}  AP^vd {m['vds']['AP']:.3f}"
+          + (f"  read within ±5 % {100 * entry['reading']['within_pct']['5']:.2f} %" if "reading" in entry else ""))
     print("rebuild the board with: python -m leaderboard.build")
     return 0
 

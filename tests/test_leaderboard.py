@@ -92,6 +92,20 @@ def test_entry_validation_names_the_field():
         validate_entry({**entry, "timing": {"patches_per_s": "fast"}})
 
 
+def test_an_entrys_readings_are_shares_the_reading_benchmark_can_make():
+    reading = {"n_pointers": 4, "within_pct": {"0.5": 0.25, "1": 0.5, "3": 0.75, "5": 0.75}, "failure_rate": 0.25,
+               "median_abs_error_pct": 0.4}
+    entry = _entry("A", 0.5, 0.6, reading=reading)
+    assert boards([entry])[0].table().loc[0, "read5"] == 75.0
+    assert boards([_entry("B", 0.5, 0.6)])[0].table()["read5"].isna().all()  # not read: – on the board
+    for field, bad, message in (("within_pct", {**reading["within_pct"], "5": 1.5}, "reading/within_pct/5"),
+                                ("within_pct", {"5": 0.75}, "reading/within_pct"),
+                                ("failure_rate", -0.1, "reading/failure_rate"),
+                                ("median_abs_error_pct", math.inf, "reading/median_abs_error_pct.*finite")):
+        with pytest.raises(EntryError, match=message):
+            validate_entry({**entry, "reading": {**reading, field: bad}}, "x.json")
+
+
 def test_load_entries_refuses_a_file_not_named_after_its_slug(tmp_path):
     entry = _entry("Real name", 0.5, 0.5)
     (tmp_path / "fake-name.json").write_text(json.dumps(entry), encoding="utf-8")

@@ -1255,3 +1255,54 @@ def test_by_meter_size_bins_by_the_longer_side_and_counts_as_reading_metrics_doe
     assert by_meter_size(rows.drop(columns="meter_px")) == {}
     table = meter_size_frame({"by_meter_size": parts})
     assert list(table.index) == list(parts) and table.loc["100–150 px", "failed %"] == 50.0
+
+
+def _hashed_copy(dataset, root):
+    """`dataset` copied to `root` with the meta.json pointer10k.build writes (name and re-checkable content hash)."""
+    import shutil
+
+    from pointer10k.build import CONTENT_HASH_METHOD
+    from pointer10k.fileio import manifest_hash
+
+    shutil.copytree(dataset, root)
+    files = sorted(p.relative_to(root).as_posix() for p in (root / "annotations").glob("*.json"))
+    files += sorted(p.relative_to(root).as_posix() for p in (root / "images").rglob("*.jpg"))
+    (root / "meta.json").write_text(json.dumps({"name": "reading-test", "content_hash": manifest_hash(root, files),
+                                                "content_hash_method": CONTENT_HASH_METHOD}))
+    return root
+
+
+def test_a_leaderboard_entry_read_with_its_predictions_records_the_reading_benchmark(dataset, tmp_path, capsys):
+    from leaderboard import submit
+    from leaderboard.build import main as build_main
+
+    root = _hashed_copy(dataset, tmp_path / "data")
+    pred = _true_predictions(root, tmp_path / "pred.json", drop_image=2)
+    entries = tmp_path / "entries"
+    assert submit.main(["--pred", str(pred), "--name", "True vectors", "--data", str(root), "--entries",
+                        str(entries), "--read", "--quiet"]) == 0
+    assert "read within ±5 % 75.00 %" in capsys.readouterr().out  # 3 of 4: image 2's pointer has no prediction
+    entry = json.loads((entries / "true-vectors.json").read_text())
+    expected = reading_metrics(read_split(root, "test", predictions=pred, matcher=HomographyMatcher(), progress=False))
+    assert entry["reading"]["within_pct"] == expected["within_pct"] and entry["reading"]["within_pct"]["5"] == 0.75
+    assert entry["reading"]["failures"] == {NO_POINTER: 1} and entry["reading"]["interpolation"] == "chord"
+    assert entry["reading"]["matcher"] == HomographyMatcher().parameters()
+    submit.submit(pred, "Not read", root, entries_dir=entries, progress=False)
+    assert "reading" not in json.loads((entries / "not-read.json").read_text())
+    board, page = tmp_path / "board.md", tmp_path / "index.html"
+    assert build_main(["--entries", str(entries), "--readme", str(board), "--site", str(page)]) == 0
+    rows = [line for line in board.read_text().splitlines() if "True vectors" in line or "Not read" in line]
+    assert "read ±5 % (%)" in board.read_text() and "| 75.0 |" in rows[0] + rows[1] and "| – |" in rows[0] + rows[1]
+
+
+def test_submit_read_refuses_a_dataset_without_true_readings_before_writing(dataset, tmp_path, capsys):
+    from leaderboard import submit
+
+    root = _hashed_copy(dataset, tmp_path / "data")
+    (root / "extras.json").unlink()
+    pred = _true_predictions(root, tmp_path / "pred.json")
+    entries = tmp_path / "entries"
+    assert submit.main(["--pred", str(pred), "--name", "x", "--data", str(root), "--entries", str(entries),
+                        "--read", "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "--read" in err and "extras.json" in err and not (entries / "x.json").exists()
