@@ -1250,7 +1250,7 @@ def test_by_meter_size_bins_by_the_longer_side_and_counts_as_reading_metrics_doe
                                  "failure_rate": 0.0}
     assert parts["100–150 px"]["within_pct"]["5"] == 0.5 and parts["100–150 px"]["failure_rate"] == 0.5
     assert parts["≥ 400 px"]["within_pct"] == {"0.5": 0.5, "1": 0.5, "3": 1.0, "5": 1.0}
-    assert meter_size_labels((0, 50, 200)) == ["< 50 px", "50–200 px", "≥ 200 px"]
+    assert meter_size_labels((50, 200)) == ["< 50 px", "50–200 px", "≥ 200 px"]
     assert reading_metrics(rows)["by_meter_size"] == parts
     assert by_meter_size(rows.drop(columns="meter_px")) == {}
     table = meter_size_frame({"by_meter_size": parts})

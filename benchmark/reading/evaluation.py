@@ -35,8 +35,8 @@ READINGS_FILE = "readings.csv"
 METRICS_FILE = "reading_metrics.json"
 COLUMNS = ("image_id", "meter_id", "pointer_id", "meter_type", "meter_px", "dial", "predicted_dial", "true_value",
            "predicted_value", "beyond", "span", "error_pct", "failure", "homography_stage")
-# Meter sizes (px, the longer side of the box) of `by_meter_size`: how close a robot must get to read a meter.
-METER_SIZE_EDGES = (0, 100, 150, 250, 400)
+# Bounds of the meter size bins of `by_meter_size` (px, the box's longer side): how close a robot must get.
+METER_SIZE_EDGES = (100, 150, 250, 400)
 
 
 def _homographies(record: ImageRecord, image: np.ndarray | None, truth: Mapping[tuple[int, int], TrueMeter],
@@ -226,7 +226,7 @@ def within_shares(rows: pd.DataFrame, limits: Sequence[float]) -> np.ndarray:
 
 def meter_size_labels(edges: Sequence[float] = METER_SIZE_EDGES) -> list[str]:
     """Names of the meter size bins: "< 100 px", "100–150 px", …, "≥ 400 px"."""
-    return [f"< {edges[1]:g} px", *(f"{a:g}–{b:g} px" for a, b in zip(edges[1:], edges[2:])), f"≥ {edges[-1]:g} px"]
+    return [f"< {edges[0]:g} px", *(f"{a:g}–{b:g} px" for a, b in zip(edges, edges[1:])), f"≥ {edges[-1]:g} px"]
 
 
 def by_meter_size(rows: pd.DataFrame, edges: Sequence[float] = METER_SIZE_EDGES) -> dict[str, dict]:
@@ -235,7 +235,7 @@ def by_meter_size(rows: pd.DataFrame, edges: Sequence[float] = METER_SIZE_EDGES)
     if "meter_px" not in rows:
         return {}
     size = pd.to_numeric(rows["meter_px"], errors="coerce").to_numpy()
-    bins = np.where(np.isnan(size), -1, np.searchsorted(np.asarray(edges[1:], dtype=float), size, side="right"))
+    bins = np.where(np.isnan(size), -1, np.searchsorted(np.asarray(edges, dtype=float), size, side="right"))
     out = {}
     for k, label in enumerate(meter_size_labels(edges)):
         part = rows[bins == k]
