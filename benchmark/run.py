@@ -45,6 +45,8 @@ def build_parser() -> argparse.ArgumentParser:
     # Leaderboard shortcut (issue 8): score the finished run folder again as entry NAME.
     parser.add_argument("--submit", metavar="NAME", help="also record the run as leaderboard entry NAME")
     parser.add_argument("--entries", type=Path, help="leaderboard entries folder for --submit (default leaderboard/entries)")
+    parser.add_argument("--submit-read", action="store_true",
+                        help="with --submit: also read the pointers end to end (leaderboard.submit --read)")
     return parser
 
 
@@ -53,6 +55,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     logging.basicConfig(level=logging.WARNING if args.quiet else logging.INFO, format="%(message)s")
     keep_freed_memory()  # every method timed under the same allocator (benchmark.allocator)
     try:
+        if args.submit_read and not args.submit:
+            print("error: --submit-read goes with --submit NAME", file=sys.stderr)
+            return 2
         if args.submit and (args.limit or Perturbation.parse(args.perturb).kind != "none"):
             print("error: --submit needs a full, unperturbed run (no --limit, no --perturb)", file=sys.stderr)
             return 2
@@ -87,6 +92,7 @@ def _submit(run_dir: Path, args: argparse.Namespace) -> int:
     from leaderboard.submit import submit_run
 
     options = {"entries_dir": args.entries} if args.entries else {}
+    options.update(read=args.submit_read, progress=not args.quiet)
     try:
         entry = submit_run(run_dir, args.submit, args.data, args.split, **options)
     except (ValueError, FileExistsError) as e:

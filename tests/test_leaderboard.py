@@ -489,6 +489,12 @@ def test_benchmark_run_submit_shortcut(tiny, tmp_path, capsys):
         assert benchmark_run.main(["--method", "examples.radial_ray:RadialRayMethod", "--data", str(tiny), "--out",
                                    str(again), "--quiet", "--submit", name, "--entries", str(entries)]) == 2
         assert message in capsys.readouterr().err and not again.exists()
+    assert benchmark_run.main(["--method", "hough", "--data", str(tiny), "--quiet", "--submit-read"]) == 2
+    assert "--submit-read goes with --submit" in capsys.readouterr().err
+    read = ["--method", "examples.radial_ray:RadialRayMethod", "--data", str(tiny), "--out", str(tmp_path / "read"),
+            "--quiet", "--submit", "Read", "--submit-read", "--entries", str(entries)]
+    assert benchmark_run.main(read) == 2  # the tiny set has no true readings (extras.json)
+    assert "--read" in capsys.readouterr().err and not (entries / "read.json").exists()
 
 
 def test_build_refuses_a_missing_entries_folder_and_one_path_for_both_outputs(tmp_path):
