@@ -141,7 +141,8 @@ def plot_readings(runs: Sequence[tuple[str, pd.DataFrame]], out: BinaryIO, max_e
 
 
 def _plot_by_size(ax, sized: Sequence[tuple[str, dict]], tolerance: float = OUTCOME_TOLERANCE) -> None:
-    """The share within ±tolerance per meter size bin, one line per run, the pointers per bin of the first run."""
+    """The share within ±tolerance per meter size bin, one line per run; grey, the pointers per bin of the first
+    run given sizes."""
     bins = [b for b in meter_size_labels() if any(b in parts for _, parts in sized)]
     x = np.arange(len(bins))
     for label, parts in sized:
@@ -162,7 +163,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="python -m benchmark.reading_figure",
         description="Plot `benchmark.read` outputs: the share of pointers read within ±x %% of span for every run "
-                    "folder given, and the first run's outcomes per meter family, into one PNG.")
+                    "folder given, the first run's outcomes per meter family, and, for runs whose rows give the "
+                    "meter size, the share within ±5 %% per meter size, into one PNG.")
     parser.add_argument("runs", nargs="+", type=Path, help="output folders of python -m benchmark.read")
     parser.add_argument("--label", action="append", default=[],
                         help="a curve's legend label, once per run in order (default: from reading_metrics.json)")

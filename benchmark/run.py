@@ -15,7 +15,7 @@ from pointer10k.groundtruth import DatasetError
 from .allocator import keep_freed_memory
 from .geometry import Perturbation
 from .method import add_method_option_argument, parse_method_options
-from .runner import DEFAULT_BATCH_SIZE, run, table_two_line
+from .runner import DEFAULT_BATCH_SIZE, resolve_data, run, table_two_line
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -61,10 +61,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.submit and (args.limit or Perturbation.parse(args.perturb).kind != "none"):
             print("error: --submit needs a full, unperturbed run (no --limit, no --perturb)", file=sys.stderr)
             return 2
-        if args.submit:  # a bad or taken name is refused before the run, not after it
-            from leaderboard.submit import new_entry_path
+        if args.submit:  # a bad or taken name, or a set --submit-read cannot read, is refused before the run
+            from leaderboard.submit import new_entry_path, reading_inputs
 
             new_entry_path(args.submit, *([args.entries] if args.entries else []))
+            if args.submit_read:
+                reading_inputs(resolve_data(args.data))
         result = run(args.method, args.data, args.split, checkpoint=args.checkpoint, perturb=args.perturb,
                      limit=args.limit, batch_size=args.batch_size, device=args.device, out=args.out,
                      visualize=args.visualize, force=args.force, progress=not args.quiet,

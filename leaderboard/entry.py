@@ -18,7 +18,7 @@ from typing import Any, Mapping
 import jsonschema
 
 from benchmark.geometry import paper_perturbations
-from benchmark.reading.evaluation import READING_THRESHOLDS
+from benchmark.reading.evaluation import READING_THRESHOLDS, meter_size_labels
 from pointer10k.fileio import manifest_hash
 from pointer10k.groundtruth import DatasetError, read_json
 from pointer10k.protocol import SPLITS, STAT_KEYS
@@ -48,7 +48,9 @@ _stats = {"type": "object", "required": list(STAT_KEYS),
           "properties": {k: _number for k in STAT_KEYS}}
 _scalar = {"type": ["number", "string", "boolean", "null"]}
 _share_or_null = {"type": ["number", "null"], "minimum": 0, "maximum": 1}
-_shares = {"type": "object", "required": list(READING_THRESHOLD_KEYS), "additionalProperties": _share_or_null}
+_shares = {"type": "object", "required": list(READING_THRESHOLD_KEYS), "additionalProperties": False,
+           "properties": {k: _share_or_null for k in READING_THRESHOLD_KEYS}}
+_counts = {"type": "object", "additionalProperties": {"type": "integer", "minimum": 0}}
 
 ENTRY_SCHEMA: dict[str, Any] = {
     "type": "object",
@@ -91,18 +93,30 @@ ENTRY_SCHEMA: dict[str, Any] = {
         "notes": {"type": ["string", "null"], "maxLength": MAX_NOTES_LENGTH},
         "predictions_sha256": {"type": "string", "pattern": "^[0-9a-f]{64}$"},
         "reading": {  # optional: `submit --read`, the reading benchmark's reading_metrics.json numbers
-            "type": "object", "required": ["n_pointers", "within_pct", "failure_rate", "median_abs_error_pct"],
+            "type": "object",
+            "required": ["n_pointers", "within_pct", "failure_rate", "median_abs_error_pct", "interpolation",
+                         "inputs_hash"],
             "properties": {
                 "n_pointers": {"type": "integer", "minimum": 0},
+                "n_meters": {"type": "integer", "minimum": 0},
                 "within_pct": _shares,
                 "meters_within_pct": _shares,
                 "failure_rate": _share_or_null,
                 "median_abs_error_pct": {"type": ["number", "null"], "minimum": 0},
                 "mean_abs_error_pct": {"type": ["number", "null"], "minimum": 0},
-                "by_meter_size": {"type": "object", "additionalProperties": {
-                    "type": "object", "required": ["n_pointers", "within_pct", "failure_rate"],
-                    "properties": {"n_pointers": {"type": "integer", "minimum": 0}, "within_pct": _shares,
-                                   "failure_rate": _share_or_null}}},
+                "failures": _counts,
+                "wrong_dial": {"type": "integer", "minimum": 0},
+                "homography_stages": _counts,
+                "by_meter_size": {
+                    "type": "object", "propertyNames": {"enum": meter_size_labels()},
+                    "additionalProperties": {
+                        "type": "object", "required": ["n_pointers", "within_pct", "failure_rate"],
+                        "additionalProperties": False,
+                        "properties": {"n_pointers": {"type": "integer", "minimum": 1}, "within_pct": _shares,
+                                       "failure_rate": _share_or_null}}},
+                "matcher": {"type": "object"},
+                "interpolation": {"const": "chord"},  # what the board's column says it shows
+                "inputs_hash": {"type": "string", "pattern": "^[0-9a-f]{64}$"},
             },
         },
     },
@@ -213,6 +227,8 @@ def validate_entry(entry: Any, where: str = "<entry>") -> dict[str, Any]:
     if entry["curves"]:
         check_curve_grid(entry["curves"], f"{where}: field curves")
     check_metric_ranges(entry["metrics"], where)
+    if "reading" in entry:
+        check_reading(entry["reading"], where)
     try:
         dt.date.fromisoformat(entry["date"])
     except ValueError:
@@ -265,6 +281,26 @@ def check_metric_ranges(metrics: Mapping[str, Any], where: str) -> None:
         if value < 0 or (share and value > 1):
             raise EntryError(f"{where}: field metrics/errors/{key}: {value!r} is not "
                              f"{'a share in [0, 1]' if share else 'a non-negative number'}")
+
+
+def check_reading(reading: Mapping[str, Any], where: str) -> None:
+    """Readings as the reading benchmark makes them: shares that do not fall as the tolerance grows and leave
+    room for the failures, per size bin too, and no shares at all where there were no pointers."""
+    parts = [("reading", reading), *((f"reading/by_meter_size/{k}", v)
+                                     for k, v in reading.get("by_meter_size", {}).items())]
+    for field, part in parts:
+        shares = [part["within_pct"][k] for k in READING_THRESHOLD_KEYS]
+        if part["n_pointers"] == 0:
+            if any(v is not None for v in [*shares, part["failure_rate"]]):
+                raise EntryError(f"{where}: field {field}: shares given for no pointers")
+            continue
+        if any(v is None for v in [*shares, part["failure_rate"]]):
+            raise EntryError(f"{where}: field {field}: a share is missing (null) for {part['n_pointers']} pointers")
+        if any(a > b for a, b in zip(shares, shares[1:])):
+            raise EntryError(f"{where}: field {field}/within_pct: shares fall as the tolerance grows: {shares}")
+        if shares[-1] > 1.0 - part["failure_rate"] + 1e-9:
+            raise EntryError(f"{where}: field {field}/within_pct/{READING_THRESHOLD_KEYS[-1]}: "
+                             f"{shares[-1]} leaves no room for the failure rate {part['failure_rate']}")
 
 
 def check_curve_row(row: Mapping[str, Any], where: str) -> None:

@@ -161,7 +161,8 @@ def render_markdown(entries: Sequence[dict[str, Any]]) -> str:
              "Scored by the suite's own scorer (DESIGN §6) from submitted prediction files. Ranked by AP^vec, then "
              "AP^kp. The HTML page (`site/index.html`) has sortable columns and the perturbation curves.", "",
              "Submit: `python -m leaderboard.submit --pred predictions.json --name NAME [--timing timing.json] "
-             "[--curves curves.csv]`, then rebuild with `python -m leaderboard.build`.", ""]
+             "[--curves curves.csv] [--read]` (`--read`: also read the pointers end to end, the 'read ±5 %' "
+             "column), then rebuild with `python -m leaderboard.build`.", ""]
     found = boards(entries)
     if not found:
         lines += ["No entries yet.", ""]

@@ -21,7 +21,7 @@ from typing import Any, Mapping
 
 import pandas as pd
 
-from pointer10k.fileio import OutputRaceError, atomic_write_json, refuse_inputs_inside
+from pointer10k.fileio import OutputRaceError, atomic_write_json, manifest_hash, refuse_inputs_inside
 from pointer10k.groundtruth import DatasetError, load_split, parse_json
 from pointer10k.protocol import PROTOCOL_VERSION, canonical_split
 
@@ -78,7 +78,8 @@ def submit(predictions: str | Path | Any, name: str, data_root: str | Path | Non
     if expected_hash is not None and expected_hash != dataset.content_hash:
         raise EntryError(f"{root / 'meta.json'}: dataset content hash {dataset.content_hash} does not match "
                          f"the expected {expected_hash}")
-    _check_same_dataset(dataset, entries_dir, slug)
+    reading_hash = manifest_hash(root, reading_inputs(root)) if read else None
+    _check_same_dataset(dataset, entries_dir, slug, reading_hash)
 
     try:
         images, _ = load_split(root, split)
@@ -107,7 +108,7 @@ def submit(predictions: str | Path | Any, name: str, data_root: str | Path | Non
     if curve_rows is not None:
         _check_curves_match(curve_rows, metrics["n_pointers"], str(curves))
 
-    reading = read_entry(root, split, loaded, progress) if read else None
+    reading = read_entry(root, split, loaded, reading_hash, progress) if read else None
 
     entry = {
         "format": ENTRY_FORMAT, "version": ENTRY_VERSION,
@@ -128,9 +129,26 @@ def submit(predictions: str | Path | Any, name: str, data_root: str | Path | Non
     return out
 
 
-def read_entry(root: Path, split: str, predictions, progress: bool = True) -> dict[str, Any]:
+def reading_inputs(root: str | Path) -> list[str]:
+    """The files the reading benchmark reads besides the split (extras.json and templates/), relative to
+    `root`; EntryError where a dataset lacks them, so that `--read` is refused before minutes of work."""
+    from benchmark.reading.templates import TEMPLATES_DIR
+    from benchmark.reading.truth import EXTRAS_FILE
+
+    root = Path(root)
+    templates = sorted(p for p in (root / TEMPLATES_DIR).rglob("*") if p.is_file())
+    missing = [str(root / name) for name, ok in ((EXTRAS_FILE, (root / EXTRAS_FILE).is_file()),
+                                                 (TEMPLATES_DIR + "/", bool(templates))) if not ok]
+    if missing:
+        raise EntryError(f"--read: {' and '.join(missing)} not found; reading needs the true readings and the "
+                         "meter templates that `python -m pointer10k make-synthetic` writes")
+    return [EXTRAS_FILE, *(p.relative_to(root).as_posix() for p in templates)]
+
+
+def read_entry(root: Path, split: str, predictions, inputs_hash: str, progress: bool = True) -> dict[str, Any]:
     """The entry's `reading`: the predicted pointers read end to end on `split`, as `python -m benchmark.read
-    --pred` reads them (the default matcher, Eq. 2 on the chord), with the matcher's parameters."""
+    --pred` reads them (the default matcher, Eq. 2 on the chord), with the matcher's parameters and
+    `inputs_hash`, the `manifest_hash` of `reading_inputs` (the dataset's content hash covers neither)."""
     from benchmark.reading.evaluation import read_split, reading_metrics
     from benchmark.reading.homography import HomographyMatcher
 
@@ -139,7 +157,8 @@ def read_entry(root: Path, split: str, predictions, progress: bool = True) -> di
         rows = read_split(root, split, predictions=predictions, matcher=matcher, progress=progress)
     except DatasetError as e:
         raise EntryError(f"--read: {e}") from None
-    return {**reading_metrics(rows), "matcher": matcher.parameters(), "interpolation": "chord"}
+    return {**reading_metrics(rows), "matcher": matcher.parameters(), "interpolation": "chord",
+            "inputs_hash": inputs_hash}
 
 
 def _write_entry(out: Path, entry: Mapping[str, Any], replace: bool, inputs: list) -> None:
@@ -267,8 +286,10 @@ def _flatten(obj: Mapping, prefix: str, out: dict[str, Any], where: str) -> None
             raise EntryError(f"{where}: field {name}: expected a number, text or an object")
 
 
-def _check_same_dataset(dataset: DatasetIdentity, entries_dir: str | Path, slug: str) -> None:
-    """Refuse a dataset whose hash differs from the one the board's entries of that dataset name were scored on."""
+def _check_same_dataset(dataset: DatasetIdentity, entries_dir: str | Path, slug: str,
+                        reading_hash: str | None = None) -> None:
+    """Refuse a dataset whose hash differs from the one the board's entries of that dataset name were scored on,
+    and, with `reading_hash`, true readings and templates other than those the board's readings were made with."""
     if not Path(entries_dir).is_dir():
         return
     for other in load_entries(entries_dir):
@@ -279,6 +300,11 @@ def _check_same_dataset(dataset: DatasetIdentity, entries_dir: str | Path, slug:
                 f"dataset {dataset.name!r}: content hash {dataset.content_hash} does not match "
                 f"{other['dataset']['content_hash']}, the hash entry {other['name']!r} was scored on; "
                 "scores on different data cannot share a table (rebuild the dataset with the same seed)")
+        theirs = (other.get("reading") or {}).get("inputs_hash")
+        if reading_hash is not None and theirs is not None and theirs != reading_hash:
+            raise EntryError(
+                f"dataset {dataset.name!r}: its true readings and templates hash to {reading_hash}, but entry "
+                f"{other['name']!r} was read with {theirs}; readings on different truths cannot share a table")
 
 
 def _check_url(url: str | None) -> str | None:
@@ -291,6 +317,10 @@ def _check_notes(notes: str | None) -> str | None:
     if notes is not None:
         check_text(notes, "--notes", allow="\n\t")
     return notes
+
+
+def _percent(share: float | None) -> str:
+    return "–" if share is None else f"{100 * share:.2f} %"  # None: a split without labelled pointers
 
 
 def _default_root() -> Path:
@@ -338,7 +368,7 @@ def main(argv: list[str] | None = None) -> int:
     entry = json.loads(out.read_text(encoding="utf-8"))
     m = entry["metrics"]
     print(f"{out}: AP^vec {m['vector']['AP']:.3f}  AP^kp {m['oks']['AP']:.3f}  AP^vd {m['vds']['AP']:.3f}"
-          + (f"  read within ±5 % {100 * entry['reading']['within_pct']['5']:.2f} %" if "reading" in entry else ""))
+          + (f"  read within ±5 % {_percent(entry['reading']['within_pct']['5'])}" if "reading" in entry else ""))
     print("rebuild the board with: python -m leaderboard.build")
     return 0
 

@@ -94,16 +94,34 @@ def test_entry_validation_names_the_field():
 
 def test_an_entrys_readings_are_shares_the_reading_benchmark_can_make():
     reading = {"n_pointers": 4, "within_pct": {"0.5": 0.25, "1": 0.5, "3": 0.75, "5": 0.75}, "failure_rate": 0.25,
-               "median_abs_error_pct": 0.4}
+               "median_abs_error_pct": 0.4, "interpolation": "chord", "inputs_hash": "cd" * 32,
+               "by_meter_size": {"< 100 px": {"n_pointers": 1, "within_pct": {"0.5": 0, "1": 0, "3": 0, "5": 0},
+                                              "failure_rate": 1.0}}}
     entry = _entry("A", 0.5, 0.6, reading=reading)
     assert boards([entry])[0].table().loc[0, "read5"] == 75.0
     assert boards([_entry("B", 0.5, 0.6)])[0].table()["read5"].isna().all()  # not read: – on the board
-    for field, bad, message in (("within_pct", {**reading["within_pct"], "5": 1.5}, "reading/within_pct/5"),
-                                ("within_pct", {"5": 0.75}, "reading/within_pct"),
-                                ("failure_rate", -0.1, "reading/failure_rate"),
-                                ("median_abs_error_pct", math.inf, "reading/median_abs_error_pct.*finite")):
+    empty = {**reading, "n_pointers": 0, "within_pct": dict.fromkeys(reading["within_pct"]), "failure_rate": None,
+             "median_abs_error_pct": None, "by_meter_size": {}}
+    assert validate_entry({**entry, "reading": empty})  # a split without labelled pointers, as read_split gives it
+    for field, bad, message in (
+            ("within_pct", {**reading["within_pct"], "5": 1.5}, "reading/within_pct/5"),
+            ("within_pct", {"5": 0.75}, "reading/within_pct"),
+            ("within_pct", {"0.5": 0.9, "1": 0.5, "3": 0.75, "5": 0.75}, "shares fall as the tolerance grows"),
+            ("within_pct", {"0.5": 0.25, "1": 0.5, "3": 0.75, "5": 0.9}, "no room for the failure rate"),
+            ("failure_rate", -0.1, "reading/failure_rate"),
+            ("failure_rate", None, "a share is missing"),
+            ("median_abs_error_pct", math.inf, "reading/median_abs_error_pct.*finite"),
+            ("failures", {"no_pointer": -5}, "reading/failures/no_pointer"),
+            ("interpolation", "arc", "reading/interpolation"),
+            ("inputs_hash", "x", "reading/inputs_hash"),
+            ("by_meter_size", {"huge": reading["by_meter_size"]["< 100 px"]}, "reading/by_meter_size"),
+            ("by_meter_size", {"< 100 px": {"n_pointers": 1, "within_pct": dict.fromkeys(reading["within_pct"], 1),
+                                            "failure_rate": 1.0}},
+             "by_meter_size/< 100 px/within_pct/5.*no room")):
         with pytest.raises(EntryError, match=message):
             validate_entry({**entry, "reading": {**reading, field: bad}}, "x.json")
+    with pytest.raises(EntryError, match="shares given for no pointers"):
+        validate_entry({**entry, "reading": {**empty, "within_pct": reading["within_pct"]}}, "x.json")
 
 
 def test_load_entries_refuses_a_file_not_named_after_its_slug(tmp_path):

@@ -1251,7 +1251,10 @@ def test_by_meter_size_bins_by_the_longer_side_and_counts_as_reading_metrics_doe
     assert parts["100–150 px"]["within_pct"]["5"] == 0.5 and parts["100–150 px"]["failure_rate"] == 0.5
     assert parts["≥ 400 px"]["within_pct"] == {"0.5": 0.5, "1": 0.5, "3": 1.0, "5": 1.0}
     assert meter_size_labels((50, 200)) == ["< 50 px", "50–200 px", "≥ 200 px"]
-    assert reading_metrics(rows)["by_meter_size"] == parts
+    one_bin = rows.assign(meter_px=120.0)  # every pointer in one bin: its numbers are the overall ones
+    overall = reading_metrics(one_bin)
+    assert by_meter_size(one_bin) == {"100–150 px": {"n_pointers": 7, "within_pct": overall["within_pct"],
+                                                     "failure_rate": overall["failure_rate"]}}
     assert by_meter_size(rows.drop(columns="meter_px")) == {}
     table = meter_size_frame({"by_meter_size": parts})
     assert list(table.index) == list(parts) and table.loc["100–150 px", "failed %"] == 50.0
@@ -1275,6 +1278,7 @@ def _hashed_copy(dataset, root):
 def test_a_leaderboard_entry_read_with_its_predictions_records_the_reading_benchmark(dataset, tmp_path, capsys):
     from leaderboard import submit
     from leaderboard.build import main as build_main
+    from pointer10k.fileio import manifest_hash
 
     root = _hashed_copy(dataset, tmp_path / "data")
     pred = _true_predictions(root, tmp_path / "pred.json", drop_image=2)
@@ -1287,12 +1291,21 @@ def test_a_leaderboard_entry_read_with_its_predictions_records_the_reading_bench
     assert entry["reading"]["within_pct"] == expected["within_pct"] and entry["reading"]["within_pct"]["5"] == 0.75
     assert entry["reading"]["failures"] == {NO_POINTER: 1} and entry["reading"]["interpolation"] == "chord"
     assert entry["reading"]["matcher"] == HomographyMatcher().parameters()
+    assert entry["reading"]["inputs_hash"] == manifest_hash(root, submit.reading_inputs(root))
+    assert submit.reading_inputs(root)[:2] == ["extras.json", "templates/dial-a.jpg"]
     submit.submit(pred, "Not read", root, entries_dir=entries, progress=False)
     assert "reading" not in json.loads((entries / "not-read.json").read_text())
     board, page = tmp_path / "board.md", tmp_path / "index.html"
     assert build_main(["--entries", str(entries), "--readme", str(board), "--site", str(page)]) == 0
-    rows = [line for line in board.read_text().splitlines() if "True vectors" in line or "Not read" in line]
-    assert "read ±5 % (%)" in board.read_text() and "| 75.0 |" in rows[0] + rows[1] and "| – |" in rows[0] + rows[1]
+    lines = board.read_text().splitlines()
+    header = next(line for line in lines if "read ±5 % (%)" in line).split("|")
+    cell = {name: line.split("|")[header.index(" read ±5 % (%) ")].strip()
+            for line in lines for name in ("True vectors", "Not read") if name in line}
+    assert cell == {"True vectors": "75.0", "Not read": "–"}
+    changed = root / "extras.json"
+    changed.write_text(changed.read_text() + "\n")  # other true readings: the board's readings no longer hold
+    with pytest.raises(ValueError, match="readings on different truths cannot share a table"):
+        submit.submit(pred, "Other truths", root, entries_dir=entries, read=True, progress=False)
 
 
 def test_submit_read_refuses_a_dataset_without_true_readings_before_writing(dataset, tmp_path, capsys):

@@ -107,8 +107,14 @@ def test_the_size_panel_is_drawn_only_from_runs_that_give_meter_sizes(rows, tmp_
     assert drawn == [["sized"]]  # no run gives sizes: the two panels of before
 
 
-def test_the_size_panel_draws_a_png(rows, tmp_path, capsys):
-    a = _write_run(tmp_path / "a", rows.assign(meter_px=[80.0, 80.0, 120.0, 120.0, 300.0, 300.0, 500.0, 500.0]))
-    out = tmp_path / "fig.png"
-    assert reading_figure.main([str(a), "--out", str(out)]) == 0
-    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+def test_the_size_panel_widens_the_png_by_a_third_panel(rows, tmp_path, capsys):
+    sized = _write_run(tmp_path / "a", rows.assign(meter_px=[80.0, 80.0, 120.0, 120.0, 300.0, 300.0, 500.0, 500.0]))
+    old = _write_run(tmp_path / "b", rows.drop(columns="meter_px"))
+    widths = []
+    for run in (sized, old):
+        out = tmp_path / f"{run.name}.png"
+        assert reading_figure.main([str(run), "--out", str(out)]) == 0
+        png = out.read_bytes()
+        assert png[:8] == b"\x89PNG\r\n\x1a\n"
+        widths.append(int.from_bytes(png[16:20], "big"))  # IHDR width
+    assert widths == [int(5.0 * 3.0 * 150), int(5.0 * 2.1 * 150)]

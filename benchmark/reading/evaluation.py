@@ -79,7 +79,8 @@ def _row(meter: TrueMeter, truth: TruePointer, t_meter: TemplateMeter | None, ho
          candidate: Candidate | None, interpolation: str = "chord") -> dict:
     """One readings.csv row: the true reading, the pipeline's reading and its error (or failure)."""
     row = {"image_id": meter.image_id, "meter_id": meter.meter_id, "pointer_id": truth.pointer_id,
-           "meter_type": meter.template, "meter_px": max(meter.bbox[2], meter.bbox[3]), "dial": truth.dial, "predicted_dial": None, "true_value": truth.value,
+           "meter_type": meter.template, "meter_px": max(meter.bbox[2], meter.bbox[3]), "dial": truth.dial,
+           "predicted_dial": None, "true_value": truth.value,
            "predicted_value": None, "beyond": "", "span": None, "error_pct": None, "failure": "",
            "homography_stage": homography.stage}
     if t_meter is None or not homography.ok:
