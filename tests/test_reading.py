@@ -920,8 +920,7 @@ def test_cli_writes_readings_and_metrics_and_refuses_to_overwrite(dataset, tmp_p
     assert list(csv.columns[:3]) == ["image_id", "meter_id", "pointer_id"] and len(csv) == 4
     records, _ = load_split(dataset, "test")
     longer_side = {(r.id, m.id): max(m.bbox[2], m.bbox[3]) for r in records for m in r.meters}
-    assert list(csv["meter_px"]) == pytest.approx([longer_side[k] for k in zip(csv["image_id"], csv["meter_id"])],
-                                                 abs=1e-3)  # written with 6 significant digits
+    assert list(csv["meter_px"]) == [round(longer_side[k], 2) for k in zip(csv["image_id"], csv["meter_id"])]
     assert "meter size" in printed
     assert list(csv["homography_stage"]) == [STAGE_TRUE] * 4
     metrics = json.loads((out / "reading_metrics.json").read_text())

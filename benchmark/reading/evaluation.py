@@ -75,11 +75,17 @@ def _pair(truths: Sequence[TruePointer], candidates: Sequence[Candidate]) -> dic
     return {int(r): best[c] for r, c in zip(rows, cols)}
 
 
+def _meter_px(bbox: Sequence[float]) -> float:
+    """The longer side of a meter box, to 0.01 px: readings.csv's 6 significant digits then hold it exactly,
+    so a figure that bins the file's sizes bins them as `by_meter_size` did."""
+    return round(float(max(bbox[2], bbox[3])), 2)
+
+
 def _row(meter: TrueMeter, truth: TruePointer, t_meter: TemplateMeter | None, homography: HomographyResult,
          candidate: Candidate | None, interpolation: str = "chord") -> dict:
     """One readings.csv row: the true reading, the pipeline's reading and its error (or failure)."""
     row = {"image_id": meter.image_id, "meter_id": meter.meter_id, "pointer_id": truth.pointer_id,
-           "meter_type": meter.template, "meter_px": max(meter.bbox[2], meter.bbox[3]), "dial": truth.dial,
+           "meter_type": meter.template, "meter_px": _meter_px(meter.bbox), "dial": truth.dial,
            "predicted_dial": None, "true_value": truth.value,
            "predicted_value": None, "beyond": "", "span": None, "error_pct": None, "failure": "",
            "homography_stage": homography.stage}
