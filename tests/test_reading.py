@@ -1318,3 +1318,53 @@ def test_submit_read_refuses_a_dataset_without_true_readings_before_writing(data
                         "--read", "--quiet"]) == 2
     err = capsys.readouterr().err
     assert "--read" in err and "extras.json" in err and not (entries / "x.json").exists()
+
+
+def test_a_single_photo_is_read_with_no_ground_truth(dataset):
+    from benchmark.read_image import choose_template, read_photo
+
+    records, image_dir = load_split(dataset, "test")
+    first = records[0]  # two pointers at 37.5 and 81 on one dial
+    image = cv2.imread(str(image_dir / first.file_name))
+    answers = {0: [(p.tip, (p.tip[0] - p.tail[0], p.tip[1] - p.tail[1]), 0.9 - 0.1 * k)
+                   for k, p in enumerate(first.meters[0].pointers)]}
+    template = choose_template(load_templates(dataset / "templates"), None, dataset / "templates")
+    box = first.meters[0].bbox
+    (meter,) = read_photo(image, template, [box], FixedPointers(answers), pointers=2)
+    assert meter.homography.ok and meter.homography.stage == "sift"
+    assert [r.value for _, r in meter.pointers] == pytest.approx([37.5, 81.0], abs=0.1)
+    (one,) = read_photo(image, template, [box], FixedPointers(answers))  # default: one pointer per dial
+    assert len(one.pointers) == 1 and one.pointers[0][0].score == 0.9
+    with pytest.raises(ValueError, match="no template 'other'.*dial-a"):
+        choose_template({"dial-a": template}, "other", dataset / "templates")
+    with pytest.raises(ValueError, match="2 templates.*--template"):
+        choose_template({"dial-a": template, "dial-b": template}, None, dataset / "templates")
+
+
+def test_read_image_cli_writes_json_and_a_drawing_and_refuses_bad_input(dataset, tmp_path, capsys):
+    from benchmark.read_image import main
+
+    records, image_dir = load_split(dataset, "test")
+    photo = image_dir / records[0].file_name
+    box = ",".join(f"{v:.3f}" for v in records[0].meters[0].bbox)
+    out, png = tmp_path / "readings.json", tmp_path / "drawn.png"
+    argv = [str(photo), "--templates", str(dataset / "templates"), "--box", box, "--method", "hough",
+            "--json", str(out), "--draw", str(png)]
+    assert main(argv) == 0
+    printed = capsys.readouterr().out
+    assert "meter 0 [" in printed and "template 'dial-a', homography sift" in printed
+    written = json.loads(out.read_text())
+    assert written["template"] == "dial-a" and written["meters"][0]["homography_stage"] == "sift"
+    assert cv2.imread(str(png)).shape == cv2.imread(str(photo)).shape
+    before = out.read_bytes()
+    assert main(argv) == 2 and "exists" in capsys.readouterr().err and out.read_bytes() == before
+    assert main([*argv, "--force"]) == 0
+    capsys.readouterr()
+    for bad, message in ((["--box", "1,2,3"], "X,Y,W,H"), (["--box", "0,0,-5,5"], "W, H > 0")):
+        with pytest.raises(SystemExit):
+            main([str(photo), "--templates", str(dataset / "templates"), *bad])
+        assert message in capsys.readouterr().err
+    assert main([str(tmp_path / "none.jpg"), "--templates", str(dataset / "templates")]) == 2
+    assert "none.jpg: file missing or not a readable image" in capsys.readouterr().err
+    assert main([str(photo), "--templates", str(dataset / "templates"), "--template", "x"]) == 2
+    assert "no template 'x'" in capsys.readouterr().err
