@@ -11,7 +11,6 @@ projected scales, pointers and values drawn.
 from __future__ import annotations
 
 import argparse
-import io
 import logging
 import sys
 import tempfile
@@ -32,6 +31,8 @@ from .reading.homography import HomographyMatcher, HomographyResult
 from .reading.pipeline import Candidate, read_meters, template_meters_of
 from .reading.scale import PointerReading
 from .reading.templates import Template, load_templates
+
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -65,8 +66,9 @@ def read_photo(image: np.ndarray, template: Template, boxes: Sequence[Box], meth
     record = ImageRecord(0, "photo.png", image.shape[1], image.shape[0],
                          tuple(Meter(k, 0, tuple(map(float, b))) for k, b in enumerate(boxes)))
     with tempfile.TemporaryDirectory(prefix="read_image.") as folder:  # the runner reads images from files
-        cv2.imwrite(str(Path(folder) / record.file_name), image)
-        inference = predict_split(method, [record], folder, progress=False)
+        if not cv2.imwrite(str(Path(folder) / record.file_name), image):
+            raise ValueError(f"could not write the photo to the temporary folder {folder}")
+        inference = predict_split(method, [record], folder, progress=False, time_warm=False)
     found = prediction_candidates(inference.predictions, [record])
     t_meters = template_meters_of(boxes, template)
     chosen = []
@@ -123,6 +125,7 @@ def draw_readings(image: np.ndarray, readings: Sequence[MeterReading], template:
 
 
 def _label(image: np.ndarray, text: str, at, colour, thick: int) -> None:
+    """`text` at `at` in `colour` on a white halo, legible on any dial."""
     org = (int(at[0]), int(max(12 * thick, at[1])))
     cv2.putText(image, text, org, cv2.FONT_HERSHEY_SIMPLEX, 0.45 * thick, (255, 255, 255), 3 * thick, cv2.LINE_AA)
     cv2.putText(image, text, org, cv2.FONT_HERSHEY_SIMPLEX, 0.45 * thick, colour, thick, cv2.LINE_AA)
@@ -149,7 +152,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help="a VIA 2/3 template project, or a folder of them (reading.md: how to label one)")
     parser.add_argument("--template", help="the template's name (its meter_type), where there are several")
     parser.add_argument("--box", type=parse_box, action="append", metavar="X,Y,W,H",
-                        help="a meter's dial-plate box, repeatable (default: the whole photo is one meter)")
+                        help="a meter's dial-plate box, repeatable (default: the whole photo is one meter); "
+                             "write one that starts with a minus as --box=-5,10,200,200")
     parser.add_argument("--pointers", type=int, help="pointers to read per meter (default: one per dial)")
     parser.add_argument("--method", default="vdn", help="vdn, vdn-tta, hough, or package.module:ClassName")
     parser.add_argument("--checkpoint", type=Path, help="model weights for methods that take them (vdn)")
@@ -164,49 +168,68 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="%(message)s")
+    inputs = [args.image, args.templates, *([args.checkpoint] if args.checkpoint is not None else [])]
     try:
-        if args.pointers is not None and args.pointers < 1:
-            raise ValueError(f"--pointers must be ≥ 1, got {args.pointers}")
-        outputs = [p for p in (args.json, args.draw) if p is not None]
-        for path in outputs:  # before the work, not after it
-            fileio.check_output_path(path, args.force, inputs=[args.image])
+        _check_outputs(args, inputs)  # before the work, not after it
         image = cv2.imread(str(args.image), cv2.IMREAD_COLOR)
         if image is None:
             raise ValueError(f"{args.image}: file missing or not a readable image")
         template = choose_template(load_templates(args.templates), args.template, args.templates)
         boxes = args.box or [(0.0, 0.0, float(image.shape[1]), float(image.shape[0]))]
+        if len(template.meters) > 1 and len(boxes) != len(template.meters):
+            log.warning("template %r has %d meters and the photo %d boxes: boxes pair with template meters by "
+                        "centre distance, as for captures from the template's own checkpoint",
+                        template.name, len(template.meters), len(boxes))
         method = load_method(args.method, parse_method_options(args.method_option), checkpoint=args.checkpoint,
                              device=args.device)
         readings = read_photo(image, template, boxes, method, args.pointers)
-        if args.json is not None:
-            fileio.atomic_write_json(args.json, readings_json(readings, template, args.image), indent=1,
-                                     force=args.force, inputs=[args.image])
-        if args.draw is not None:
-            ok, png = cv2.imencode(".png", draw_readings(image, readings, template))
-            fileio.atomic_write_bytes(args.draw, png.tobytes(), force=args.force, inputs=[args.image])
     except (DatasetError, ValueError, FileExistsError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    _print(readings, template)
+    print(readings_text(readings, template), end="")  # before the files: a failed write loses no reading
+    try:
+        if args.json is not None:
+            fileio.atomic_write_json(args.json, readings_json(readings, template, args.image), indent=1,
+                                     force=args.force, inputs=inputs)
+        if args.draw is not None:
+            ok, png = cv2.imencode(".png", draw_readings(image, readings, template))
+            if not ok:
+                raise ValueError(f"{args.draw}: OpenCV could not encode the drawing as PNG")
+            fileio.atomic_write_bytes(args.draw, png.tobytes(), force=args.force, inputs=inputs)
+    except (OSError, ValueError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
     return 0
 
 
-def _print(readings: Sequence[MeterReading], template: Template) -> None:
-    out = io.StringIO()
+def _check_outputs(args: argparse.Namespace, inputs: Sequence[Path]) -> None:
+    """--pointers ≥ 1, and --json / --draw: two different files, neither an input, none replaced without --force."""
+    if args.pointers is not None and args.pointers < 1:
+        raise ValueError(f"--pointers must be ≥ 1, got {args.pointers}")
+    if args.json is not None and args.draw is not None and args.json.resolve() == args.draw.resolve():
+        raise ValueError(f"--json and --draw both name {args.json}: give two files")
+    for path in (args.json, args.draw):
+        if path is not None:
+            fileio.check_output_path(path, args.force, inputs=inputs)
+
+
+def readings_text(readings: Sequence[MeterReading], template: Template) -> str:
+    """One line per meter (its box, and its homography stage or why there is none) and per pointer read."""
+    lines = []
     for k, m in enumerate(readings):
         box = ", ".join(f"{v:.0f}" for v in m.box)
         if not m.homography.ok:
-            print(f"meter {k} [{box}]: no reading ({m.homography.reason})", file=out)
+            lines.append(f"meter {k} [{box}]: no reading ({m.homography.reason})")
             continue
-        print(f"meter {k} [{box}]: template {template.name!r}, homography {m.homography.stage}", file=out)
+        lines.append(f"meter {k} [{box}]: template {template.name!r}, homography {m.homography.stage}")
         if not m.pointers:
-            print("  no pointer found", file=out)
+            lines.append("  no pointer found")
         for j, (c, r) in enumerate(m.pointers):
             dial = template.meters[m.template_meter].dials[r.dial].name or str(r.dial)
             value = f"{r.value:.6g}" if r.value is not None else (f"{r.beyond} the scale" if r.beyond else "off scale")
-            print(f"  pointer {j}: {value} on dial {dial} (score {c.score:.2f}, tip {c.tip[0]:.1f}, {c.tip[1]:.1f})",
-                  file=out)
-    print(out.getvalue(), end="")
+            lines.append(f"  pointer {j}: {value} on dial {dial} (score {c.score:.2f}, tip {c.tip[0]:.1f}, "
+                         f"{c.tip[1]:.1f})")
+    return "".join(line + "\n" for line in lines)
 
 
 if __name__ == "__main__":

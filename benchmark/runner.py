@@ -61,23 +61,27 @@ class RunResult:
 def predict_split(method: ImageMethod | PatchMethod, records: Sequence[ImageRecord], image_dir: str | Path,
                   perturbation: Perturbation = Perturbation(), batch_size: int = DEFAULT_BATCH_SIZE,
                   keep: set[tuple[int, int]] | frozenset = frozenset(), patch_size: int = DEFAULT_PATCH_SIZE,
-                  progress: bool = True) -> Inference:
+                  progress: bool = True, time_warm: bool = True) -> Inference:
     """Run `method` on every meter of `records`; predictions come back in original image pixels.
 
     A `PatchMethod` gets batches of (perturbed) patches. An `ImageMethod` gets whole images and
     their meter boxes, or, under a perturbation, each perturbed `patch_size` patch as an image with
     the identity box (exactly as it would see an exported perturbed set). The first call is the
-    warm-up and is not timed; `keep` names (image id, meter id) patches to retain for drawing.
+    warm-up and is not timed; where it was the only call, it runs once more to be timed warm, unless
+    `time_warm` is off (a caller that wants the answers, not the rate); `keep` names (image id, meter id)
+    patches to retain for drawing.
     """
     started = time.perf_counter()
     if isinstance(method, PatchMethod):
-        return _predict_patches(method, records, image_dir, perturbation, batch_size, keep, progress, started)
+        return _predict_patches(method, records, image_dir, perturbation, batch_size, keep, progress, started,
+                                time_warm)
     if isinstance(method, ImageMethod):
-        return _predict_images(method, records, image_dir, perturbation, keep, patch_size, progress, started)
+        return _predict_images(method, records, image_dir, perturbation, keep, patch_size, progress, started,
+                               time_warm)
     raise TypeError(f"{type(method).__name__} is neither an ImageMethod nor a PatchMethod")
 
 
-def _predict_patches(method, records, image_dir, perturbation, batch_size, keep, progress, started):
+def _predict_patches(method, records, image_dir, perturbation, batch_size, keep, progress, started, time_warm):
     clock, predictions, kept = MethodClock(), [], {}
     n_meters = sum(len(r.meters) for r in records)
     bar = tqdm(total=n_meters, desc=f"{method.name} {perturbation.label}", unit="patch", disable=not progress)
@@ -100,7 +104,7 @@ def _predict_patches(method, records, image_dir, perturbation, batch_size, keep,
                 kept[(patch.image_id, patch.meter_id)] = patch
         bar.update(len(batch))
     bar.close()
-    if first is not None and clock.items == 0:  # a single batch: time it once more, now warm
+    if time_warm and first is not None and clock.items == 0:  # a single batch: time it once more, now warm
         clock.start()
         method.predict_patches(first)
         clock.stop(len(first))
@@ -117,7 +121,7 @@ def _checked(method, estimates) -> list[PointerEstimate]:
     return estimates
 
 
-def _predict_images(method, records, image_dir, perturbation, keep, patch_size, progress, started):
+def _predict_images(method, records, image_dir, perturbation, keep, patch_size, progress, started, time_warm):
     clock, predictions, kept = MethodClock(), [], {}
     perturbed = perturbation.kind != "none"
     box = identity_box(patch_size)
@@ -146,7 +150,7 @@ def _predict_images(method, records, image_dir, perturbation, keep, patch_size, 
             predictions += to_original(_checked(method, estimates), patch.affine, record.id, m.id)
             if (record.id, m.id) in keep:
                 kept[(record.id, m.id)] = patch
-    if last is not None and clock.items == 0:  # a single call: time it once more, now warm
+    if time_warm and last is not None and clock.items == 0:  # a single call: time it once more, now warm
         clock.start()
         method.predict(*last)
         clock.stop(1)

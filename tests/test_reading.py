@@ -1341,30 +1341,64 @@ def test_a_single_photo_is_read_with_no_ground_truth(dataset):
         choose_template({"dial-a": template, "dial-b": template}, None, dataset / "templates")
 
 
-def test_read_image_cli_writes_json_and_a_drawing_and_refuses_bad_input(dataset, tmp_path, capsys):
-    from benchmark.read_image import main
+def test_several_boxes_keep_their_own_pointers_and_a_bad_score_is_dropped(dataset):
+    from benchmark.read_image import choose_template, read_photo
 
     records, image_dir = load_split(dataset, "test")
-    photo = image_dir / records[0].file_name
-    box = ",".join(f"{v:.3f}" for v in records[0].meters[0].bbox)
+    first = records[0]
+    image = cv2.imread(str(image_dir / first.file_name))
+    tips = [(p.tip, (p.tip[0] - p.tail[0], p.tip[1] - p.tail[1])) for p in first.meters[0].pointers]
+    calls = []
+
+    class Counted(FixedPointers):
+        def predict(self, image_bgr, meters):
+            calls.append(len(meters))
+            return super().predict(image_bgr, meters)
+
+    answers = {0: [(*tips[0], 0.9), (*tips[1], float("nan"))], 1: [(*tips[1], 0.8)]}
+    template = choose_template(load_templates(dataset / "templates"), None, dataset / "templates")
+    blank = (5.0, 5.0, 60.0, 60.0)  # noise in a corner: no meter there
+    meter, empty = read_photo(image, template, [first.meters[0].bbox, blank], Counted(answers), pointers=2)
+    assert calls == [2]  # one call for the photo's two boxes: no second, timing call
+    assert [r.value for _, r in meter.pointers] == pytest.approx([37.5], abs=0.1)  # the NaN-scored one is dropped
+    assert not empty.homography.ok and empty.homography.reason and empty.pointers == ()
+
+
+def test_read_image_cli_writes_json_and_a_drawing_and_refuses_bad_input(dataset, tmp_path, capsys, monkeypatch):
+    import benchmark.read_image as read_image
+
+    records, image_dir = load_split(dataset, "test")
+    first = records[0]
+    photo = image_dir / first.file_name
+    answers = {0: [(p.tip, (p.tip[0] - p.tail[0], p.tip[1] - p.tail[1]), 0.9) for p in first.meters[0].pointers]}
+    monkeypatch.setattr(read_image, "load_method", lambda *a, **k: FixedPointers(answers))
+    box = ",".join(f"{v:.3f}" for v in first.meters[0].bbox)
     out, png = tmp_path / "readings.json", tmp_path / "drawn.png"
-    argv = [str(photo), "--templates", str(dataset / "templates"), "--box", box, "--method", "hough",
+    argv = [str(photo), "--templates", str(dataset / "templates"), "--box", box, "--pointers", "2",
             "--json", str(out), "--draw", str(png)]
-    assert main(argv) == 0
+    assert read_image.main(argv) == 0
     printed = capsys.readouterr().out
-    assert "meter 0 [" in printed and "template 'dial-a', homography sift" in printed
+    assert "meter 0 [" in printed and "template 'dial-a', homography sift" in printed and "pointer 1: 80.9" in printed
     written = json.loads(out.read_text())
     assert written["template"] == "dial-a" and written["meters"][0]["homography_stage"] == "sift"
+    assert [p["value"] for p in written["meters"][0]["pointers"]] == pytest.approx([37.5, 81.0], abs=0.1)
     assert cv2.imread(str(png)).shape == cv2.imread(str(photo)).shape
     before = out.read_bytes()
-    assert main(argv) == 2 and "exists" in capsys.readouterr().err and out.read_bytes() == before
-    assert main([*argv, "--force"]) == 0
+    monkeypatch.setattr(read_image, "load_method", lambda *a, **k: pytest.fail("the work ran before the checks"))
+    assert read_image.main(argv) == 2 and "exists" in capsys.readouterr().err and out.read_bytes() == before
+    same = [str(photo), "--templates", str(dataset / "templates"), "--json", str(out), "--draw", str(out), "--force"]
+    assert read_image.main(same) == 2 and "both name" in capsys.readouterr().err
+    template_file = dataset / "templates" / "via_templates.json"
+    kept = template_file.read_bytes()
+    assert read_image.main([str(photo), "--templates", str(dataset / "templates"), "--json", str(template_file),
+                            "--force"]) == 2
     capsys.readouterr()
+    assert template_file.read_bytes() == kept  # an input is never an output, even with --force
     for bad, message in ((["--box", "1,2,3"], "X,Y,W,H"), (["--box", "0,0,-5,5"], "W, H > 0")):
         with pytest.raises(SystemExit):
-            main([str(photo), "--templates", str(dataset / "templates"), *bad])
+            read_image.main([str(photo), "--templates", str(dataset / "templates"), *bad])
         assert message in capsys.readouterr().err
-    assert main([str(tmp_path / "none.jpg"), "--templates", str(dataset / "templates")]) == 2
+    assert read_image.main([str(tmp_path / "none.jpg"), "--templates", str(dataset / "templates")]) == 2
     assert "none.jpg: file missing or not a readable image" in capsys.readouterr().err
-    assert main([str(photo), "--templates", str(dataset / "templates"), "--template", "x"]) == 2
+    assert read_image.main([str(photo), "--templates", str(dataset / "templates"), "--template", "x"]) == 2
     assert "no template 'x'" in capsys.readouterr().err

@@ -203,14 +203,14 @@ def _method_candidates(method, records: Sequence[ImageRecord], image_dir: Path, 
 def prediction_candidates(predictions: Sequence[Prediction], records: Sequence[ImageRecord]
                           ) -> dict[tuple[int, int], list[Candidate]]:
     """Predicted pointers per (image id, meter id) of `records`; one without a meter id goes to the smallest box
-    holding its tip, and one without a usable tip or direction is left out with a warning."""
+    holding its tip, and one without a usable (finite) tip, direction or score is left out with a warning."""
     boxes = {r.id: r.meters for r in records}
     out: dict[tuple[int, int], list[Candidate]] = {}
     for p in predictions:
         if p.image_id not in boxes:
             continue
-        if not (np.isfinite([*p.tip, *p.direction]).all() and np.hypot(*p.direction) > 0):
-            log.warning("image %d: a pointer without a usable tip or direction is ignored", p.image_id)
+        if not (np.isfinite([*p.tip, *p.direction, p.score]).all() and np.hypot(*p.direction) > 0):
+            log.warning("image %d: a pointer without a usable tip, direction or score is ignored", p.image_id)
             continue
         meter_id = p.meter_id
         if meter_id is None:  # a whole-image method that did not say: the smallest box holding the tip
