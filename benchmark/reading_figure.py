@@ -99,7 +99,8 @@ def plot_readings(runs: Sequence[tuple[str, pd.DataFrame]], out: BinaryIO, max_e
     import matplotlib.pyplot as plt
 
     limits = np.linspace(0.0, max_error, 401)
-    sized = [(label, parts) for label, parts in ((label, by_meter_size(rows)) for label, rows in runs) if parts]
+    by_size = [(label, by_meter_size(rows)) for label, rows in runs]
+    sized = [(label, parts) for label, parts in by_size if parts]  # runs whose rows give meter sizes
     widths = [1.1, 1, 0.9] if sized else [1.1, 1]
     fig, axes = plt.subplots(1, len(widths), figsize=(5.0 * sum(widths), 4.2), dpi=150,
                              gridspec_kw={"width_ratios": widths})
