@@ -13,7 +13,6 @@ from __future__ import annotations
 import argparse
 import logging
 import sys
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
@@ -61,15 +60,11 @@ def read_photo(image: np.ndarray, template: Template, boxes: Sequence[Box], meth
                pointers: int | None = None, matcher: HomographyMatcher | None = None) -> list[MeterReading]:
     """Read every meter box of `image`: the method's `pointers` best-scored pointers per meter (default one
     per dial of its template meter), each read on its nearest dial through the keypoint homography."""
-    from .runner import predict_split
+    from .runner import predict_image
 
-    record = ImageRecord(0, "photo.png", image.shape[1], image.shape[0],
+    record = ImageRecord(0, "photo", image.shape[1], image.shape[0],
                          tuple(Meter(k, 0, tuple(map(float, b))) for k, b in enumerate(boxes)))
-    with tempfile.TemporaryDirectory(prefix="read_image.") as folder:  # the runner reads images from files
-        if not cv2.imwrite(str(Path(folder) / record.file_name), image):
-            raise ValueError(f"could not write the photo to the temporary folder {folder}")
-        inference = predict_split(method, [record], folder, progress=False, time_warm=False)
-    found = prediction_candidates(inference.predictions, [record])
+    found = prediction_candidates(predict_image(method, image, record), [record])
     t_meters = template_meters_of(boxes, template)
     chosen = []
     for k, t in enumerate(t_meters):

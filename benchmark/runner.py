@@ -61,27 +61,23 @@ class RunResult:
 def predict_split(method: ImageMethod | PatchMethod, records: Sequence[ImageRecord], image_dir: str | Path,
                   perturbation: Perturbation = Perturbation(), batch_size: int = DEFAULT_BATCH_SIZE,
                   keep: set[tuple[int, int]] | frozenset = frozenset(), patch_size: int = DEFAULT_PATCH_SIZE,
-                  progress: bool = True, time_warm: bool = True) -> Inference:
+                  progress: bool = True) -> Inference:
     """Run `method` on every meter of `records`; predictions come back in original image pixels.
 
     A `PatchMethod` gets batches of (perturbed) patches. An `ImageMethod` gets whole images and
     their meter boxes, or, under a perturbation, each perturbed `patch_size` patch as an image with
     the identity box (exactly as it would see an exported perturbed set). The first call is the
-    warm-up and is not timed; where it was the only call, it runs once more to be timed warm, unless
-    `time_warm` is off (a caller that wants the answers, not the rate); `keep` names (image id, meter id)
-    patches to retain for drawing.
+    warm-up and is not timed; `keep` names (image id, meter id) patches to retain for drawing.
     """
     started = time.perf_counter()
     if isinstance(method, PatchMethod):
-        return _predict_patches(method, records, image_dir, perturbation, batch_size, keep, progress, started,
-                                time_warm)
+        return _predict_patches(method, records, image_dir, perturbation, batch_size, keep, progress, started)
     if isinstance(method, ImageMethod):
-        return _predict_images(method, records, image_dir, perturbation, keep, patch_size, progress, started,
-                               time_warm)
+        return _predict_images(method, records, image_dir, perturbation, keep, patch_size, progress, started)
     raise TypeError(f"{type(method).__name__} is neither an ImageMethod nor a PatchMethod")
 
 
-def _predict_patches(method, records, image_dir, perturbation, batch_size, keep, progress, started, time_warm):
+def _predict_patches(method, records, image_dir, perturbation, batch_size, keep, progress, started):
     clock, predictions, kept = MethodClock(), [], {}
     n_meters = sum(len(r.meters) for r in records)
     bar = tqdm(total=n_meters, desc=f"{method.name} {perturbation.label}", unit="patch", disable=not progress)
@@ -104,11 +100,33 @@ def _predict_patches(method, records, image_dir, perturbation, batch_size, keep,
                 kept[(patch.image_id, patch.meter_id)] = patch
         bar.update(len(batch))
     bar.close()
-    if time_warm and first is not None and clock.items == 0:  # a single batch: time it once more, now warm
+    if first is not None and clock.items == 0:  # a single batch: time it once more, now warm
         clock.start()
         method.predict_patches(first)
         clock.stop(len(first))
     return Inference(predictions, clock, "patches", time.perf_counter() - started, kept)
+
+
+def predict_image(method: ImageMethod | PatchMethod, image: np.ndarray, record: ImageRecord) -> list[Prediction]:
+    """`method`'s pointers in the meters of one in-memory image, untimed, as `predict_split` finds them."""
+    if isinstance(method, PatchMethod):
+        patches = [meter_patch(image, record.id, m, method.input_size) for m in record.meters]
+        answers = method.predict_patches(stack(patches)) if patches else []
+        if len(answers) != len(patches):
+            raise ValueError(f"method {method.name}: predict_patches returned {len(answers)} lists for "
+                             f"{len(patches)} patches")
+        return [p for patch, estimates in zip(patches, answers)
+                for p in to_original(_checked(method, estimates), patch.affine, record.id, patch.meter_id)]
+    if isinstance(method, ImageMethod):
+        return _image_predictions(method, record.id, method.predict(image, [MeterBox(m.id, m.bbox)
+                                                                            for m in record.meters]))
+    raise TypeError(f"{type(method).__name__} is neither an ImageMethod nor a PatchMethod")
+
+
+def _image_predictions(method, image_id: int, estimates) -> list[Prediction]:
+    """An ImageMethod's answer for one whole image as Predictions (it names each pointer's meter)."""
+    return [Prediction(image_id, tuple(map(float, e.tip)), tuple(map(float, e.direction)), float(e.score), e.meter_id)
+            for e in _checked(method, estimates)]
 
 
 def _checked(method, estimates) -> list[PointerEstimate]:
@@ -121,7 +139,7 @@ def _checked(method, estimates) -> list[PointerEstimate]:
     return estimates
 
 
-def _predict_images(method, records, image_dir, perturbation, keep, patch_size, progress, started, time_warm):
+def _predict_images(method, records, image_dir, perturbation, keep, patch_size, progress, started):
     clock, predictions, kept = MethodClock(), [], {}
     perturbed = perturbation.kind != "none"
     box = identity_box(patch_size)
@@ -134,9 +152,7 @@ def _predict_images(method, records, image_dir, perturbation, keep, patch_size, 
             estimates = method.predict(image, meters)
             clock.stop(1, warmup=not warm)
             warm, last = True, (image, meters)
-            for e in _checked(method, estimates):
-                predictions.append(Prediction(record.id, tuple(map(float, e.tip)), tuple(map(float, e.direction)),
-                                              float(e.score), e.meter_id))
+            predictions += _image_predictions(method, record.id, estimates)
             for m in record.meters:
                 if (record.id, m.id) in keep:
                     kept[(record.id, m.id)] = meter_patch(image, record.id, m, patch_size)
@@ -150,7 +166,7 @@ def _predict_images(method, records, image_dir, perturbation, keep, patch_size, 
             predictions += to_original(_checked(method, estimates), patch.affine, record.id, m.id)
             if (record.id, m.id) in keep:
                 kept[(record.id, m.id)] = patch
-    if time_warm and last is not None and clock.items == 0:  # a single call: time it once more, now warm
+    if last is not None and clock.items == 0:  # a single call: time it once more, now warm
         clock.start()
         method.predict(*last)
         clock.stop(1)
