@@ -75,11 +75,24 @@ def to_opencv(affine: np.ndarray) -> np.ndarray:
     return a
 
 
+def to_opencv_homography(homography: np.ndarray) -> np.ndarray:
+    """A 3 × 3 homography of continuous coordinates in OpenCV's convention, where integer coordinates are pixel centres."""
+    shift = np.array([[1.0, 0.0, 0.5], [0.0, 1.0, 0.5], [0.0, 0.0, 1.0]])
+    return np.linalg.inv(shift) @ np.asarray(homography, dtype=np.float64) @ shift
+
+
 def warp_patch(image: np.ndarray, affine: np.ndarray, size: int) -> np.ndarray:
     """Warp `image` into a `size`×`size` patch with `affine`; outside the image is zero."""
     _check_size(size)
     return cv2.warpAffine(image, to_opencv(affine), (size, size), flags=cv2.INTER_LINEAR,
                           borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+
+
+def warp_patch_homography(image: np.ndarray, homography: np.ndarray, size: int) -> np.ndarray:
+    """Warp `image` into a `size`×`size` patch with a 3 × 3 image → patch homography; outside the image is zero."""
+    _check_size(size)
+    return cv2.warpPerspective(image, to_opencv_homography(homography), (size, size), flags=cv2.INTER_LINEAR,
+                               borderMode=cv2.BORDER_CONSTANT, borderValue=0)
 
 
 def mask_side(gamma: int, size: int) -> float:

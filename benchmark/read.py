@@ -47,13 +47,17 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--no-equalize", dest="equalize", action="store_false",
                         help="no second round of keypoints on contrast-equalised (CLAHE) patches, which is tried "
                              "where no detector is sure on the plain ones (the matcher before session 25)")
+    parser.add_argument("--rectify", action="store_true",
+                        help="run the method on each meter's frontal view, warped back through its homography into "
+                             "the template's frame, instead of on the image's patch (patch methods such as vdn; "
+                             "meters without a homography are not detected)")
     parser.add_argument("--checkpoint", type=Path, help="model weights for methods that take them (vdn)")
     add_method_option_argument(parser)
     parser.add_argument("--device", help="cpu or cuda (methods that use torch)")
     parser.add_argument("--batch-size", type=positive_int, default=16, help="patches per method call (default 16)")
     parser.add_argument("--limit", type=positive_int, help="only the first N images of the split")
     parser.add_argument("--out", type=Path,
-                        help="output folder (default results/reading-<method>-<split>[-oracle-h][-<detector>]"
+                        help="output folder (default results/reading-<method>[-rect]-<split>[-oracle-h][-<detector>]"
                              "[-refine-<refine>][-no-eq][-arc], each part only where it differs from the default)")
     parser.add_argument("--force", action="store_true", help="replace an existing output folder")
     parser.add_argument("--quiet", action="store_true", help="no progress bars or log lines, only the table")
@@ -70,11 +74,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             oracle_homography=args.oracle_homography, out=args.out, checkpoint=args.checkpoint, device=args.device,
             batch_size=args.batch_size, detector=args.detector, refine=args.refine, equalize=args.equalize,
             interpolation=args.interpolation, limit=args.limit, force=args.force, progress=not args.quiet,
-            method_options=parse_method_options(args.method_option), predictions=args.pred)
+            method_options=parse_method_options(args.method_option), predictions=args.pred, rectify=args.rectify)
     except (DatasetError, ValueError, FileExistsError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    label = metrics["method"] + (" + true homography" if metrics["oracle_homography"] else " + keypoint homography")
+    label = metrics["method"] + (" on rectified views" if metrics["rectify"] else "")
+    label += " + true homography" if metrics["oracle_homography"] else " + keypoint homography"
     label += f" ({metrics['interpolation']})"
     print(f"data: {metrics['data']} ({metrics['split']})")
     print(metrics_frame(metrics, label).to_string(float_format=lambda v: f"{v:.2f}"))

@@ -72,7 +72,8 @@ def run_label(metrics: Mapping, folder: Path) -> str:
         source = str(metrics["method"])
     else:
         source = folder.name
-    return source + (", true homography" if metrics.get("oracle_homography") else "")
+    return source + (" on rectified views" if metrics.get("rectify") else "") + \
+        (", true homography" if metrics.get("oracle_homography") else "")
 
 
 within_curve = within_shares  # the curve counts as `reading_metrics` does, so it passes through its `within_pct`

@@ -95,7 +95,7 @@ def _predict_patches(method, records, image_dir, perturbation, batch_size, keep,
         if len(answers) != len(batch):
             raise ValueError(f"method {method.name}: predict_patches returned {len(answers)} lists for {len(batch)} patches")
         for patch, estimates in zip(batch, answers):
-            predictions += to_original(_checked(method, estimates), patch.affine, patch.image_id, patch.meter_id)
+            predictions += to_original(checked_estimates(method, estimates), patch.affine, patch.image_id, patch.meter_id)
             if (patch.image_id, patch.meter_id) in keep:
                 kept[(patch.image_id, patch.meter_id)] = patch
         bar.update(len(batch))
@@ -116,7 +116,7 @@ def predict_image(method: ImageMethod | PatchMethod, image: np.ndarray, record: 
             raise ValueError(f"method {method.name}: predict_patches returned {len(answers)} lists for "
                              f"{len(patches)} patches")
         return [p for patch, estimates in zip(patches, answers)
-                for p in to_original(_checked(method, estimates), patch.affine, record.id, patch.meter_id)]
+                for p in to_original(checked_estimates(method, estimates), patch.affine, record.id, patch.meter_id)]
     if isinstance(method, ImageMethod):
         return _image_predictions(method, record.id, method.predict(image, [MeterBox(m.id, m.bbox)
                                                                             for m in record.meters]))
@@ -126,10 +126,10 @@ def predict_image(method: ImageMethod | PatchMethod, image: np.ndarray, record: 
 def _image_predictions(method, image_id: int, estimates) -> list[Prediction]:
     """An ImageMethod's answer for one whole image as Predictions (it names each pointer's meter)."""
     return [Prediction(image_id, tuple(map(float, e.tip)), tuple(map(float, e.direction)), float(e.score), e.meter_id)
-            for e in _checked(method, estimates)]
+            for e in checked_estimates(method, estimates)]
 
 
-def _checked(method, estimates) -> list[PointerEstimate]:
+def checked_estimates(method, estimates) -> list[PointerEstimate]:
     """A method's answer for one patch or image: a list of PointerEstimates, or a ValueError naming the method."""
     estimates = list(estimates)
     wrong = next((e for e in estimates if not isinstance(e, PointerEstimate)), None)
@@ -163,7 +163,7 @@ def _predict_images(method, records, image_dir, perturbation, keep, patch_size, 
             estimates = method.predict(patch.pixels, [MeterBox(m.id, box)])
             clock.stop(1, warmup=not warm)
             warm, last = True, (patch.pixels, [MeterBox(m.id, box)])
-            predictions += to_original(_checked(method, estimates), patch.affine, record.id, m.id)
+            predictions += to_original(checked_estimates(method, estimates), patch.affine, record.id, m.id)
             if (record.id, m.id) in keep:
                 kept[(record.id, m.id)] = patch
     if last is not None and clock.items == 0:  # a single call: time it once more, now warm

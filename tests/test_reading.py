@@ -10,7 +10,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from benchmark.method import ImageMethod, PointerEstimate
+from benchmark.method import ImageMethod, PatchMethod, PointerEstimate
 from benchmark.reading import (
     DEGENERATE_HOMOGRAPHY, FEW_KEYPOINTS, FEW_MATCHES, NO_HOMOGRAPHY, NO_POINTER, NO_TEMPLATE, REFINEMENTS,
     STAGE_AFFINE, STAGE_ECC, STAGE_EQUALIZED, STAGE_TRUE, STAGE_WEAK, EccAligner, HomographyMatcher, HomographyResult,
@@ -1049,9 +1049,83 @@ def test_default_reading_folders_keep_runs_with_other_settings_apart():
         Path("results/reading-oracle-test-sift")
     assert default_reading_dir("vdn", "val", False, "arc", refine="none") == Path("results/reading-vdn-val-refine-none-arc")
     assert default_reading_dir("vdn", "test", True, "chord", detector="orb") == Path("results/reading-vdn-test-oracle-h")
+    assert default_reading_dir("vdn", "test", False, "chord", rectify=True) == Path("results/reading-vdn-rect-test")
     # A label from a prediction file's `method` is data: it names no folder outside results/.
     assert default_reading_dir("pred-../../tmp/x y", "test", True, "chord") == \
         Path("results/reading-pred-------tmp-x-y-test-oracle-h")
+
+
+class RedPointers(PatchMethod):
+    """A test double for frontal patches: each red stroke reaching past a quarter of the patch is a pointer whose
+    pivot is the patch centre, which it is only where the view was rectified."""
+
+    name = "red-pointers"
+    input_size = 256
+
+    def __init__(self):
+        self.calls = []
+
+    def predict_patches(self, patches):
+        self.calls.append(len(patches))
+        out = []
+        centre = np.array([self.input_size / 2.0] * 2)
+        for patch in patches:
+            b, g, r = (patch[..., k].astype(int) for k in range(3))
+            red = ((r > 150) & (b < 100) & (g < 100)).astype(np.uint8)
+            cv2.circle(red, (int(centre[0]), int(centre[1])), 12, 0, -1)  # where the strokes meet
+            n, labels = cv2.connectedComponents(red)
+            found = []
+            for k in range(1, n):
+                ys, xs = np.nonzero(labels == k)
+                pts = np.c_[xs, ys] + 0.5
+                far = pts[np.argmax(np.hypot(*(pts - centre).T))]
+                if np.hypot(*(far - centre)) > self.input_size / 4:
+                    found.append(PointerEstimate(tuple(far), tuple(far - centre), 0.9))
+            out.append(found)
+        return out
+
+
+def test_the_rectified_patch_is_the_template_patch_and_maps_points_exactly(dataset):
+    from benchmark.geometry import patch_affine, warp_patch, warp_patch_homography
+    from benchmark.reading.rectify import rectified_patch_map
+
+    template = cv2.imread(str(dataset / "templates" / "dial-a.jpg"))
+    scene = cv2.imread(str(dataset / "images" / "test_pointer" / "000000000001.jpg"))
+    h, _ = SCENES[0]
+    box = (20.0, 20.0, 360.0, 360.0)
+    m = rectified_patch_map(h, box, 128)
+    points = np.array([[20.0, 20.0], [200.0, 200.0], [380.0, 317.5]])
+    expected = points @ patch_affine(box, 128)[:, :2].T + patch_affine(box, 128)[:, 2]
+    np.testing.assert_allclose(project_points(m, project_points(h, points)), expected, atol=1e-9)
+    frontal = warp_patch(template, patch_affine(box, 128), 128).astype(float)
+    rectified = warp_patch_homography(scene, m, 128).astype(float)
+    corners = project_points(h, [(20, 20), (380, 20), (380, 380), (20, 380)])
+    plain = warp_patch(scene, patch_affine((*corners.min(axis=0), *np.ptp(corners, axis=0)), 128), 128).astype(float)
+    plate = np.zeros((128, 128), bool)
+    cv2.circle(plate.view(np.uint8), (64, 64), 45, 1, -1)
+    assert np.abs(rectified - frontal)[plate].mean() < 12 < np.abs(plain - frontal)[plate].mean()  # 8.9 and 38.1
+
+
+@pytest.mark.parametrize("oracle_homography", [True, False])
+def test_rectified_views_are_read_in_one_pass_after_the_homographies(dataset, oracle_homography):
+    method = RedPointers()
+    rows = read_split(dataset, "test", method, oracle_homography=oracle_homography, rectify=True, progress=False)
+    assert rows["failure"].eq("").all(), rows
+    assert rows["error_pct"].abs().max() < 1.0
+    assert method.calls == [1, 1, 1]  # each meter's frontal view once, and no pass on the plain patches
+
+
+def test_rectified_views_need_a_patch_method(dataset, tmp_path, capsys):
+    from benchmark.read import main
+
+    for source in ({"oracle_pointers": True}, {"predictions": _true_predictions(dataset, tmp_path / "p.json")}):
+        with pytest.raises(ValueError, match="patch method"):
+            read_split(dataset, "test", rectify=True, oracle_homography=True, progress=False, **source)
+    with pytest.raises(ValueError, match="patch method"):
+        read_split(dataset, "test", FixedPointers({}), rectify=True, oracle_homography=True, progress=False)
+    assert main(["--data", str(dataset), "--oracle-pointers", "--rectify", "--out", str(tmp_path / "r"),
+                 "--quiet"]) == 2
+    assert "--rectify" in capsys.readouterr().err and not (tmp_path / "r").exists()
 
 
 def _pointer0(meter):

@@ -17,10 +17,12 @@ import pandas as pd
 from scipy.optimize import linear_sum_assignment
 from tqdm import tqdm
 
+from benchmark.method import PatchMethod
 from benchmark.predictions import Prediction, PredictionFile, load_predictions
 from benchmark.reading.failures import NO_POINTER, NO_TEMPLATE, OUT_OF_RANGE, WRONG_DIAL
 from benchmark.reading.homography import STAGE_TRUE, HomographyMatcher, HomographyResult
 from benchmark.reading.pipeline import INTERPOLATIONS, Candidate, match_meters, read_candidate, template_meters_of
+from benchmark.reading.rectify import rectified_candidates
 from benchmark.reading.scale import beyond_error, reading_error
 from benchmark.reading.templates import TEMPLATES_DIR, Template, TemplateMeter, load_templates
 from benchmark.reading.truth import TrueMeter, TruePointer, load_truth
@@ -121,7 +123,7 @@ def read_split(root: str | Path, split: str = "test", method=None, *, oracle_poi
                templates: Mapping[str, Template] | None = None, limit: int | None = None,
                batch_size: int = 16, interpolation: str = "chord", progress: bool = True,
                meters: Collection[tuple[int, int]] | None = None,
-               predictions: str | Path | PredictionFile | None = None) -> pd.DataFrame:
+               predictions: str | Path | PredictionFile | None = None, rectify: bool = False) -> pd.DataFrame:
     """Read every labelled pointer of `split` end to end and compare with its true reading (readings.csv rows).
 
     `method` (an ImageMethod or PatchMethod) detects the pointers, unless `predictions` (a prediction
@@ -131,9 +133,15 @@ def read_split(root: str | Path, split: str = "test", method=None, *, oracle_poi
     pointer errors from matching errors.
     `interpolation` is "chord" (the paper's Eq. 2 in the image) or "arc" (by angle on circular scales,
     in the template frame). `meters`, where given, restricts the reading to those (image id, meter id).
+    `rectify`: `method` (a PatchMethod) detects the pointers of each meter on its frontal view, warped back
+    through the meter's homography into its template's frame (`benchmark.reading.rectify`), instead of on
+    the image's patch; meters without a homography are not detected at all.
     """
     if interpolation not in INTERPOLATIONS:
         raise ValueError(f"interpolation {interpolation!r}: expected one of {', '.join(INTERPOLATIONS)}")
+    if rectify and (oracle_pointers or predictions is not None or not isinstance(method, PatchMethod)):
+        raise ValueError("rectified views need a patch method to run on them (such as vdn), "
+                         "not a prediction file, the pointer oracle or a whole-image method")
     root = Path(root)
     records, image_dir = load_split(root, split)
     if isinstance(predictions, (str, Path)):
@@ -154,15 +162,20 @@ def read_split(root: str | Path, split: str = "test", method=None, *, oracle_poi
         candidates = _truth_candidates(truth)
     elif predictions is not None:
         candidates = prediction_candidates(predictions.predictions, records)
+    elif rectify:
+        candidates = {}  # found image by image below, once the homographies are known
     else:
         candidates = _method_candidates(method, records, image_dir, batch_size, progress)
     from benchmark.patches import read_image
 
     rows, template_images = [], {}
-    for record in tqdm(records, desc="reading", unit="image", disable=not progress):
-        image = None if oracle_homography else read_image(image_dir, record)
+    for record in tqdm(records, desc="reading" + (" (rectified views)" if rectify else ""), unit="image",
+                       disable=not progress):
+        image = None if oracle_homography and not rectify else read_image(image_dir, record)
         views = _homographies(record, image, truth, templates, None if oracle_homography else matcher,
                               template_images)
+        if rectify:
+            candidates.update(_frontal_candidates(method, image, record, views, meters))
         for meter in record.meters:
             if meters is not None and (record.id, meter.id) not in meters:
                 continue
@@ -172,6 +185,16 @@ def read_split(root: str | Path, split: str = "test", method=None, *, oracle_poi
             for k, p in enumerate(true_meter.pointers):
                 rows.append(_row(true_meter, p, t_meter, homography, paired.get(k), interpolation))
     return pd.DataFrame(rows, columns=list(COLUMNS))
+
+
+def _frontal_candidates(method, image: np.ndarray, record: ImageRecord,
+                        views: Mapping[int, tuple[TemplateMeter | None, HomographyResult]],
+                        meters: Collection[tuple[int, int]] | None) -> dict[tuple[int, int], list[Candidate]]:
+    """The method's pointers on the frontal views of the meters of `record` that have a homography."""
+    keys = [m.id for m in record.meters if views[m.id][0] is not None and views[m.id][1].ok
+            and (meters is None or (record.id, m.id) in meters)]
+    found = rectified_candidates(method, image, [(views[k][1].homography, views[k][0].bbox) for k in keys])
+    return {(record.id, k): f for k, f in zip(keys, found)}
 
 
 def _truth_candidates(truth: Mapping[tuple[int, int], TrueMeter]) -> dict[tuple[int, int], list[Candidate]]:
@@ -302,10 +325,11 @@ def metrics_frame(metrics: Mapping[str, Any], label: str) -> pd.DataFrame:
 
 
 def default_reading_dir(label: str, split: str, oracle_homography: bool, interpolation: str,
-                        detector: str = "sift+orb", refine: str = "ecc", equalize: bool = True) -> Path:
-    """`results/reading-<method>-<split>[-oracle-h][-<detector>][-refine-<refine>][-no-eq][-arc]`: every setting
-    that changes the numbers names the folder, so that runs with other settings never overwrite each other."""
-    name = f"reading-{re.sub(r'[^A-Za-z0-9_+-]', '-', label)}-{split}"  # a label from a prediction file is data
+                        detector: str = "sift+orb", refine: str = "ecc", equalize: bool = True,
+                        rectify: bool = False) -> Path:
+    """`results/reading-<method>[-rect]-<split>[-oracle-h][-<detector>][-refine-<refine>][-no-eq][-arc]`: every
+    setting that changes the numbers names the folder, so that runs with other settings never overwrite each other."""
+    name = f"reading-{re.sub(r'[^A-Za-z0-9_+-]', '-', label)}{'-rect' if rectify else ''}-{split}"  # a label from a prediction file is data
     if oracle_homography:
         name += "-oracle-h"
     else:
@@ -319,13 +343,14 @@ def run_reading(method: str | None = None, data: str | Path | None = None, split
                 checkpoint: str | Path | None = None, device: str | None = None, batch_size: int = 16,
                 detector: str = "sift+orb", refine: str = "ecc", equalize: bool = True,
                 interpolation: str = "chord", limit: int | None = None, force: bool = False, progress: bool = True,
-                method_options: dict | None = None,
-                predictions: str | Path | None = None) -> tuple[pd.DataFrame, dict, Path]:
+                method_options: dict | None = None, predictions: str | Path | None = None,
+                rectify: bool = False) -> tuple[pd.DataFrame, dict, Path]:
     """The reading benchmark of one configuration: rows and metrics, written to `out` atomically.
 
     The pointers come from `method`, from the prediction file `predictions`, or, with `oracle_pointers`,
     from the labels: exactly one of the three. `equalize`: the matcher's round of keypoints on
-    contrast-equalised patches (`HomographyMatcher.equalize`, on by default).
+    contrast-equalised patches (`HomographyMatcher.equalize`, on by default). `rectify`: the method runs
+    on each meter's frontal view (`read_split`).
     """
     from benchmark.method import load_method
     from benchmark.runner import resolve_data, run_inputs
@@ -337,6 +362,8 @@ def run_reading(method: str | None = None, data: str | Path | None = None, split
     if len(sources) != 1:
         raise ValueError("give one source of pointers: --method, --pred or --oracle-pointers" +
                          (f" (got {' and '.join(sources)})" if sources else ""))
+    if rectify and not method:
+        raise ValueError("--rectify runs a method on the rectified views: give --method, not --pred or --oracle-pointers")
     root = resolve_data(data)
     records, _ = load_split(root, split)
     loaded = None if predictions is None else load_predictions(predictions, image_ids={r.id for r in records})
@@ -348,7 +375,7 @@ def run_reading(method: str | None = None, data: str | Path | None = None, split
         label = str(method)
     short = split.replace("_pointer", "")
     out_dir = Path(out) if out is not None else default_reading_dir(label, short, oracle_homography, interpolation,
-                                                                  detector, refine, equalize)
+                                                                  detector, refine, equalize, rectify)
     model = None if oracle_pointers or loaded is not None else load_method(
         method, method_options, checkpoint=checkpoint, device=device, batch_size=batch_size)
     inputs = run_inputs(root, model) + ([] if predictions is None else [Path(predictions)])
@@ -357,13 +384,13 @@ def run_reading(method: str | None = None, data: str | Path | None = None, split
         detector=detector, refine=refine, **({} if equalize else {"equalize": None}))
     rows = read_split(root, split, model, oracle_pointers=oracle_pointers, oracle_homography=oracle_homography,
                       matcher=matcher, limit=limit, batch_size=batch_size, interpolation=interpolation,
-                      progress=progress, predictions=loaded)
+                      progress=progress, predictions=loaded, rectify=rectify)
     metrics = {
         **reading_metrics(rows),
         "method": label, "split": split, "data": str(root),
         "predictions": None if predictions is None else str(predictions),
         "method_options": method_options or {},
-        "oracle_pointers": oracle_pointers, "oracle_homography": oracle_homography,
+        "oracle_pointers": oracle_pointers, "oracle_homography": oracle_homography, "rectify": rectify,
         "matcher": None if matcher is None else matcher.parameters(),
         "interpolation": interpolation,
         "reading": ("Eq. 2 on the chord between consecutive scale points, in image pixels (Sec. III-A)"

@@ -1,0 +1,60 @@
+"""Pointers found on each meter's frontal view: the image warped back into its template's frame, then detected.
+
+A patch method sees a tilted meter foreshortened. Once the template → image homography H of a meter
+is known, its patch can be cut in the template's frame instead: the image → patch map is the patch
+protocol's affine of the template's meter box composed with H⁻¹, applied in one warp (one
+interpolation, any template size). The method reads that frontal patch, and its tips and directions
+go back into the image through the inverse map, where the reading goes on as before.
+"""
+
+from __future__ import annotations
+
+import logging
+from typing import Sequence
+
+import numpy as np
+
+from benchmark.geometry import patch_affine, warp_patch_homography
+from benchmark.method import PatchMethod
+from benchmark.reading.coordinates import Box
+from benchmark.reading.pipeline import Candidate
+from benchmark.reading.scale import project_points
+from benchmark.runner import checked_estimates
+
+log = logging.getLogger(__name__)
+
+
+def rectified_patch_map(homography: np.ndarray, template_box: Box, size: int) -> np.ndarray:
+    """3 × 3 map from the image to the `size`² frontal patch: H⁻¹, then the patch affine of the template box."""
+    affine = np.vstack([patch_affine(template_box, size), [0.0, 0.0, 1.0]])
+    return affine @ np.linalg.inv(np.asarray(homography, dtype=np.float64))
+
+
+def rectified_candidates(method: PatchMethod, image: np.ndarray,
+                         views: Sequence[tuple[np.ndarray, Box]]) -> list[list[Candidate]]:
+    """For each (template → image homography, template meter box), the method's pointers on the frontal
+    patch, in image pixels; one call of the method for all the views of an image."""
+    if not views:
+        return []
+    maps = [rectified_patch_map(h, box, method.input_size) for h, box in views]
+    patches = np.stack([warp_patch_homography(image, m, method.input_size) for m in maps])
+    answers = method.predict_patches(np.ascontiguousarray(patches, dtype=np.uint8))
+    if len(answers) != len(maps):
+        raise ValueError(f"method {method.name}: predict_patches returned {len(answers)} lists for {len(maps)} patches")
+    out = []
+    for m, estimates in zip(maps, answers):
+        back = np.linalg.inv(m)
+        found = []
+        for e in checked_estimates(method, estimates):
+            tip = np.asarray(e.tip, dtype=np.float64)
+            d = np.asarray(e.direction, dtype=np.float64)
+            norm = float(np.hypot(*d))
+            if not (norm > 0 and np.isfinite([*tip, norm, e.score]).all()):
+                log.warning("method %s: a pointer without a usable tip, direction or score is ignored", method.name)
+                continue
+            tip_image, behind = project_points(back, [tip, tip - d / norm])  # lines stay lines
+            found.append(Candidate((float(tip_image[0]), float(tip_image[1])),
+                                   (float(tip_image[0] - behind[0]), float(tip_image[1] - behind[1])),
+                                   None, float(e.score)))
+        out.append(found)
+    return out
