@@ -27,7 +27,8 @@ from .method import ImageMethod, PatchMethod, add_method_option_argument, load_m
 from .reading.coordinates import Box
 from .reading.evaluation import prediction_candidates
 from .reading.homography import HomographyMatcher, HomographyResult
-from .reading.pipeline import Candidate, read_meters, template_meters_of
+from .reading.pipeline import Candidate, match_meters, read_candidate, read_meters, template_meters_of
+from .reading.rectify import rectified_candidates
 from .reading.scale import PointerReading
 from .reading.templates import Template, load_templates
 
@@ -57,20 +58,37 @@ def choose_template(templates: dict[str, Template], name: str | None, source: Pa
 
 
 def read_photo(image: np.ndarray, template: Template, boxes: Sequence[Box], method: ImageMethod | PatchMethod,
-               pointers: int | None = None, matcher: HomographyMatcher | None = None) -> list[MeterReading]:
+               pointers: int | None = None, matcher: HomographyMatcher | None = None,
+               rectify: bool = False) -> list[MeterReading]:
     """Read every meter box of `image`: the method's `pointers` best-scored pointers per meter (default one
-    per dial of its template meter), each read on its nearest dial through the keypoint homography."""
+    per dial of its template meter), each read on its nearest dial through the keypoint homography.
+
+    `rectify`: the method (a PatchMethod) looks at each matched meter's frontal view instead of its patch
+    (`benchmark.reading.rectify`)."""
     from .runner import predict_image
 
-    record = ImageRecord(0, "photo", image.shape[1], image.shape[0],
-                         tuple(Meter(k, 0, tuple(map(float, b))) for k, b in enumerate(boxes)))
-    found = prediction_candidates(predict_image(method, image, record), [record])
+    if rectify and not isinstance(method, PatchMethod):
+        raise ValueError(f"--rectify needs a patch method (such as vdn); {method.name} reads whole images")
+    matcher = matcher or HomographyMatcher()
     t_meters = template_meters_of(boxes, template)
+    if rectify:
+        views = match_meters(image, boxes, template, matcher)
+        ok = [k for k, (t, h) in enumerate(views) if t is not None and h.ok]
+        frontal = rectified_candidates(method, image, [(views[k][1].homography, views[k][0].bbox) for k in ok])
+        found = {(0, k): f for k, f in zip(ok, frontal)}
+    else:
+        record = ImageRecord(0, "photo", image.shape[1], image.shape[0],
+                             tuple(Meter(k, 0, tuple(map(float, b))) for k, b in enumerate(boxes)))
+        found = prediction_candidates(predict_image(method, image, record), [record])
     chosen = []
     for k, t in enumerate(t_meters):
         keep = pointers if pointers is not None else (len(template.meters[t].dials) if t is not None else 0)
         chosen.append(sorted(found.get((0, k), []), key=lambda c: -c.score)[:keep])
-    results = read_meters(image, boxes, template, chosen, matcher or HomographyMatcher())
+    if rectify:
+        results = [(h, [read_candidate(t, h.homography, c) for c in found_k] if h.ok else [])
+                   for (t, h), found_k in zip(views, chosen)]
+    else:
+        results = read_meters(image, boxes, template, chosen, matcher)
     return [MeterReading(tuple(box), t, result, tuple(zip(c, readings)))
             for box, t, c, (result, readings) in zip(boxes, t_meters, chosen, results)]
 
@@ -151,6 +169,9 @@ def build_parser() -> argparse.ArgumentParser:
                              "write one that starts with a minus as --box=-5,10,200,200")
     parser.add_argument("--pointers", type=int, help="pointers to read per meter (default: one per dial)")
     parser.add_argument("--method", default="vdn", help="vdn, vdn-tta, hough, or package.module:ClassName")
+    parser.add_argument("--rectify", action="store_true",
+                        help="run the method on each matched meter's frontal view, warped back through its "
+                             "homography, instead of on its patch (patch methods such as vdn)")
     parser.add_argument("--checkpoint", type=Path, help="model weights for methods that take them (vdn)")
     add_method_option_argument(parser)
     parser.add_argument("--device", help="cpu or cuda (methods that use torch)")
@@ -177,7 +198,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                         template.name, len(template.meters), len(boxes))
         method = load_method(args.method, parse_method_options(args.method_option), checkpoint=args.checkpoint,
                              device=args.device)
-        readings = read_photo(image, template, boxes, method, args.pointers)
+        readings = read_photo(image, template, boxes, method, args.pointers, rectify=args.rectify)
     except (DatasetError, ValueError, FileExistsError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

@@ -1415,6 +1415,22 @@ def test_a_single_photo_is_read_with_no_ground_truth(dataset):
         choose_template({"dial-a": template, "dial-b": template}, None, dataset / "templates")
 
 
+def test_a_single_photo_is_read_on_its_rectified_views_by_a_patch_method_only(dataset):
+    from benchmark.read_image import choose_template, read_photo
+
+    records, image_dir = load_split(dataset, "test")
+    first = records[0]
+    image = cv2.imread(str(image_dir / first.file_name))
+    template = choose_template(load_templates(dataset / "templates"), None, dataset / "templates")
+    blank = (500.0, 380.0, 90.0, 90.0)  # noise only: no homography, so nothing to rectify or detect
+    method = RedPointers()
+    meter, failed = read_photo(image, template, [first.meters[0].bbox, blank], method, pointers=2, rectify=True)
+    assert method.calls == [1] and meter.homography.ok and not failed.homography.ok and failed.pointers == ()
+    assert sorted(r.value for _, r in meter.pointers) == pytest.approx([37.5, 81.0], abs=1.0)
+    with pytest.raises(ValueError, match="patch method"):
+        read_photo(image, template, [first.meters[0].bbox], FixedPointers({}), rectify=True)
+
+
 def test_several_boxes_keep_their_own_pointers_and_a_bad_score_is_dropped(dataset):
     from benchmark.read_image import choose_template, read_photo
 

@@ -16,7 +16,8 @@ One job a module, each importing only those listed before it:
 the reading error), `assignment` (image box → template box), `plausibility` (does a homography show a
 physical view that fills the box), `ecc` (dense alignment, the matcher's fallback), `homography` (keypoint
 matching, `HomographyMatcher`), `fields` (typed JSON fields), `templates` (VIA template projects), `truth`
-(Pointer-Synth's extras.json), `pipeline` (reading one capture, `read_meters`) and `evaluation` (the
+(Pointer-Synth's extras.json), `pipeline` (reading one capture, `read_meters`), `rectify` (a patch method
+run on each meter's frontal view, warped back through its homography) and `evaluation` (the
 benchmark on a labelled split: `read_split`, `reading_metrics`, `run_reading`). Their public names are all
 importable from this package.
 """
@@ -38,6 +39,7 @@ from benchmark.reading.templates import (DIAL_ATTRIBUTE, POINT_BOX_TOLERANCE, TE
 from benchmark.reading.truth import EXTRAS_FILE, TrueMeter, TruePointer, load_truth
 from benchmark.reading.pipeline import (INTERPOLATIONS, Candidate, match_meters, read_candidate, read_meters,
                                         template_meters_of)
+from benchmark.reading.rectify import rectified_candidates, rectified_patch_map
 from benchmark.reading.evaluation import (COLUMNS, METER_SIZE_EDGES, READING_THRESHOLDS, by_meter_size,
                                           default_reading_dir, meter_size_frame, meter_size_labels, metrics_frame,
                                           read_split, reading_metrics, run_reading)
@@ -59,6 +61,7 @@ __all__ = [
     "Template", "load_templates",
     "EXTRAS_FILE", "TruePointer", "TrueMeter", "load_truth",
     "INTERPOLATIONS", "Candidate", "template_meters_of", "match_meters", "read_candidate", "read_meters",
+    "rectified_patch_map", "rectified_candidates",
     "READING_THRESHOLDS", "COLUMNS", "read_split", "reading_metrics", "metrics_frame", "default_reading_dir",
     "run_reading", "METER_SIZE_EDGES", "meter_size_labels", "by_meter_size", "meter_size_frame",
 ]
