@@ -21,6 +21,7 @@ import pandas as pd
 
 from baselines.vdn.method import VDNMethod
 from benchmark.defaults import default_dataset_root
+from benchmark.predictions import load_predictions
 from benchmark.reading import load_truth, read_split, reading_metrics
 from pointer10k.groundtruth import load_split
 from pointer10k.synth.types import TEMPLATE_SIZE
@@ -37,6 +38,7 @@ def anisotropy(homography: np.ndarray, at=(TEMPLATE_SIZE / 2, TEMPLATE_SIZE / 2)
 def compare(root: Path, split: str, pred: Path, max_aniso: float, vdn: VDNMethod) -> pd.DataFrame:
     """readings.csv rows of both passes (column `views`: original or rectified) on the selected meters."""
     records, _ = load_split(root, split)
+    records = load_predictions(pred, image_ids={r.id for r in records}).covered(records)  # both passes: its images
     tilted = {key for key, meter in load_truth(root, records).items() if anisotropy(meter.homography) < max_aniso}
     original = read_split(root, split, predictions=pred, oracle_homography=True, meters=tilted)
     rectified = read_split(root, split, vdn, oracle_homography=True, meters=tilted, rectify=True)

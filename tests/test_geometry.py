@@ -5,7 +5,7 @@ import pytest
 
 from benchmark.geometry import (
     Perturbation, apply_affine, apply_linear, compose_affine, invert_affine, mask_side, mask_square,
-    patch_affine, paper_perturbations, warp_patch,
+    patch_affine, paper_perturbations, warp_patch, warp_patch_homography,
 )
 
 
@@ -40,6 +40,20 @@ def test_warp_patch_moves_a_pixel_with_its_centre_point():
     patch = warp_patch(image, a, 125)
     y, x = np.argwhere(patch[..., 0] == 255)[0]
     np.testing.assert_allclose(apply_affine(a, (210.5, 120.5)), (x + 0.5, y + 0.5))
+
+
+def test_warp_patch_homography_is_warp_patch_for_an_affine_and_keeps_the_pixel_centre_convention():
+    rng = np.random.default_rng(3)
+    image = rng.integers(0, 255, (120, 160, 3), dtype=np.uint8)
+    a = patch_affine((30.25, 20.5, 70.0, 60.0), 96)
+    affine = warp_patch(image, a, 96).astype(int)
+    homography = warp_patch_homography(image, np.vstack([a, [0.0, 0.0, 1.0]]), 96).astype(int)
+    assert np.abs(affine - homography).max() <= 1  # the two warps round their weights alike to ±1 level
+    dot = np.zeros((40, 40, 3), np.uint8)
+    dot[10, 20] = 255  # covers [20, 21) × [10, 11): its centre (20.5, 10.5) maps to (41, 21) under ×2
+    up = warp_patch_homography(dot, np.diag([2.0, 2.0, 1.0]), 80)[..., 0].astype(float)
+    ys, xs = np.mgrid[0:80, 0:80] + 0.5
+    np.testing.assert_allclose(((up * xs).sum() / up.sum(), (up * ys).sum() / up.sum()), (41.0, 21.0), atol=1e-6)
 
 
 def test_mask_square_zeroes_the_pixels_whose_centres_are_inside():

@@ -1106,6 +1106,54 @@ def test_the_rectified_patch_is_the_template_patch_and_maps_points_exactly(datas
     assert np.abs(rectified - frontal)[plate].mean() < 12 < np.abs(plain - frontal)[plate].mean()  # 8.9 and 38.1
 
 
+class FixedPatchPointers(PatchMethod):
+    """A test double that answers the same patch-pixel pointers for every patch."""
+
+    name = "fixed-patch"
+    input_size = 128
+
+    def __init__(self, estimates):
+        self.estimates = estimates
+
+    def predict_patches(self, patches):
+        return [list(self.estimates) for _ in patches]
+
+
+def test_frontal_pointers_go_back_into_the_image_through_the_inverse_map():
+    from benchmark.reading.rectify import rectified_candidates, rectified_patch_map
+
+    h = np.array([[0.7, 0.2, 40.0], [-0.1, 0.5, 30.0], [9e-4, 6e-4, 1.0]])  # a steep perspective view
+    box = (20.0, 20.0, 360.0, 360.0)
+    back = np.linalg.inv(rectified_patch_map(h, box, 128))
+    tip, direction = np.array([90.0, 40.0]), np.array([3.0, -4.0])
+    (found,) = rectified_candidates(FixedPatchPointers([PointerEstimate(tuple(tip), tuple(direction), 0.7)]),
+                                    np.zeros((480, 640, 3), np.uint8), [(h, box)])
+    (c,) = found
+    np.testing.assert_allclose(c.tip, project_points(back, [tip])[0], atol=1e-9)
+    far = project_points(back, [tip - 80.0 * direction / 5.0])[0]  # a point far back along the pointer
+    expected = (np.asarray(c.tip) - far) / np.hypot(*(np.asarray(c.tip) - far))
+    np.testing.assert_allclose(np.asarray(c.direction) / np.hypot(*c.direction), expected, atol=1e-9)
+    assert c.score == 0.7 and c.tail is None
+
+
+def test_frontal_patch_past_the_horizon_is_black_and_no_pointer_comes_from_there():
+    from benchmark.reading.rectify import _frontal_patch, rectified_candidates, rectified_patch_map
+
+    box = (0.0, 0.0, 400.0, 400.0)  # its 1.25 × patch covers template y = -50 … 450
+    image = np.full((480, 640, 3), 200, np.uint8)
+    steep = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, -2.6e-3, 1.0]])  # w = 0 at template y ≈ 385
+    m = rectified_patch_map(steep, box, 128)
+    back = np.linalg.inv(m)
+    patch = _frontal_patch(image, m, 128)
+    centre_w = back[2] @ (64.0, 64.0, 1.0)
+    rows = [y for y in range(128) if np.sign(back[2] @ (64.0, y + 0.5, 1.0)) != np.sign(centre_w)]
+    assert rows and not patch[rows].any() and patch[64, 64].any()
+    beyond = PointerEstimate((64.0, rows[0] + 0.5), (0.0, 1.0), 0.9)
+    inside = PointerEstimate((64.0, 64.0), (0.0, 1.0), 0.8)
+    (found,) = rectified_candidates(FixedPatchPointers([beyond, inside]), image, [(steep, box)])
+    assert [c.score for c in found] == [0.8]
+
+
 @pytest.mark.parametrize("oracle_homography", [True, False])
 def test_rectified_views_are_read_in_one_pass_after_the_homographies(dataset, oracle_homography):
     method = RedPointers()
@@ -1113,6 +1161,23 @@ def test_rectified_views_are_read_in_one_pass_after_the_homographies(dataset, or
     assert rows["failure"].eq("").all(), rows
     assert rows["error_pct"].abs().max() < 1.0
     assert method.calls == [1, 1, 1]  # each meter's frontal view once, and no pass on the plain patches
+
+
+def test_cli_reads_on_rectified_views_into_its_own_folder(dataset, tmp_path, capsys, monkeypatch):
+    from benchmark.read import main
+
+    monkeypatch.chdir(tmp_path)
+    assert main(["--data", str(dataset), "--method", "test_reading:RedPointers", "--rectify", "--quiet"]) == 0
+    assert "test_reading:RedPointers on rectified views + keypoint homography" in capsys.readouterr().out
+    metrics = json.loads((tmp_path / "results" / "reading-test_reading-RedPointers-rect-test" /
+                          "reading_metrics.json").read_text())
+    assert metrics["rectify"] is True and metrics["within_pct"]["1"] == 1.0
+
+
+def test_rectified_views_are_detected_for_the_chosen_meters_only(dataset):
+    method = RedPointers()
+    rows = read_split(dataset, "test", method, oracle_homography=True, rectify=True, meters={(2, 2)}, progress=False)
+    assert method.calls == [1] and list(rows["image_id"]) == [2]
 
 
 def test_rectified_views_need_a_patch_method(dataset, tmp_path, capsys):
@@ -1424,7 +1489,7 @@ def test_a_single_photo_is_read_on_its_rectified_views_by_a_patch_method_only(da
     template = choose_template(load_templates(dataset / "templates"), None, dataset / "templates")
     blank = (500.0, 380.0, 90.0, 90.0)  # noise only: no homography, so nothing to rectify or detect
     method = RedPointers()
-    meter, failed = read_photo(image, template, [first.meters[0].bbox, blank], method, pointers=2, rectify=True)
+    failed, meter = read_photo(image, template, [blank, first.meters[0].bbox], method, pointers=2, rectify=True)
     assert method.calls == [1] and meter.homography.ok and not failed.homography.ok and failed.pointers == ()
     assert sorted(r.value for _, r in meter.pointers) == pytest.approx([37.5, 81.0], abs=1.0)
     with pytest.raises(ValueError, match="patch method"):

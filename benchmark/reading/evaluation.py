@@ -140,7 +140,7 @@ def read_split(root: str | Path, split: str = "test", method=None, *, oracle_poi
     if interpolation not in INTERPOLATIONS:
         raise ValueError(f"interpolation {interpolation!r}: expected one of {', '.join(INTERPOLATIONS)}")
     if rectify and (oracle_pointers or predictions is not None or not isinstance(method, PatchMethod)):
-        raise ValueError("rectified views need a patch method to run on them (such as vdn), "
+        raise ValueError("--rectify needs a patch method (such as vdn) to run on the rectified views, "
                          "not a prediction file, the pointer oracle or a whole-image method")
     root = Path(root)
     records, image_dir = load_split(root, split)

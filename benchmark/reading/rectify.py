@@ -30,14 +30,32 @@ def rectified_patch_map(homography: np.ndarray, template_box: Box, size: int) ->
     return affine @ np.linalg.inv(np.asarray(homography, dtype=np.float64))
 
 
+def _front_side(back: np.ndarray, points: np.ndarray, size: int) -> np.ndarray:
+    """Which patch points (N × 2) lie on the camera's side of the horizon: where the patch → image map
+    `back` has the sign of w it has at the patch centre. A steep view's patch can reach past the horizon,
+    where no image point lies (OpenCV would warp a mirror image there)."""
+    w = points @ back[2, :2] + back[2, 2]
+    return np.sign(w) == np.sign(back[2] @ (size / 2.0, size / 2.0, 1.0))
+
+
+def _frontal_patch(image: np.ndarray, patch_map: np.ndarray, size: int) -> np.ndarray:
+    """The frontal patch, black past the horizon as it is outside the image."""
+    patch = warp_patch_homography(image, patch_map, size)
+    centres = np.stack(np.meshgrid(np.arange(size), np.arange(size)), axis=-1).reshape(-1, 2) + 0.5
+    patch[~_front_side(np.linalg.inv(patch_map), centres, size).reshape(size, size)] = 0
+    return patch
+
+
 def rectified_candidates(method: PatchMethod, image: np.ndarray,
                          views: Sequence[tuple[np.ndarray, Box]]) -> list[list[Candidate]]:
     """For each (template → image homography, template meter box), the method's pointers on the frontal
-    patch, in image pixels; one call of the method for all the views of an image."""
+    patch, in image pixels; one call of the method for all the views of an image. A pointer found past
+    the horizon of a steep view (no image point lies there) is left out."""
     if not views:
         return []
-    maps = [rectified_patch_map(h, box, method.input_size) for h, box in views]
-    patches = np.stack([warp_patch_homography(image, m, method.input_size) for m in maps])
+    size = method.input_size
+    maps = [rectified_patch_map(h, box, size) for h, box in views]
+    patches = np.stack([_frontal_patch(image, m, size) for m in maps])
     answers = method.predict_patches(np.ascontiguousarray(patches, dtype=np.uint8))
     if len(answers) != len(maps):
         raise ValueError(f"method {method.name}: predict_patches returned {len(answers)} lists for {len(maps)} patches")
@@ -52,7 +70,10 @@ def rectified_candidates(method: PatchMethod, image: np.ndarray,
             if not (norm > 0 and np.isfinite([*tip, norm, e.score]).all()):
                 log.warning("method %s: a pointer without a usable tip, direction or score is ignored", method.name)
                 continue
-            tip_image, behind = project_points(back, [tip, tip - d / norm])  # lines stay lines
+            ends = np.array([tip, tip - d / norm])
+            if not _front_side(back, ends, size).all():
+                continue  # past the horizon: found in the blacked-out part of the patch
+            tip_image, behind = project_points(back, ends)  # lines stay lines
             found.append(Candidate((float(tip_image[0]), float(tip_image[1])),
                                    (float(tip_image[0] - behind[0]), float(tip_image[1] - behind[1])),
                                    None, float(e.score)))
