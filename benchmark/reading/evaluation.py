@@ -329,7 +329,8 @@ def default_reading_dir(label: str, split: str, oracle_homography: bool, interpo
                         rectify: bool = False) -> Path:
     """`results/reading-<method>[-rect]-<split>[-oracle-h][-<detector>][-refine-<refine>][-no-eq][-arc]`: every
     setting that changes the numbers names the folder, so that runs with other settings never overwrite each other."""
-    name = f"reading-{re.sub(r'[^A-Za-z0-9_+-]', '-', label)}{'-rect' if rectify else ''}-{split}"  # a label from a prediction file is data
+    label = re.sub(r"[^A-Za-z0-9_+-]", "-", label)  # a label from a prediction file is data
+    name = f"reading-{label}{'-rect' if rectify else ''}-{split}"
     if oracle_homography:
         name += "-oracle-h"
     else:
@@ -363,7 +364,8 @@ def run_reading(method: str | None = None, data: str | Path | None = None, split
         raise ValueError("give one source of pointers: --method, --pred or --oracle-pointers" +
                          (f" (got {' and '.join(sources)})" if sources else ""))
     if rectify and not method:
-        raise ValueError("--rectify runs a method on the rectified views: give --method, not --pred or --oracle-pointers")
+        raise ValueError("--rectify runs a method on the rectified views: "
+                         "give --method, not --pred or --oracle-pointers")
     root = resolve_data(data)
     records, _ = load_split(root, split)
     loaded = None if predictions is None else load_predictions(predictions, image_ids={r.id for r in records})
