@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from pointer10k.pixel_centres import to_opencv_homography
 from pointer10k.protocol import (
     MASK_SIGMA, MASK_TAIL_GAMMAS, MASK_TIP_GAMMAS, PAPER_INPUT_SIZE, PATCH_SCALE, SCALE_FACTORS,
 )
@@ -75,12 +76,6 @@ def to_opencv(affine: np.ndarray) -> np.ndarray:
     return a
 
 
-def to_opencv_homography(homography: np.ndarray) -> np.ndarray:
-    """A 3 × 3 homography of continuous coordinates in OpenCV's convention, where integer coordinates are pixel centres."""
-    shift = np.array([[1.0, 0.0, 0.5], [0.0, 1.0, 0.5], [0.0, 0.0, 1.0]])
-    return np.linalg.inv(shift) @ np.asarray(homography, dtype=np.float64) @ shift
-
-
 def warp_patch(image: np.ndarray, affine: np.ndarray, size: int) -> np.ndarray:
     """Warp `image` into a `size`×`size` patch with `affine`; outside the image is zero."""
     _check_size(size)
@@ -91,8 +86,8 @@ def warp_patch(image: np.ndarray, affine: np.ndarray, size: int) -> np.ndarray:
 def warp_patch_homography(image: np.ndarray, homography: np.ndarray, size: int) -> np.ndarray:
     """Warp `image` into a `size`×`size` patch with a 3 × 3 image → patch homography; outside the image is zero."""
     _check_size(size)
-    return cv2.warpPerspective(image, to_opencv_homography(homography), (size, size), flags=cv2.INTER_LINEAR,
-                               borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+    return cv2.warpPerspective(image, to_opencv_homography(np.asarray(homography, dtype=np.float64)), (size, size),
+                               flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
 
 
 def mask_side(gamma: int, size: int) -> float:

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from ..pixel_centres import to_opencv_homography
 from .types import SCENE_PAINTS, TEMPLATE_SIZE, MeterType
 
 STRIP_BYTES = 256 * 1024  # a row strip of float32 pixels that stays in a core's L2 cache
@@ -280,13 +281,6 @@ def project(h: np.ndarray, points) -> np.ndarray:
     return q[:, :2] / q[:, 2:3]
 
 
-def to_opencv_h(h: np.ndarray) -> np.ndarray:
-    """The same homography in OpenCV's pixel-centre convention."""
-    shift = np.array([[1, 0, -0.5], [0, 1, -0.5], [0, 0, 1]])
-    unshift = np.array([[1, 0, 0.5], [0, 1, 0.5], [0, 0, 1]])
-    return shift @ h @ unshift
-
-
 def composite(image: np.ndarray, rgb: np.ndarray, alpha: np.ndarray, h: np.ndarray, rng, gain: np.ndarray) -> None:
     """Warp the rendered meter (template frame) into `image` in place, with a soft cast shadow behind it."""
     H, W = image.shape[:2]
@@ -308,7 +302,7 @@ def composite(image: np.ndarray, rgb: np.ndarray, alpha: np.ndarray, h: np.ndarr
         alpha = cv2.resize(alpha, size, interpolation=cv2.INTER_AREA)
     hs = h @ np.diag([1 / scale, 1 / scale, 1.0])
     roi_h = np.array([[1, 0, -x0], [0, 1, -y0], [0, 0, 1]], float) @ hs
-    m = to_opencv_h(roi_h)
+    m = to_opencv_homography(roi_h)
     size = (x1 - x0, y1 - y0)
     warped = cv2.warpPerspective(rgb, m, size, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
     a = cv2.warpPerspective(alpha, m, size, flags=cv2.INTER_LINEAR).astype(np.float32)[..., None] / 255.0
