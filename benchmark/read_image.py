@@ -27,8 +27,8 @@ from .method import ImageMethod, PatchMethod, add_method_option_argument, load_m
 from .reading.coordinates import Box
 from .reading.evaluation import prediction_candidates
 from .reading.homography import HomographyMatcher, HomographyResult
-from .reading.pipeline import Candidate, match_meters, read_candidate, read_meters, template_meters_of
-from .reading.rectify import rectified_candidates
+from .reading.pipeline import Candidate, match_meters, read_matched, read_meters, template_meters_of
+from .reading.rectify import matched_candidates
 from .reading.scale import PointerReading
 from .reading.templates import Template, load_templates
 
@@ -73,9 +73,7 @@ def read_photo(image: np.ndarray, template: Template, boxes: Sequence[Box], meth
     t_meters = template_meters_of(boxes, template)
     if rectify:
         views = match_meters(image, boxes, template, matcher)
-        ok = [k for k, (t, h) in enumerate(views) if t is not None and h.ok]
-        frontal = rectified_candidates(method, image, [(views[k][1].homography, views[k][0].bbox) for k in ok])
-        found = {(0, k): f for k, f in zip(ok, frontal)}
+        found = {(0, k): f for k, f in matched_candidates(method, image, dict(enumerate(views))).items()}
     else:
         record = ImageRecord(0, "photo", image.shape[1], image.shape[0],
                              tuple(Meter(k, 0, tuple(map(float, b))) for k, b in enumerate(boxes)))
@@ -84,11 +82,7 @@ def read_photo(image: np.ndarray, template: Template, boxes: Sequence[Box], meth
     for k, t in enumerate(t_meters):
         keep = pointers if pointers is not None else (len(template.meters[t].dials) if t is not None else 0)
         chosen.append(sorted(found.get((0, k), []), key=lambda c: -c.score)[:keep])
-    if rectify:
-        results = [(h, [read_candidate(t, h.homography, c) for c in found_k] if h.ok else [])
-                   for (t, h), found_k in zip(views, chosen)]
-    else:
-        results = read_meters(image, boxes, template, chosen, matcher)
+    results = read_matched(views, chosen) if rectify else read_meters(image, boxes, template, chosen, matcher)
     return [MeterReading(tuple(box), t, result, tuple(zip(c, readings)))
             for box, t, c, (result, readings) in zip(boxes, t_meters, chosen, results)]
 

@@ -92,10 +92,8 @@ def _predict_patches(method, records, image_dir, perturbation, batch_size, keep,
         clock.stop(len(batch), warmup=first is None)
         if first is None:
             first = pixels
-        if len(answers) != len(batch):
-            raise ValueError(f"method {method.name}: predict_patches returned {len(answers)} lists for {len(batch)} patches")
-        for patch, estimates in zip(batch, answers):
-            predictions += to_original(checked_estimates(method, estimates), patch.affine, patch.image_id, patch.meter_id)
+        for patch, estimates in zip(batch, checked_answers(method, answers, len(batch))):
+            predictions += to_original(estimates, patch.affine, patch.image_id, patch.meter_id)
             if (patch.image_id, patch.meter_id) in keep:
                 kept[(patch.image_id, patch.meter_id)] = patch
         bar.update(len(batch))
@@ -111,12 +109,9 @@ def predict_image(method: ImageMethod | PatchMethod, image: np.ndarray, record: 
     """`method`'s pointers in the meters of one in-memory image, untimed, as `predict_split` finds them."""
     if isinstance(method, PatchMethod):
         patches = [meter_patch(image, record.id, m, method.input_size) for m in record.meters]
-        answers = method.predict_patches(stack(patches)) if patches else []
-        if len(answers) != len(patches):
-            raise ValueError(f"method {method.name}: predict_patches returned {len(answers)} lists for "
-                             f"{len(patches)} patches")
+        answers = checked_answers(method, method.predict_patches(stack(patches)) if patches else [], len(patches))
         return [p for patch, estimates in zip(patches, answers)
-                for p in to_original(checked_estimates(method, estimates), patch.affine, record.id, patch.meter_id)]
+                for p in to_original(estimates, patch.affine, record.id, patch.meter_id)]
     if isinstance(method, ImageMethod):
         return _image_predictions(method, record.id, method.predict(image, [MeterBox(m.id, m.bbox)
                                                                             for m in record.meters]))
@@ -127,6 +122,13 @@ def _image_predictions(method, image_id: int, estimates) -> list[Prediction]:
     """An ImageMethod's answer for one whole image as Predictions (it names each pointer's meter)."""
     return [Prediction(image_id, tuple(map(float, e.tip)), tuple(map(float, e.direction)), float(e.score), e.meter_id)
             for e in checked_estimates(method, estimates)]
+
+
+def checked_answers(method, answers, n_patches: int) -> list[list[PointerEstimate]]:
+    """A PatchMethod's answer for a batch: one checked list of PointerEstimates per patch, or a ValueError."""
+    if len(answers) != n_patches:
+        raise ValueError(f"method {method.name}: predict_patches returned {len(answers)} lists for {n_patches} patches")
+    return [checked_estimates(method, estimates) for estimates in answers]
 
 
 def checked_estimates(method, estimates) -> list[PointerEstimate]:

@@ -37,9 +37,9 @@ from benchmark.reading.homography import (DETECTORS, REFINEMENTS, ROBUST_ESTIMAT
 from benchmark.reading.templates import (DIAL_ATTRIBUTE, POINT_BOX_TOLERANCE, TEMPLATES_DIR, TYPE_ATTRIBUTE,
                                          VALUE_ATTRIBUTE, Template, TemplateMeter, load_templates)
 from benchmark.reading.truth import EXTRAS_FILE, TrueMeter, TruePointer, load_truth
-from benchmark.reading.pipeline import (INTERPOLATIONS, Candidate, match_meters, read_candidate, read_meters,
-                                        template_meters_of)
-from benchmark.reading.rectify import rectified_candidates, rectified_patch_map
+from benchmark.reading.pipeline import (INTERPOLATIONS, Candidate, match_meters, read_candidate, read_matched,
+                                        read_meters, template_meters_of)
+from benchmark.reading.rectify import matched_candidates, rectified_candidates, rectified_patch_map
 from benchmark.reading.evaluation import (COLUMNS, METER_SIZE_EDGES, READING_THRESHOLDS, by_meter_size,
                                           default_reading_dir, meter_size_frame, meter_size_labels, metrics_frame,
                                           read_split, reading_metrics, run_reading)
@@ -61,7 +61,7 @@ __all__ = [
     "Template", "load_templates",
     "EXTRAS_FILE", "TruePointer", "TrueMeter", "load_truth",
     "INTERPOLATIONS", "Candidate", "template_meters_of", "match_meters", "read_candidate", "read_meters",
-    "rectified_patch_map", "rectified_candidates",
+    "read_matched", "rectified_patch_map", "rectified_candidates", "matched_candidates",
     "READING_THRESHOLDS", "COLUMNS", "read_split", "reading_metrics", "metrics_frame", "default_reading_dir",
     "run_reading", "METER_SIZE_EDGES", "meter_size_labels", "by_meter_size", "meter_size_frame",
 ]

@@ -22,7 +22,7 @@ from benchmark.predictions import Prediction, PredictionFile, load_predictions
 from benchmark.reading.failures import NO_POINTER, NO_TEMPLATE, OUT_OF_RANGE, WRONG_DIAL
 from benchmark.reading.homography import STAGE_TRUE, HomographyMatcher, HomographyResult
 from benchmark.reading.pipeline import INTERPOLATIONS, Candidate, match_meters, read_candidate, template_meters_of
-from benchmark.reading.rectify import rectified_candidates
+from benchmark.reading.rectify import matched_candidates
 from benchmark.reading.scale import beyond_error, reading_error
 from benchmark.reading.templates import TEMPLATES_DIR, Template, TemplateMeter, load_templates
 from benchmark.reading.truth import TrueMeter, TruePointer, load_truth
@@ -190,11 +190,9 @@ def read_split(root: str | Path, split: str = "test", method=None, *, oracle_poi
 def _frontal_candidates(method, image: np.ndarray, record: ImageRecord,
                         views: Mapping[int, tuple[TemplateMeter | None, HomographyResult]],
                         meters: Collection[tuple[int, int]] | None) -> dict[tuple[int, int], list[Candidate]]:
-    """The method's pointers on the frontal views of the meters of `record` that have a homography."""
-    keys = [m.id for m in record.meters if views[m.id][0] is not None and views[m.id][1].ok
-            and (meters is None or (record.id, m.id) in meters)]
-    found = rectified_candidates(method, image, [(views[k][1].homography, views[k][0].bbox) for k in keys])
-    return {(record.id, k): f for k, f in zip(keys, found)}
+    """The method's pointers on the frontal views of the meters of `record` (those in `meters`) that matched."""
+    chosen = {m.id: views[m.id] for m in record.meters if meters is None or (record.id, m.id) in meters}
+    return {(record.id, k): found for k, found in matched_candidates(method, image, chosen).items()}
 
 
 def _truth_candidates(truth: Mapping[tuple[int, int], TrueMeter]) -> dict[tuple[int, int], list[Candidate]]:
@@ -280,7 +278,8 @@ def by_meter_size(rows: pd.DataFrame, edges: Sequence[float] = METER_SIZE_EDGES)
 def meter_size_frame(metrics: Mapping[str, Any]) -> pd.DataFrame:
     """The `by_meter_size` part of reading_metrics.json as a table for people (shares in %)."""
     parts = metrics.get("by_meter_size", {})
-    return pd.DataFrame([{"pointers": part["n_pointers"], **{f"±{k}%": 100.0 * v for k, v in part["within_pct"].items()},
+    return pd.DataFrame([{"pointers": part["n_pointers"],
+                          **{f"±{k}%": 100.0 * v for k, v in part["within_pct"].items()},
                           "failed %": 100.0 * part["failure_rate"]} for part in parts.values()],
                         index=pd.Index(list(parts), name="meter size"))
 

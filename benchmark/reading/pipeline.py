@@ -82,14 +82,18 @@ def read_meters(image: np.ndarray, boxes: Sequence[Box], template: Template,
     no homography the readings list is empty and the result says why.
     """
     matcher = HomographyMatcher() if matcher is None else matcher
-    out = []
     if len(candidates) != len(boxes):
         raise ValueError(f"{len(boxes)} meter boxes but candidates for {len(candidates)}: give one list per box")
-    for (t_meter, homography), found in zip(match_meters(image, boxes, template, matcher), candidates):
-        readings = [read_candidate(t_meter, homography.homography, c, interpolation) for c in found] \
-            if homography.ok else []
-        out.append((homography, readings))
-    return out
+    return read_matched(match_meters(image, boxes, template, matcher), candidates, interpolation)
+
+
+def read_matched(views: Sequence[tuple[TemplateMeter | None, HomographyResult]],
+                 candidates: Sequence[Sequence[Candidate]], interpolation: str = "chord"
+                 ) -> list[tuple[HomographyResult, list[PointerReading]]]:
+    """`read_meters` once the meters are matched: per (template meter, homography), one reading per candidate,
+    none where there is no homography."""
+    return [(homography, [read_candidate(t_meter, homography.homography, c, interpolation) for c in found]
+             if homography.ok else []) for (t_meter, homography), found in zip(views, candidates)]
 
 
 def _to_template(homography: np.ndarray, candidate: Candidate) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:

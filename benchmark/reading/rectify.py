@@ -10,18 +10,22 @@ go back into the image through the inverse map, where the reading goes on as bef
 from __future__ import annotations
 
 import logging
-from typing import Sequence
+from typing import Hashable, Mapping, Sequence, TypeVar
 
 import numpy as np
 
 from benchmark.geometry import patch_affine, warp_patch_homography
 from benchmark.method import PatchMethod
 from benchmark.reading.coordinates import Box
+from benchmark.reading.homography import HomographyResult
 from benchmark.reading.pipeline import Candidate
+from benchmark.reading.templates import TemplateMeter
 from benchmark.reading.scale import project_points
-from benchmark.runner import checked_estimates
+from benchmark.runner import checked_answers
 
 log = logging.getLogger(__name__)
+
+K = TypeVar("K", bound=Hashable)
 
 
 def rectified_patch_map(homography: np.ndarray, template_box: Box, size: int) -> np.ndarray:
@@ -56,14 +60,12 @@ def rectified_candidates(method: PatchMethod, image: np.ndarray,
     size = method.input_size
     maps = [rectified_patch_map(h, box, size) for h, box in views]
     patches = np.stack([_frontal_patch(image, m, size) for m in maps])
-    answers = method.predict_patches(np.ascontiguousarray(patches, dtype=np.uint8))
-    if len(answers) != len(maps):
-        raise ValueError(f"method {method.name}: predict_patches returned {len(answers)} lists for {len(maps)} patches")
+    answers = checked_answers(method, method.predict_patches(np.ascontiguousarray(patches, dtype=np.uint8)), len(maps))
     out = []
     for m, estimates in zip(maps, answers):
         back = np.linalg.inv(m)
         found = []
-        for e in checked_estimates(method, estimates):
+        for e in estimates:
             tip = np.asarray(e.tip, dtype=np.float64)
             d = np.asarray(e.direction, dtype=np.float64)
             norm = float(np.hypot(*d))
@@ -79,3 +81,12 @@ def rectified_candidates(method: PatchMethod, image: np.ndarray,
                                    None, float(e.score)))
         out.append(found)
     return out
+
+
+def matched_candidates(method: PatchMethod, image: np.ndarray,
+                       views: Mapping[K, tuple[TemplateMeter | None, HomographyResult]]) -> dict[K, list[Candidate]]:
+    """The method's pointers on the frontal views of those `views` (template meter, homography) that matched,
+    under the same keys; the others are not detected."""
+    keys = [k for k, (t_meter, homography) in views.items() if t_meter is not None and homography.ok]
+    found = rectified_candidates(method, image, [(views[k][1].homography, views[k][0].bbox) for k in keys])
+    return dict(zip(keys, found))
