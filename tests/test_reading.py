@@ -741,6 +741,50 @@ def test_a_round_scale_with_two_values_swapped_is_refused_and_a_full_circle_is_n
     assert first_crossing(np.c_[np.cos(t), np.sin(t)] * 50) is None  # last point = first: touching only
 
 
+
+def _first_crossing_pair_by_pair(points):
+    """first_crossing's definition, one pair of segments at a time: the reference for the vectorised one."""
+    p = np.asarray(points, dtype=np.float64)
+    eps = 1e-9 * max(float(np.ptp(p, axis=0).max()), 1.0) ** 2
+
+    def cross(o, a, b):
+        return float((a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0]))
+
+    for i in range(len(p) - 1):
+        a, b = p[i], p[i + 1]
+        for j in range(i + 1, len(p) - 1):
+            c, d = p[j], p[j + 1]
+            d1, d2, d3, d4 = cross(a, b, c), cross(a, b, d), cross(c, d, a), cross(c, d, b)
+            if max(abs(d1), abs(d2)) <= eps:
+                u = (b - a) / max(float(np.hypot(*(b - a))), 1e-12)
+                lo, hi = sorted((float(u @ (c - a)), float(u @ (d - a))))
+                if min(hi, float(u @ (b - a))) - max(lo, 0.0) > 1e-9 * max(float(np.hypot(*(b - a))), 1.0):
+                    return i, j
+            elif j > i + 1 and d1 * d2 < -eps * eps and d3 * d4 < -eps * eps:
+                return i, j
+    return None
+
+
+def test_first_crossing_finds_the_same_first_pair_as_the_pair_by_pair_definition():
+    from benchmark.reading import first_crossing
+
+    rng = np.random.default_rng(5)
+    found = set()
+    for n in range(2, 40):
+        t = np.radians(np.linspace(-135, 135, n))
+        arc = np.c_[np.cos(t), np.sin(t)] * 100
+        swapped = arc.copy()
+        k, m = rng.choice(n, 2, replace=False)
+        swapped[[k, m]] = swapped[[m, k]]
+        line = np.c_[rng.permutation(n) % max(n // 2, 1), np.zeros(n)] * 3.0  # collinear, running back
+        ticks = np.round(rng.normal(0, 20, (n, 2)))  # integer clicks: exact collinear pairs happen
+        for points in (arc, swapped, line, ticks, rng.normal(0, 50, (n, 2))):
+            expected = _first_crossing_pair_by_pair(points)
+            assert first_crossing(points) == expected
+            found.add(expected is None)
+    assert found == {True, False}
+
+
 # --- arc interpolation -------------------------------------------------------------------------------
 
 def test_sparse_round_scale_chord_errs_and_arc_is_exact():

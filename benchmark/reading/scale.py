@@ -30,27 +30,33 @@ def first_crossing(points: np.ndarray) -> tuple[int, int] | None:
     """The first pair (i, j) of segments of the polyline `points` that cross or run over each other, else None.
 
     A real scale never does; a polyline through points ordered by mislabelled values does. Segments that
-    only touch at an end (neighbours, or the two ends of a full-circle scale) do not count.
+    only touch at an end (neighbours, or the two ends of a full-circle scale) do not count. The cross
+    products of all pairs are computed at once (every projection of a scale is checked, and a scale with a
+    point per tick has thousands of pairs); only the rare collinear pairs are then looked at one by one.
     """
     p = np.asarray(points, dtype=np.float64)
     eps = 1e-9 * max(float(np.ptp(p, axis=0).max()), 1.0) ** 2
+    i, j = np.triu_indices(len(p) - 1, k=1)
+    a, b, c, d = p[i], p[i + 1], p[j], p[j + 1]
 
-    def cross(o, a, b) -> float:
-        return float((a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0]))
+    def cross(o, u, v) -> np.ndarray:
+        return (u[:, 0] - o[:, 0]) * (v[:, 1] - o[:, 1]) - (u[:, 1] - o[:, 1]) * (v[:, 0] - o[:, 0])
 
-    for i in range(len(p) - 1):
-        a, b = p[i], p[i + 1]
-        for j in range(i + 1, len(p) - 1):
-            c, d = p[j], p[j + 1]
-            d1, d2, d3, d4 = cross(a, b, c), cross(a, b, d), cross(c, d, a), cross(c, d, b)
-            if max(abs(d1), abs(d2)) <= eps:  # collinear: do they overlap over a length?
-                u = (b - a) / max(float(np.hypot(*(b - a))), 1e-12)
-                lo, hi = sorted((float(u @ (c - a)), float(u @ (d - a))))
-                if min(hi, float(u @ (b - a))) - max(lo, 0.0) > 1e-9 * max(float(np.hypot(*(b - a))), 1.0):
-                    return i, j
-            elif j > i + 1 and d1 * d2 < -eps * eps and d3 * d4 < -eps * eps:
-                return i, j
+    d1, d2, d3, d4 = cross(a, b, c), cross(a, b, d), cross(c, d, a), cross(c, d, b)
+    collinear = np.maximum(np.abs(d1), np.abs(d2)) <= eps
+    crossing = ~collinear & (j > i + 1) & (d1 * d2 < -eps * eps) & (d3 * d4 < -eps * eps)
+    for k in np.flatnonzero(collinear | crossing):  # in the order (i, then j) of the pairs
+        if crossing[k] or _overlap(a[k], b[k], c[k], d[k]):
+            return int(i[k]), int(j[k])
     return None
+
+
+def _overlap(a: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarray) -> bool:
+    """Whether the collinear segments a–b and c–d share a length (not just an end point)."""
+    length = float(np.hypot(*(b - a)))
+    u = (b - a) / max(length, 1e-12)
+    lo, hi = sorted((float(u @ (c - a)), float(u @ (d - a))))
+    return min(hi, float(u @ (b - a))) - max(lo, 0.0) > 1e-9 * max(length, 1.0)
 
 
 @dataclass(frozen=True)
