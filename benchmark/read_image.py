@@ -21,6 +21,7 @@ import cv2
 import numpy as np
 
 from pointer10k import fileio
+from pointer10k.argtypes import positive_float
 from pointer10k.groundtruth import DatasetError, ImageRecord, Meter
 
 from .method import ImageMethod, PatchMethod, add_method_option_argument, load_method, parse_method_options
@@ -28,7 +29,7 @@ from .reading.coordinates import Box
 from .reading.evaluation import prediction_candidates
 from .reading.homography import HomographyMatcher, HomographyResult
 from .reading.pipeline import Candidate, match_meters, read_matched, read_meters, template_meters_of
-from .reading.rectify import matched_candidates
+from .reading.rectify import RECTIFIED_PATCH_SCALE, matched_candidates
 from .reading.scale import PointerReading
 from .reading.templates import Template, load_templates
 
@@ -59,12 +60,12 @@ def choose_template(templates: dict[str, Template], name: str | None, source: Pa
 
 def read_photo(image: np.ndarray, template: Template, boxes: Sequence[Box], method: ImageMethod | PatchMethod,
                pointers: int | None = None, matcher: HomographyMatcher | None = None,
-               rectify: bool = False) -> list[MeterReading]:
+               rectify: bool = False, rectify_scale: float = RECTIFIED_PATCH_SCALE) -> list[MeterReading]:
     """Read every meter box of `image`: the method's `pointers` best-scored pointers per meter (default one
     per dial of its template meter), each read on its nearest dial through the keypoint homography.
 
     `rectify`: the method (a PatchMethod) looks at each matched meter's frontal view instead of its patch
-    (`benchmark.reading.rectify`)."""
+    (`benchmark.reading.rectify`), a patch of `rectify_scale` × the template box."""
     from .runner import predict_image
 
     if rectify and not isinstance(method, PatchMethod):
@@ -73,7 +74,7 @@ def read_photo(image: np.ndarray, template: Template, boxes: Sequence[Box], meth
     t_meters = template_meters_of(boxes, template)
     if rectify:
         views = match_meters(image, boxes, template, matcher)
-        found = {(0, k): f for k, f in matched_candidates(method, image, dict(enumerate(views))).items()}
+        found = {(0, k): f for k, f in matched_candidates(method, image, dict(enumerate(views)), rectify_scale).items()}
     else:
         record = ImageRecord(0, "photo", image.shape[1], image.shape[0],
                              tuple(Meter(k, 0, tuple(map(float, b))) for k, b in enumerate(boxes)))
@@ -166,6 +167,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--rectify", action="store_true",
                         help="run the method on each matched meter's frontal view, warped back through its "
                              "homography, instead of on its patch (patch methods such as vdn)")
+    parser.add_argument("--rectify-scale", type=positive_float, metavar="F",
+                        help="with --rectify: the frontal patch's side as a multiple of the template box's longer "
+                             f"side (default {RECTIFIED_PATCH_SCALE:g}; the patch protocol's is 1.25)")
     parser.add_argument("--checkpoint", type=Path, help="model weights for methods that take them (vdn)")
     add_method_option_argument(parser)
     parser.add_argument("--device", help="cpu or cuda (methods that use torch)")
@@ -176,7 +180,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.rectify_scale is not None and not args.rectify:
+        parser.error("--rectify-scale sets the frontal patch of --rectify: give --rectify too")
     logging.basicConfig(level=logging.WARNING, format="%(message)s")
     inputs = [args.image, args.templates, *([args.checkpoint] if args.checkpoint is not None else [])]
     try:
@@ -192,7 +199,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                         template.name, len(template.meters), len(boxes))
         method = load_method(args.method, parse_method_options(args.method_option), checkpoint=args.checkpoint,
                              device=args.device)
-        readings = read_photo(image, template, boxes, method, args.pointers, rectify=args.rectify)
+        readings = read_photo(image, template, boxes, method, args.pointers, rectify=args.rectify,
+                              rectify_scale=RECTIFIED_PATCH_SCALE if args.rectify_scale is None else args.rectify_scale)
     except (DatasetError, ValueError, FileExistsError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

@@ -72,8 +72,9 @@ def run_label(metrics: Mapping, folder: Path) -> str:
         source = str(metrics["method"])
     else:
         source = folder.name
-    return source + (" on rectified views" if metrics.get("rectify") else "") + \
-        (", true homography" if metrics.get("oracle_homography") else "")
+    # Runs before session 28 have no rectify_scale: their frontal patches were the protocol's 1.25 × the box.
+    rectified = f" on rectified views ({metrics.get('rectify_scale') or 1.25:g} × box)" if metrics.get("rectify") else ""
+    return source + rectified + (", true homography" if metrics.get("oracle_homography") else "")
 
 
 within_curve = within_shares  # the curve counts as `reading_metrics` does, so it passes through its `within_pct`

@@ -1129,7 +1129,8 @@ class RedPointers(PatchMethod):
         return out
 
 
-def test_the_rectified_patch_is_the_template_patch_and_maps_points_exactly(dataset):
+@pytest.mark.parametrize("patch_scale", [1.25, 1.1])
+def test_the_rectified_patch_is_the_template_patch_and_maps_points_exactly(dataset, patch_scale):
     from benchmark.geometry import patch_affine, warp_patch, warp_patch_homography
     from benchmark.reading.rectify import rectified_patch_map
 
@@ -1137,11 +1138,13 @@ def test_the_rectified_patch_is_the_template_patch_and_maps_points_exactly(datas
     scene = cv2.imread(str(dataset / "images" / "test_pointer" / "000000000001.jpg"))
     h, _ = SCENES[0]
     box = (20.0, 20.0, 360.0, 360.0)
-    m = rectified_patch_map(h, box, 128)
+    m = rectified_patch_map(h, box, 128, patch_scale)
+    side = patch_scale * 360.0  # the patch is the square of this side about the box centre (200, 200)
     points = np.array([[20.0, 20.0], [200.0, 200.0], [380.0, 317.5]])
-    expected = points @ patch_affine(box, 128)[:, :2].T + patch_affine(box, 128)[:, 2]
+    expected = (points - (200.0 - side / 2)) * 128 / side
     np.testing.assert_allclose(project_points(m, project_points(h, points)), expected, atol=1e-9)
-    frontal = warp_patch(template, patch_affine(box, 128), 128).astype(float)
+    affine = patch_affine(box, 128, scale=1.25 / patch_scale)
+    frontal = warp_patch(template, affine, 128).astype(float)
     rectified = warp_patch_homography(scene, m, 128).astype(float)
     corners = project_points(h, [(20, 20), (380, 20), (380, 380), (20, 380)])
     plain = warp_patch(scene, patch_affine((*corners.min(axis=0), *np.ptp(corners, axis=0)), 128), 128).astype(float)
@@ -1186,7 +1189,7 @@ def test_frontal_patch_past_the_horizon_is_black_and_no_pointer_comes_from_there
     box = (0.0, 0.0, 400.0, 400.0)  # its 1.25 × patch covers template y = -50 … 450
     image = np.full((480, 640, 3), 200, np.uint8)
     steep = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, -2.6e-3, 1.0]])  # w = 0 at template y ≈ 385
-    m = rectified_patch_map(steep, box, 128)
+    m = rectified_patch_map(steep, box, 128, 1.25)
     back = np.linalg.inv(m)
     patch = _frontal_patch(image, m, 128)
     centre_w = back[2] @ (64.0, 64.0, 1.0)
@@ -1194,7 +1197,7 @@ def test_frontal_patch_past_the_horizon_is_black_and_no_pointer_comes_from_there
     assert rows and not patch[rows].any() and patch[64, 64].any()
     beyond = PointerEstimate((64.0, rows[0] + 0.5), (0.0, 1.0), 0.9)
     inside = PointerEstimate((64.0, 64.0), (0.0, 1.0), 0.8)
-    (found,) = rectified_candidates(FixedPatchPointers([beyond, inside]), image, [(steep, box)])
+    (found,) = rectified_candidates(FixedPatchPointers([beyond, inside]), image, [(steep, box)], 1.25)
     assert [c.score for c in found] == [0.8]
 
 
@@ -1212,10 +1215,28 @@ def test_cli_reads_on_rectified_views_into_its_own_folder(dataset, tmp_path, cap
 
     monkeypatch.chdir(tmp_path)
     assert main(["--data", str(dataset), "--method", "test_reading:RedPointers", "--rectify", "--quiet"]) == 0
-    assert "test_reading:RedPointers on rectified views + keypoint homography" in capsys.readouterr().out
+    assert "test_reading:RedPointers on rectified views (1.1 × box) + keypoint homography" in capsys.readouterr().out
     metrics = json.loads((tmp_path / "results" / "reading-test_reading-RedPointers-rect-test" /
                           "reading_metrics.json").read_text())
-    assert metrics["rectify"] is True and metrics["within_pct"]["1"] == 1.0
+    assert metrics["rectify"] is True and metrics["rectify_scale"] == 1.1 and metrics["within_pct"]["1"] == 1.0
+    assert main(["--data", str(dataset), "--method", "test_reading:RedPointers", "--rectify", "--rectify-scale", "1.25",
+                 "--quiet"]) == 0
+    metrics = json.loads((tmp_path / "results" / "reading-test_reading-RedPointers-rect1.25-test" /
+                          "reading_metrics.json").read_text())
+    assert metrics["rectify_scale"] == 1.25 and metrics["within_pct"]["1"] == 1.0
+    assert "(1.25 × box)" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--rectify-scale", "1.25"], "give --rectify too"),
+    (["--rectify", "--rectify-scale", "0"], "must be a finite number > 0"),
+])
+def test_cli_refuses_a_rectify_scale_without_rectify_or_not_positive(dataset, tmp_path, capsys, argv, message):
+    from benchmark.read import main
+
+    with pytest.raises(SystemExit) as exited:
+        main(["--data", str(dataset), "--method", "test_reading:RedPointers", "--out", str(tmp_path / "r"), *argv])
+    assert exited.value.code == 2 and message in capsys.readouterr().err and not (tmp_path / "r").exists()
 
 
 def test_rectified_views_are_detected_for_the_chosen_meters_only(dataset):

@@ -1,6 +1,7 @@
 """The figure of reading runs: its curve agrees with reading_metrics, its outcome counts, its input checks and CLI."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -118,3 +119,14 @@ def test_the_size_panel_widens_the_png_by_a_third_panel(rows, tmp_path, capsys):
         assert png[:8] == b"\x89PNG\r\n\x1a\n"
         widths.append(int.from_bytes(png[16:20], "big"))  # IHDR width
     assert widths == [int(5.0 * 3.0 * 150), int(5.0 * 2.1 * 150)]
+
+
+def test_a_rectified_run_is_labelled_with_its_patch_scale_and_older_runs_with_the_protocols():
+    from benchmark.reading_figure import run_label
+
+    folder = Path("results/read/x")
+    assert run_label({"method": "vdn", "rectify": True, "rectify_scale": 1.1}, folder) == \
+        "vdn on rectified views (1.1 × box)"
+    assert run_label({"method": "vdn", "rectify": True}, folder) == "vdn on rectified views (1.25 × box)"
+    assert run_label({"method": "vdn", "rectify": False, "oracle_homography": True}, folder) == \
+        "vdn, true homography"

@@ -22,7 +22,7 @@ from benchmark.predictions import Prediction, PredictionFile, load_predictions
 from benchmark.reading.failures import NO_POINTER, NO_TEMPLATE, OUT_OF_RANGE, WRONG_DIAL
 from benchmark.reading.homography import STAGE_TRUE, HomographyMatcher, HomographyResult
 from benchmark.reading.pipeline import INTERPOLATIONS, Candidate, match_meters, read_candidate, template_meters_of
-from benchmark.reading.rectify import matched_candidates
+from benchmark.reading.rectify import RECTIFIED_PATCH_SCALE, matched_candidates
 from benchmark.reading.scale import beyond_error, reading_error
 from benchmark.reading.templates import TEMPLATES_DIR, Template, TemplateMeter, load_templates
 from benchmark.reading.truth import TrueMeter, TruePointer, load_truth
@@ -123,7 +123,8 @@ def read_split(root: str | Path, split: str = "test", method=None, *, oracle_poi
                templates: Mapping[str, Template] | None = None, limit: int | None = None,
                batch_size: int = 16, interpolation: str = "chord", progress: bool = True,
                meters: Collection[tuple[int, int]] | None = None,
-               predictions: str | Path | PredictionFile | None = None, rectify: bool = False) -> pd.DataFrame:
+               predictions: str | Path | PredictionFile | None = None, rectify: bool = False,
+               rectify_scale: float = RECTIFIED_PATCH_SCALE) -> pd.DataFrame:
     """Read every labelled pointer of `split` end to end and compare with its true reading (readings.csv rows).
 
     `method` (an ImageMethod or PatchMethod) detects the pointers, unless `predictions` (a prediction
@@ -135,7 +136,8 @@ def read_split(root: str | Path, split: str = "test", method=None, *, oracle_poi
     in the template frame). `meters`, where given, restricts the reading to those (image id, meter id).
     `rectify`: `method` (a PatchMethod) detects the pointers of each meter on its frontal view, warped back
     through the meter's homography into its template's frame (`benchmark.reading.rectify`), instead of on
-    the image's patch; meters without a homography are not detected at all.
+    the image's patch; meters without a homography are not detected at all. `rectify_scale`: the frontal
+    patch's side as a multiple of the template box's longer side (`benchmark.reading.rectify`).
     """
     if interpolation not in INTERPOLATIONS:
         raise ValueError(f"interpolation {interpolation!r}: expected one of {', '.join(INTERPOLATIONS)}")
@@ -175,7 +177,7 @@ def read_split(root: str | Path, split: str = "test", method=None, *, oracle_poi
         views = _homographies(record, image, truth, templates, None if oracle_homography else matcher,
                               template_images)
         if rectify:
-            candidates.update(_frontal_candidates(method, image, record, views, meters))
+            candidates.update(_frontal_candidates(method, image, record, views, meters, rectify_scale))
         for meter in record.meters:
             if meters is not None and (record.id, meter.id) not in meters:
                 continue
@@ -189,10 +191,11 @@ def read_split(root: str | Path, split: str = "test", method=None, *, oracle_poi
 
 def _frontal_candidates(method, image: np.ndarray, record: ImageRecord,
                         views: Mapping[int, tuple[TemplateMeter | None, HomographyResult]],
-                        meters: Collection[tuple[int, int]] | None) -> dict[tuple[int, int], list[Candidate]]:
+                        meters: Collection[tuple[int, int]] | None,
+                        patch_scale: float) -> dict[tuple[int, int], list[Candidate]]:
     """The method's pointers on the frontal views of the meters of `record` (those in `meters`) that matched."""
     chosen = {m.id: views[m.id] for m in record.meters if meters is None or (record.id, m.id) in meters}
-    return {(record.id, k): found for k, found in matched_candidates(method, image, chosen).items()}
+    return {(record.id, k): found for k, found in matched_candidates(method, image, chosen, patch_scale).items()}
 
 
 def _truth_candidates(truth: Mapping[tuple[int, int], TrueMeter]) -> dict[tuple[int, int], list[Candidate]]:
@@ -325,11 +328,13 @@ def metrics_frame(metrics: Mapping[str, Any], label: str) -> pd.DataFrame:
 
 def default_reading_dir(label: str, split: str, oracle_homography: bool, interpolation: str,
                         detector: str = "sift+orb", refine: str = "ecc", equalize: bool = True,
-                        rectify: bool = False) -> Path:
-    """`results/reading-<method>[-rect]-<split>[-oracle-h][-<detector>][-refine-<refine>][-no-eq][-arc]`: every
-    setting that changes the numbers names the folder, so that runs with other settings never overwrite each other."""
+                        rectify: bool = False, rectify_scale: float = RECTIFIED_PATCH_SCALE) -> Path:
+    """`results/reading-<method>[-rect[<scale>]]-<split>[-oracle-h][-<detector>][-refine-<refine>][-no-eq][-arc]`:
+    every setting that changes the numbers names the folder, so that runs with other settings never overwrite
+    each other (`-rect1.25`: rectified views at another patch scale than the default)."""
     label = re.sub(r"[^A-Za-z0-9_+-]", "-", label)  # a label from a prediction file is data
-    name = f"reading-{label}{'-rect' if rectify else ''}-{split}"
+    rect = ("-rect" + ("" if rectify_scale == RECTIFIED_PATCH_SCALE else f"{rectify_scale:g}")) if rectify else ""
+    name = f"reading-{label}{rect}-{split}"
     if oracle_homography:
         name += "-oracle-h"
     else:
@@ -344,13 +349,13 @@ def run_reading(method: str | None = None, data: str | Path | None = None, split
                 detector: str = "sift+orb", refine: str = "ecc", equalize: bool = True,
                 interpolation: str = "chord", limit: int | None = None, force: bool = False, progress: bool = True,
                 method_options: dict | None = None, predictions: str | Path | None = None,
-                rectify: bool = False) -> tuple[pd.DataFrame, dict, Path]:
+                rectify: bool = False, rectify_scale: float = RECTIFIED_PATCH_SCALE) -> tuple[pd.DataFrame, dict, Path]:
     """The reading benchmark of one configuration: rows and metrics, written to `out` atomically.
 
     The pointers come from `method`, from the prediction file `predictions`, or, with `oracle_pointers`,
     from the labels: exactly one of the three. `equalize`: the matcher's round of keypoints on
     contrast-equalised patches (`HomographyMatcher.equalize`, on by default). `rectify`: the method runs
-    on each meter's frontal view (`read_split`).
+    on each meter's frontal view (`read_split`), a patch of `rectify_scale` × the template box.
     """
     from benchmark.method import load_method
     from benchmark.runner import resolve_data, run_inputs
@@ -365,6 +370,8 @@ def run_reading(method: str | None = None, data: str | Path | None = None, split
     if rectify and not method:
         raise ValueError("--rectify runs a method on the rectified views: "
                          "give --method, not --pred or --oracle-pointers")
+    if not (np.isfinite(rectify_scale) and rectify_scale > 0):
+        raise ValueError(f"--rectify-scale must be a positive number, got {rectify_scale!r}")
     root = resolve_data(data)
     records, _ = load_split(root, split)
     loaded = None if predictions is None else load_predictions(predictions, image_ids={r.id for r in records})
@@ -376,7 +383,7 @@ def run_reading(method: str | None = None, data: str | Path | None = None, split
         label = str(method)
     short = split.replace("_pointer", "")
     out_dir = Path(out) if out is not None else default_reading_dir(label, short, oracle_homography, interpolation,
-                                                                  detector, refine, equalize, rectify)
+                                                                  detector, refine, equalize, rectify, rectify_scale)
     model = None if oracle_pointers or loaded is not None else load_method(
         method, method_options, checkpoint=checkpoint, device=device, batch_size=batch_size)
     inputs = run_inputs(root, model) + ([] if predictions is None else [Path(predictions)])
@@ -385,13 +392,14 @@ def run_reading(method: str | None = None, data: str | Path | None = None, split
         detector=detector, refine=refine, **({} if equalize else {"equalize": None}))
     rows = read_split(root, split, model, oracle_pointers=oracle_pointers, oracle_homography=oracle_homography,
                       matcher=matcher, limit=limit, batch_size=batch_size, interpolation=interpolation,
-                      progress=progress, predictions=loaded, rectify=rectify)
+                      progress=progress, predictions=loaded, rectify=rectify, rectify_scale=rectify_scale)
     metrics = {
         **reading_metrics(rows),
         "method": label, "split": split, "data": str(root),
         "predictions": None if predictions is None else str(predictions),
         "method_options": method_options or {},
         "oracle_pointers": oracle_pointers, "oracle_homography": oracle_homography, "rectify": rectify,
+        "rectify_scale": rectify_scale if rectify else None,
         "matcher": None if matcher is None else matcher.parameters(),
         "interpolation": interpolation,
         "reading": ("Eq. 2 on the chord between consecutive scale points, in image pixels (Sec. III-A)"

@@ -5,6 +5,11 @@ is known, its patch can be cut in the template's frame instead: the image → pa
 protocol's affine of the template's meter box composed with H⁻¹, applied in one warp (one
 interpolation, any template size). The method reads that frontal patch, and its tips and directions
 go back into the image through the inverse map, where the reading goes on as before.
+
+The frontal patch is cut tighter than the patch protocol's 1.25 × the box: 1.1 ×
+(`RECTIFIED_PATCH_SCALE`), chosen on Pointer-Synth val in session 28 (90.89 % of the pointers within
+±5 % of span, against 90.08 % at 1.25, 90.77 % at 1.15 and 89.50 % at 1.0). The dial then fills more
+of the patch, and the tips are placed more finely; at 1.0 the tips near a small meter's edge suffer.
 """
 
 from __future__ import annotations
@@ -22,15 +27,22 @@ from benchmark.reading.pipeline import Candidate
 from benchmark.reading.templates import TemplateMeter
 from benchmark.reading.scale import project_points
 from benchmark.runner import checked_answers
+from pointer10k.protocol import PATCH_SCALE
 
 log = logging.getLogger(__name__)
 
 K = TypeVar("K", bound=Hashable)
 
+RECTIFIED_PATCH_SCALE = 1.1  # frontal patch side / the template box's longer side (the protocol's is 1.25)
 
-def rectified_patch_map(homography: np.ndarray, template_box: Box, size: int) -> np.ndarray:
-    """3 × 3 map from the image to the `size`² frontal patch: H⁻¹, then the patch affine of the template box."""
-    affine = np.vstack([patch_affine(template_box, size), [0.0, 0.0, 1.0]])
+
+def rectified_patch_map(homography: np.ndarray, template_box: Box, size: int,
+                        patch_scale: float = RECTIFIED_PATCH_SCALE) -> np.ndarray:
+    """3 × 3 map from the image to the `size`² frontal patch: H⁻¹, then the affine that puts the square of side
+    `patch_scale` × the template box's longer side, centred on the box, onto the patch."""
+    if not (np.isfinite(patch_scale) and patch_scale > 0):
+        raise ValueError(f"rectified patch scale must be a positive number, got {patch_scale!r}")
+    affine = np.vstack([patch_affine(template_box, size, scale=PATCH_SCALE / patch_scale), [0.0, 0.0, 1.0]])
     return affine @ np.linalg.inv(np.asarray(homography, dtype=np.float64))
 
 
@@ -50,15 +62,15 @@ def _frontal_patch(image: np.ndarray, patch_map: np.ndarray, size: int) -> np.nd
     return patch
 
 
-def rectified_candidates(method: PatchMethod, image: np.ndarray,
-                         views: Sequence[tuple[np.ndarray, Box]]) -> list[list[Candidate]]:
+def rectified_candidates(method: PatchMethod, image: np.ndarray, views: Sequence[tuple[np.ndarray, Box]],
+                         patch_scale: float = RECTIFIED_PATCH_SCALE) -> list[list[Candidate]]:
     """For each (template → image homography, template meter box), the method's pointers on the frontal
-    patch, in image pixels; one call of the method for all the views of an image. A pointer found past
-    the horizon of a steep view (no image point lies there) is left out."""
+    patch (of side `patch_scale` × the template box), in image pixels; one call of the method for all the
+    views of an image. A pointer found past the horizon of a steep view (no image point lies there) is left out."""
     if not views:
         return []
     size = method.input_size
-    maps = [rectified_patch_map(h, box, size) for h, box in views]
+    maps = [rectified_patch_map(h, box, size, patch_scale) for h, box in views]
     patches = np.stack([_frontal_patch(image, m, size) for m in maps])
     answers = checked_answers(method, method.predict_patches(np.ascontiguousarray(patches, dtype=np.uint8)), len(maps))
     out = []
@@ -84,9 +96,11 @@ def rectified_candidates(method: PatchMethod, image: np.ndarray,
 
 
 def matched_candidates(method: PatchMethod, image: np.ndarray,
-                       views: Mapping[K, tuple[TemplateMeter | None, HomographyResult]]) -> dict[K, list[Candidate]]:
+                       views: Mapping[K, tuple[TemplateMeter | None, HomographyResult]],
+                       patch_scale: float = RECTIFIED_PATCH_SCALE) -> dict[K, list[Candidate]]:
     """The method's pointers on the frontal views of those `views` (template meter, homography) that matched,
     under the same keys; the others are not detected."""
     keys = [k for k, (t_meter, homography) in views.items() if t_meter is not None and homography.ok]
-    found = rectified_candidates(method, image, [(views[k][1].homography, views[k][0].bbox) for k in keys])
+    found = rectified_candidates(method, image, [(views[k][1].homography, views[k][0].bbox) for k in keys],
+                                 patch_scale)
     return dict(zip(keys, found))
