@@ -9,6 +9,9 @@ the template centre: 1 frontal, cos 45° ≈ 0.71 at 45°).
 
     python -m benchmark.run --method vdn --split val --out results/vdn-val
     python benchmarks/rectified_views.py --split val --pred results/vdn-val/predictions.json
+
+`--rectify-scale` sets the frontal patch's side (× the template box; default 1.1 since session 28, session
+27's numbers were measured at the protocol's 1.25).
 """
 
 from __future__ import annotations
@@ -23,6 +26,7 @@ from baselines.vdn.method import VDNMethod
 from benchmark.defaults import default_dataset_root
 from benchmark.predictions import load_predictions
 from benchmark.reading import load_truth, read_split, reading_metrics
+from benchmark.reading.rectify import RECTIFIED_PATCH_SCALE
 from pointer10k.groundtruth import load_split
 from pointer10k.synth.types import TEMPLATE_SIZE
 
@@ -35,13 +39,15 @@ def anisotropy(homography: np.ndarray, at=(TEMPLATE_SIZE / 2, TEMPLATE_SIZE / 2)
     return float(s[1] / s[0])
 
 
-def compare(root: Path, split: str, pred: Path, max_aniso: float, vdn: VDNMethod) -> pd.DataFrame:
+def compare(root: Path, split: str, pred: Path, max_aniso: float, vdn: VDNMethod,
+            rectify_scale: float = RECTIFIED_PATCH_SCALE) -> pd.DataFrame:
     """readings.csv rows of both passes (column `views`: original or rectified) on the selected meters."""
     records, _ = load_split(root, split)
     records = load_predictions(pred, image_ids={r.id for r in records}).covered(records)  # both passes: its images
     tilted = {key for key, meter in load_truth(root, records).items() if anisotropy(meter.homography) < max_aniso}
     original = read_split(root, split, predictions=pred, oracle_homography=True, meters=tilted)
-    rectified = read_split(root, split, vdn, oracle_homography=True, meters=tilted, rectify=True)
+    rectified = read_split(root, split, vdn, oracle_homography=True, meters=tilted, rectify=True,
+                           rectify_scale=rectify_scale)
     return pd.concat([original.assign(views="original"), rectified.assign(views="rectified")], ignore_index=True)
 
 
@@ -53,9 +59,11 @@ def main() -> None:
     parser.add_argument("--checkpoint", type=Path, help="VDN weights (default: the shipped ones)")
     parser.add_argument("--max-aniso", type=float, default=1.01,
                         help="only meters whose view is more tilted than this (default 1.01: all)")
+    parser.add_argument("--rectify-scale", type=float, default=RECTIFIED_PATCH_SCALE,
+                        help=f"frontal patch side × the template box (default {RECTIFIED_PATCH_SCALE:g})")
     args = parser.parse_args()
     rows = compare(args.data or default_dataset_root(), args.split, args.pred, args.max_aniso,
-                   VDNMethod(args.checkpoint))
+                   VDNMethod(args.checkpoint), args.rectify_scale)
     table = {views: reading_metrics(part) for views, part in rows.groupby("views")}
     print(pd.DataFrame({views: {"pointers": m["n_pointers"], **{f"±{k}%": 100 * v for k, v in m["within_pct"].items()}}
                         for views, m in table.items()}).T.to_string(float_format=lambda v: f"{v:.2f}"))
