@@ -54,7 +54,8 @@ def build_parser() -> argparse.ArgumentParser:
                              "meters without a homography are not detected)")
     parser.add_argument("--rectify-scale", type=positive_float, metavar="F",
                         help="with --rectify: the frontal patch's side as a multiple of the template box's longer "
-                             f"side (default {RECTIFIED_PATCH_SCALE:g}, chosen on val; the patch protocol's is 1.25)")
+                             f"side (default {RECTIFIED_PATCH_SCALE:g}, chosen for vdn on val; the patch protocol's, "
+                             "which hough's parameters assume, is 1.25)")
     parser.add_argument("--checkpoint", type=Path, help="model weights for methods that take them (vdn)")
     add_method_option_argument(parser)
     parser.add_argument("--device", help="cpu or cuda (methods that use torch)")

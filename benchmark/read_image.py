@@ -29,7 +29,7 @@ from .reading.coordinates import Box
 from .reading.evaluation import prediction_candidates
 from .reading.homography import HomographyMatcher, HomographyResult
 from .reading.pipeline import Candidate, match_meters, read_matched, read_meters, template_meters_of
-from .reading.rectify import RECTIFIED_PATCH_SCALE, matched_candidates
+from .reading.rectify import RECTIFIED_PATCH_SCALE, checked_patch_scale, matched_candidates
 from .reading.scale import PointerReading
 from .reading.templates import Template, load_templates
 
@@ -70,6 +70,7 @@ def read_photo(image: np.ndarray, template: Template, boxes: Sequence[Box], meth
 
     if rectify and not isinstance(method, PatchMethod):
         raise ValueError(f"--rectify needs a patch method (such as vdn); {method.name} reads whole images")
+    rectify_scale = checked_patch_scale(rectify_scale)
     matcher = matcher or HomographyMatcher()
     t_meters = template_meters_of(boxes, template)
     if rectify:
@@ -169,7 +170,8 @@ def build_parser() -> argparse.ArgumentParser:
                              "homography, instead of on its patch (patch methods such as vdn)")
     parser.add_argument("--rectify-scale", type=positive_float, metavar="F",
                         help="with --rectify: the frontal patch's side as a multiple of the template box's longer "
-                             f"side (default {RECTIFIED_PATCH_SCALE:g}; the patch protocol's is 1.25)")
+                             f"side (default {RECTIFIED_PATCH_SCALE:g}, chosen for vdn; the patch protocol's, "
+                             "which hough's parameters assume, is 1.25)")
     parser.add_argument("--checkpoint", type=Path, help="model weights for methods that take them (vdn)")
     add_method_option_argument(parser)
     parser.add_argument("--device", help="cpu or cuda (methods that use torch)")

@@ -27,6 +27,7 @@ from benchmark.defaults import default_dataset_root
 from benchmark.predictions import load_predictions
 from benchmark.reading import load_truth, read_split, reading_metrics
 from benchmark.reading.rectify import RECTIFIED_PATCH_SCALE
+from pointer10k.argtypes import positive_float
 from pointer10k.groundtruth import load_split
 from pointer10k.synth.types import TEMPLATE_SIZE
 
@@ -59,7 +60,7 @@ def main() -> None:
     parser.add_argument("--checkpoint", type=Path, help="VDN weights (default: the shipped ones)")
     parser.add_argument("--max-aniso", type=float, default=1.01,
                         help="only meters whose view is more tilted than this (default 1.01: all)")
-    parser.add_argument("--rectify-scale", type=float, default=RECTIFIED_PATCH_SCALE,
+    parser.add_argument("--rectify-scale", type=positive_float, default=RECTIFIED_PATCH_SCALE,
                         help=f"frontal patch side × the template box (default {RECTIFIED_PATCH_SCALE:g})")
     args = parser.parse_args()
     rows = compare(args.data or default_dataset_root(), args.split, args.pred, args.max_aniso,

@@ -778,7 +778,9 @@ def test_first_crossing_finds_the_same_first_pair_as_the_pair_by_pair_definition
         swapped[[k, m]] = swapped[[m, k]]
         line = np.c_[rng.permutation(n) % max(n // 2, 1), np.zeros(n)] * 3.0  # collinear, running back
         ticks = np.round(rng.normal(0, 20, (n, 2)))  # integer clicks: exact collinear pairs happen
-        for points in (arc, swapped, line, ticks, rng.normal(0, 50, (n, 2))):
+        grid = rng.integers(0, 3, (n, 2)).astype(float)  # repeated points, T-junctions, collinear neighbours
+        bent = np.c_[np.arange(n) * 10.0, rng.choice([0.0, 1e-12, -1e-12, 1e-6], n)]  # nearly collinear
+        for points in (arc, swapped, line, ticks, grid, bent, rng.normal(0, 50, (n, 2))):
             expected = _first_crossing_pair_by_pair(points)
             assert first_crossing(points) == expected
             found.add(expected is None)
@@ -1225,6 +1227,51 @@ def test_cli_reads_on_rectified_views_into_its_own_folder(dataset, tmp_path, cap
                           "reading_metrics.json").read_text())
     assert metrics["rectify_scale"] == 1.25 and metrics["within_pct"]["1"] == 1.0
     assert "(1.25 × box)" in capsys.readouterr().out
+
+
+def test_the_rectify_scale_reaches_the_frontal_patch_from_every_entry_point(dataset, tmp_path, monkeypatch):
+    import benchmark.reading.rectify as rectify
+    from benchmark.read import main
+    from benchmark.read_image import main as read_image_main
+
+    seen = []
+    original = rectify.rectified_patch_map
+
+    def spy(homography, box, size, patch_scale=rectify.RECTIFIED_PATCH_SCALE):
+        seen.append(patch_scale)
+        return original(homography, box, size, patch_scale)
+
+    monkeypatch.setattr(rectify, "rectified_patch_map", spy)
+    read_split(dataset, "test", RedPointers(), oracle_homography=True, rectify=True, rectify_scale=1.25, progress=False)
+    assert seen and set(seen) == {1.25}
+    seen.clear()
+    assert main(["--data", str(dataset), "--method", "test_reading:RedPointers", "--rectify", "--rectify-scale", "1.3",
+                 "--out", str(tmp_path / "r"), "--quiet"]) == 0
+    assert seen and set(seen) == {1.3}
+    seen.clear()
+    records, image_dir = load_split(dataset, "test")
+    box = ",".join(f"{v:.3f}" for v in records[0].meters[0].bbox)
+    assert read_image_main([str(image_dir / records[0].file_name), "--templates", str(dataset / "templates"),
+                            "--box", box, "--method", "test_reading:RedPointers", "--rectify",
+                            "--rectify-scale", "1.2"]) == 0
+    assert seen and set(seen) == {1.2}
+
+
+@pytest.mark.parametrize("scale", [0, -1.0, float("nan"), float("inf"), None, True])
+def test_a_bad_rectify_scale_is_refused_before_any_reading(dataset, scale):
+    method = RedPointers()
+    with pytest.raises(ValueError, match="finite number > 0"):
+        read_split(dataset, "test", method, oracle_homography=True, rectify=True, rectify_scale=scale, progress=False)
+    assert method.calls == []
+
+
+def test_read_image_refuses_a_rectify_scale_without_rectify(dataset, capsys):
+    from benchmark.read_image import main as read_image_main
+
+    photo = dataset / "images" / "test_pointer" / "000000000001.jpg"
+    with pytest.raises(SystemExit) as exited:
+        read_image_main([str(photo), "--templates", str(dataset / "templates"), "--rectify-scale", "1.25"])
+    assert exited.value.code == 2 and "give --rectify too" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("argv, message", [

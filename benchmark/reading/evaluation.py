@@ -22,7 +22,7 @@ from benchmark.predictions import Prediction, PredictionFile, load_predictions
 from benchmark.reading.failures import NO_POINTER, NO_TEMPLATE, OUT_OF_RANGE, WRONG_DIAL
 from benchmark.reading.homography import STAGE_TRUE, HomographyMatcher, HomographyResult
 from benchmark.reading.pipeline import INTERPOLATIONS, Candidate, match_meters, read_candidate, template_meters_of
-from benchmark.reading.rectify import RECTIFIED_PATCH_SCALE, matched_candidates
+from benchmark.reading.rectify import RECTIFIED_PATCH_SCALE, checked_patch_scale, matched_candidates
 from benchmark.reading.scale import beyond_error, reading_error
 from benchmark.reading.templates import TEMPLATES_DIR, Template, TemplateMeter, load_templates
 from benchmark.reading.truth import TrueMeter, TruePointer, load_truth
@@ -144,6 +144,7 @@ def read_split(root: str | Path, split: str = "test", method=None, *, oracle_poi
     if rectify and (oracle_pointers or predictions is not None or not isinstance(method, PatchMethod)):
         raise ValueError("--rectify needs a patch method (such as vdn) to run on the rectified views, "
                          "not a prediction file, the pointer oracle or a whole-image method")
+    rectify_scale = checked_patch_scale(rectify_scale)
     root = Path(root)
     records, image_dir = load_split(root, split)
     if isinstance(predictions, (str, Path)):
@@ -333,7 +334,7 @@ def default_reading_dir(label: str, split: str, oracle_homography: bool, interpo
     every setting that changes the numbers names the folder, so that runs with other settings never overwrite
     each other (`-rect1.25`: rectified views at another patch scale than the default)."""
     label = re.sub(r"[^A-Za-z0-9_+-]", "-", label)  # a label from a prediction file is data
-    rect = ("-rect" + ("" if rectify_scale == RECTIFIED_PATCH_SCALE else f"{rectify_scale:g}")) if rectify else ""
+    rect = ("-rect" + ("" if rectify_scale == RECTIFIED_PATCH_SCALE else repr(float(rectify_scale)))) if rectify else ""
     name = f"reading-{label}{rect}-{split}"
     if oracle_homography:
         name += "-oracle-h"
@@ -370,8 +371,7 @@ def run_reading(method: str | None = None, data: str | Path | None = None, split
     if rectify and not method:
         raise ValueError("--rectify runs a method on the rectified views: "
                          "give --method, not --pred or --oracle-pointers")
-    if not (np.isfinite(rectify_scale) and rectify_scale > 0):
-        raise ValueError(f"--rectify-scale must be a positive number, got {rectify_scale!r}")
+    rectify_scale = checked_patch_scale(rectify_scale)
     root = resolve_data(data)
     records, _ = load_split(root, split)
     loaded = None if predictions is None else load_predictions(predictions, image_ids={r.id for r in records})

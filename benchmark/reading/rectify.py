@@ -10,6 +10,8 @@ The frontal patch is cut tighter than the patch protocol's 1.25 × the box: 1.1 
 (`RECTIFIED_PATCH_SCALE`), chosen on Pointer-Synth val in session 28 (90.89 % of the pointers within
 ±5 % of span, against 90.08 % at 1.25, 90.77 % at 1.15 and 89.50 % at 1.0). The dial then fills more
 of the patch, and the tips are placed more finely; at 1.0 the tips near a small meter's edge suffer.
+It was chosen for the VDN: the Hough baseline's fixed fractions of the patch (`baselines/hough/params.py`)
+assume the protocol's 1.25, and it reads better there.
 """
 
 from __future__ import annotations
@@ -36,13 +38,20 @@ K = TypeVar("K", bound=Hashable)
 RECTIFIED_PATCH_SCALE = 1.1  # frontal patch side / the template box's longer side (the protocol's is 1.25)
 
 
+def checked_patch_scale(value) -> float:
+    """`value` as a frontal patch scale (a finite number > 0), else ValueError."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)) or \
+            not (np.isfinite(value) and value > 0):
+        raise ValueError(f"the rectified patch scale (--rectify-scale) must be a finite number > 0, got {value!r}")
+    return float(value)
+
+
 def rectified_patch_map(homography: np.ndarray, template_box: Box, size: int,
                         patch_scale: float = RECTIFIED_PATCH_SCALE) -> np.ndarray:
     """3 × 3 map from the image to the `size`² frontal patch: H⁻¹, then the affine that puts the square of side
     `patch_scale` × the template box's longer side, centred on the box, onto the patch."""
-    if not (np.isfinite(patch_scale) and patch_scale > 0):
-        raise ValueError(f"rectified patch scale must be a positive number, got {patch_scale!r}")
-    affine = np.vstack([patch_affine(template_box, size, scale=PATCH_SCALE / patch_scale), [0.0, 0.0, 1.0]])
+    scale = PATCH_SCALE / checked_patch_scale(patch_scale)
+    affine = np.vstack([patch_affine(template_box, size, scale=scale), [0.0, 0.0, 1.0]])
     return affine @ np.linalg.inv(np.asarray(homography, dtype=np.float64))
 
 
