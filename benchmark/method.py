@@ -66,10 +66,16 @@ class ImageMethod(_Method):
 
 
 class PatchMethod(_Method):
-    """A method that reads meter patches of `input_size`² pixels (BGR uint8), in batches."""
+    """A method that reads meter patches of `input_size`² pixels (BGR uint8), in batches.
+
+    `frontal_patch_scale`: the side of the frontal patch that `benchmark.read --rectify` cuts for it, as a
+    multiple of the template box's longer side; by default the patch protocol's 1.25, the patches a
+    method is built for (`benchmark.reading.rectify`).
+    """
 
     name: str = "patch-method"
     input_size: int = 256
+    frontal_patch_scale: float = 1.25
 
     @abstractmethod
     def predict_patches(self, patches: np.ndarray) -> list[list[PointerEstimate]]:

@@ -15,7 +15,6 @@ from pointer10k.groundtruth import DatasetError
 from .allocator import keep_freed_memory
 from .method import add_method_option_argument, parse_method_options
 from .reading import REFINEMENTS, meter_size_frame, metrics_frame, run_reading
-from .reading.rectify import RECTIFIED_PATCH_SCALE
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -54,15 +53,15 @@ def build_parser() -> argparse.ArgumentParser:
                              "meters without a homography are not detected)")
     parser.add_argument("--rectify-scale", type=positive_float, metavar="F",
                         help="with --rectify: the frontal patch's side as a multiple of the template box's longer "
-                             f"side (default {RECTIFIED_PATCH_SCALE:g}, chosen for vdn on val; the patch protocol's, "
-                             "which hough's parameters assume, is 1.25)")
+                             "side (default: the method's own, 1.1 for vdn, chosen on val; the patch protocol's "
+                             "1.25 for hough and plugins that do not say)")
     parser.add_argument("--checkpoint", type=Path, help="model weights for methods that take them (vdn)")
     add_method_option_argument(parser)
     parser.add_argument("--device", help="cpu or cuda (methods that use torch)")
     parser.add_argument("--batch-size", type=positive_int, default=16, help="patches per method call (default 16)")
     parser.add_argument("--limit", type=positive_int, help="only the first N images of the split")
     parser.add_argument("--out", type=Path,
-                        help="output folder (default results/reading-<method>[-rect[<F>]]-<split>[-oracle-h][-<detector>]"
+                        help="output folder (default results/reading-<method>[-rect[<F> if given]]-<split>[-oracle-h][-<detector>]"
                              "[-refine-<refine>][-no-eq][-arc], each part only where it differs from the default)")
     parser.add_argument("--force", action="store_true", help="replace an existing output folder")
     parser.add_argument("--quiet", action="store_true", help="no progress bars or log lines, only the table")
@@ -83,7 +82,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             batch_size=args.batch_size, detector=args.detector, refine=args.refine, equalize=args.equalize,
             interpolation=args.interpolation, limit=args.limit, force=args.force, progress=not args.quiet,
             method_options=parse_method_options(args.method_option), predictions=args.pred, rectify=args.rectify,
-            rectify_scale=RECTIFIED_PATCH_SCALE if args.rectify_scale is None else args.rectify_scale)
+            rectify_scale=args.rectify_scale)
     except (DatasetError, ValueError, FileExistsError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

@@ -29,7 +29,7 @@ from .reading.coordinates import Box
 from .reading.evaluation import prediction_candidates
 from .reading.homography import HomographyMatcher, HomographyResult
 from .reading.pipeline import Candidate, match_meters, read_matched, read_meters, template_meters_of
-from .reading.rectify import RECTIFIED_PATCH_SCALE, checked_patch_scale, matched_candidates
+from .reading.rectify import frontal_patch_scale, matched_candidates
 from .reading.scale import PointerReading
 from .reading.templates import Template, load_templates
 
@@ -60,17 +60,18 @@ def choose_template(templates: dict[str, Template], name: str | None, source: Pa
 
 def read_photo(image: np.ndarray, template: Template, boxes: Sequence[Box], method: ImageMethod | PatchMethod,
                pointers: int | None = None, matcher: HomographyMatcher | None = None,
-               rectify: bool = False, rectify_scale: float = RECTIFIED_PATCH_SCALE) -> list[MeterReading]:
+               rectify: bool = False, rectify_scale: float | None = None) -> list[MeterReading]:
     """Read every meter box of `image`: the method's `pointers` best-scored pointers per meter (default one
     per dial of its template meter), each read on its nearest dial through the keypoint homography.
 
     `rectify`: the method (a PatchMethod) looks at each matched meter's frontal view instead of its patch
-    (`benchmark.reading.rectify`), a patch of `rectify_scale` × the template box."""
+    (`benchmark.reading.rectify`), a patch of `rectify_scale` × the template box (None: the method's own)."""
     from .runner import predict_image
 
     if rectify and not isinstance(method, PatchMethod):
         raise ValueError(f"--rectify needs a patch method (such as vdn); {method.name} reads whole images")
-    rectify_scale = checked_patch_scale(rectify_scale)
+    if rectify:
+        rectify_scale = frontal_patch_scale(method, rectify_scale)
     matcher = matcher or HomographyMatcher()
     t_meters = template_meters_of(boxes, template)
     if rectify:
@@ -170,8 +171,8 @@ def build_parser() -> argparse.ArgumentParser:
                              "homography, instead of on its patch (patch methods such as vdn)")
     parser.add_argument("--rectify-scale", type=positive_float, metavar="F",
                         help="with --rectify: the frontal patch's side as a multiple of the template box's longer "
-                             f"side (default {RECTIFIED_PATCH_SCALE:g}, chosen for vdn; the patch protocol's, "
-                             "which hough's parameters assume, is 1.25)")
+                             "side (default: the method's own, 1.1 for vdn, the patch protocol's 1.25 for hough "
+                             "and plugins that do not say)")
     parser.add_argument("--checkpoint", type=Path, help="model weights for methods that take them (vdn)")
     add_method_option_argument(parser)
     parser.add_argument("--device", help="cpu or cuda (methods that use torch)")
@@ -202,7 +203,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         method = load_method(args.method, parse_method_options(args.method_option), checkpoint=args.checkpoint,
                              device=args.device)
         readings = read_photo(image, template, boxes, method, args.pointers, rectify=args.rectify,
-                              rectify_scale=RECTIFIED_PATCH_SCALE if args.rectify_scale is None else args.rectify_scale)
+                              rectify_scale=args.rectify_scale)
     except (DatasetError, ValueError, FileExistsError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

@@ -26,7 +26,6 @@ from baselines.vdn.method import VDNMethod
 from benchmark.defaults import default_dataset_root
 from benchmark.predictions import load_predictions
 from benchmark.reading import load_truth, read_split, reading_metrics
-from benchmark.reading.rectify import RECTIFIED_PATCH_SCALE
 from pointer10k.argtypes import positive_float
 from pointer10k.groundtruth import load_split
 from pointer10k.synth.types import TEMPLATE_SIZE
@@ -41,7 +40,7 @@ def anisotropy(homography: np.ndarray, at=(TEMPLATE_SIZE / 2, TEMPLATE_SIZE / 2)
 
 
 def compare(root: Path, split: str, pred: Path, max_aniso: float, vdn: VDNMethod,
-            rectify_scale: float = RECTIFIED_PATCH_SCALE) -> pd.DataFrame:
+            rectify_scale: float | None = None) -> pd.DataFrame:
     """readings.csv rows of both passes (column `views`: original or rectified) on the selected meters."""
     records, _ = load_split(root, split)
     records = load_predictions(pred, image_ids={r.id for r in records}).covered(records)  # both passes: its images
@@ -60,8 +59,8 @@ def main() -> None:
     parser.add_argument("--checkpoint", type=Path, help="VDN weights (default: the shipped ones)")
     parser.add_argument("--max-aniso", type=float, default=1.01,
                         help="only meters whose view is more tilted than this (default 1.01: all)")
-    parser.add_argument("--rectify-scale", type=positive_float, default=RECTIFIED_PATCH_SCALE,
-                        help=f"frontal patch side × the template box (default {RECTIFIED_PATCH_SCALE:g})")
+    parser.add_argument("--rectify-scale", type=positive_float,
+                        help="frontal patch side × the template box (default: the VDN's own, 1.1)")
     args = parser.parse_args()
     rows = compare(args.data or default_dataset_root(), args.split, args.pred, args.max_aniso,
                    VDNMethod(args.checkpoint), args.rectify_scale)

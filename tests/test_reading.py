@@ -1217,16 +1217,17 @@ def test_cli_reads_on_rectified_views_into_its_own_folder(dataset, tmp_path, cap
 
     monkeypatch.chdir(tmp_path)
     assert main(["--data", str(dataset), "--method", "test_reading:RedPointers", "--rectify", "--quiet"]) == 0
-    assert "test_reading:RedPointers on rectified views (1.1 × box) + keypoint homography" in capsys.readouterr().out
+    # RedPointers says nothing of its frontal patch: it gets the patch protocol's 1.25.
+    assert "test_reading:RedPointers on rectified views (1.25 × box) + keypoint homography" in capsys.readouterr().out
     metrics = json.loads((tmp_path / "results" / "reading-test_reading-RedPointers-rect-test" /
                           "reading_metrics.json").read_text())
-    assert metrics["rectify"] is True and metrics["rectify_scale"] == 1.1 and metrics["within_pct"]["1"] == 1.0
-    assert main(["--data", str(dataset), "--method", "test_reading:RedPointers", "--rectify", "--rectify-scale", "1.25",
+    assert metrics["rectify"] is True and metrics["rectify_scale"] == 1.25 and metrics["within_pct"]["1"] == 1.0
+    assert main(["--data", str(dataset), "--method", "test_reading:RedPointers", "--rectify", "--rectify-scale", "1.1",
                  "--quiet"]) == 0
-    metrics = json.loads((tmp_path / "results" / "reading-test_reading-RedPointers-rect1.25-test" /
+    metrics = json.loads((tmp_path / "results" / "reading-test_reading-RedPointers-rect1.1-test" /
                           "reading_metrics.json").read_text())
-    assert metrics["rectify_scale"] == 1.25 and metrics["within_pct"]["1"] == 1.0
-    assert "(1.25 × box)" in capsys.readouterr().out
+    assert metrics["rectify_scale"] == 1.1 and metrics["within_pct"]["1"] == 1.0
+    assert "(1.1 × box)" in capsys.readouterr().out
 
 
 def test_the_rectify_scale_reaches_the_frontal_patch_from_every_entry_point(dataset, tmp_path, monkeypatch):
@@ -1237,7 +1238,7 @@ def test_the_rectify_scale_reaches_the_frontal_patch_from_every_entry_point(data
     seen = []
     original = rectify.rectified_patch_map
 
-    def spy(homography, box, size, patch_scale=rectify.RECTIFIED_PATCH_SCALE):
+    def spy(homography, box, size, patch_scale=1.25):
         seen.append(patch_scale)
         return original(homography, box, size, patch_scale)
 
@@ -1255,13 +1256,30 @@ def test_the_rectify_scale_reaches_the_frontal_patch_from_every_entry_point(data
                             "--box", box, "--method", "test_reading:RedPointers", "--rectify",
                             "--rectify-scale", "1.2"]) == 0
     assert seen and set(seen) == {1.2}
+    seen.clear()
+    own = RedPointers()
+    own.frontal_patch_scale = 1.4  # a method's own side, where the caller gives none
+    read_split(dataset, "test", own, oracle_homography=True, rectify=True, progress=False)
+    assert seen and set(seen) == {1.4}
 
 
-@pytest.mark.parametrize("scale", [0, -1.0, float("nan"), float("inf"), None, True])
+def test_the_vdn_cuts_its_frontal_patches_at_1_1_and_hough_at_the_protocols_1_25():
+    from baselines.hough.method import HoughMethod
+    from baselines.vdn.method import VDNFlipMethod, VDNMethod
+    from benchmark.reading.rectify import frontal_patch_scale
+
+    assert VDNMethod.frontal_patch_scale == VDNFlipMethod.frontal_patch_scale == 1.1
+    assert frontal_patch_scale(HoughMethod()) == 1.25 and frontal_patch_scale(HoughMethod(), 1.1) == 1.1
+
+
+@pytest.mark.parametrize("scale", [0, -1.0, float("nan"), float("inf"), "1.1", True])
 def test_a_bad_rectify_scale_is_refused_before_any_reading(dataset, scale):
     method = RedPointers()
     with pytest.raises(ValueError, match="finite number > 0"):
         read_split(dataset, "test", method, oracle_homography=True, rectify=True, rectify_scale=scale, progress=False)
+    method.frontal_patch_scale = scale  # a plugin's own side is checked the same way
+    with pytest.raises(ValueError, match="finite number > 0"):
+        read_split(dataset, "test", method, oracle_homography=True, rectify=True, progress=False)
     assert method.calls == []
 
 

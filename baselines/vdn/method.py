@@ -55,6 +55,9 @@ class VDNMethod(PatchMethod):
     """
 
     name = "vdn"
+    # `--rectify` cuts the VDN's frontal patches at 1.1 × the template box, not the protocol's 1.25:
+    # chosen on Pointer-Synth val in session 28 (90.89 % within ±5 % against 90.08 %; benchmark.reading.rectify).
+    frontal_patch_scale = 1.1
 
     def __init__(self, checkpoint: str | Path | None = None, device: str = "cpu", batch_size: int = 8,
                  precision: str = "auto", threshold: float | None = None, min_distance: int | None = None,

@@ -22,7 +22,7 @@ from benchmark.predictions import Prediction, PredictionFile, load_predictions
 from benchmark.reading.failures import NO_POINTER, NO_TEMPLATE, OUT_OF_RANGE, WRONG_DIAL
 from benchmark.reading.homography import STAGE_TRUE, HomographyMatcher, HomographyResult
 from benchmark.reading.pipeline import INTERPOLATIONS, Candidate, match_meters, read_candidate, template_meters_of
-from benchmark.reading.rectify import RECTIFIED_PATCH_SCALE, checked_patch_scale, matched_candidates
+from benchmark.reading.rectify import checked_patch_scale, frontal_patch_scale, matched_candidates
 from benchmark.reading.scale import beyond_error, reading_error
 from benchmark.reading.templates import TEMPLATES_DIR, Template, TemplateMeter, load_templates
 from benchmark.reading.truth import TrueMeter, TruePointer, load_truth
@@ -124,7 +124,7 @@ def read_split(root: str | Path, split: str = "test", method=None, *, oracle_poi
                batch_size: int = 16, interpolation: str = "chord", progress: bool = True,
                meters: Collection[tuple[int, int]] | None = None,
                predictions: str | Path | PredictionFile | None = None, rectify: bool = False,
-               rectify_scale: float = RECTIFIED_PATCH_SCALE) -> pd.DataFrame:
+               rectify_scale: float | None = None) -> pd.DataFrame:
     """Read every labelled pointer of `split` end to end and compare with its true reading (readings.csv rows).
 
     `method` (an ImageMethod or PatchMethod) detects the pointers, unless `predictions` (a prediction
@@ -137,14 +137,16 @@ def read_split(root: str | Path, split: str = "test", method=None, *, oracle_poi
     `rectify`: `method` (a PatchMethod) detects the pointers of each meter on its frontal view, warped back
     through the meter's homography into its template's frame (`benchmark.reading.rectify`), instead of on
     the image's patch; meters without a homography are not detected at all. `rectify_scale`: the frontal
-    patch's side as a multiple of the template box's longer side (`benchmark.reading.rectify`).
+    patch's side as a multiple of the template box's longer side, the method's own `frontal_patch_scale`
+    where None (`benchmark.reading.rectify`).
     """
     if interpolation not in INTERPOLATIONS:
         raise ValueError(f"interpolation {interpolation!r}: expected one of {', '.join(INTERPOLATIONS)}")
     if rectify and (oracle_pointers or predictions is not None or not isinstance(method, PatchMethod)):
         raise ValueError("--rectify needs a patch method (such as vdn) to run on the rectified views, "
                          "not a prediction file, the pointer oracle or a whole-image method")
-    rectify_scale = checked_patch_scale(rectify_scale)
+    if rectify:
+        rectify_scale = frontal_patch_scale(method, rectify_scale)
     root = Path(root)
     records, image_dir = load_split(root, split)
     if isinstance(predictions, (str, Path)):
@@ -329,12 +331,12 @@ def metrics_frame(metrics: Mapping[str, Any], label: str) -> pd.DataFrame:
 
 def default_reading_dir(label: str, split: str, oracle_homography: bool, interpolation: str,
                         detector: str = "sift+orb", refine: str = "ecc", equalize: bool = True,
-                        rectify: bool = False, rectify_scale: float = RECTIFIED_PATCH_SCALE) -> Path:
+                        rectify: bool = False, rectify_scale: float | None = None) -> Path:
     """`results/reading-<method>[-rect[<scale>]]-<split>[-oracle-h][-<detector>][-refine-<refine>][-no-eq][-arc]`:
     every setting that changes the numbers names the folder, so that runs with other settings never overwrite
-    each other (`-rect1.25`: rectified views at another patch scale than the default)."""
+    each other (`-rect1.25`: rectified views at a patch scale given, not the method's own)."""
     label = re.sub(r"[^A-Za-z0-9_+-]", "-", label)  # a label from a prediction file is data
-    rect = ("-rect" + ("" if rectify_scale == RECTIFIED_PATCH_SCALE else repr(float(rectify_scale)))) if rectify else ""
+    rect = ("-rect" + ("" if rectify_scale is None else repr(float(rectify_scale)))) if rectify else ""
     name = f"reading-{label}{rect}-{split}"
     if oracle_homography:
         name += "-oracle-h"
@@ -350,13 +352,14 @@ def run_reading(method: str | None = None, data: str | Path | None = None, split
                 detector: str = "sift+orb", refine: str = "ecc", equalize: bool = True,
                 interpolation: str = "chord", limit: int | None = None, force: bool = False, progress: bool = True,
                 method_options: dict | None = None, predictions: str | Path | None = None,
-                rectify: bool = False, rectify_scale: float = RECTIFIED_PATCH_SCALE) -> tuple[pd.DataFrame, dict, Path]:
+                rectify: bool = False, rectify_scale: float | None = None) -> tuple[pd.DataFrame, dict, Path]:
     """The reading benchmark of one configuration: rows and metrics, written to `out` atomically.
 
     The pointers come from `method`, from the prediction file `predictions`, or, with `oracle_pointers`,
     from the labels: exactly one of the three. `equalize`: the matcher's round of keypoints on
     contrast-equalised patches (`HomographyMatcher.equalize`, on by default). `rectify`: the method runs
-    on each meter's frontal view (`read_split`), a patch of `rectify_scale` × the template box.
+    on each meter's frontal view (`read_split`), a patch of `rectify_scale` × the template box (None: the
+    method's own `frontal_patch_scale`).
     """
     from benchmark.method import load_method
     from benchmark.runner import resolve_data, run_inputs
@@ -371,7 +374,8 @@ def run_reading(method: str | None = None, data: str | Path | None = None, split
     if rectify and not method:
         raise ValueError("--rectify runs a method on the rectified views: "
                          "give --method, not --pred or --oracle-pointers")
-    rectify_scale = checked_patch_scale(rectify_scale)
+    if rectify_scale is not None:
+        rectify_scale = checked_patch_scale(rectify_scale)
     root = resolve_data(data)
     records, _ = load_split(root, split)
     loaded = None if predictions is None else load_predictions(predictions, image_ids={r.id for r in records})
@@ -399,7 +403,7 @@ def run_reading(method: str | None = None, data: str | Path | None = None, split
         "predictions": None if predictions is None else str(predictions),
         "method_options": method_options or {},
         "oracle_pointers": oracle_pointers, "oracle_homography": oracle_homography, "rectify": rectify,
-        "rectify_scale": rectify_scale if rectify else None,
+        "rectify_scale": frontal_patch_scale(model, rectify_scale) if rectify else None,
         "matcher": None if matcher is None else matcher.parameters(),
         "interpolation": interpolation,
         "reading": ("Eq. 2 on the chord between consecutive scale points, in image pixels (Sec. III-A)"

@@ -6,12 +6,12 @@ protocol's affine of the template's meter box composed with H⁻¹, applied in o
 interpolation, any template size). The method reads that frontal patch, and its tips and directions
 go back into the image through the inverse map, where the reading goes on as before.
 
-The frontal patch is cut tighter than the patch protocol's 1.25 × the box: 1.1 ×
-(`RECTIFIED_PATCH_SCALE`), chosen on Pointer-Synth val in session 28 (90.89 % of the pointers within
-±5 % of span, against 90.08 % at 1.25, 90.77 % at 1.15 and 89.50 % at 1.0). The dial then fills more
-of the patch, and the tips are placed more finely; at 1.0 the tips near a small meter's edge suffer.
-It was chosen for the VDN: the Hough baseline's fixed fractions of the patch (`baselines/hough/params.py`)
-assume the protocol's 1.25, and it reads better there.
+The side of the frontal patch is the method's `frontal_patch_scale` × the template box, unless the
+caller gives one. A patch method's default is the patch protocol's 1.25; the VDN's is 1.1, chosen on
+Pointer-Synth val in session 28 (90.89 % of the pointers within ±5 % of span, against 90.08 % at 1.25,
+90.77 % at 1.15 and 89.50 % at 1.0): the dial fills more of the patch and the tips are placed more
+finely, while at 1.0 the tips near a small meter's edge suffer. The Hough baseline keeps 1.25: its
+fixed fractions of the patch (`baselines/hough/params.py`) assume it.
 """
 
 from __future__ import annotations
@@ -35,9 +35,6 @@ log = logging.getLogger(__name__)
 
 K = TypeVar("K", bound=Hashable)
 
-RECTIFIED_PATCH_SCALE = 1.1  # frontal patch side / the template box's longer side (the protocol's is 1.25)
-
-
 def checked_patch_scale(value) -> float:
     """`value` as a frontal patch scale (a finite number > 0), else ValueError."""
     if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)) or \
@@ -46,8 +43,15 @@ def checked_patch_scale(value) -> float:
     return float(value)
 
 
+def frontal_patch_scale(method: PatchMethod, patch_scale: float | None = None) -> float:
+    """The frontal patch's side for `method` (× the template box): `patch_scale` where given, else the
+    method's own `frontal_patch_scale` (the protocol's 1.25 for a method that does not say)."""
+    return checked_patch_scale(getattr(method, "frontal_patch_scale", PATCH_SCALE) if patch_scale is None
+                               else patch_scale)
+
+
 def rectified_patch_map(homography: np.ndarray, template_box: Box, size: int,
-                        patch_scale: float = RECTIFIED_PATCH_SCALE) -> np.ndarray:
+                        patch_scale: float = PATCH_SCALE) -> np.ndarray:
     """3 × 3 map from the image to the `size`² frontal patch: H⁻¹, then the affine that puts the square of side
     `patch_scale` × the template box's longer side, centred on the box, onto the patch."""
     scale = PATCH_SCALE / checked_patch_scale(patch_scale)
@@ -72,13 +76,15 @@ def _frontal_patch(image: np.ndarray, patch_map: np.ndarray, size: int) -> np.nd
 
 
 def rectified_candidates(method: PatchMethod, image: np.ndarray, views: Sequence[tuple[np.ndarray, Box]],
-                         patch_scale: float = RECTIFIED_PATCH_SCALE) -> list[list[Candidate]]:
+                         patch_scale: float | None = None) -> list[list[Candidate]]:
     """For each (template → image homography, template meter box), the method's pointers on the frontal
-    patch (of side `patch_scale` × the template box), in image pixels; one call of the method for all the
+    patch (of side `patch_scale` × the template box, the method's own where None), in image pixels; one call
+    of the method for all the
     views of an image. A pointer found past the horizon of a steep view (no image point lies there) is left out."""
     if not views:
         return []
     size = method.input_size
+    patch_scale = frontal_patch_scale(method, patch_scale)
     maps = [rectified_patch_map(h, box, size, patch_scale) for h, box in views]
     patches = np.stack([_frontal_patch(image, m, size) for m in maps])
     answers = checked_answers(method, method.predict_patches(np.ascontiguousarray(patches, dtype=np.uint8)), len(maps))
@@ -106,7 +112,7 @@ def rectified_candidates(method: PatchMethod, image: np.ndarray, views: Sequence
 
 def matched_candidates(method: PatchMethod, image: np.ndarray,
                        views: Mapping[K, tuple[TemplateMeter | None, HomographyResult]],
-                       patch_scale: float = RECTIFIED_PATCH_SCALE) -> dict[K, list[Candidate]]:
+                       patch_scale: float | None = None) -> dict[K, list[Candidate]]:
     """The method's pointers on the frontal views of those `views` (template meter, homography) that matched,
     under the same keys; the others are not detected."""
     keys = [k for k, (t_meter, homography) in views.items() if t_meter is not None and homography.ok]
