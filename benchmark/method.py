@@ -19,6 +19,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from pointer10k.protocol import PATCH_SCALE
+
 Point = tuple[float, float]
 Box = tuple[float, float, float, float]
 
@@ -75,7 +77,7 @@ class PatchMethod(_Method):
 
     name: str = "patch-method"
     input_size: int = 256
-    frontal_patch_scale: float = 1.25
+    frontal_patch_scale: float = PATCH_SCALE
 
     @abstractmethod
     def predict_patches(self, patches: np.ndarray) -> list[list[PointerEstimate]]:

@@ -9,12 +9,13 @@ from pathlib import Path
 from typing import Sequence
 
 from pointer10k import fileio
-from pointer10k.argtypes import positive_float, positive_int
+from pointer10k.argtypes import positive_int
 from pointer10k.groundtruth import DatasetError
 
 from .allocator import keep_freed_memory
 from .method import add_method_option_argument, parse_method_options
 from .reading import REFINEMENTS, meter_size_frame, metrics_frame, run_reading
+from .reading.rectify import add_rectify_scale_argument, refuse_rectify_scale_without_rectify
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -51,18 +52,16 @@ def build_parser() -> argparse.ArgumentParser:
                         help="run the method on each meter's frontal view, warped back through its homography into "
                              "the template's frame, instead of on the image's patch (patch methods such as vdn; "
                              "meters without a homography are not detected)")
-    parser.add_argument("--rectify-scale", type=positive_float, metavar="F",
-                        help="with --rectify: the frontal patch's side as a multiple of the template box's longer "
-                             "side (default: the method's own, 1.1 for vdn, chosen on val; the patch protocol's "
-                             "1.25 for hough and plugins that do not say)")
+    add_rectify_scale_argument(parser)
     parser.add_argument("--checkpoint", type=Path, help="model weights for methods that take them (vdn)")
     add_method_option_argument(parser)
     parser.add_argument("--device", help="cpu or cuda (methods that use torch)")
     parser.add_argument("--batch-size", type=positive_int, default=16, help="patches per method call (default 16)")
     parser.add_argument("--limit", type=positive_int, help="only the first N images of the split")
     parser.add_argument("--out", type=Path,
-                        help="output folder (default results/reading-<method>[-rect[<F> if given]]-<split>[-oracle-h][-<detector>]"
-                             "[-refine-<refine>][-no-eq][-arc], each part only where it differs from the default)")
+                        help="output folder (default results/reading-<method>[-rect[<F> if given]]-<split>"
+                             "[-oracle-h][-<detector>][-refine-<refine>][-no-eq][-arc], each part only where it "
+                             "differs from the default)")
     parser.add_argument("--force", action="store_true", help="replace an existing output folder")
     parser.add_argument("--quiet", action="store_true", help="no progress bars or log lines, only the table")
     return parser
@@ -71,8 +70,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    if args.rectify_scale is not None and not args.rectify:
-        parser.error("--rectify-scale sets the frontal patch of --rectify: give --rectify too")
+    refuse_rectify_scale_without_rectify(parser, args)
     logging.basicConfig(level=logging.WARNING if args.quiet else logging.INFO, format="%(message)s")
     keep_freed_memory()  # every method timed under the same allocator (benchmark.allocator)
     try:
@@ -86,7 +84,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (DatasetError, ValueError, FileExistsError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    label = metrics["method"] + (f" on rectified views ({metrics['rectify_scale']:g} × box)" if metrics["rectify"] else "")
+    rectified = f" on rectified views ({metrics['rectify_scale']:g} × box)" if metrics["rectify"] else ""
+    label = metrics["method"] + rectified
     label += " + true homography" if metrics["oracle_homography"] else " + keypoint homography"
     label += f" ({metrics['interpolation']})"
     print(f"data: {metrics['data']} ({metrics['split']})")

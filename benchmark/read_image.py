@@ -21,7 +21,6 @@ import cv2
 import numpy as np
 
 from pointer10k import fileio
-from pointer10k.argtypes import positive_float
 from pointer10k.groundtruth import DatasetError, ImageRecord, Meter
 
 from .method import ImageMethod, PatchMethod, add_method_option_argument, load_method, parse_method_options
@@ -29,7 +28,9 @@ from .reading.coordinates import Box
 from .reading.evaluation import prediction_candidates
 from .reading.homography import HomographyMatcher, HomographyResult
 from .reading.pipeline import Candidate, match_meters, read_matched, read_meters, template_meters_of
-from .reading.rectify import frontal_patch_scale, matched_candidates
+from .reading.rectify import (
+    add_rectify_scale_argument, frontal_patch_scale, matched_candidates, refuse_rectify_scale_without_rectify,
+)
 from .reading.scale import PointerReading
 from .reading.templates import Template, load_templates
 
@@ -70,13 +71,13 @@ def read_photo(image: np.ndarray, template: Template, boxes: Sequence[Box], meth
 
     if rectify and not isinstance(method, PatchMethod):
         raise ValueError(f"--rectify needs a patch method (such as vdn); {method.name} reads whole images")
-    if rectify:
-        rectify_scale = frontal_patch_scale(method, rectify_scale)
     matcher = matcher or HomographyMatcher()
     t_meters = template_meters_of(boxes, template)
     if rectify:
+        rectify_scale = frontal_patch_scale(method, rectify_scale)  # a bad side fails before the matching
         views = match_meters(image, boxes, template, matcher)
-        found = {(0, k): f for k, f in matched_candidates(method, image, dict(enumerate(views)), rectify_scale).items()}
+        frontal = matched_candidates(method, image, dict(enumerate(views)), rectify_scale)
+        found = {(0, k): f for k, f in frontal.items()}
     else:
         record = ImageRecord(0, "photo", image.shape[1], image.shape[0],
                              tuple(Meter(k, 0, tuple(map(float, b))) for k, b in enumerate(boxes)))
@@ -169,10 +170,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--rectify", action="store_true",
                         help="run the method on each matched meter's frontal view, warped back through its "
                              "homography, instead of on its patch (patch methods such as vdn)")
-    parser.add_argument("--rectify-scale", type=positive_float, metavar="F",
-                        help="with --rectify: the frontal patch's side as a multiple of the template box's longer "
-                             "side (default: the method's own, 1.1 for vdn, the patch protocol's 1.25 for hough "
-                             "and plugins that do not say)")
+    add_rectify_scale_argument(parser)
     parser.add_argument("--checkpoint", type=Path, help="model weights for methods that take them (vdn)")
     add_method_option_argument(parser)
     parser.add_argument("--device", help="cpu or cuda (methods that use torch)")
@@ -185,8 +183,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    if args.rectify_scale is not None and not args.rectify:
-        parser.error("--rectify-scale sets the frontal patch of --rectify: give --rectify too")
+    refuse_rectify_scale_without_rectify(parser, args)
     logging.basicConfig(level=logging.WARNING, format="%(message)s")
     inputs = [args.image, args.templates, *([args.checkpoint] if args.checkpoint is not None else [])]
     try:

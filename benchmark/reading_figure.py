@@ -73,7 +73,8 @@ def run_label(metrics: Mapping, folder: Path) -> str:
     else:
         source = folder.name
     # Runs before session 28 have no rectify_scale: their frontal patches were the protocol's 1.25 × the box.
-    rectified = f" on rectified views ({metrics.get('rectify_scale') or 1.25:g} × box)" if metrics.get("rectify") else ""
+    scale = metrics.get("rectify_scale") or 1.25
+    rectified = f" on rectified views ({scale:g} × box)" if metrics.get("rectify") else ""
     return source + rectified + (", true homography" if metrics.get("oracle_homography") else "")
 
 

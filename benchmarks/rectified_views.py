@@ -10,8 +10,8 @@ the template centre: 1 frontal, cos 45° ≈ 0.71 at 45°).
     python -m benchmark.run --method vdn --split val --out results/vdn-val
     python benchmarks/rectified_views.py --split val --pred results/vdn-val/predictions.json
 
-`--rectify-scale` sets the frontal patch's side (× the template box; default 1.1 since session 28, session
-27's numbers were measured at the protocol's 1.25).
+`--rectify-scale` sets the frontal patch's side (× the template box; default the VDN's own, 1.1 since
+session 28; session 27's numbers were measured at the protocol's 1.25).
 """
 
 from __future__ import annotations

@@ -22,7 +22,7 @@ from benchmark.predictions import Prediction, PredictionFile, load_predictions
 from benchmark.reading.failures import NO_POINTER, NO_TEMPLATE, OUT_OF_RANGE, WRONG_DIAL
 from benchmark.reading.homography import STAGE_TRUE, HomographyMatcher, HomographyResult
 from benchmark.reading.pipeline import INTERPOLATIONS, Candidate, match_meters, read_candidate, template_meters_of
-from benchmark.reading.rectify import checked_patch_scale, frontal_patch_scale, matched_candidates
+from benchmark.reading.rectify import frontal_patch_scale, matched_candidates
 from benchmark.reading.scale import beyond_error, reading_error
 from benchmark.reading.templates import TEMPLATES_DIR, Template, TemplateMeter, load_templates
 from benchmark.reading.truth import TrueMeter, TruePointer, load_truth
@@ -374,8 +374,6 @@ def run_reading(method: str | None = None, data: str | Path | None = None, split
     if rectify and not method:
         raise ValueError("--rectify runs a method on the rectified views: "
                          "give --method, not --pred or --oracle-pointers")
-    if rectify_scale is not None:
-        rectify_scale = checked_patch_scale(rectify_scale)
     root = resolve_data(data)
     records, _ = load_split(root, split)
     loaded = None if predictions is None else load_predictions(predictions, image_ids={r.id for r in records})
@@ -386,24 +384,25 @@ def run_reading(method: str | None = None, data: str | Path | None = None, split
     else:
         label = str(method)
     short = split.replace("_pointer", "")
-    out_dir = Path(out) if out is not None else default_reading_dir(label, short, oracle_homography, interpolation,
-                                                                  detector, refine, equalize, rectify, rectify_scale)
     model = None if oracle_pointers or loaded is not None else load_method(
         method, method_options, checkpoint=checkpoint, device=device, batch_size=batch_size)
+    used_scale = frontal_patch_scale(model, rectify_scale) if rectify else None  # checked before any reading
+    out_dir = Path(out) if out is not None else default_reading_dir(label, short, oracle_homography, interpolation,
+                                                                  detector, refine, equalize, rectify, rectify_scale)
     inputs = run_inputs(root, model) + ([] if predictions is None else [Path(predictions)])
     fileio.check_output_path(out_dir, force, inputs=inputs)  # before the readings, not after them
     matcher = None if oracle_homography else HomographyMatcher(
         detector=detector, refine=refine, **({} if equalize else {"equalize": None}))
     rows = read_split(root, split, model, oracle_pointers=oracle_pointers, oracle_homography=oracle_homography,
                       matcher=matcher, limit=limit, batch_size=batch_size, interpolation=interpolation,
-                      progress=progress, predictions=loaded, rectify=rectify, rectify_scale=rectify_scale)
+                      progress=progress, predictions=loaded, rectify=rectify, rectify_scale=used_scale)
     metrics = {
         **reading_metrics(rows),
         "method": label, "split": split, "data": str(root),
         "predictions": None if predictions is None else str(predictions),
         "method_options": method_options or {},
         "oracle_pointers": oracle_pointers, "oracle_homography": oracle_homography, "rectify": rectify,
-        "rectify_scale": frontal_patch_scale(model, rectify_scale) if rectify else None,
+        "rectify_scale": used_scale,
         "matcher": None if matcher is None else matcher.parameters(),
         "interpolation": interpolation,
         "reading": ("Eq. 2 on the chord between consecutive scale points, in image pixels (Sec. III-A)"

@@ -16,6 +16,7 @@ fixed fractions of the patch (`baselines/hough/params.py`) assume it.
 
 from __future__ import annotations
 
+import argparse
 import logging
 from typing import Hashable, Mapping, Sequence, TypeVar
 
@@ -29,11 +30,13 @@ from benchmark.reading.pipeline import Candidate
 from benchmark.reading.templates import TemplateMeter
 from benchmark.reading.scale import project_points
 from benchmark.runner import checked_answers
+from pointer10k.argtypes import positive_float
 from pointer10k.protocol import PATCH_SCALE
 
 log = logging.getLogger(__name__)
 
 K = TypeVar("K", bound=Hashable)
+
 
 def checked_patch_scale(value) -> float:
     """`value` as a frontal patch scale (a finite number > 0), else ValueError."""
@@ -46,8 +49,21 @@ def checked_patch_scale(value) -> float:
 def frontal_patch_scale(method: PatchMethod, patch_scale: float | None = None) -> float:
     """The frontal patch's side for `method` (× the template box): `patch_scale` where given, else the
     method's own `frontal_patch_scale` (the protocol's 1.25 for a method that does not say)."""
-    return checked_patch_scale(getattr(method, "frontal_patch_scale", PATCH_SCALE) if patch_scale is None
-                               else patch_scale)
+    return checked_patch_scale(method.frontal_patch_scale if patch_scale is None else patch_scale)
+
+
+def add_rectify_scale_argument(parser: argparse.ArgumentParser) -> None:
+    """The `--rectify-scale F` flag of the CLIs that take `--rectify` (benchmark.read, benchmark.read_image)."""
+    parser.add_argument("--rectify-scale", type=positive_float, metavar="F",
+                        help="with --rectify: the frontal patch's side as a multiple of the template box's longer "
+                             "side (default: the method's own, 1.1 for vdn, chosen on val; the patch protocol's "
+                             "1.25 for hough and plugins that do not say)")
+
+
+def refuse_rectify_scale_without_rectify(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+    """A parser error (exit 2) where `--rectify-scale` is given without `--rectify`, which it would not change."""
+    if args.rectify_scale is not None and not args.rectify:
+        parser.error("--rectify-scale sets the frontal patch of --rectify: give --rectify too")
 
 
 def rectified_patch_map(homography: np.ndarray, template_box: Box, size: int,
@@ -79,15 +95,16 @@ def rectified_candidates(method: PatchMethod, image: np.ndarray, views: Sequence
                          patch_scale: float | None = None) -> list[list[Candidate]]:
     """For each (template → image homography, template meter box), the method's pointers on the frontal
     patch (of side `patch_scale` × the template box, the method's own where None), in image pixels; one call
-    of the method for all the
-    views of an image. A pointer found past the horizon of a steep view (no image point lies there) is left out."""
+    of the method for all the views of an image. A pointer found past the horizon of a steep view (no image
+    point lies there) is left out."""
     if not views:
         return []
     size = method.input_size
     patch_scale = frontal_patch_scale(method, patch_scale)
     maps = [rectified_patch_map(h, box, size, patch_scale) for h, box in views]
     patches = np.stack([_frontal_patch(image, m, size) for m in maps])
-    answers = checked_answers(method, method.predict_patches(np.ascontiguousarray(patches, dtype=np.uint8)), len(maps))
+    answers = method.predict_patches(np.ascontiguousarray(patches, dtype=np.uint8))
+    answers = checked_answers(method, answers, len(maps))
     out = []
     for m, estimates in zip(maps, answers):
         back = np.linalg.inv(m)
