@@ -495,3 +495,29 @@ def test_camera_effects_do_not_move_the_image_under_its_labels():
             shifts.append(centroid(pipeline(image=image)["image"]) - c0)
         assert np.linalg.norm(np.mean(shifts, axis=0)) < 0.1 and np.abs(shifts).max() < 1.5, (type(t).__name__,
                                                                                                np.mean(shifts, axis=0))
+
+
+def test_nonzero_box_is_the_smallest_box_around_the_non_zero_pixels():
+    from pointer10k.synth.scene import nonzero_box
+    mask = np.zeros((50, 80), np.uint8)
+    mask[7, 12] = 1
+    mask[30:33, 60] = 200
+    assert nonzero_box(mask) == (slice(7, 33), slice(12, 61))
+    assert nonzero_box(np.zeros((5, 5), np.uint8)) == (slice(0, 0), slice(0, 0))
+
+
+def test_glass_changes_the_plate_only_and_each_side_of_its_box():
+    """The glass is computed inside the plate's box: pixels off the plate stay, plate pixels at every edge change."""
+    from pointer10k.synth.degrade import glass
+    face = np.full((160, 160, 3), 128, np.uint8)
+    plate = np.zeros((160, 160), np.uint8)
+    cv2.circle(plate, (70, 90), 50, 255, -1)
+    ys, xs = np.nonzero(plate)
+    changed = False
+    for seed in range(8):
+        out = glass(np.random.default_rng(seed), face, plate, (70, 90), 50.0)
+        assert (out[plate == 0] == 128).all()
+        diff = (out != face).any(axis=2)
+        changed |= bool(diff[ys.min()].any() and diff[ys.max()].any() and diff[:, xs.min()].any()
+                        and diff[:, xs.max()].any())
+    assert changed

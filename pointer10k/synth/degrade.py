@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING
 import cv2
 import numpy as np
 
-from .scene import noise, row_strips
+from .scene import noise, nonzero_box, row_strips
 
 if TYPE_CHECKING:
     import albumentations as A
@@ -62,12 +62,18 @@ def glass(rng, face: np.ndarray, plate_mask: np.ndarray, centre, radius: float) 
         hz = cv2.resize(haze.astype(np.float32), size, interpolation=cv2.INTER_LINEAR)[..., None]
         grey = rng.uniform(70, 170)
         murk = np.array([grey * rng.uniform(0.8, 1.0), grey * rng.uniform(0.9, 1.05), grey], np.float32)
-    out = np.empty(face.shape, np.float32)
-    for r in row_strips(*face.shape[:2]):
-        o = face[r].astype(np.float32)
-        o *= gain_full[r]
-        o += add_full[r]
-        out[r] = o if hz is None else o * (1 - hz[r]) + murk * hz[r]
+    # Only the plate's box is computed: the glass shows nowhere else (the dust below may land outside it).
+    rows, cols = nonzero_box(plate_mask)
+    out = np.zeros(face.shape, np.float32)
+    for r in row_strips(rows.stop, cols.stop - cols.start, start=rows.start):
+        o = out[r, cols]
+        o[...] = face[r, cols]
+        o *= gain_full[r, cols]
+        o += add_full[r, cols]
+        if hz is not None:
+            h = hz[r, cols]
+            o *= 1 - h
+            o += murk * h
     if rng.random() < 0.5:  # dust specks on the glass
         for _ in range(int(rng.integers(20, 200))):
             x, y = rng.uniform(0, T, 2)
@@ -85,10 +91,10 @@ def glass(rng, face: np.ndarray, plate_mask: np.ndarray, centre, radius: float) 
             a, b = rng.uniform(0, T, 2), rng.uniform(-0.3, 0.3, 2) * T
             v = float(rng.uniform(170, 240))
             cv2.line(out, (int(a[0]), int(a[1])), (int(a[0] + b[0]), int(a[1] + b[1])), (v, v, v), 1, cv2.LINE_AA)
-    result = np.empty_like(face)
-    for r in row_strips(*face.shape[:2]):
-        keep = plate_mask[r, :, None] > 0
-        result[r] = np.where(keep, np.clip(out[r], 0, 255).astype(np.uint8), face[r])
+    result = face.copy()
+    for r in row_strips(rows.stop, cols.stop - cols.start, start=rows.start):
+        o = np.clip(out[r, cols], 0, 255, out=out[r, cols])
+        np.copyto(result[r, cols], o.astype(np.uint8), where=plate_mask[r, cols, None] > 0)
     return result
 
 

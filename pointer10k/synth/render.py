@@ -12,8 +12,8 @@ from . import pointers as ptr
 from .degrade import camera_pipeline, glass, illumination
 from .dial import fill_circle, fill_poly, layers_at, rounded_rect
 from .mount import body_outline_points, draw_case_side, draw_mount
-from .scene import (IMAGE_SIZE_WEIGHTS, IMAGE_SIZES, CameraPose, background, camera_pose, composite, project,
-                    row_strips)
+from .scene import (IMAGE_SIZE_WEIGHTS, IMAGE_SIZES, CameraPose, background, camera_pose, composite, nonzero_box,
+                    project, row_strips)
 from .types import TEMPLATE_SIZE, DialSpec, MeterType
 
 
@@ -113,7 +113,7 @@ def _render_meter(rng, m: MeterType, side: int) -> tuple[np.ndarray, np.ndarray,
     Labels are computed in the template frame; pixels are drawn at the working scale.
     """
     k = side / TEMPLATE_SIZE
-    face, over, sil = layers_at(m.type_id, m, side)
+    face, _, sil = layers_at(m.type_id, m, side)
     img = face.copy()
     placed, draws = place_pointers(rng, m)
     # Every pointer casts a soft shadow on the dial.
@@ -122,17 +122,31 @@ def _render_meter(rng, m: MeterType, side: int) -> tuple[np.ndarray, np.ndarray,
     for spec, tip, pivot, tail in draws:
         ptr.draw(shadow, spec, tip + off, pivot + off, tail + off, colour=255, scale=k)
     shadow = cv2.GaussianBlur(shadow, (0, 0), max(0.8, 2.5 * k))
-    for r in row_strips(*img.shape[:2]):
-        img[r] = (img[r] * (1 - 0.45 / 255.0 * shadow[r, :, None].astype(np.float32))).astype(np.uint8)
+    # The shade leaves a pixel as it is where the shadow is zero: it runs inside the shadow's box only.
+    rows, cols = nonzero_box(shadow)
+    for r in row_strips(rows.stop, cols.stop - cols.start, start=rows.start):
+        img[r, cols] = (img[r, cols] * (1 - 0.45 / 255.0 * shadow[r, cols, None].astype(np.float32))).astype(np.uint8)
     for spec, tip, pivot, tail in draws:
         colour = tuple(int(np.clip(c * rng.uniform(0.85, 1.1), 0, 255)) for c in spec.colour)
         ptr.draw(img, spec, tip, pivot, tail, colour, scale=k)
+    keep, add = _overlay_blend(m, side)
     for r in row_strips(*img.shape[:2]):
-        a = over[r, :, 3:4].astype(np.float32) * (1 / 255.0)
-        img[r] = (img[r] * (1 - a) + over[r, :, :3] * a).astype(np.uint8)
+        o = img[r].astype(np.float32)
+        o *= keep[r]
+        o += add[r]
+        img[r] = o.astype(np.uint8)
     plate = _plate_mask(m, side)
     img = glass(rng, img, plate, np.asarray(m.plate_centre) * k, float(max(m.plate_size)) * k)
     return img, sil, placed
+
+
+@lru_cache(maxsize=4)
+def _overlay_blend(m: MeterType, side: int) -> tuple[np.ndarray, np.ndarray]:
+    """The overlay layer at `side` px as (1 − alpha, colour × alpha), float32: it is blended over every image of
+    the type, so its products are computed once (jobs come grouped by type)."""
+    over = layers_at(m.type_id, m, side)[1]
+    a = over[..., 3:4].astype(np.float32) * (1 / 255.0)
+    return 1 - a, over[..., :3] * a
 
 
 @lru_cache(maxsize=24)
