@@ -498,7 +498,7 @@ def test_camera_effects_do_not_move_the_image_under_its_labels():
 
 
 def test_nonzero_box_is_the_smallest_box_around_the_non_zero_pixels():
-    from pointer10k.synth.scene import nonzero_box
+    from pointer10k.synth.pixels import nonzero_box
     mask = np.zeros((50, 80), np.uint8)
     mask[7, 12] = 1
     mask[30:33, 60] = 200

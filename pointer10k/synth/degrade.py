@@ -8,7 +8,8 @@ from typing import TYPE_CHECKING
 import cv2
 import numpy as np
 
-from .scene import noise, nonzero_box, row_strips
+from .pixels import nonzero_box, per_channel, per_pixel, row_strips
+from .scene import noise
 
 if TYPE_CHECKING:
     import albumentations as A
@@ -55,25 +56,27 @@ def glass(rng, face: np.ndarray, plate_mask: np.ndarray, centre, radius: float) 
         rim = np.sqrt((xx - cx) ** 2 + (yy - cy) ** 2) / max(r, 1e-6)
         haze = np.maximum(haze, np.clip((rim - rng.uniform(0.6, 0.85)) / 0.2, 0, 1) * rng.uniform(0.25, 0.6))
     size = (face.shape[1], face.shape[0])
-    gain_full = cv2.resize(gain.astype(np.float32), size, interpolation=cv2.INTER_LINEAR)[..., None]
-    add_full = cv2.resize(add, size, interpolation=cv2.INTER_LINEAR)[..., None]
+    gain_full = cv2.resize(gain.astype(np.float32), size, interpolation=cv2.INTER_LINEAR)
+    add_full = cv2.resize(add, size, interpolation=cv2.INTER_LINEAR)
     hz = murk = None
     if haze.any():
-        hz = cv2.resize(haze.astype(np.float32), size, interpolation=cv2.INTER_LINEAR)[..., None]
+        hz = cv2.resize(haze.astype(np.float32), size, interpolation=cv2.INTER_LINEAR)
         grey = rng.uniform(70, 170)
         murk = np.array([grey * rng.uniform(0.8, 1.0), grey * rng.uniform(0.9, 1.05), grey], np.float32)
     # Only the plate's box is computed: the glass shows nowhere else (the dust below may land outside it).
     rows, cols = nonzero_box(plate_mask)
+    murk_row = None if murk is None else per_channel(murk, cols.stop - cols.start)
     out = np.zeros(face.shape, np.float32)
     for r in row_strips(rows.stop, cols.stop - cols.start, start=rows.start):
         o = out[r, cols]
         o[...] = face[r, cols]
-        o *= gain_full[r, cols]
-        o += add_full[r, cols]
+        o *= per_pixel(gain_full[r, cols])
+        o += per_pixel(add_full[r, cols])
         if hz is not None:
-            h = hz[r, cols]
+            h = per_pixel(hz[r, cols])
             o *= 1 - h
-            o += murk * h
+            h *= murk_row
+            o += h
     if rng.random() < 0.5:  # dust specks on the glass
         for _ in range(int(rng.integers(20, 200))):
             x, y = rng.uniform(0, T, 2)
@@ -94,7 +97,7 @@ def glass(rng, face: np.ndarray, plate_mask: np.ndarray, centre, radius: float) 
     result = face.copy()
     for r in row_strips(rows.stop, cols.stop - cols.start, start=rows.start):
         o = np.clip(out[r, cols], 0, 255, out=out[r, cols])
-        np.copyto(result[r, cols], o.astype(np.uint8), where=plate_mask[r, cols, None] > 0)
+        np.copyto(result[r, cols], o.astype(np.uint8), where=per_pixel(plate_mask[r, cols]) > 0)
     return result
 
 

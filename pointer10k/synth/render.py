@@ -12,8 +12,8 @@ from . import pointers as ptr
 from .degrade import camera_pipeline, glass, illumination
 from .dial import fill_circle, fill_poly, layers_at, rounded_rect
 from .mount import body_outline_points, draw_case_side, draw_mount
-from .scene import (IMAGE_SIZE_WEIGHTS, IMAGE_SIZES, CameraPose, background, camera_pose, composite, nonzero_box,
-                    project, row_strips)
+from .pixels import nonzero_box, per_pixel, row_strips
+from .scene import IMAGE_SIZE_WEIGHTS, IMAGE_SIZES, CameraPose, background, camera_pose, composite, project
 from .types import TEMPLATE_SIZE, DialSpec, MeterType
 
 
@@ -125,7 +125,7 @@ def _render_meter(rng, m: MeterType, side: int) -> tuple[np.ndarray, np.ndarray,
     # The shade leaves a pixel as it is where the shadow is zero: it runs inside the shadow's box only.
     rows, cols = nonzero_box(shadow)
     for r in row_strips(rows.stop, cols.stop - cols.start, start=rows.start):
-        img[r, cols] = (img[r, cols] * (1 - 0.45 / 255.0 * shadow[r, cols, None].astype(np.float32))).astype(np.uint8)
+        img[r, cols] = (img[r, cols] * per_pixel(1 - 0.45 / 255.0 * shadow[r, cols].astype(np.float32))).astype(np.uint8)
     for spec, tip, pivot, tail in draws:
         colour = tuple(int(np.clip(c * rng.uniform(0.85, 1.1), 0, 255)) for c in spec.colour)
         ptr.draw(img, spec, tip, pivot, tail, colour, scale=k)
@@ -145,7 +145,7 @@ def _overlay_blend(m: MeterType, side: int) -> tuple[np.ndarray, np.ndarray]:
     """The overlay layer at `side` px as (1 − alpha, colour × alpha), float32: it is blended over every image of
     the type, so its products are computed once (jobs come grouped by type)."""
     over = layers_at(m.type_id, m, side)[1]
-    a = over[..., 3:4].astype(np.float32) * (1 / 255.0)
+    a = per_pixel(over[..., 3].astype(np.float32) * (1 / 255.0))
     return 1 - a, over[..., :3] * a
 
 

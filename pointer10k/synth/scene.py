@@ -8,32 +8,8 @@ import cv2
 import numpy as np
 
 from ..pixel_centres import to_opencv_homography
+from .pixels import row_strips
 from .types import SCENE_PAINTS, TEMPLATE_SIZE, MeterType
-
-STRIP_BYTES = 256 * 1024  # a row strip of float32 pixels that stays in a core's L2 cache
-
-
-def row_strips(height: int, width: int = 640, channels: int = 3, start: int = 0) -> list[slice]:
-    """Row slices of rows `start`–`height` for pixel-wise float arithmetic done strip by strip (same values as
-    whole-frame passes).
-
-    The two render workers share the memory bandwidth: a chain of whole-frame float passes is bound by
-    it and a second worker then adds little, while strips that stay in cache keep both cores busy.
-    """
-    rows = max(1, STRIP_BYTES // (4 * channels * max(width, 1)))
-    return [slice(r, min(r + rows, height)) for r in range(start, height, rows)]
-
-
-def nonzero_box(mask: np.ndarray) -> tuple[slice, slice]:
-    """(rows, columns) of the smallest box that holds every non-zero pixel of `mask`; empty slices where none is.
-
-    Pixel-wise passes that leave a pixel as it is where a mask is zero need only run inside this box.
-    """
-    rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
-    if rows.size == 0:
-        return slice(0, 0), slice(0, 0)
-    return slice(int(rows[0]), int(rows[-1]) + 1), slice(int(cols[0]), int(cols[-1]) + 1)
-
 
 IMAGE_SIZES = ((640, 480), (800, 600), (1024, 768), (1280, 720), (1280, 960), (720, 960), (1600, 1200))
 IMAGE_SIZE_WEIGHTS = (0.22, 0.16, 0.18, 0.2, 0.1, 0.08, 0.06)
