@@ -8,7 +8,7 @@ import cv2
 import numpy as np
 
 from ..pixel_centres import to_opencv_homography
-from .pixels import row_strips
+from .pixels import per_channel, per_pixel, row_strips
 from .types import SCENE_PAINTS, TEMPLATE_SIZE, MeterType
 
 IMAGE_SIZES = ((640, 480), (800, 600), (1024, 768), (1280, 720), (1280, 960), (720, 960), (1600, 1200))
@@ -48,19 +48,22 @@ def background(rng, w: int, h: int, gain: np.ndarray) -> np.ndarray:
     if kind == "gradient":
         a, b = _colour(rng), _colour(rng)
         t = np.clip(xx * rng.uniform(-1, 1) + yy * rng.uniform(-1, 1) + 0.5, 0, 1)
-        img = a * (1 - t) + b * t + 25 * (noise(rng, hh, hw, 64)[..., None] - 0.5)
+        t = per_pixel(t)
+        img = per_channel(a, hw) * (1 - t) + per_channel(b, hw) * t + 25 * (per_pixel(noise(rng, hh, hw, 64)) - 0.5)
     elif kind == "concrete":
         base = rng.uniform(90, 190)
         n = noise(rng, hh, hw, 48, 5)[..., None]
         grain = rng.random((hh, hw, 1), dtype=np.float32)
-        img = base * (0.75 + 0.5 * n) + 18 * (grain - 0.5) + np.array([0, 3, 6], np.float32) * rng.uniform(-2, 2)
+        img = per_pixel(base * (0.75 + 0.5 * n) + 18 * (grain - 0.5)) + per_channel(
+            np.array([0, 3, 6], np.float32) * rng.uniform(-2, 2), hw)
     elif kind == "painted":
         c = _colour(rng)
-        streak = cv2.blur(rng.random((hh, hw), dtype=np.float32), (1, 41))[..., None]
-        img = c * (0.85 + 0.3 * noise(rng, hh, hw, 96)[..., None]) + 30 * (streak - 0.5)
+        streak = cv2.blur(rng.random((hh, hw), dtype=np.float32), (1, 41))
+        img = per_channel(c, hw) * per_pixel(0.85 + 0.3 * noise(rng, hh, hw, 96)) + per_pixel(30 * (streak - 0.5))
     elif kind == "cabinet":
         c = _colour(rng, 60, 220)
-        img = np.ascontiguousarray(np.broadcast_to(c, (hh, hw, 3)) * (0.9 + 0.2 * xx), np.float32)
+        img = np.ascontiguousarray(np.broadcast_to(per_channel(c, hw) * per_pixel(0.9 + 0.2 * xx[..., 0]),
+                                                   (hh, hw, 3)), np.float32)
         for _ in range(int(rng.integers(2, 6))):
             x0, y0 = int(rng.integers(0, hw)), int(rng.integers(0, hh))
             x1, y1 = x0 + int(rng.integers(20, hw // 2 + 21)), y0 + int(rng.integers(20, hh // 2 + 21))
@@ -69,7 +72,7 @@ def background(rng, w: int, h: int, gain: np.ndarray) -> np.ndarray:
                 for k in range(y0 + 6, min(y1, hh) - 4, 7):  # vent slots
                     cv2.line(img, (x0 + 8, k), (min(x1, hw) - 8, k), (c * 0.35).tolist(), 2)
     elif kind == "pipes":
-        img = _colour(rng, 80, 200) * (0.8 + 0.4 * noise(rng, hh, hw, 80)[..., None])
+        img = per_channel(_colour(rng, 80, 200), hw) * per_pixel(0.8 + 0.4 * noise(rng, hh, hw, 80))
         for _ in range(int(rng.integers(1, 4))):
             horiz = rng.random() < 0.5
             length = hh if horiz else hw
@@ -80,28 +83,31 @@ def background(rng, w: int, h: int, gain: np.ndarray) -> np.ndarray:
             shade = np.sqrt(np.clip(1 - t * t, 0, 1)) * (0.7 + 0.3 * np.clip(-t + 0.3, -1, 1))
             pc = _colour(rng)
             pipe = pc * (0.25 + 0.85 * shade[..., None])
-            img = np.where(inside[..., None], pipe, img).astype(np.float32)
+            if horiz:
+                img[inside[:, 0]] = np.repeat(pipe[inside[:, 0]], hw, axis=1)
+            else:
+                img[:, inside[0]] = pipe[:, inside[0]]
     elif kind == "sky":
         top, bottom = np.array([200, 140, 90], np.float32), np.array([235, 215, 200], np.float32)
         img = top * (1 - yy) + bottom * yy
-        clouds = np.clip(noise(rng, hh, hw, 120, 4) * 1.6 - 0.6, 0, 1)[..., None]
-        img = img * (1 - clouds) + 245 * clouds
-        img = np.ascontiguousarray(img, np.float32)
+        clouds = per_pixel(np.clip(noise(rng, hh, hw, 120, 4) * 1.6 - 0.6, 0, 1))
+        img = np.repeat(img, hw, axis=1) * (1 - clouds) + 245 * clouds
         if rng.random() < 0.5:  # structures against the sky: a steel frame
             for _ in range(int(rng.integers(1, 4))):
                 x = int(rng.integers(0, hw))
                 cv2.line(img, (x, 0), (x + int(rng.integers(-80, 80)), hh), (60, 60, 60), int(rng.integers(3, 12)))
     elif kind == "foliage":
-        n1, n2 = noise(rng, hh, hw, 24, 4)[..., None], noise(rng, hh, hw, 8, 2)[..., None]
+        n1, n2 = noise(rng, hh, hw, 24, 4), noise(rng, hh, hw, 8, 2)
         leaf = np.clip((n1 + n2) - 0.8, 0, 1)
-        img = np.array([40, 90, 50], np.float32) * (0.4 + leaf * 1.5) + np.array([10, 20, 30]) * n2 * 2
+        img = (per_channel(np.array([40, 90, 50], np.float32), hw) * per_pixel(0.4 + leaf * 1.5)
+               + per_channel(np.array([10, 20, 30]), hw) * per_pixel(n2) * 2)
     elif kind == "substation":
         img = _substation(rng, hw, hh, yy)
     else:  # tank
         img = _tank(rng, hw, hh, xx, yy)
     img = _clutter(rng, np.ascontiguousarray(img, np.float32), hw, hh)
-    img *= cv2.resize(gain, (hw, hh), interpolation=cv2.INTER_AREA)[..., None]
-    return cv2.resize(np.clip(img, 0, 255).astype(np.uint8), (w, h), interpolation=cv2.INTER_LINEAR)
+    img *= per_pixel(cv2.resize(gain, (hw, hh), interpolation=cv2.INTER_AREA))
+    return cv2.resize(np.clip(img, 0, 255, out=img).astype(np.uint8), (w, h), interpolation=cv2.INTER_LINEAR)
 
 
 def _substation(rng, w: int, h: int, yy: np.ndarray) -> np.ndarray:
@@ -110,7 +116,7 @@ def _substation(rng, w: int, h: int, yy: np.ndarray) -> np.ndarray:
     bottom = np.array([rng.uniform(210, 245)] * 3, np.float32) * np.array([1.0, 0.98, 0.95], np.float32)
     if rng.random() < 0.3:  # overcast
         top = bottom = np.full(3, rng.uniform(170, 225), np.float32)
-    img = np.ascontiguousarray(np.broadcast_to(top * (1 - yy) + bottom * yy, (h, w, 3)), np.float32)
+    img = np.ascontiguousarray(np.repeat(top * (1 - yy) + bottom * yy, w, axis=1), np.float32)
     steel = (rng.uniform(60, 130),) * 3
     for _ in range(int(rng.integers(1, 4))):  # lattice towers: two legs with zig-zag bracing
         x = float(rng.uniform(0, w))
@@ -147,8 +153,8 @@ def _substation(rng, w: int, h: int, yy: np.ndarray) -> np.ndarray:
     if rng.random() < 0.5:  # gravel ground
         ground = int(rng.uniform(0.6, 0.95) * h)
         g = rng.uniform(110, 170)
-        grain = rng.random((h - ground, w), dtype=np.float32)[..., None]
-        img[ground:] = g * (0.8 + 0.4 * grain) * np.array([0.95, 1.0, 1.02], np.float32)
+        grain = rng.random((h - ground, w), dtype=np.float32)
+        img[ground:] = per_pixel(g * (0.8 + 0.4 * grain)) * per_channel(np.array([0.95, 1.0, 1.02], np.float32), w)
     return img
 
 
@@ -161,8 +167,9 @@ def _tank(rng, w: int, h: int, xx: np.ndarray, yy: np.ndarray) -> np.ndarray:
     light = 0.75 + 0.25 * np.sign(fins) * np.abs(fins) ** 0.5
     if rng.random() < 0.4:  # a flat wall with stiffener ribs instead of fins
         light = np.where(np.cos(2 * np.pi * xx[0, :, 0] * w / (pitch * 6) + phase) > 0.95, 0.65, 0.95)
-    img = c * light[None, :, None] * (0.85 + 0.3 * (1 - yy))
-    img = np.ascontiguousarray(img + 10 * (noise(rng, h, w, 64)[..., None] - 0.5), np.float32)
+    # (c × light per column) × shade per row, as an outer product of a row and a column (one element each).
+    img = ((0.85 + 0.3 * (1 - yy)).reshape(h, 1) * (c * light[None, :, None]).reshape(1, w * 3)).reshape(h, w, 3)
+    img = np.ascontiguousarray(img + 10 * (per_pixel(noise(rng, h, w, 64)) - 0.5), np.float32)
     for _ in range(int(rng.integers(0, 3))):  # flanges with bolt rows
         y = int(rng.uniform(0, h))
         cv2.rectangle(img, (0, y), (w, y + int(rng.integers(4, 12))), (c * 0.7).tolist(), -1)
@@ -172,7 +179,7 @@ def _tank(rng, w: int, h: int, xx: np.ndarray, yy: np.ndarray) -> np.ndarray:
     if rng.random() < 0.5:  # rust and dirt streaks running down
         streaks = cv2.resize(rng.random((2, int(rng.integers(10, 40))), dtype=np.float32), (w, h),
                              interpolation=cv2.INTER_CUBIC)
-        img *= (1 - 0.25 * np.clip(streaks - 0.5, 0, 1))[..., None]
+        img *= per_pixel(1 - 0.25 * np.clip(streaks - 0.5, 0, 1))
     return img
 
 
@@ -293,18 +300,22 @@ def composite(image: np.ndarray, rgb: np.ndarray, alpha: np.ndarray, h: np.ndarr
     m = to_opencv_homography(roi_h)
     size = (x1 - x0, y1 - y0)
     warped = cv2.warpPerspective(rgb, m, size, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
-    a = cv2.warpPerspective(alpha, m, size, flags=cv2.INTER_LINEAR).astype(np.float32)[..., None] / 255.0
+    a = cv2.warpPerspective(alpha, m, size, flags=cv2.INTER_LINEAR).astype(np.float32) / 255.0
     # The soft shadow cast behind the meter, computed at quarter resolution (it is smooth anyway).
     sh_off = rng.normal(0, 0.04, 2) * max(size)
     q = 4 if min(size) >= 64 else 1
-    small = cv2.resize(a[..., 0], (max(1, size[0] // q), max(1, size[1] // q)), interpolation=cv2.INTER_AREA)
+    small = cv2.resize(a, (max(1, size[0] // q), max(1, size[1] // q)), interpolation=cv2.INTER_AREA)
     small = cv2.warpAffine(small, np.float32([[1, 0, sh_off[0] / q], [0, 1, sh_off[1] / q]]), small.shape[::-1])
     small = cv2.GaussianBlur(small, (0, 0), max(0.5, 0.03 * max(size) / q))
-    sh = cv2.resize(small, size, interpolation=cv2.INTER_LINEAR)[..., None]
+    sh = cv2.resize(small, size, interpolation=cv2.INTER_LINEAR)
     darkness = rng.uniform(0.2, 0.6)
-    out, g = image[y0:y1, x0:x1], gain[y0:y1, x0:x1]
+    out, g = image[y0:y1, x0:x1], gain[y0:y1, x0:x1, 0]
     for r in row_strips(*out.shape[:2]):
         roi = out[r].astype(np.float32)
-        roi *= 1 - darkness * sh[r]
-        roi = roi * (1 - a[r]) + warped[r] * (a[r] * g[r])
-        out[r] = np.clip(roi, 0, 255).astype(np.uint8)
+        roi *= per_pixel(1 - darkness * sh[r])
+        ar = per_pixel(a[r])
+        roi *= 1 - ar
+        ar *= per_pixel(g[r])
+        ar *= warped[r]
+        roi += ar
+        out[r] = np.clip(roi, 0, 255, out=roi).astype(np.uint8)
