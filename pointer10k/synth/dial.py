@@ -11,6 +11,7 @@ import cv2
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
+from .pixels import as_pixels
 from .types import TEMPLATE_SIZE, DialSpec, MeterType, make_type, paint, rounded_rect
 
 SHIFT = 4  # OpenCV sub-pixel bits
@@ -177,8 +178,9 @@ def render_layers(type_id: int, meter: MeterType | None = None) -> tuple[np.ndar
     bezel_mask = cv2.subtract(sil, plate_mask) > 0
     outer_r = m.plate_size[0] + m.bezel_width if m.plate == "circle" else max(m.plate_size) + m.bezel_width
     inner_r = m.plate_size[0] if m.plate == "circle" else min(m.plate_size)
-    over[bezel_mask] = np.c_[_metal(bezel_mask, inner_r, outer_r, m.bezel_colour, light, m.bezel),
-                             np.full(int(bezel_mask.sum()), 255, np.uint8)]
+    bezel = np.full((int(bezel_mask.sum()), 4), 255, np.uint8)
+    bezel[:, :3] = _metal(bezel_mask, inner_r, outer_r, m.bezel_colour, light, m.bezel)
+    as_pixels(over)[bezel_mask] = as_pixels(bezel)
     for k in range(m.screws):
         a = np.pi / 4 + k * 2 * np.pi / max(m.screws, 1)
         if m.plate == "circle":
@@ -254,8 +256,7 @@ def _housing(over: np.ndarray, m: MeterType, plate_mask: np.ndarray, rng, fs: in
     dr.text((c[0], wy1 + 2.2 * fs2), m.brand, fill=tc, font=_font("DejaVuSans-Bold.ttf", fs2), anchor="mt")
     dr.text((c[0], wy1 + 3.6 * fs2), f"JCQ-{10 + m.type_id % 7}", fill=tc, font=_font(m.font, fs2), anchor="mt")
     colour = cv2.cvtColor(np.asarray(pil), cv2.COLOR_RGB2BGR)
-    keep = housing > 0
-    over[..., :3][keep] = colour[keep]
+    np.copyto(as_pixels(over), as_pixels(np.dstack([colour, over[..., 3]])), where=housing > 0)
     over[..., 3] = np.maximum(over[..., 3], housing)
     # The window's inner edge: a dark rim where the plate's thickness shows.
     cv2.polylines(over, [cv_points(pts)], True, (30, 30, 30, 255), WINDOW_RIM_WIDTH, cv2.LINE_AA, SHIFT)

@@ -45,3 +45,9 @@ def per_pixel(x: np.ndarray) -> np.ndarray:
 def per_channel(colour, width: int) -> np.ndarray:
     """A colour 3-vector as a width × 3 array of its dtype, which broadcasts over an image's rows only."""
     return np.tile(np.asarray(colour), (width, 1))
+
+
+def as_pixels(image: np.ndarray) -> np.ndarray:
+    """A … × 4 uint8 array (BGRA) viewed as uint32, one element per pixel: a masked copy then moves 4 bytes at once
+    instead of NumPy's slow per-channel masked copies."""
+    return image.view(np.uint32)[..., 0]

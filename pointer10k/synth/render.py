@@ -146,7 +146,7 @@ def _overlay_blend(m: MeterType, side: int) -> tuple[np.ndarray, np.ndarray]:
     the type, so its products are computed once (jobs come grouped by type)."""
     over = layers_at(m.type_id, m, side)[1]
     a = per_pixel(over[..., 3].astype(np.float32) * (1 / 255.0))
-    return 1 - a, over[..., :3] * a
+    return 1 - a, cv2.cvtColor(over, cv2.COLOR_BGRA2BGR) * a
 
 
 @lru_cache(maxsize=24)
