@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from functools import lru_cache
 from pathlib import Path
 
 import cv2
@@ -10,7 +11,7 @@ import numpy as np
 from .. import fileio
 from .dial import render_layers
 from .render import ImageLabel
-from .types import TEMPLATE_SIZE, MeterType
+from .types import TEMPLATE_SIZE, DialSpec, MeterType
 
 VIA_VERSION = "2.0.10"
 EXTRAS_FORMAT = "pointer-synth-extras"
@@ -24,6 +25,19 @@ def _r(x) -> float:
 
 def _pt(p) -> list[float]:
     return [_r(p[0]), _r(p[1])]
+
+
+def _pts(points: np.ndarray) -> list[list[float]]:
+    """`_pt` of each row of an N × 2 array."""
+    return [[round(x, 6), round(y, 6)] for x, y in np.asarray(points, float).tolist()]
+
+
+@lru_cache(maxsize=256)
+def _template_scale(dial: DialSpec) -> tuple[tuple[float, ...], np.ndarray, tuple[tuple[float, float], ...]]:
+    """A dial's scale points as (rounded values, template points, rounded template points): the same in every image."""
+    pts = dial.scale_points()
+    xy = np.array([p for _, p in pts], float).reshape(-1, 2)
+    return tuple(_r(v) for v, _ in pts), xy, tuple(tuple(q) for q in _pts(xy))
 
 
 def via_entry(file_name: str, size: int, label: ImageLabel) -> dict:
@@ -77,13 +91,12 @@ def extras_entry(file_name: str, label: ImageLabel) -> dict:
         hm = meter.homography
         dials = []
         for di, dial in enumerate(m.dials):
-            pts = dial.scale_points()
-            img_pts = _project(hm, [p for _, p in pts])
+            values, xy, xy_template = _template_scale(dial)
             dials.append({
                 "pivot": _pt(_project(hm, [dial.pivot])[0]), "pivot_template": _pt(dial.pivot),
                 "pivot_style": dial.pivot_style, "range": [dial.values[0], dial.values[-1]],
-                "scale_points": [{"value": _r(v), "xy": _pt(q), "xy_template": _pt(p)}
-                                 for (v, p), q in zip(pts, img_pts)],
+                "scale_points": [{"value": v, "xy": q, "xy_template": list(p)}
+                                 for v, q, p in zip(values, _pts(_project(hm, xy)), xy_template)],
                 "pointers": [{"role": p.spec.role, "style": p.spec.style, "reading": _r(p.reading),
                               "tip": _pt(p.tip), "tail": None if p.tail_visible is None else _pt(p.tail_visible),
                               "tail_true": _pt(p.tail_true), "visible": p.tail_visible is not None}
