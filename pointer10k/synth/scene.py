@@ -288,19 +288,21 @@ def composite(image: np.ndarray, rgb: np.ndarray, alpha: np.ndarray, h: np.ndarr
         return
     # Anti-aliasing: shrink the template to roughly the output scale before the perspective warp.
     jac = np.sqrt(cv2.contourArea(outline.astype(np.float32)) / float(rgb.shape[0] * rgb.shape[1]))
+    # Colour and alpha are resized and warped as one BGRA image: the same pixels as two passes, in half the time.
+    meter = cv2.merge([rgb, alpha])
     scale = 1.0
     if jac < 0.6:
         scale = max(jac * 1.4, 8.0 / rgb.shape[0])
         size = (max(8, int(round(rgb.shape[1] * scale))), max(8, int(round(rgb.shape[0] * scale))))
         scale = size[0] / rgb.shape[1]
-        rgb = cv2.resize(rgb, size, interpolation=cv2.INTER_AREA)
-        alpha = cv2.resize(alpha, size, interpolation=cv2.INTER_AREA)
+        meter = cv2.resize(meter, size, interpolation=cv2.INTER_AREA)
     hs = h @ np.diag([1 / scale, 1 / scale, 1.0])
     roi_h = np.array([[1, 0, -x0], [0, 1, -y0], [0, 0, 1]], float) @ hs
     m = to_opencv_homography(roi_h)
     size = (x1 - x0, y1 - y0)
-    warped = cv2.warpPerspective(rgb, m, size, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
-    a = cv2.warpPerspective(alpha, m, size, flags=cv2.INTER_LINEAR).astype(np.float32) / 255.0
+    meter = cv2.warpPerspective(meter, m, size, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
+    warped = cv2.cvtColor(meter, cv2.COLOR_BGRA2BGR)
+    a = meter[..., 3].astype(np.float32) / 255.0
     # The soft shadow cast behind the meter, computed at quarter resolution (it is smooth anyway).
     sh_off = rng.normal(0, 0.04, 2) * max(size)
     q = 4 if min(size) >= 64 else 1
