@@ -521,3 +521,26 @@ def test_glass_changes_the_plate_only_and_each_side_of_its_box():
         changed |= bool(diff[ys.min()].any() and diff[ys.max()].any() and diff[:, xs.min()].any()
                         and diff[:, xs.max()].any())
     assert changed
+
+
+def _sensor_noise_with_opencv_add(image, std, chroma, seed):
+    """The definition `sensor_noise` keeps: the same noise, added by OpenCV's saturating mixed-type add."""
+    h, w = image.shape[:2]
+    half = ((h + 1) // 2, (w + 1) // 2)
+    cv2.setRNGSeed(seed)
+    lum, col = np.empty(half, np.int16), np.empty((*half, 3), np.int16)
+    cv2.randn(lum, 0.0, std * 255 * (1 - chroma))
+    cv2.randn(col, 0.0, std * 255 * chroma)
+    col += lum[..., None]
+    return cv2.add(image, cv2.resize(col, (w, h), interpolation=cv2.INTER_LINEAR), dtype=cv2.CV_8U)
+
+
+@pytest.mark.parametrize("std,chroma,seed", [(0.01, 0.2, 1), (0.06, 0.5, 2), (0.3, 0.4, 3), (0.06, 0.35, 4)])
+def test_sensor_noise_is_the_saturating_add_of_its_noise(std, chroma, seed):
+    from pointer10k.synth.degrade import sensor_noise
+    image = np.random.default_rng(seed).integers(0, 256, (97, 131, 3), dtype=np.uint8)
+    image[:20] = 0
+    image[-20:] = 255  # both ends saturate
+    out = sensor_noise(image, std, chroma, seed)
+    np.testing.assert_array_equal(out, _sensor_noise_with_opencv_add(image, std, chroma, seed))
+    assert (out != image).mean() > 0.3
