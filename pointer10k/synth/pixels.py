@@ -1,5 +1,5 @@
-"""Pixel-wise float arithmetic on H × W × 3 images: row strips, boxes of non-zero pixels, and operands expanded
-to the image's shape so that NumPy needs no broadcast over the colour axis.
+"""Pixel-wise arithmetic on H × W × 3 (and BGRA) images: row strips, boxes of non-zero pixels, operands expanded
+to the image's shape so that NumPy needs no broadcast over the colour axis, and whole-pixel views.
 
 NumPy broadcasts an H × W × 1 factor or a colour 3-vector over an H × W × 3 image in inner loops of
 length 3: on its portable code paths (`pointer10k.portable`) such a pass costs 5–10 times a pass over
@@ -38,7 +38,10 @@ def nonzero_box(mask: np.ndarray) -> tuple[slice, slice]:
 
 
 def per_pixel(x: np.ndarray) -> np.ndarray:
-    """An H × W (or H × W × 1) map as H × W × 3, its value repeated in each channel (uint8 or float32)."""
+    """An H × W (or H × W × 1) map as H × W × 3, its value repeated in each channel.
+
+    uint8, uint16 or float32 only (what `cv2.cvtColor` takes); other dtypes raise.
+    """
     return cv2.cvtColor(np.ascontiguousarray(x.reshape(x.shape[:2])), cv2.COLOR_GRAY2BGR)
 
 

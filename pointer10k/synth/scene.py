@@ -62,8 +62,7 @@ def background(rng, w: int, h: int, gain: np.ndarray) -> np.ndarray:
         img = per_channel(c, hw) * per_pixel(0.85 + 0.3 * noise(rng, hh, hw, 96)) + per_pixel(30 * (streak - 0.5))
     elif kind == "cabinet":
         c = _colour(rng, 60, 220)
-        img = np.ascontiguousarray(np.broadcast_to(per_channel(c, hw) * per_pixel(0.9 + 0.2 * xx[..., 0]),
-                                                   (hh, hw, 3)), np.float32)
+        img = np.repeat(per_channel(c, hw) * per_pixel(0.9 + 0.2 * xx[..., 0]), hh, axis=0)
         for _ in range(int(rng.integers(2, 6))):
             x0, y0 = int(rng.integers(0, hw)), int(rng.integers(0, hh))
             x1, y1 = x0 + int(rng.integers(20, hw // 2 + 21)), y0 + int(rng.integers(20, hh // 2 + 21))
