@@ -11,7 +11,7 @@ import cv2
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
-from .pixels import as_pixels
+from .pixels import as_pixels, per_channel, per_pixel
 from .types import TEMPLATE_SIZE, DialSpec, MeterType, make_type, paint, rounded_rect
 
 SHIFT = 4  # OpenCV sub-pixel bits
@@ -215,8 +215,8 @@ def _metal(mask: np.ndarray, inner: float, outer: float, colour, light: float, k
         angular = 0.55 + 0.35 * np.cos(2 * (phi - light)) + 0.3 * np.cos(phi - light)
     else:  # painted or black housings: matte, lit from one side
         angular = 0.8 + 0.2 * np.cos(phi - light)
-    shade = (profile * angular)[:, None]
-    return np.clip(np.asarray(colour, np.float32) * shade * 1.15, 0, 255).astype(np.uint8)
+    shade = per_pixel((profile * angular)[:, None]).reshape(-1, 3)
+    return np.clip(per_channel(np.asarray(colour, np.float32), len(shade)) * shade * 1.15, 0, 255).astype(np.uint8)
 
 
 def _cap(over: np.ndarray, dial: DialSpec, light: float) -> None:
@@ -248,7 +248,7 @@ def _housing(over: np.ndarray, m: MeterType, plate_mask: np.ndarray, rng, fs: in
     housing = cv2.subtract(plate_mask, win)
     hc = np.asarray(m.bezel_colour if m.bezel == "painted" else paint(rng), np.float32)
     shade = (1.0 - 0.12 * (_YY[:, :1] - wy0) / _T)[..., None]  # depends on y only
-    colour = np.broadcast_to(np.clip(hc * shade, 0, 255).astype(np.uint8), (_T, _T, 3))
+    colour = np.repeat(np.clip(hc * shade, 0, 255).astype(np.uint8), _T, axis=1)
     pil = Image.fromarray(cv2.cvtColor(colour, cv2.COLOR_BGR2RGB))
     dr = ImageDraw.Draw(pil)
     tc = (235, 235, 235) if hc.mean() < 120 else (25, 25, 25)
