@@ -544,3 +544,32 @@ def test_sensor_noise_is_the_saturating_add_of_its_noise(std, chroma, seed):
     out = sensor_noise(image, std, chroma, seed)
     np.testing.assert_array_equal(out, _sensor_noise_with_opencv_add(image, std, chroma, seed))
     assert (out != image).mean() > 0.3
+
+
+@pytest.mark.parametrize("dtype", [np.uint8, np.float32])
+def test_per_pixel_and_per_channel_give_the_broadcast_values(dtype):
+    """The expanded operands hold exactly what NumPy's broadcasts would, for maps, strided views and colours."""
+    from pointer10k.synth.pixels import per_channel, per_pixel
+    rng = np.random.default_rng(5)
+    image = (rng.random((37, 53, 3)) * 200).astype(np.float32)
+    m = (rng.random((40, 60)) * 255).astype(dtype)
+    for x in (m, m[..., None], m[3:, 7:], m[::2, ::3]):
+        expanded = per_pixel(x)
+        assert expanded.shape == (*x.shape[:2], 3) and expanded.dtype == dtype
+        np.testing.assert_array_equal(expanded, np.broadcast_to(x.reshape(*x.shape[:2], 1), expanded.shape))
+    colour = np.array([0.3, 1.7, 250.0], np.float32)
+    np.testing.assert_array_equal(image * per_channel(colour, 53), image * colour)
+    assert per_channel(np.array([10, 20, 30]), 4).dtype == np.array([10, 20, 30]).dtype
+
+
+def test_as_pixels_copies_whole_pixels_under_a_mask():
+    from pointer10k.synth.pixels import as_pixels
+    rng = np.random.default_rng(6)
+    dst = rng.integers(0, 256, (30, 40, 4), dtype=np.uint8)
+    src = rng.integers(0, 256, (30, 40, 4), dtype=np.uint8)
+    mask = rng.random((30, 40)) > 0.5
+    expected = dst.copy()
+    expected[mask] = src[mask]
+    np.copyto(as_pixels(dst), as_pixels(src), where=mask)
+    np.testing.assert_array_equal(dst, expected)
+    assert as_pixels(dst).shape == (30, 40) and np.shares_memory(as_pixels(dst), dst)
