@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING
 import cv2
 import numpy as np
 
-from .pixels import nonzero_box, per_channel, per_pixel, row_strips
+from .pixels import box_strips, nonzero_box, per_channel, per_pixel
 from .scene import noise
 
 if TYPE_CHECKING:
@@ -67,7 +67,7 @@ def glass(rng, face: np.ndarray, plate_mask: np.ndarray, centre, radius: float) 
     rows, cols = nonzero_box(plate_mask)
     murk_row = None if murk is None else per_channel(murk, cols.stop - cols.start)
     out = np.zeros(face.shape, np.float32)
-    for r in row_strips(rows.stop, cols.stop - cols.start, start=rows.start):
+    for r in box_strips(rows, cols):
         o = out[r, cols]
         o[...] = face[r, cols]
         o *= per_pixel(gain_full[r, cols])
@@ -95,7 +95,7 @@ def glass(rng, face: np.ndarray, plate_mask: np.ndarray, centre, radius: float) 
             v = float(rng.uniform(170, 240))
             cv2.line(out, (int(a[0]), int(a[1])), (int(a[0] + b[0]), int(a[1] + b[1])), (v, v, v), 1, cv2.LINE_AA)
     result = face.copy()
-    for r in row_strips(rows.stop, cols.stop - cols.start, start=rows.start):
+    for r in box_strips(rows, cols):
         o = np.clip(out[r, cols], 0, 255, out=out[r, cols])
         np.copyto(result[r, cols], o.astype(np.uint8), where=per_pixel(plate_mask[r, cols]) > 0)
     return result

@@ -15,15 +15,19 @@ import numpy as np
 STRIP_BYTES = 256 * 1024  # a row strip of float32 pixels that stays in a core's L2 cache
 
 
-def row_strips(height: int, width: int = 640, channels: int = 3, start: int = 0) -> list[slice]:
-    """Row slices of rows `start`–`height` for pixel-wise float arithmetic done strip by strip (same values as
-    whole-frame passes).
+def row_strips(height: int, width: int = 640, channels: int = 3) -> list[slice]:
+    """Row slices for pixel-wise float arithmetic done strip by strip (same values as whole-frame passes).
 
     The two render workers share the memory bandwidth: a chain of whole-frame float passes is bound by
     it and a second worker then adds little, while strips that stay in cache keep both cores busy.
     """
-    rows = max(1, STRIP_BYTES // (4 * channels * max(width, 1)))
-    return [slice(r, min(r + rows, height)) for r in range(start, height, rows)]
+    return box_strips(slice(0, height), slice(0, width), channels)
+
+
+def box_strips(rows: slice, cols: slice, channels: int = 3) -> list[slice]:
+    """`row_strips` of the box `rows` × `cols` of an image (absolute row slices, sized by the box's width)."""
+    n = max(1, STRIP_BYTES // (4 * channels * max(cols.stop - cols.start, 1)))
+    return [slice(r, min(r + n, rows.stop)) for r in range(rows.start, rows.stop, n)]
 
 
 def nonzero_box(mask: np.ndarray) -> tuple[slice, slice]:

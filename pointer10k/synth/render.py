@@ -12,7 +12,7 @@ from . import pointers as ptr
 from .degrade import camera_pipeline, glass, illumination
 from .dial import fill_circle, fill_poly, layers_at, rounded_rect
 from .mount import body_outline_points, draw_case_side, draw_mount
-from .pixels import nonzero_box, per_pixel, row_strips
+from .pixels import box_strips, nonzero_box, per_pixel, row_strips
 from .scene import IMAGE_SIZE_WEIGHTS, IMAGE_SIZES, CameraPose, background, camera_pose, composite, project
 from .types import TEMPLATE_SIZE, DialSpec, MeterType
 
@@ -124,8 +124,9 @@ def _render_meter(rng, m: MeterType, side: int) -> tuple[np.ndarray, np.ndarray,
     shadow = cv2.GaussianBlur(shadow, (0, 0), max(0.8, 2.5 * k))
     # The shade leaves a pixel as it is where the shadow is zero: it runs inside the shadow's box only.
     rows, cols = nonzero_box(shadow)
-    for r in row_strips(rows.stop, cols.stop - cols.start, start=rows.start):
-        img[r, cols] = (img[r, cols] * per_pixel(1 - 0.45 / 255.0 * shadow[r, cols].astype(np.float32))).astype(np.uint8)
+    for r in box_strips(rows, cols):
+        shade = per_pixel(1 - 0.45 / 255.0 * shadow[r, cols].astype(np.float32))
+        img[r, cols] = (img[r, cols] * shade).astype(np.uint8)
     for spec, tip, pivot, tail in draws:
         colour = tuple(int(np.clip(c * rng.uniform(0.85, 1.1), 0, 255)) for c in spec.colour)
         ptr.draw(img, spec, tip, pivot, tail, colour, scale=k)
