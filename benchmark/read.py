@@ -14,7 +14,7 @@ from pointer10k.groundtruth import DatasetError
 
 from .allocator import keep_freed_memory
 from .method import add_method_option_argument, parse_method_options
-from .reading import REFINEMENTS, meter_size_frame, metrics_frame, run_reading
+from .reading import REFINEMENTS, meter_size_frame, metrics_frame, pointer_kind_frame, run_reading
 from .reading.rectify import add_rectify_scale_argument, refuse_rectify_scale_without_rectify
 
 
@@ -93,6 +93,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     sizes = meter_size_frame(metrics)
     if len(sizes):
         print(sizes.to_string(float_format=lambda v: f"{v:.2f}"))
+    kinds = pointer_kind_frame(metrics)
+    if len(kinds):
+        print(kinds.to_string(float_format=lambda v: f"{v:.2f}"))
     if metrics["homography_stages"]:
         print("homography: " + ", ".join(f"{k} {v}" for k, v in metrics["homography_stages"].items()))
     if metrics["failures"]:

@@ -18,7 +18,7 @@ from typing import Any, Mapping
 import jsonschema
 
 from benchmark.geometry import paper_perturbations
-from benchmark.reading.evaluation import READING_THRESHOLDS, meter_size_labels
+from benchmark.reading.evaluation import POINTER_KINDS, READING_THRESHOLDS, meter_size_labels
 from pointer10k.fileio import manifest_hash
 from pointer10k.groundtruth import DatasetError, read_json
 from pointer10k.protocol import SPLITS, STAT_KEYS
@@ -51,6 +51,11 @@ _share_or_null = {"type": ["number", "null"], "minimum": 0, "maximum": 1}
 _shares = {"type": "object", "required": list(READING_THRESHOLD_KEYS), "additionalProperties": False,
            "properties": {k: _share_or_null for k in READING_THRESHOLD_KEYS}}
 _counts = {"type": "object", "additionalProperties": {"type": "integer", "minimum": 0}}
+# A subset of the readings (a meter size bin, a pointer kind): its count, shares and failure rate.
+_reading_part = {"type": "object", "required": ["n_pointers", "within_pct", "failure_rate"],
+                 "additionalProperties": False,
+                 "properties": {"n_pointers": {"type": "integer", "minimum": 1}, "within_pct": _shares,
+                                "failure_rate": _share_or_null}}
 
 ENTRY_SCHEMA: dict[str, Any] = {
     "type": "object",
@@ -107,13 +112,12 @@ ENTRY_SCHEMA: dict[str, Any] = {
                 "failures": _counts,
                 "wrong_dial": {"type": "integer", "minimum": 0},
                 "homography_stages": _counts,
-                "by_meter_size": {
-                    "type": "object", "propertyNames": {"enum": meter_size_labels()},
-                    "additionalProperties": {
-                        "type": "object", "required": ["n_pointers", "within_pct", "failure_rate"],
-                        "additionalProperties": False,
-                        "properties": {"n_pointers": {"type": "integer", "minimum": 1}, "within_pct": _shares,
-                                       "failure_rate": _share_or_null}}},
+                "by_meter_size": {"type": "object", "propertyNames": {"enum": meter_size_labels()},
+                                  "additionalProperties": _reading_part},
+                "by_pointer_kind": {"type": "object", "propertyNames": {"enum": list(POINTER_KINDS.values())},
+                                    "additionalProperties": {
+                                        "type": "object", "propertyNames": {"maxLength": 40},
+                                        "additionalProperties": _reading_part}},
                 "matcher": {"type": "object"},
                 "interpolation": {"const": "chord"},  # what the board's column says it shows
                 "inputs_hash": {"type": "string", "pattern": "^[0-9a-f]{64}$"},
@@ -287,7 +291,9 @@ def check_reading(reading: Mapping[str, Any], where: str) -> None:
     """Readings as the reading benchmark makes them: shares that do not fall as the tolerance grows and leave
     room for the failures, per size bin too, and no shares at all where there were no pointers."""
     parts = [("reading", reading), *((f"reading/by_meter_size/{k}", v)
-                                     for k, v in reading.get("by_meter_size", {}).items())]
+                                     for k, v in reading.get("by_meter_size", {}).items()),
+             *((f"reading/by_pointer_kind/{kind}/{k}", v)
+               for kind, values in reading.get("by_pointer_kind", {}).items() for k, v in values.items())]
     for field, part in parts:
         shares = [part["within_pct"][k] for k in READING_THRESHOLD_KEYS]
         if part["n_pointers"] == 0:

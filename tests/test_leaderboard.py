@@ -99,6 +99,8 @@ def test_an_entrys_readings_are_shares_the_reading_benchmark_can_make():
                                               "failure_rate": 1.0}}}
     entry = _entry("A", 0.5, 0.6, reading=reading)
     assert boards([entry])[0].table().loc[0, "read5"] == 75.0
+    assert validate_entry({**entry, "reading": {**reading, "by_pointer_kind": {"role": {
+        "main": {"n_pointers": 4, "within_pct": reading["within_pct"], "failure_rate": 0.25}}}}})
     assert boards([_entry("B", 0.5, 0.6)])[0].table()["read5"].isna().all()  # not read: – on the board
     empty = {**reading, "n_pointers": 0, "within_pct": dict.fromkeys(reading["within_pct"]), "failure_rate": None,
              "median_abs_error_pct": None, "by_meter_size": {}}
@@ -117,7 +119,11 @@ def test_an_entrys_readings_are_shares_the_reading_benchmark_can_make():
             ("by_meter_size", {"huge": reading["by_meter_size"]["< 100 px"]}, "reading/by_meter_size"),
             ("by_meter_size", {"< 100 px": {"n_pointers": 1, "within_pct": dict.fromkeys(reading["within_pct"], 1),
                                             "failure_rate": 1.0}},
-             "by_meter_size/< 100 px/within_pct/5.*no room")):
+             "by_meter_size/< 100 px/within_pct/5.*no room"),
+            ("by_pointer_kind", {"colour": {"red": reading["by_meter_size"]["< 100 px"]}}, "reading/by_pointer_kind"),
+            ("by_pointer_kind", {"role": {"drag": {"n_pointers": 2, "within_pct": {"0.5": 0.5, "1": 0, "3": 0, "5": 0},
+                                                   "failure_rate": 0.5}}},
+             "by_pointer_kind/role/drag/within_pct: shares fall")):
         with pytest.raises(EntryError, match=message):
             validate_entry({**entry, "reading": {**reading, field: bad}}, "x.json")
     with pytest.raises(EntryError, match="shares given for no pointers"):

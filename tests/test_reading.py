@@ -17,6 +17,7 @@ from benchmark.reading import (
     KeypointFit, Scale, assign_boxes, beyond_error, box_agreement, by_meter_size, eq2_value, fit_circle, load_templates,
     meter_size_frame, meter_size_labels, nearest_dial, plausible_homography, project_points,
     read_pointer, read_split, reading_error, reading_metrics, scale_crossing, default_reading_dir, COLUMNS,
+    POINTER_KINDS, by_pointer_kind, pointer_kind_frame, visible_labels,
 )
 from benchmark.reading import ecc as ecc_module
 from benchmark.reading.ecc import _affine_approximation, _without_shading
@@ -1358,6 +1359,10 @@ def _pointer0(meter):
                                                      "got 'false'"),
     (lambda m: _pointer0(m).update(tip=["NaN", 0]), "dial 0: pointer #0: field 'tip\\[0\\]' must be a finite"),
     (lambda m: _pointer0(m).update(tip=[1]), "dial 0: pointer #0: field 'tip' must be a list of 2 numbers"),
+    (lambda m: _pointer0(m).update(role=2), "dial 0: pointer #0: field 'role' must be text, got a number"),
+    (lambda m: _pointer0(m).update(style=["needle"]), "dial 0: pointer #0: field 'style' must be text, got a list"),
+    (lambda m: m["dials"][0].update(pivot_style=True), "dial 0: field 'pivot_style' must be text, got a boolean"),
+    (lambda m: _pointer0(m).update(tail_true=[1]), "dial 0: pointer #0: field 'tail_true' must be a list of 2"),
 ])
 def test_malformed_extras_are_errors_naming_image_meter_and_field(dataset, tmp_path, change, message):
     from benchmark.reading import load_truth
@@ -1526,6 +1531,56 @@ def test_by_meter_size_bins_by_the_longer_side_and_counts_as_reading_metrics_doe
     assert by_meter_size(rows.drop(columns="meter_px")) == {}
     table = meter_size_frame({"by_meter_size": parts})
     assert list(table.index) == list(parts) and table.loc["100–150 px", "failed %"] == 50.0
+
+
+def test_by_pointer_kind_groups_as_by_meter_size_bins_and_leaves_out_what_is_unknown():
+    rows = pd.DataFrame({c: [None] * 6 for c in COLUMNS}).assign(
+        image_id=range(6), meter_id=range(6), error_pct=[0.2, 7.0, 4.0, None, 0.4, -2.0],
+        failure=["", "", "", NO_POINTER, "", ""], pointer_role=["main", "drag", "main", "main", None, "max"],
+        visible_fraction=[0.1, 0.35, 0.69, 1.0, None, 0.95])
+    kinds = by_pointer_kind(rows)
+    assert list(kinds) == ["role", "visible length"]  # style and pivot style: unknown for every pointer
+    assert list(kinds["role"]) == ["drag", "main", "max"]
+    assert kinds["role"]["main"] == {"n_pointers": 3, "within_pct": {"0.5": 1 / 3, "1": 1 / 3, "3": 1 / 3, "5": 2 / 3},
+                                     "failure_rate": 1 / 3}
+    assert {k: v["n_pointers"] for k, v in kinds["visible length"].items()} == \
+        {"< 35 %": 1, "35–70 %": 2, "≥ 95 %": 2}  # bins are closed on the left; the unknown one is left out
+    one_kind = rows.assign(pointer_style="needle")
+    overall = reading_metrics(one_kind)
+    assert overall["by_pointer_kind"]["style"] == {"needle": {"n_pointers": 6, "within_pct": overall["within_pct"],
+                                                              "failure_rate": overall["failure_rate"]}}
+    table = pointer_kind_frame(overall)
+    assert table.loc[("style", "needle"), "pointers"] == 6 and table.loc[("role", "drag"), "±5%"] == 0.0
+    assert visible_labels((0.5,)) == ["< 50 %", "≥ 50 %"]
+    assert by_pointer_kind(rows.drop(columns=list(POINTER_KINDS))) == {}
+    assert len(pointer_kind_frame({"by_pointer_kind": {}})) == 0
+
+
+def test_pointer_kinds_of_the_extras_reach_readings_csv_and_the_metrics(dataset, tmp_path, capsys):
+    from benchmark.read import main
+
+    root = tmp_path / "kinds"
+    shutil.copytree(dataset, root)
+    extras = json.loads((root / "extras.json").read_text())
+    for entry in extras["images"]:
+        for dial in entry["meters"][0]["dials"]:
+            dial["pivot_style"] = "hidden"
+            for j, p in enumerate(dial["pointers"]):
+                tip, tail = np.array(p["tip"]), np.array(p["tail"])
+                p.update(role="main" if j == 0 else "drag", style="needle",
+                         tail_true=(tip + 4 * (tail - tip)).tolist())  # a quarter of the pointer shows
+    (root / "extras.json").write_text(json.dumps(extras))
+    out = tmp_path / "run"
+    assert main(["--data", str(root), "--oracle-pointers", "--oracle-homography", "--out", str(out), "--quiet"]) == 0
+    printed = capsys.readouterr().out
+    assert "pointers by" in printed and "< 35 %" in printed
+    csv = pd.read_csv(out / "readings.csv")
+    assert list(csv["pointer_role"]) == ["main", "drag", "main", "main"] and set(csv["pivot_style"]) == {"hidden"}
+    assert np.allclose(csv["visible_fraction"], 0.25)
+    kinds = json.loads((out / "reading_metrics.json").read_text())["by_pointer_kind"]
+    assert kinds["role"]["drag"]["n_pointers"] == 1 and kinds["visible length"]["< 35 %"]["within_pct"]["0.5"] == 1.0
+    plain = read_split(dataset, "test", oracle_pointers=True, oracle_homography=True, progress=False)
+    assert plain["pointer_role"].isna().all() and reading_metrics(plain)["by_pointer_kind"] == {}
 
 
 def _hashed_copy(dataset, root):

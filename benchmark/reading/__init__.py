@@ -40,9 +40,10 @@ from benchmark.reading.truth import EXTRAS_FILE, TrueMeter, TruePointer, load_tr
 from benchmark.reading.pipeline import (INTERPOLATIONS, Candidate, match_meters, read_candidate, read_matched,
                                         read_meters, template_meters_of)
 from benchmark.reading.rectify import matched_candidates, rectified_candidates, rectified_patch_map
-from benchmark.reading.evaluation import (COLUMNS, METER_SIZE_EDGES, READING_THRESHOLDS, by_meter_size,
-                                          default_reading_dir, meter_size_frame, meter_size_labels, metrics_frame,
-                                          read_split, reading_metrics, run_reading)
+from benchmark.reading.evaluation import (COLUMNS, METER_SIZE_EDGES, POINTER_KINDS, READING_THRESHOLDS, VISIBLE_EDGES,
+                                          by_meter_size, by_pointer_kind, default_reading_dir, meter_size_frame,
+                                          meter_size_labels, metrics_frame, pointer_kind_frame, read_split,
+                                          reading_metrics, run_reading, visible_labels)
 
 __all__ = [
     "Point", "Box",
@@ -64,4 +65,5 @@ __all__ = [
     "read_matched", "rectified_patch_map", "rectified_candidates", "matched_candidates",
     "READING_THRESHOLDS", "COLUMNS", "read_split", "reading_metrics", "metrics_frame", "default_reading_dir",
     "run_reading", "METER_SIZE_EDGES", "meter_size_labels", "by_meter_size", "meter_size_frame",
+    "POINTER_KINDS", "VISIBLE_EDGES", "visible_labels", "by_pointer_kind", "pointer_kind_frame",
 ]

@@ -36,9 +36,16 @@ READING_THRESHOLDS = (0.5, 1.0, 3.0, 5.0)  # % of span: the acceptance check, an
 READINGS_FILE = "readings.csv"
 METRICS_FILE = "reading_metrics.json"
 COLUMNS = ("image_id", "meter_id", "pointer_id", "meter_type", "meter_px", "dial", "predicted_dial", "true_value",
-           "predicted_value", "beyond", "span", "error_pct", "failure", "homography_stage")
+           "predicted_value", "beyond", "span", "error_pct", "failure", "homography_stage",
+           "pointer_role", "pointer_style", "pivot_style", "visible_fraction")
 # Bounds of the meter size bins of `by_meter_size` (px, the box's longer side): how close a robot must get.
 METER_SIZE_EDGES = (100, 150, 250, 400)
+# Bounds of the bins of `visible_fraction` in `by_pointer_kind`: below 0.35 only the outer end of the
+# pointer shows beside the scale (an inner disc or a window edge hides the rest).
+VISIBLE_EDGES = (0.35, 0.7, 0.95)
+# The readings.csv columns `by_pointer_kind` groups by, and the name of each group in reading_metrics.json.
+POINTER_KINDS = {"pointer_role": "role", "pointer_style": "style", "pivot_style": "pivot",
+                 "visible_fraction": "visible length"}
 
 
 def _homographies(record: ImageRecord, image: np.ndarray | None, truth: Mapping[tuple[int, int], TrueMeter],
@@ -90,7 +97,8 @@ def _row(meter: TrueMeter, truth: TruePointer, t_meter: TemplateMeter | None, ho
            "meter_type": meter.template, "meter_px": _meter_px(meter.bbox), "dial": truth.dial,
            "predicted_dial": None, "true_value": truth.value,
            "predicted_value": None, "beyond": "", "span": None, "error_pct": None, "failure": "",
-           "homography_stage": homography.stage}
+           "homography_stage": homography.stage, "pointer_role": truth.role, "pointer_style": truth.style,
+           "pivot_style": truth.pivot_style, "visible_fraction": truth.visible_fraction}
     if t_meter is None or not homography.ok:
         row["failure"] = homography.reason or NO_TEMPLATE
         return row
@@ -263,31 +271,71 @@ def meter_size_labels(edges: Sequence[float] = METER_SIZE_EDGES) -> list[str]:
     return [f"< {edges[0]:g} px", *(f"{a:g}–{b:g} px" for a, b in zip(edges, edges[1:])), f"≥ {edges[-1]:g} px"]
 
 
+def _part_metrics(part: pd.DataFrame) -> dict:
+    """Count, shares within ±0.5/1/3/5 % of span and failure rate of some rows, as `reading_metrics` counts them."""
+    return {"n_pointers": int(len(part)),
+            "within_pct": {f"{t:g}": float(v) for t, v in
+                           zip(READING_THRESHOLDS, within_shares(part, READING_THRESHOLDS))},
+            "failure_rate": float((part["failure"].fillna("") != "").mean())}
+
+
+def _binned(values: pd.Series, edges: Sequence[float], labels: Sequence[str]) -> dict[str, np.ndarray]:
+    """Masks of the rows whose number falls in each bin (left-closed) of `edges`, for the bins that hold any."""
+    number = pd.to_numeric(values, errors="coerce").to_numpy(dtype=float)
+    bins = np.where(np.isnan(number), -1, np.searchsorted(np.asarray(edges, dtype=float), number, side="right"))
+    return {label: bins == k for k, label in enumerate(labels) if (bins == k).any()}
+
+
 def by_meter_size(rows: pd.DataFrame, edges: Sequence[float] = METER_SIZE_EDGES) -> dict[str, dict]:
     """Per meter size bin (the box's longer side in px) that holds pointers: their count, shares within
     ±0.5/1/3/5 % of span and failure rate, counted as `reading_metrics` counts them."""
     if "meter_px" not in rows:
         return {}
-    size = pd.to_numeric(rows["meter_px"], errors="coerce").to_numpy()
-    bins = np.where(np.isnan(size), -1, np.searchsorted(np.asarray(edges, dtype=float), size, side="right"))
+    return {label: _part_metrics(rows[mask])
+            for label, mask in _binned(rows["meter_px"], edges, meter_size_labels(edges)).items()}
+
+
+def visible_labels(edges: Sequence[float] = VISIBLE_EDGES) -> list[str]:
+    """Names of the visible-length bins: "< 35 %", "35–70 %", "70–95 %", "≥ 95 %"."""
+    pct = [f"{100 * e:g}" for e in edges]
+    return [f"< {pct[0]} %", *(f"{a}–{b} %" for a, b in zip(pct, pct[1:])), f"≥ {pct[-1]} %"]
+
+
+def by_pointer_kind(rows: pd.DataFrame) -> dict[str, dict[str, dict]]:
+    """Per kind of pointer, as `by_meter_size` per size: by role (main, drag, max), style, the pivot style
+    of its dial, and the share of its length that shows (`VISIBLE_EDGES`). Only the kinds readings.csv
+    knows (the extras describe them: Pointer-Synth's do) and only values that some pointer has."""
     out = {}
-    for k, label in enumerate(meter_size_labels(edges)):
-        part = rows[bins == k]
-        if len(part):
-            out[label] = {"n_pointers": int(len(part)),
-                          "within_pct": {f"{t:g}": float(v) for t, v in
-                                         zip(READING_THRESHOLDS, within_shares(part, READING_THRESHOLDS))},
-                          "failure_rate": float((part["failure"].fillna("") != "").mean())}
+    for column, name in POINTER_KINDS.items():
+        if column not in rows or rows[column].isna().all():
+            continue
+        if column == "visible_fraction":
+            masks = _binned(rows[column], VISIBLE_EDGES, visible_labels())
+        else:
+            masks = {str(v): (rows[column] == v).to_numpy() for v in sorted(rows[column].dropna().unique(), key=str)}
+        out[name] = {label: _part_metrics(rows[mask]) for label, mask in masks.items()}
     return out
+
+
+def _parts_frame(parts: Mapping[str, Mapping[str, Any]], index: pd.Index) -> pd.DataFrame:
+    return pd.DataFrame([{"pointers": part["n_pointers"],
+                          **{f"±{k}%": 100.0 * v for k, v in part["within_pct"].items()},
+                          "failed %": 100.0 * part["failure_rate"]} for part in parts.values()], index=index)
 
 
 def meter_size_frame(metrics: Mapping[str, Any]) -> pd.DataFrame:
     """The `by_meter_size` part of reading_metrics.json as a table for people (shares in %)."""
     parts = metrics.get("by_meter_size", {})
-    return pd.DataFrame([{"pointers": part["n_pointers"],
-                          **{f"±{k}%": 100.0 * v for k, v in part["within_pct"].items()},
-                          "failed %": 100.0 * part["failure_rate"]} for part in parts.values()],
-                        index=pd.Index(list(parts), name="meter size"))
+    return _parts_frame(parts, pd.Index(list(parts), name="meter size"))
+
+
+def pointer_kind_frame(metrics: Mapping[str, Any]) -> pd.DataFrame:
+    """The `by_pointer_kind` part of reading_metrics.json as one table for people (shares in %), indexed by
+    (kind, value); empty where the extras describe no pointer kinds."""
+    kinds = metrics.get("by_pointer_kind", {})
+    parts = {(kind, value): part for kind, values in kinds.items() for value, part in values.items()}
+    return _parts_frame(parts, pd.MultiIndex.from_tuples(list(parts), names=["pointers by", "kind"]) if parts else
+                        pd.Index([], name="pointers by"))
 
 
 def reading_metrics(rows: pd.DataFrame) -> dict:
@@ -315,6 +363,7 @@ def reading_metrics(rows: pd.DataFrame) -> dict:
         "homography_stages": {str(k): int(v) for k, v in
                               rows.loc[stage != "", "homography_stage"].value_counts().sort_index().items()},
         "by_meter_size": by_meter_size(rows),
+        "by_pointer_kind": by_pointer_kind(rows),
     }
 
 

@@ -1,7 +1,8 @@
 """True readings of a built Pointer-Synth split: its `extras.json` joined with the COCO records.
 
 `load_truth` gives, per (image id, meter id), the meter's template name, its true template → image
-homography and the true reading of each labelled pointer.
+homography and the true reading of each labelled pointer, with what kind of pointer it is where the
+extras say (role, style, pivot style, how much of it shows), so that readings can be broken down by kind.
 """
 
 from __future__ import annotations
@@ -24,13 +25,23 @@ _JOIN_TOLERANCE = 0.05
 
 @dataclass(frozen=True)
 class TruePointer:
-    """A labelled pointer with its true reading: tip and labelled tail (image px), dial index, value."""
+    """A labelled pointer with its true reading: tip and labelled tail (image px), dial index, value.
+
+    Where the extras describe it (Pointer-Synth's do): `role` (main, drag, max), `style` (needle, blade,
+    arrow, fat, …), its dial's `pivot_style` (central, eccentric, hidden) and `visible_fraction`, the
+    labelled tip → tail length over the true tip → tail length (below 1 where a cap, disc or window edge
+    hides the pointer's inner part; `tail_true` in the extras). None where the extras do not say.
+    """
 
     pointer_id: int
     dial: int
     value: float
     tip: Point
     tail: Point
+    role: str | None = None
+    style: str | None = None
+    pivot_style: str | None = None
+    visible_fraction: float | None = None
 
 
 @dataclass(frozen=True)
@@ -149,21 +160,40 @@ def _true_meter(image_id: int, meter, extra: Mapping[str, Any], sx: float, sy: f
     labelled = []
     for d, dial in enumerate(_typed(extra.get("dials", []), list, where, "dials")):
         ctx = f"{where}: dial {d}"
-        for j, q in enumerate(_typed(_typed(dial, dict, ctx).get("pointers", []), list, ctx, "pointers")):
+        pivot_style = _optional_text(_typed(dial, dict, ctx), "pivot_style", ctx)
+        for j, q in enumerate(_typed(dial.get("pointers", []), list, ctx, "pointers")):
             here = f"{ctx}: pointer #{j}"
             visible = _typed(q, dict, here).get("visible", q.get("tail") is not None)
             if not isinstance(visible, bool):
                 raise DatasetError(f"{here}: field 'visible' must be true or false, got {visible!r}")
             if visible:
-                labelled.append((d, _number(_field(q, "reading", here), here, "reading"),
-                                 _numbers(_field(q, "tip", here), 2, here, "tip") * [sx, sy]))
+                tip = _numbers(_field(q, "tip", here), 2, here, "tip") * [sx, sy]
+                kind = {"role": _optional_text(q, "role", here), "style": _optional_text(q, "style", here),
+                        "pivot_style": pivot_style, "visible_fraction": _visible_fraction(q, tip, sx, sy, here)}
+                labelled.append((d, _number(_field(q, "reading", here), here, "reading"), tip, kind))
     pointers = []
     for p in meter.pointers:
-        dist = [np.hypot(*(tip - p.tip)) for _, _, tip in labelled]
+        dist = [np.hypot(*(tip - p.tip)) for _, _, tip, _ in labelled]
         if not dist or min(dist) > _JOIN_TOLERANCE * max(1.0, sx, sy):
             raise DatasetError(f"{where}: pointer {p.id} (tip {p.tip}) has no true reading in the extras")
-        d, value, _ = labelled[int(np.argmin(dist))]
-        pointers.append(TruePointer(p.id, d, value, p.tip, p.tail))
+        d, value, _, kind = labelled[int(np.argmin(dist))]
+        pointers.append(TruePointer(p.id, d, value, p.tip, p.tail, **kind))
     h = np.diag([sx, sy, 1.0]) @ _homography(_field(extra, "homography", where), where)
     template = _text(_field(extra, "meter_type", where), where, "meter_type")
     return TrueMeter(image_id, meter.id, meter.bbox, template, h / h[2, 2], tuple(pointers))
+
+
+def _optional_text(record: Mapping[str, Any], key: str, ctx: str) -> str | None:
+    """`record[key]` as text where given (None where absent or null), else a DatasetError naming the field."""
+    value = record.get(key)
+    return None if value is None else _text(value, ctx, key)
+
+
+def _visible_fraction(pointer: Mapping[str, Any], tip: np.ndarray, sx: float, sy: float, ctx: str) -> float | None:
+    """Labelled tip → tail length over the true one (`tail_true`), in [0, 1]; None where either tail is absent."""
+    if pointer.get("tail") is None or pointer.get("tail_true") is None:
+        return None
+    tail = _numbers(pointer["tail"], 2, ctx, "tail") * [sx, sy]
+    true_tail = _numbers(pointer["tail_true"], 2, ctx, "tail_true") * [sx, sy]
+    full = float(np.hypot(*(true_tail - tip)))
+    return None if full == 0.0 else min(float(np.hypot(*(tail - tip))) / full, 1.0)
