@@ -3,8 +3,9 @@
 The reading table gives the shares within four tolerances. The figure shows the whole curve (the
 share of labelled pointers read within ±x % of span, for x from 0 to `max_error`) of every run given;
 per meter family of the first run, where the pointers went: read within ±5 %, read outside it,
-or lost to each failure reason; and, for the runs whose rows give the meter size (`meter_px`, since
-session 26), the share within ±5 % per meter size. It reads the run folders as data (`readings.csv`,
+or lost to each failure reason; for the runs whose rows give the meter size (`meter_px`, since
+session 26), the share within ±5 % per meter size; and, for the runs whose rows give pointer kinds
+(since session 30), the share within ±5 % per kind. It reads the run folders as data (`readings.csv`,
 `reading_metrics.json`) and runs nothing.
 """
 
@@ -23,8 +24,8 @@ import pandas as pd
 from pointer10k import fileio
 
 from .breakdown import meter_family
-from .reading.evaluation import (METRICS_FILE, READING_THRESHOLDS, READINGS_FILE, by_meter_size, meter_size_labels,
-                                 within_shares)
+from .reading.evaluation import (METRICS_FILE, READING_THRESHOLDS, READINGS_FILE, by_meter_size, by_pointer_kind,
+                                 meter_size_labels, within_shares)
 
 NEEDED_COLUMNS = ("meter_type", "error_pct", "failure")
 OUTCOME_TOLERANCE = 5.0  # % of span: the paper's first-line requirement
@@ -104,9 +105,16 @@ def plot_readings(runs: Sequence[tuple[str, pd.DataFrame]], out: BinaryIO, max_e
     limits = np.linspace(0.0, max_error, 401)
     by_size = [(label, by_meter_size(rows)) for label, rows in runs]
     sized = [(label, parts) for label, parts in by_size if parts]  # runs whose rows give meter sizes
-    widths = [1.1, 1, 0.9] if sized else [1.1, 1]
-    fig, axes = plt.subplots(1, len(widths), figsize=(5.0 * sum(widths), 4.2), dpi=150,
-                             gridspec_kw={"width_ratios": widths})
+    kinded = [(label, kinds) for label, kinds in ((label, by_pointer_kind(rows)) for label, rows in runs) if kinds]
+    if kinded:  # four panels: two rows of two
+        fig, grid = plt.subplots(2, 2, figsize=(11.0, 9.0), dpi=150)
+        axes = list(grid.ravel())
+        if not sized:
+            axes[2].axis("off")
+    else:
+        widths = [1.1, 1, 0.9] if sized else [1.1, 1]
+        fig, axes = plt.subplots(1, len(widths), figsize=(5.0 * sum(widths), 4.2), dpi=150,
+                                 gridspec_kw={"width_ratios": widths})
     curves, bars = axes[:2]
     for label, rows in runs:
         curves.plot(limits, 100.0 * within_curve(rows, limits), label=label)
@@ -139,6 +147,8 @@ def plot_readings(runs: Sequence[tuple[str, pd.DataFrame]], out: BinaryIO, max_e
     bars.set_title(f"outcomes per family: {label}")
     if sized:
         _plot_by_size(axes[2], sized)
+    if kinded:
+        _plot_by_kind(axes[3], kinded)
     fig.tight_layout()
     fig.savefig(out, format="png")
     plt.close(fig)
@@ -161,6 +171,27 @@ def _plot_by_size(ax, sized: Sequence[tuple[str, dict]], tolerance: float = OUTC
     ax.set_ylim(0, 100.5)
     ax.grid(alpha=0.3)
     ax.set_title(f"within ±{tolerance:g} % by meter size")
+
+
+def _plot_by_kind(ax, kinded: Sequence[tuple[str, dict]], tolerance: float = OUTCOME_TOLERANCE) -> None:
+    """The share within ±tolerance per pointer kind (role, style, pivot, visible length), one marker per run;
+    grey, the pointers of each kind in the first run that gives kinds."""
+    rows = list(dict.fromkeys((kind, value) for _, kinds in kinded for kind, values in kinds.items()
+                              for value in values))
+    y = np.arange(len(rows))
+    for label, kinds in kinded:
+        ax.plot([100.0 * kinds[k][v]["within_pct"][f"{tolerance:g}"] if v in kinds.get(k, {}) else np.nan
+                 for k, v in rows], y, marker="o", ls="none", label=label)
+    first = kinded[0][1]
+    for k, (kind, value) in enumerate(rows):
+        if value in first.get(kind, {}):
+            ax.text(101, k, f"{first[kind][value]['n_pointers']}", va="center", fontsize="x-small", color="grey")
+    ax.set_yticks(y, [f"{kind}: {value}" for kind, value in rows], fontsize="small")
+    ax.invert_yaxis()
+    ax.set_xlim(0, 110)
+    ax.set_xlabel(f"pointers read within ±{tolerance:g} % (%); grey: pointers")
+    ax.grid(alpha=0.3)
+    ax.set_title(f"within ±{tolerance:g} % by pointer kind")
 
 
 def build_parser() -> argparse.ArgumentParser:

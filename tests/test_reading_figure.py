@@ -121,6 +121,19 @@ def test_the_size_panel_widens_the_png_by_a_third_panel(rows, tmp_path, capsys):
     assert widths == [int(5.0 * 3.0 * 150), int(5.0 * 2.1 * 150)]
 
 
+def test_the_kind_panel_is_drawn_from_runs_read_back_with_pointer_kinds(rows, tmp_path, monkeypatch):
+    drawn = []
+    monkeypatch.setattr(reading_figure, "_plot_by_kind", lambda ax, kinded: drawn.append(kinded))
+    kinds = rows.assign(pointer_role=["main", "drag"] * 4, visible_fraction=[0.2, 0.9, 1.0, None] * 2)
+    run = _write_run(tmp_path / "kinds", kinds)
+    out = tmp_path / "k.png"
+    assert reading_figure.main([str(run), str(_write_run(tmp_path / "plain", rows)), "--out", str(out)]) == 0
+    [[(label, parts)]] = drawn  # only the run whose rows give kinds; the empty cells of the other are no kind
+    assert list(parts) == ["role", "visible length"] and parts["role"]["drag"]["n_pointers"] == 4
+    assert parts["role"]["main"]["within_pct"]["5"] == 0.75  # errors 0.2, 1.7, 5.0 and a failure
+    assert int.from_bytes(out.read_bytes()[16:20], "big") == int(11.0 * 150)  # two rows of two panels
+
+
 def test_a_rectified_run_is_labelled_with_its_patch_scale_and_older_runs_with_the_protocols():
     from benchmark.reading_figure import run_label
 

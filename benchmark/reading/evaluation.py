@@ -307,12 +307,15 @@ def by_pointer_kind(rows: pd.DataFrame) -> dict[str, dict[str, dict]]:
     knows (the extras describe them: Pointer-Synth's do) and only values that some pointer has."""
     out = {}
     for column, name in POINTER_KINDS.items():
-        if column not in rows or rows[column].isna().all():
+        if column not in rows:
+            continue
+        values = rows[column].replace("", None)  # a readings.csv read back with keep_default_na=False
+        if values.isna().all():
             continue
         if column == "visible_fraction":
-            masks = _binned(rows[column], VISIBLE_EDGES, visible_labels())
+            masks = _binned(values, VISIBLE_EDGES, visible_labels())
         else:
-            masks = {str(v): (rows[column] == v).to_numpy() for v in sorted(rows[column].dropna().unique(), key=str)}
+            masks = {str(v): (values == v).to_numpy() for v in sorted(values.dropna().unique(), key=str)}
         out[name] = {label: _part_metrics(rows[mask]) for label, mask in masks.items()}
     return out
 
