@@ -116,8 +116,9 @@ def plot_readings(runs: Sequence[tuple[str, pd.DataFrame]], out: BinaryIO, max_e
         fig, axes = plt.subplots(1, len(widths), figsize=(5.0 * sum(widths), 4.2), dpi=150,
                                  gridspec_kw={"width_ratios": widths})
     curves, bars = axes[:2]
+    colours = {label: f"C{k % 10}" for k, (label, _) in enumerate(runs)}  # a run's colour in every panel
     for label, rows in runs:
-        curves.plot(limits, 100.0 * within_curve(rows, limits), label=label)
+        curves.plot(limits, 100.0 * within_curve(rows, limits), label=label, color=colours[label])
     for x in READING_THRESHOLDS:
         curves.axvline(x, color="grey", lw=0.6, ls=":")
     curves.set_xlabel("|reading error| (% of span)")
@@ -131,11 +132,11 @@ def plot_readings(runs: Sequence[tuple[str, pd.DataFrame]], out: BinaryIO, max_e
     label, rows = runs[0]
     table = outcomes_by_family(rows)
     share = 100.0 * table.div(table.sum(axis=1), axis=0)
-    colours = {"within": "#2e7d32", "outside": "#f9a825"}
+    outcome_colours = {"within": "#2e7d32", "outside": "#f9a825"}
     failure_colours = iter(plt.get_cmap("Reds")(np.linspace(0.45, 0.9, max(1, len(table.columns) - 2))))
     left = np.zeros(len(share))
     for column in share.columns:
-        colour = colours.get(column.split(" ")[0]) or next(failure_colours)
+        colour = outcome_colours.get(column.split(" ")[0]) or next(failure_colours)
         bars.barh(share.index, share[column], left=left, color=colour, label=column)
         left += share[column].to_numpy()
     for y, n in enumerate(table.sum(axis=1)):
@@ -146,22 +147,23 @@ def plot_readings(runs: Sequence[tuple[str, pd.DataFrame]], out: BinaryIO, max_e
     bars.legend(loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=3, fontsize="x-small", frameon=False)
     bars.set_title(f"outcomes per family: {label}")
     if sized:
-        _plot_by_size(axes[2], sized)
+        _plot_by_size(axes[2], sized, colours)
     if kinded:
-        _plot_by_kind(axes[3], kinded)
+        _plot_by_kind(axes[3], kinded, colours)
     fig.tight_layout()
     fig.savefig(out, format="png")
     plt.close(fig)
 
 
-def _plot_by_size(ax, sized: Sequence[tuple[str, dict]], tolerance: float = OUTCOME_TOLERANCE) -> None:
-    """The share within ±tolerance per meter size bin, one line per run; grey, the pointers per bin of the first
-    run given sizes."""
+def _plot_by_size(ax, sized: Sequence[tuple[str, dict]], colours: Mapping[str, str],
+                  tolerance: float = OUTCOME_TOLERANCE) -> None:
+    """The share within ±tolerance per meter size bin, one line per run in its colour; grey, the pointers per
+    bin of the first run given sizes."""
     bins = [b for b in meter_size_labels() if any(b in parts for _, parts in sized)]
     x = np.arange(len(bins))
     for label, parts in sized:
         ax.plot(x, [100.0 * parts[b]["within_pct"][f"{tolerance:g}"] if b in parts else np.nan for b in bins],
-                marker="o", label=label)
+                marker="o", label=label, color=colours[label])
     for k, b in enumerate(bins):
         if b in sized[0][1]:
             ax.text(k, 1.5, f"{sized[0][1][b]['n_pointers']}", ha="center", fontsize="x-small", color="grey")
@@ -173,15 +175,16 @@ def _plot_by_size(ax, sized: Sequence[tuple[str, dict]], tolerance: float = OUTC
     ax.set_title(f"within ±{tolerance:g} % by meter size")
 
 
-def _plot_by_kind(ax, kinded: Sequence[tuple[str, dict]], tolerance: float = OUTCOME_TOLERANCE) -> None:
-    """The share within ±tolerance per pointer kind (role, style, pivot, visible length), one marker per run;
-    grey, the pointers of each kind in the first run that gives kinds."""
+def _plot_by_kind(ax, kinded: Sequence[tuple[str, dict]], colours: Mapping[str, str],
+                  tolerance: float = OUTCOME_TOLERANCE) -> None:
+    """The share within ±tolerance per pointer kind (role, style, pivot, visible length), one marker per run in
+    its colour; grey, the pointers of each kind in the first run that gives kinds."""
     rows = list(dict.fromkeys((kind, value) for _, kinds in kinded for kind, values in kinds.items()
                               for value in values))
     y = np.arange(len(rows))
     for label, kinds in kinded:
         ax.plot([100.0 * kinds[k][v]["within_pct"][f"{tolerance:g}"] if v in kinds.get(k, {}) else np.nan
-                 for k, v in rows], y, marker="o", ls="none", label=label)
+                 for k, v in rows], y, marker="o", ls="none", label=label, color=colours[label])
     first = kinded[0][1]
     for k, (kind, value) in enumerate(rows):
         if value in first.get(kind, {}):
@@ -189,7 +192,7 @@ def _plot_by_kind(ax, kinded: Sequence[tuple[str, dict]], tolerance: float = OUT
     ax.set_yticks(y, [f"{kind}: {value}" for kind, value in rows], fontsize="small")
     ax.invert_yaxis()
     ax.set_xlim(0, 110)
-    ax.set_xlabel(f"pointers read within ±{tolerance:g} % (%); grey: pointers")
+    ax.set_xlabel(f"pointers read within ±{tolerance:g} % (%), colours as in the curves; grey: pointers")
     ax.grid(alpha=0.3)
     ax.set_title(f"within ±{tolerance:g} % by pointer kind")
 

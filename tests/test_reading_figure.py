@@ -99,7 +99,8 @@ def test_the_cli_wants_one_label_per_run(rows, tmp_path, capsys):
 
 def test_the_size_panel_is_drawn_only_from_runs_that_give_meter_sizes(rows, tmp_path, monkeypatch):
     drawn = []
-    monkeypatch.setattr(reading_figure, "_plot_by_size", lambda ax, sized: drawn.append([label for label, _ in sized]))
+    monkeypatch.setattr(reading_figure, "_plot_by_size",
+                        lambda ax, sized, colours: drawn.append([label for label, _ in sized]))
     sized = rows.assign(meter_px=[80.0, 80.0, 120.0, 120.0, 300.0, 300.0, 500.0, 500.0])
     reading_figure.plot_readings([("sized", sized), ("old", rows.drop(columns="meter_px")), ("unknown", rows)],
                                  (tmp_path / "a.png").open("wb"))
@@ -123,7 +124,7 @@ def test_the_size_panel_widens_the_png_by_a_third_panel(rows, tmp_path, capsys):
 
 def test_the_kind_panel_is_drawn_from_runs_read_back_with_pointer_kinds(rows, tmp_path, monkeypatch):
     drawn = []
-    monkeypatch.setattr(reading_figure, "_plot_by_kind", lambda ax, kinded: drawn.append(kinded))
+    monkeypatch.setattr(reading_figure, "_plot_by_kind", lambda ax, kinded, colours: drawn.append(kinded))
     kinds = rows.assign(pointer_role=["main", "drag"] * 4, visible_fraction=[0.2, 0.9, 1.0, None] * 2)
     run = _write_run(tmp_path / "kinds", kinds)
     out = tmp_path / "k.png"
