@@ -977,7 +977,7 @@ def test_cli_writes_readings_and_metrics_and_refuses_to_overwrite(dataset, tmp_p
     assert main(["--data", str(dataset), "--oracle-pointers", "--refine", "ecc", "--out", str(matched), "--quiet"]) == 0
     assert "homography: sift 4" in capsys.readouterr().out
     assert set(pd.read_csv(matched / "readings.csv")["homography_stage"]) == {"sift"}
-    assert json.loads((matched / "reading_metrics.json").read_text())["matcher"]["ecc"]["min_correlation"] == 0.6
+    assert json.loads((matched / "reading_metrics.json").read_text())["matcher"]["ecc"]["min_correlation"] == 0.4
     assert main(["--data", str(dataset), "--oracle-pointers", "--oracle-homography", "--out", str(out), "--quiet"]) == 2
     assert "exists" in capsys.readouterr().err
     assert main(["--data", str(dataset), "--out", str(tmp_path / "x"), "--quiet"]) == 2  # no method, no oracle

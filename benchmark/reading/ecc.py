@@ -145,8 +145,9 @@ class EccAligner:
     `starts` gives the box-to-box map, turned by each of `rotations` (degrees). `align` returns the
     converged candidates; the matcher accepts the best one with a correlation ≥ `min_correlation` that
     passes its plausibility check and a box IoU ≥ `min_box_iou` (ECC can slide the template inside the
-    box to a wrong optimum, so this is stricter than the keypoint stage's). Both patches are compared
-    without their shading (`highpass`, see `_without_shading`): ECC's correlation is blind to one gain and
+    box to a wrong optimum, so this is stricter than the keypoint stage's). The threshold and the rotations
+    (captures roll up to ±20°, and a tilt turns a dial further) were chosen on Pointer-Synth v6 val in
+    session 30. Both patches are compared without their shading (`highpass`, see `_without_shading`): ECC's correlation is blind to one gain and
     offset, not to the illumination gradients, haze and glare of a capture, which pull it off the dial.
     """
 
@@ -156,9 +157,9 @@ class EccAligner:
     iterations: int = 40
     epsilon: float = 1e-4
     gauss_filt_size: int = 5
-    min_correlation: float = 0.6
+    min_correlation: float = 0.4
     min_box_iou: float = 0.8
-    rotations: tuple[float, ...] = (0.0, -15.0, 15.0)
+    rotations: tuple[float, ...] = (0.0, -10.0, 10.0, -20.0, 20.0, -30.0, 30.0)
     plate_inset: float = 0.95
     highpass: float = 0.05
 
