@@ -103,9 +103,11 @@ def plot_readings(runs: Sequence[tuple[str, pd.DataFrame]], out: BinaryIO, max_e
     import matplotlib.pyplot as plt
 
     limits = np.linspace(0.0, max_error, 401)
-    by_size = [(label, by_meter_size(rows)) for label, rows in runs]
-    sized = [(label, parts) for label, parts in by_size if parts]  # runs whose rows give meter sizes
-    kinded = [(label, kinds) for label, kinds in ((label, by_pointer_kind(rows)) for label, rows in runs) if kinds]
+    colours = [f"C{k % 10}" for k in range(len(runs))]  # a run's colour in every panel
+    by_size = [by_meter_size(rows) for _, rows in runs]
+    by_kind = [by_pointer_kind(rows) for _, rows in runs]
+    sized = [k for k, parts in enumerate(by_size) if parts]  # runs whose rows give meter sizes
+    kinded = [k for k, kinds in enumerate(by_kind) if kinds]  # runs whose rows give pointer kinds
     if kinded:  # four panels: two rows of two
         fig, grid = plt.subplots(2, 2, figsize=(11.0, 9.0), dpi=150)
         axes = list(grid.ravel())
@@ -116,9 +118,8 @@ def plot_readings(runs: Sequence[tuple[str, pd.DataFrame]], out: BinaryIO, max_e
         fig, axes = plt.subplots(1, len(widths), figsize=(5.0 * sum(widths), 4.2), dpi=150,
                                  gridspec_kw={"width_ratios": widths})
     curves, bars = axes[:2]
-    colours = {label: f"C{k % 10}" for k, (label, _) in enumerate(runs)}  # a run's colour in every panel
-    for label, rows in runs:
-        curves.plot(limits, 100.0 * within_curve(rows, limits), label=label, color=colours[label])
+    for (label, rows), colour in zip(runs, colours):
+        curves.plot(limits, 100.0 * within_curve(rows, limits), label=label, color=colour)
     for x in READING_THRESHOLDS:
         curves.axvline(x, color="grey", lw=0.6, ls=":")
     curves.set_xlabel("|reading error| (% of span)")
@@ -147,23 +148,23 @@ def plot_readings(runs: Sequence[tuple[str, pd.DataFrame]], out: BinaryIO, max_e
     bars.legend(loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=3, fontsize="x-small", frameon=False)
     bars.set_title(f"outcomes per family: {label}")
     if sized:
-        _plot_by_size(axes[2], sized, colours)
+        _plot_by_size(axes[2], [(runs[k][0], by_size[k]) for k in sized], [colours[k] for k in sized])
     if kinded:
-        _plot_by_kind(axes[3], kinded, colours)
+        _plot_by_kind(axes[3], [(runs[k][0], by_kind[k]) for k in kinded], [colours[k] for k in kinded])
     fig.tight_layout()
     fig.savefig(out, format="png")
     plt.close(fig)
 
 
-def _plot_by_size(ax, sized: Sequence[tuple[str, dict]], colours: Mapping[str, str],
+def _plot_by_size(ax, sized: Sequence[tuple[str, dict]], colours: Sequence[str],
                   tolerance: float = OUTCOME_TOLERANCE) -> None:
-    """The share within ±tolerance per meter size bin, one line per run in its colour; grey, the pointers per
-    bin of the first run given sizes."""
+    """The share within ±tolerance per meter size bin, one line per run in its colour (`colours`, one per run
+    of `sized`); grey, the pointers per bin of the first run given sizes."""
     bins = [b for b in meter_size_labels() if any(b in parts for _, parts in sized)]
     x = np.arange(len(bins))
-    for label, parts in sized:
+    for (label, parts), colour in zip(sized, colours):
         ax.plot(x, [100.0 * parts[b]["within_pct"][f"{tolerance:g}"] if b in parts else np.nan for b in bins],
-                marker="o", label=label, color=colours[label])
+                marker="o", label=label, color=colour)
     for k, b in enumerate(bins):
         if b in sized[0][1]:
             ax.text(k, 1.5, f"{sized[0][1][b]['n_pointers']}", ha="center", fontsize="x-small", color="grey")
@@ -175,16 +176,17 @@ def _plot_by_size(ax, sized: Sequence[tuple[str, dict]], colours: Mapping[str, s
     ax.set_title(f"within ±{tolerance:g} % by meter size")
 
 
-def _plot_by_kind(ax, kinded: Sequence[tuple[str, dict]], colours: Mapping[str, str],
+def _plot_by_kind(ax, kinded: Sequence[tuple[str, dict]], colours: Sequence[str],
                   tolerance: float = OUTCOME_TOLERANCE) -> None:
     """The share within ±tolerance per pointer kind (role, style, pivot, visible length), one marker per run in
-    its colour; grey, the pointers of each kind in the first run that gives kinds."""
+    its colour (`colours`, one per run of `kinded`); grey, the pointers of each kind in the first run that
+    gives kinds."""
     rows = list(dict.fromkeys((kind, value) for _, kinds in kinded for kind, values in kinds.items()
                               for value in values))
     y = np.arange(len(rows))
-    for label, kinds in kinded:
+    for (label, kinds), colour in zip(kinded, colours):
         ax.plot([100.0 * kinds[k][v]["within_pct"][f"{tolerance:g}"] if v in kinds.get(k, {}) else np.nan
-                 for k, v in rows], y, marker="o", ls="none", label=label, color=colours[label])
+                 for k, v in rows], y, marker="o", ls="none", label=label, color=colour)
     first = kinded[0][1]
     for k, (kind, value) in enumerate(rows):
         if value in first.get(kind, {}):

@@ -147,8 +147,9 @@ class EccAligner:
     passes its plausibility check and a box IoU ≥ `min_box_iou` (ECC can slide the template inside the
     box to a wrong optimum, so this is stricter than the keypoint stage's). The threshold and the rotations
     (captures roll up to ±20°, and a tilt turns a dial further) were chosen on Pointer-Synth v6 val in
-    session 30. Both patches are compared without their shading (`highpass`, see `_without_shading`): ECC's correlation is blind to one gain and
-    offset, not to the illumination gradients, haze and glare of a capture, which pull it off the dial.
+    session 30. Both patches are compared without their shading (`highpass`, see `_without_shading`):
+    ECC's correlation is blind to one gain and offset, not to the illumination gradients, haze and glare
+    of a capture, which pull it off the dial.
     """
 
     max_size: int = 160

@@ -34,6 +34,12 @@ def _text(value: Any, ctx: str, field: str) -> str:
     return utf8_text(value, f"{ctx}: field '{field}'")
 
 
+def _optional_text(record: dict, key: str, ctx: str) -> str | None:
+    """`record[key]` as `_text` checks it, or None where the field is absent or null."""
+    value = record.get(key)
+    return None if value is None else _text(value, ctx, key)
+
+
 def _number(value: Any, ctx: str, field: str) -> float:
     """A finite float from a JSON number or decimal text, else a DatasetError naming `ctx` and the field."""
     if isinstance(value, str) and _DECIMAL.fullmatch(value.strip()):

@@ -14,7 +14,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from benchmark.reading.coordinates import Box, Point
-from benchmark.reading.fields import _number, _text, _typed
+from benchmark.reading.fields import _number, _optional_text, _text, _typed
 from pointer10k.groundtruth import DatasetError, ImageRecord, json_kind, read_json
 
 
@@ -181,12 +181,6 @@ def _true_meter(image_id: int, meter, extra: Mapping[str, Any], sx: float, sy: f
     h = np.diag([sx, sy, 1.0]) @ _homography(_field(extra, "homography", where), where)
     template = _text(_field(extra, "meter_type", where), where, "meter_type")
     return TrueMeter(image_id, meter.id, meter.bbox, template, h / h[2, 2], tuple(pointers))
-
-
-def _optional_text(record: Mapping[str, Any], key: str, ctx: str) -> str | None:
-    """`record[key]` as text where given (None where absent or null), else a DatasetError naming the field."""
-    value = record.get(key)
-    return None if value is None else _text(value, ctx, key)
 
 
 def _visible_fraction(pointer: Mapping[str, Any], tip: np.ndarray, sx: float, sy: float, ctx: str) -> float | None:
