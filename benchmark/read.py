@@ -48,6 +48,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--no-equalize", dest="equalize", action="store_false",
                         help="no second round of keypoints on contrast-equalised (CLAHE) patches, which is tried "
                              "where no detector is sure on the plain ones (the matcher before session 25)")
+    parser.add_argument("--no-search", dest="search", action="store_false",
+                        help="no rotation search where every other stage fails: such meters are reported as "
+                             "failed (the matcher before session 32)")
     parser.add_argument("--rectify", action="store_true",
                         help="run the method on each meter's frontal view, warped back through its homography into "
                              "the template's frame, instead of on the image's patch (patch methods such as vdn; "
@@ -60,8 +63,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--limit", type=positive_int, help="only the first N images of the split")
     parser.add_argument("--out", type=Path,
                         help="output folder (default results/reading-<method>[-rect[<F> if given]]-<split>"
-                             "[-oracle-h][-<detector>][-refine-<refine>][-no-eq][-arc], each part only where it "
-                             "differs from the default)")
+                             "[-oracle-h][-<detector>][-refine-<refine>][-no-eq][-no-search][-arc], each part only "
+                             "where it differs from the default)")
     parser.add_argument("--force", action="store_true", help="replace an existing output folder")
     parser.add_argument("--quiet", action="store_true", help="no progress bars or log lines, only the table")
     return parser
@@ -80,7 +83,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             batch_size=args.batch_size, detector=args.detector, refine=args.refine, equalize=args.equalize,
             interpolation=args.interpolation, limit=args.limit, force=args.force, progress=not args.quiet,
             method_options=parse_method_options(args.method_option), predictions=args.pred, rectify=args.rectify,
-            rectify_scale=args.rectify_scale)
+            rectify_scale=args.rectify_scale, search=args.search)
     except (DatasetError, ValueError, FileExistsError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

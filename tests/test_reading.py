@@ -13,8 +13,8 @@ import pytest
 from benchmark.method import ImageMethod, PatchMethod, PointerEstimate
 from benchmark.reading import (
     DEGENERATE_HOMOGRAPHY, FEW_KEYPOINTS, FEW_MATCHES, NO_HOMOGRAPHY, NO_POINTER, NO_TEMPLATE, REFINEMENTS,
-    STAGE_AFFINE, STAGE_ECC, STAGE_EQUALIZED, STAGE_TRUE, STAGE_WEAK, EccAligner, HomographyMatcher, HomographyResult,
-    KeypointFit, Scale, assign_boxes, beyond_error, box_agreement, by_meter_size, eq2_value, fit_circle, load_templates,
+    STAGE_AFFINE, STAGE_ECC, STAGE_EQUALIZED, STAGE_SEARCH, STAGE_TRUE, STAGE_WEAK, EccAligner, HomographyMatcher,
+    HomographyResult, KeypointFit, Scale, assign_boxes, beyond_error, box_agreement, by_meter_size, eq2_value, fit_circle, load_templates,
     meter_size_frame, meter_size_labels, nearest_dial, plausible_homography, project_points,
     read_pointer, read_split, reading_error, reading_metrics, scale_crossing, default_reading_dir, COLUMNS,
     POINTER_KINDS, by_pointer_kind, pointer_kind_frame, visible_labels,
@@ -355,6 +355,37 @@ def test_small_meters_are_matched_against_the_template_at_their_own_resolution()
     scale_points = _arc_scale(np.arange(11), centre=(200.0, 200.0), radius=150.0).points
     error = np.hypot(*(project_points(result.homography, scale_points) - project_points(truth, scale_points)).T)
     assert error.max() < 0.02 * max(box[2:]), error
+
+
+@pytest.mark.parametrize("scale, seed, blur", [(0.22, 3, 2.5), (0.28, 1, 3.0)])
+def test_rotation_search_finds_the_roll_of_a_small_blurred_meter(scale, seed, blur):
+    """The view is rolled 12° and a little tilted: the best-scored start is the 12° one, within 4 % of the meter
+    of the truth (a box fit has no perspective)."""
+    template, t_box = _dial_template(), (20.0, 20.0, 360.0, 360.0)
+    image, truth, box = _small_blurred_view(scale, seed, blur)
+    (correlation, best), *others = EccAligner().search(template, t_box, image, box)
+    assert len(others) == 2 * 31 - 2  # every 2° within ±30°, the plate as a disc and as a square (once at 0°)
+    assert correlation > max(c for c, _ in others)
+    (dx, dy), = project_points(best, [(380.0, 200.0)]) - project_points(best, [(200.0, 200.0)])
+    assert np.degrees(np.arctan2(dy, dx)) == pytest.approx(12.0, abs=1.0)  # the box fit shears it a little
+    scale_points = _arc_scale(np.arange(11), centre=(200.0, 200.0), radius=150.0).points
+    error = np.hypot(*(project_points(best, scale_points) - project_points(truth, scale_points)).T)
+    assert error.max() < 0.04 * max(box[2:]), error
+
+
+def test_matcher_falls_back_on_the_rotation_search_only_where_every_other_stage_fails():
+    template, t_box = _dial_template(), (20.0, 20.0, 360.0, 360.0)
+    image, truth, box = _small_blurred_view(0.22, seed=3, blur=2.5)
+    hopeless_ecc = EccAligner(min_correlation=1.01)  # no dense result is ever accepted
+    searched = HomographyMatcher(equalize=None, ecc=hopeless_ecc).match(template, t_box, image, box)
+    assert searched.ok and searched.stage == STAGE_SEARCH
+    assert searched.correlation >= hopeless_ecc.min_search_correlation
+    failed = HomographyMatcher(equalize=None, ecc=hopeless_ecc, search=False).match(template, t_box, image, box)
+    assert not failed.ok and failed.reason in (FEW_MATCHES, NO_HOMOGRAPHY, DEGENERATE_HOMOGRAPHY, FEW_KEYPOINTS)
+    strict = EccAligner(min_correlation=1.01, min_search_correlation=1.01)
+    assert not HomographyMatcher(equalize=None, ecc=strict).match(template, t_box, image, box).ok
+    assert not HomographyMatcher(equalize=None, ecc=hopeless_ecc, refine="none").match(template, t_box, image, box).ok
+    assert HomographyMatcher(equalize=None).match(template, t_box, image, box).stage == STAGE_ECC  # ECC first
 
 
 def test_ecc_starts_from_the_box_to_box_map_and_its_rotations():
@@ -977,7 +1008,11 @@ def test_cli_writes_readings_and_metrics_and_refuses_to_overwrite(dataset, tmp_p
     assert main(["--data", str(dataset), "--oracle-pointers", "--refine", "ecc", "--out", str(matched), "--quiet"]) == 0
     assert "homography: sift 4" in capsys.readouterr().out
     assert set(pd.read_csv(matched / "readings.csv")["homography_stage"]) == {"sift"}
-    assert json.loads((matched / "reading_metrics.json").read_text())["matcher"]["ecc"]["min_correlation"] == 0.4
+    matcher = json.loads((matched / "reading_metrics.json").read_text())["matcher"]
+    assert matcher["ecc"]["min_correlation"] == 0.4 and matcher["search"] is True
+    unsearched = tmp_path / "unsearched"
+    assert main(["--data", str(dataset), "--oracle-pointers", "--no-search", "--out", str(unsearched), "--quiet"]) == 0
+    assert json.loads((unsearched / "reading_metrics.json").read_text())["matcher"]["search"] is False
     assert main(["--data", str(dataset), "--oracle-pointers", "--oracle-homography", "--out", str(out), "--quiet"]) == 2
     assert "exists" in capsys.readouterr().err
     assert main(["--data", str(dataset), "--out", str(tmp_path / "x"), "--quiet"]) == 2  # no method, no oracle
@@ -1097,6 +1132,10 @@ def test_default_reading_folders_keep_runs_with_other_settings_apart():
     assert default_reading_dir("vdn", "val", False, "arc", refine="none") == Path("results/reading-vdn-val-refine-none-arc")
     assert default_reading_dir("vdn", "test", True, "chord", detector="orb") == Path("results/reading-vdn-test-oracle-h")
     assert default_reading_dir("vdn", "test", False, "chord", rectify=True) == Path("results/reading-vdn-rect-test")
+    assert default_reading_dir("vdn", "test", False, "chord", search=False) == \
+        Path("results/reading-vdn-test-no-search")
+    assert default_reading_dir("vdn", "test", True, "chord", search=False) == \
+        Path("results/reading-vdn-test-oracle-h")  # nothing is matched: the search changes nothing
     # A label from a prediction file's `method` is data: it names no folder outside results/.
     assert default_reading_dir("pred-../../tmp/x y", "test", True, "chord") == \
         Path("results/reading-pred-------tmp-x-y-test-oracle-h")

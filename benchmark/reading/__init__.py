@@ -32,8 +32,8 @@ from benchmark.reading.assignment import assign_boxes, box_centres
 from benchmark.reading.plausibility import box_agreement, plausible_homography
 from benchmark.reading.ecc import MOTIONS, EccAligner
 from benchmark.reading.homography import (DETECTORS, REFINEMENTS, ROBUST_ESTIMATORS, STAGE_AFFINE, STAGE_ECC,
-                                          STAGE_EQUALIZED, STAGE_POLISHED, STAGE_TRUE, STAGE_WEAK, HomographyMatcher,
-                                          HomographyResult, KeypointFit)
+                                          STAGE_EQUALIZED, STAGE_POLISHED, STAGE_SEARCH, STAGE_TRUE, STAGE_WEAK,
+                                          HomographyMatcher, HomographyResult, KeypointFit)
 from benchmark.reading.templates import (DIAL_ATTRIBUTE, POINT_BOX_TOLERANCE, TEMPLATES_DIR, TYPE_ATTRIBUTE,
                                          VALUE_ATTRIBUTE, Template, TemplateMeter, load_templates)
 from benchmark.reading.truth import EXTRAS_FILE, TrueMeter, TruePointer, load_truth
@@ -55,7 +55,7 @@ __all__ = [
     "box_centres", "assign_boxes",
     "box_agreement", "plausible_homography",
     "MOTIONS", "EccAligner",
-    "STAGE_TRUE", "STAGE_ECC", "STAGE_POLISHED", "STAGE_AFFINE", "STAGE_WEAK", "STAGE_EQUALIZED",
+    "STAGE_TRUE", "STAGE_ECC", "STAGE_SEARCH", "STAGE_POLISHED", "STAGE_AFFINE", "STAGE_WEAK", "STAGE_EQUALIZED",
     "HomographyResult", "DETECTORS", "ROBUST_ESTIMATORS",
     "REFINEMENTS", "KeypointFit", "HomographyMatcher",
     "TEMPLATES_DIR", "VALUE_ATTRIBUTE", "DIAL_ATTRIBUTE", "TYPE_ATTRIBUTE", "POINT_BOX_TOLERANCE", "TemplateMeter",

@@ -150,6 +150,11 @@ class EccAligner:
     session 30. Both patches are compared without their shading (`highpass`, see `_without_shading`):
     ECC's correlation is blind to one gain and offset, not to the illumination gradients, haze and glare
     of a capture, which pull it off the dial.
+    `search` is the last resort of the matcher: the box starts on a fine grid of in-plane rotations
+    (every `search_step`° within ±`search_range`°), each scored by its correlation as it stands, with no
+    iterations. On a meter under 100 px ECC can drift off even the true view, while the best-scored start
+    lies within a few % of the meter's size of it. The matcher takes the best start where its correlation
+    reaches `min_search_correlation`, chosen on Pointer-Synth v6 val in session 32 (docs/sections/reading.md).
     """
 
     max_size: int = 160
@@ -163,13 +168,17 @@ class EccAligner:
     rotations: tuple[float, ...] = (0.0, -10.0, 10.0, -20.0, 20.0, -30.0, 30.0)
     plate_inset: float = 0.95
     highpass: float = 0.05
+    search_range: float = 30.0
+    search_step: float = 2.0
+    min_search_correlation: float = 0.1
 
-    def starts(self, template_box: Box, image_box: Box) -> list[np.ndarray]:
-        """Box-to-box starts: per in-plane rotation of the template about its box centre, the rotated plate
-        (round: its inscribed ellipse; square: its corners) is fitted into the image box."""
+    def starts(self, template_box: Box, image_box: Box, rotations: Sequence[float] | None = None) -> list[np.ndarray]:
+        """Box-to-box starts: per in-plane rotation of the template about its box centre (`rotations`, the
+        aligner's own where None), the rotated plate (round: its inscribed ellipse; square: its corners) is
+        fitted into the image box."""
         x, y, w, h = template_box
         out = []
-        for r in self.rotations:
+        for r in self.rotations if rotations is None else rotations:
             rotation = _rotation_about((x + w / 2.0, y + h / 2.0), r)
             for outline in (_plate_outlines(template_box) if r else _plate_outlines(template_box)[:1]):
                 q = project_points(rotation, outline)
@@ -181,13 +190,8 @@ class EccAligner:
               starts: Sequence[np.ndarray]) -> list[tuple[float, np.ndarray]]:
         """(correlation, template → image homography in full-image coordinates) per start that converged,
         best first."""
-        size = int(np.clip(round(PATCH_SCALE * max(image_box[2], image_box[3])), self.min_size, self.max_size))
-        i_affine, i_gray = _gray_patch(image, image_box, size)
-        t_affine, t_gray = _gray_patch(template_image, template_box, size)
-        i_gray, t_gray = (_without_shading(g, self.highpass * size) for g in (i_gray, t_gray))
-        t_mask = _plate_mask(size, t_affine, template_box, self.plate_inset)
-        # Pixels of the image patch that lie outside the image (a meter at the border) never count.
-        i_valid = warp_patch(np.full(image.shape[:2], 255, np.uint8), i_affine, size)
+        size, t_affine, t_gray, t_mask, i_affine, i_gray, i_valid = self._patches(template_image, template_box,
+                                                                                  image, image_box)
         pyramid = []
         levels = len(self.motions)
         for level in range(levels - 1, -1, -1):
@@ -224,3 +228,38 @@ class EccAligner:
             full = np.linalg.inv(to_i) @ warp @ to_t
             out.append((float(correlation), full / full[2, 2]))
         return sorted(out, key=lambda c: -c[0])
+
+    def search(self, template_image: np.ndarray, template_box: Box, image: np.ndarray,
+               image_box: Box) -> list[tuple[float, np.ndarray]]:
+        """(correlation, template → image homography in full-image coordinates) of each box start on the fine
+        rotation grid, scored as it stands (no iterations), best first."""
+        size, t_affine, t_gray, t_mask, i_affine, i_gray, i_valid = self._patches(template_image, template_box,
+                                                                                  image, image_box)
+        to_i, to_t = _as_3x3(i_affine), _as_3x3(t_affine)
+        rotations = np.arange(-self.search_range, self.search_range + self.search_step / 2, self.search_step)
+        out = []
+        for start in self.starts(template_box, image_box, rotations):
+            # The image patch seen through the start, in the template patch's pixels (OpenCV's inverse map).
+            warp = _TO_OPENCV @ to_i @ start @ np.linalg.inv(to_t) @ _FROM_OPENCV
+            seen = cv2.warpPerspective(i_gray, warp, (size, size), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP)
+            valid = cv2.warpPerspective(i_valid, warp, (size, size), flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP)
+            counted = (t_mask > 0) & (valid > 0)
+            if counted.sum() < 16:
+                continue
+            a, b = t_gray[counted] - t_gray[counted].mean(), seen[counted] - seen[counted].mean()
+            norm = float(np.sqrt((a * a).sum() * (b * b).sum()))
+            if norm > 0:
+                out.append((float((a * b).sum()) / norm, start))
+        return sorted(out, key=lambda c: -c[0])
+
+    def _patches(self, template_image: np.ndarray, template_box: Box, image: np.ndarray, image_box: Box):
+        """(size, template affine, gray, plate mask, image affine, gray, valid mask): both meters cut at the image
+        meter's resolution without their shading, the template's plate and the image patch's pixels in the image."""
+        size = int(np.clip(round(PATCH_SCALE * max(image_box[2], image_box[3])), self.min_size, self.max_size))
+        i_affine, i_gray = _gray_patch(image, image_box, size)
+        t_affine, t_gray = _gray_patch(template_image, template_box, size)
+        i_gray, t_gray = (_without_shading(g, self.highpass * size) for g in (i_gray, t_gray))
+        t_mask = _plate_mask(size, t_affine, template_box, self.plate_inset)
+        # Pixels of the image patch that lie outside the image (a meter at the border) never count.
+        i_valid = warp_patch(np.full(image.shape[:2], 255, np.uint8), i_affine, size)
+        return size, t_affine, t_gray, t_mask, i_affine, i_gray, i_valid

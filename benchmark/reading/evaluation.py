@@ -383,8 +383,9 @@ def metrics_frame(metrics: Mapping[str, Any], label: str) -> pd.DataFrame:
 
 def default_reading_dir(label: str, split: str, oracle_homography: bool, interpolation: str,
                         detector: str = "sift+orb", refine: str = "ecc", equalize: bool = True,
-                        rectify: bool = False, rectify_scale: float | None = None) -> Path:
-    """`results/reading-<method>[-rect[<scale>]]-<split>[-oracle-h][-<detector>][-refine-<refine>][-no-eq][-arc]`:
+                        rectify: bool = False, rectify_scale: float | None = None, search: bool = True) -> Path:
+    """`results/reading-<method>[-rect[<scale>]]-<split>[-oracle-h][-<detector>][-refine-<refine>][-no-eq]
+    [-no-search][-arc]`:
     every setting that changes the numbers names the folder, so that runs with other settings never overwrite
     each other (`-rect1.25`: rectified views at a patch scale given, not the method's own)."""
     label = re.sub(r"[^A-Za-z0-9_+-]", "-", label)  # a label from a prediction file is data
@@ -394,7 +395,8 @@ def default_reading_dir(label: str, split: str, oracle_homography: bool, interpo
         name += "-oracle-h"
     else:
         name += ("" if detector == "sift+orb" else "-" + detector.replace("+", "-")) + \
-            ("" if refine == "ecc" else "-refine-" + refine.replace("+", "-")) + ("" if equalize else "-no-eq")
+            ("" if refine == "ecc" else "-refine-" + refine.replace("+", "-")) + ("" if equalize else "-no-eq") + \
+            ("" if search else "-no-search")
     return Path("results") / (name + ("-arc" if interpolation == "arc" else ""))
 
 
@@ -404,12 +406,14 @@ def run_reading(method: str | None = None, data: str | Path | None = None, split
                 detector: str = "sift+orb", refine: str = "ecc", equalize: bool = True,
                 interpolation: str = "chord", limit: int | None = None, force: bool = False, progress: bool = True,
                 method_options: dict | None = None, predictions: str | Path | None = None,
-                rectify: bool = False, rectify_scale: float | None = None) -> tuple[pd.DataFrame, dict, Path]:
+                rectify: bool = False, rectify_scale: float | None = None,
+                search: bool = True) -> tuple[pd.DataFrame, dict, Path]:
     """The reading benchmark of one configuration: rows and metrics, written to `out` atomically.
 
     The pointers come from `method`, from the prediction file `predictions`, or, with `oracle_pointers`,
     from the labels: exactly one of the three. `equalize`: the matcher's round of keypoints on
-    contrast-equalised patches (`HomographyMatcher.equalize`, on by default). `rectify`: the method runs
+    contrast-equalised patches (`HomographyMatcher.equalize`, on by default); `search`: its last resort, the
+    rotation search (`HomographyMatcher.search`, on by default). `rectify`: the method runs
     on each meter's frontal view (`read_split`), a patch of `rectify_scale` × the template box (None: the
     method's own `frontal_patch_scale`).
     """
@@ -440,11 +444,12 @@ def run_reading(method: str | None = None, data: str | Path | None = None, split
         method, method_options, checkpoint=checkpoint, device=device, batch_size=batch_size)
     used_scale = frontal_patch_scale(model, rectify_scale) if rectify else None  # checked before any reading
     out_dir = Path(out) if out is not None else default_reading_dir(label, short, oracle_homography, interpolation,
-                                                                  detector, refine, equalize, rectify, rectify_scale)
+                                                                  detector, refine, equalize, rectify, rectify_scale,
+                                                                  search)
     inputs = run_inputs(root, model) + ([] if predictions is None else [Path(predictions)])
     fileio.check_output_path(out_dir, force, inputs=inputs)  # before the readings, not after them
     matcher = None if oracle_homography else HomographyMatcher(
-        detector=detector, refine=refine, **({} if equalize else {"equalize": None}))
+        detector=detector, refine=refine, search=search, **({} if equalize else {"equalize": None}))
     rows = read_split(root, split, model, oracle_pointers=oracle_pointers, oracle_homography=oracle_homography,
                       matcher=matcher, limit=limit, batch_size=batch_size, interpolation=interpolation,
                       progress=progress, predictions=loaded, rectify=rectify, rectify_scale=used_scale)

@@ -23,6 +23,7 @@ from pointer10k.protocol import PATCH_SCALE
 # Which stage produced a homography (the `homography_stage` column of readings.csv).
 STAGE_TRUE = "oracle"  # the true homography (--oracle-homography)
 STAGE_ECC = "ecc"      # dense intensity alignment (EccAligner), where keypoints failed
+STAGE_SEARCH = "search"  # the best box start on a fine rotation grid (EccAligner.search), where all else failed
 STAGE_POLISHED = "+ecc"  # suffix: a keypoint homography polished by ECC
 STAGE_AFFINE = "-affine"  # suffix: an affine model fitted to a detector's matches (no homography was sure)
 STAGE_WEAK = "-weak"  # suffix: a homography that fills the box less well than a sure one (no better model)
@@ -35,7 +36,8 @@ class HomographyResult:
 
     `stage` says what produced it: a keypoint detector ("sift", "orb"; "sift-eq" on contrast-equalised
     patches; "sift-affine" for its affine model, "sift-weak" for a model short of sure), "ecc", a
-    keypoint detector polished by ECC ("sift+ecc"), or "oracle" (the true one); empty on a failure.
+    keypoint detector polished by ECC ("sift+ecc"), "search" (the rotation search), or "oracle" (the
+    true one); empty on a failure.
     `correlation` is the final ECC coefficient where ECC ran to the accepted homography.
     """
 
@@ -132,9 +134,11 @@ class HomographyMatcher:
     the plain fit set aside, and in place of a weak model of either round where it passes; "ecc+polish"
     also polishes keypoint homographies with it; "none" is keypoints only. A dense result passes the
     same checks plus ECC's correlation threshold; where every stage fails, the first detector's reason
-    is reported. The detectors are made from the settings at construction, so change a setting by
-    making a new matcher (`dataclasses.replace`). Defaults were tuned on Pointer-Synth train and val
-    meters (docs/sections/reading.md).
+    is reported, unless `search` is on (with a dense stage): then the box starts on a fine rotation grid
+    are scored as they stand (`EccAligner.search`) and the best is taken where its correlation reaches
+    `ecc.min_search_correlation` and it passes the checks. The detectors are made from the settings at
+    construction, so change a setting by making a new matcher (`dataclasses.replace`). Defaults were tuned on
+    Pointer-Synth train and val meters (docs/sections/reading.md).
     """
 
     detector: str = "sift+orb"
@@ -160,6 +164,7 @@ class HomographyMatcher:
     resolution_step: int = 16
     equalize: float | None = 4.0
     equalize_tiles: int = 4
+    search: bool = True
     ecc: EccAligner = field(default_factory=EccAligner)
     _extractors: list = field(default_factory=list, init=False, repr=False)
     _clahe: object = field(default=None, init=False, repr=False)
@@ -251,7 +256,21 @@ class HomographyMatcher:
         found = self._fallback(fits[False], template_image, template_box, image, image_box, from_box=True)
         if found is None and fits[True]:
             found = self._fallback(fits[True], template_image, template_box, image, image_box, from_box=False)
+        if found is None and self.search and self.refine != "none":
+            found = self._searched(template_image, template_box, image, image_box)
         return fits[False][0][1].failure if found is None else found
+
+    def _searched(self, template_image: np.ndarray, template_box: Box, image: np.ndarray,
+                  image_box: Box) -> HomographyResult | None:
+        """The best-scored start of the rotation search that reaches its correlation threshold and passes the
+        checks, or None."""
+        for correlation, homography in self.ecc.search(template_image, template_box, image, image_box):
+            if correlation < self.ecc.min_search_correlation:
+                break
+            if plausible_homography(homography, template_box, image_box, self.max_area_ratio) and \
+                    box_agreement(homography, template_box, image_box) >= self.min_box_iou:
+                return HomographyResult(homography, "", stage=STAGE_SEARCH, correlation=correlation)
+        return None
 
     def _fallback(self, named_fits: Sequence[tuple[str, KeypointFit]], template_image: np.ndarray, template_box: Box,
                   image: np.ndarray, image_box: Box, from_box: bool) -> HomographyResult | None:
