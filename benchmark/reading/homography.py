@@ -235,7 +235,8 @@ class HomographyMatcher:
         fallbacks come first (`_fallback`, with the dense stage of `refine`), then the equalised ones'
         without the dense stage's last resort (the box starts and set-aside models on their own): on
         Pointer-Synth val, equalised affine models were wrong more often than the dense results they
-        would have replaced. The reason reported is the first detector's. A hashable `template_key` lets
+        would have replaced. Where all of that fails, the rotation search (`search`) is the last resort;
+        then the reason reported is the first detector's. A hashable `template_key` lets
         the template's keypoints be computed once and reused.
         """
         seen_at = self.seen_at(image_box)
