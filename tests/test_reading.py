@@ -14,10 +14,10 @@ from benchmark.method import ImageMethod, PatchMethod, PointerEstimate
 from benchmark.reading import (
     DEGENERATE_HOMOGRAPHY, FEW_KEYPOINTS, FEW_MATCHES, NO_HOMOGRAPHY, NO_POINTER, NO_TEMPLATE, REFINEMENTS,
     STAGE_AFFINE, STAGE_ECC, STAGE_EQUALIZED, STAGE_SEARCH, STAGE_TRUE, STAGE_WEAK, EccAligner, HomographyMatcher,
-    HomographyResult, KeypointFit, Scale, assign_boxes, beyond_error, box_agreement, by_meter_size, eq2_value, fit_circle, load_templates,
-    meter_size_frame, meter_size_labels, nearest_dial, plausible_homography, project_points,
-    read_pointer, read_split, reading_error, reading_metrics, scale_crossing, default_reading_dir, COLUMNS,
-    POINTER_KINDS, by_pointer_kind, pointer_kind_frame, visible_labels,
+    HomographyResult, KeypointFit, Scale, assign_boxes, beyond_error, box_agreement, by_meter_size, eq2_value,
+    fit_circle, load_templates, meter_size_frame, meter_size_labels, nearest_dial, plausible_homography,
+    project_points, read_pointer, read_split, reading_error, reading_metrics, scale_crossing, default_reading_dir,
+    COLUMNS, POINTER_KINDS, by_pointer_kind, pointer_kind_frame, visible_labels,
 )
 from benchmark.reading import ecc as ecc_module
 from benchmark.reading.ecc import _affine_approximation, _without_shading

@@ -38,7 +38,8 @@ class HomographyResult:
     patches; "sift-affine" for its affine model, "sift-weak" for a model short of sure), "ecc", a
     keypoint detector polished by ECC ("sift+ecc"), "search" (the rotation search), or "oracle" (the
     true one); empty on a failure.
-    `correlation` is the final ECC coefficient where ECC ran to the accepted homography.
+    `correlation` is the final ECC coefficient where ECC ran to the accepted homography, or the rotation
+    search's score of the start it took.
     """
 
     homography: np.ndarray | None
