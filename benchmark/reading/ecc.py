@@ -235,12 +235,12 @@ class EccAligner:
         rotation grid, scored as it stands (no iterations), best first."""
         size, t_affine, t_gray, t_mask, i_affine, i_gray, i_valid = self._patches(template_image, template_box,
                                                                                   image, image_box)
-        to_i, to_t = _as_3x3(i_affine), _as_3x3(t_affine)
+        to_i, from_t = _as_3x3(i_affine), np.linalg.inv(_as_3x3(t_affine))
         rotations = np.arange(-self.search_range, self.search_range + self.search_step / 2, self.search_step)
         out = []
         for start in self.starts(template_box, image_box, rotations):
             # The image patch seen through the start, in the template patch's pixels (OpenCV's inverse map).
-            warp = _TO_OPENCV @ to_i @ start @ np.linalg.inv(to_t) @ _FROM_OPENCV
+            warp = _TO_OPENCV @ to_i @ start @ from_t @ _FROM_OPENCV
             seen = cv2.warpPerspective(i_gray, warp, (size, size), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP)
             valid = cv2.warpPerspective(i_valid, warp, (size, size), flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP)
             counted = (t_mask > 0) & (valid > 0)

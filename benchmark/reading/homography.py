@@ -259,20 +259,10 @@ class HomographyMatcher:
         if found is None and fits[True]:
             found = self._fallback(fits[True], template_image, template_box, image, image_box, from_box=False)
         if found is None and self.search and self.refine != "none":
-            found = self._searched(template_image, template_box, image, image_box)
+            found = self._first_passing(self.ecc.search(template_image, template_box, image, image_box),
+                                        self.ecc.min_search_correlation, self.min_box_iou, STAGE_SEARCH,
+                                        template_box, image_box)
         return fits[False][0][1].failure if found is None else found
-
-    def _searched(self, template_image: np.ndarray, template_box: Box, image: np.ndarray,
-                  image_box: Box) -> HomographyResult | None:
-        """The best-scored start of the rotation search that reaches its correlation threshold and passes the
-        checks, or None."""
-        for correlation, homography in self.ecc.search(template_image, template_box, image, image_box):
-            if correlation < self.ecc.min_search_correlation:
-                break
-            if plausible_homography(homography, template_box, image_box, self.max_area_ratio) and \
-                    box_agreement(homography, template_box, image_box) >= self.min_box_iou:
-                return HomographyResult(homography, "", stage=STAGE_SEARCH, correlation=correlation)
-        return None
 
     def _fallback(self, named_fits: Sequence[tuple[str, KeypointFit]], template_image: np.ndarray, template_box: Box,
                   image: np.ndarray, image_box: Box, from_box: bool) -> HomographyResult | None:
@@ -312,12 +302,20 @@ class HomographyMatcher:
     def _dense(self, template_image: np.ndarray, template_box: Box, image: np.ndarray, image_box: Box,
                starts: Sequence[np.ndarray]) -> HomographyResult | None:
         """The best ECC alignment from `starts` that passes the checks and the correlation threshold, or None."""
-        for correlation, homography in self.ecc.align(template_image, template_box, image, image_box, starts):
-            if correlation < self.ecc.min_correlation:
+        return self._first_passing(self.ecc.align(template_image, template_box, image, image_box, starts),
+                                   self.ecc.min_correlation, max(self.min_box_iou, self.ecc.min_box_iou), STAGE_ECC,
+                                   template_box, image_box)
+
+    def _first_passing(self, scored: Sequence[tuple[float, np.ndarray]], min_correlation: float, min_iou: float,
+                       stage: str, template_box: Box, image_box: Box) -> HomographyResult | None:
+        """The first of the (correlation, homography) candidates, best first, that reaches `min_correlation`, is a
+        physical view and fills the image box with an IoU ≥ `min_iou`; None where none does."""
+        for correlation, homography in scored:
+            if correlation < min_correlation:
                 break
             if plausible_homography(homography, template_box, image_box, self.max_area_ratio) and \
-                    box_agreement(homography, template_box, image_box) >= max(self.min_box_iou, self.ecc.min_box_iou):
-                return HomographyResult(homography, "", stage=STAGE_ECC, correlation=correlation)
+                    box_agreement(homography, template_box, image_box) >= min_iou:
+                return HomographyResult(homography, "", stage=stage, correlation=correlation)
         return None
 
     def _match(self, template, image, norm: int, template_box: Box, image_box: Box) -> KeypointFit:
