@@ -71,13 +71,13 @@ class PatchMethod(_Method):
     """A method that reads meter patches of `input_size`² pixels (BGR uint8), in batches.
 
     `frontal_patch_scale`: the side of the frontal patch that `benchmark.read --rectify` cuts for it, as a
-    multiple of the template box's longer side; by default the patch protocol's 1.25, the patches a
-    method is built for (`benchmark.reading.rectify`).
+    multiple of the template box's longer side, or a tuple of sides whose pointers are pooled; by default
+    the patch protocol's 1.25, the patches a method is built for (`benchmark.reading.rectify`).
     """
 
     name: str = "patch-method"
     input_size: int = 256
-    frontal_patch_scale: float = PATCH_SCALE
+    frontal_patch_scale: float | tuple[float, ...] = PATCH_SCALE
 
     @abstractmethod
     def predict_patches(self, patches: np.ndarray) -> list[list[PointerEstimate]]:

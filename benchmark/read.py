@@ -15,7 +15,7 @@ from pointer10k.groundtruth import DatasetError
 from .allocator import keep_freed_memory
 from .method import add_method_option_argument, parse_method_options
 from .reading import REFINEMENTS, meter_size_frame, metrics_frame, pointer_kind_frame, run_reading
-from .reading.rectify import add_rectify_scale_argument, refuse_rectify_scale_without_rectify
+from .reading.rectify import add_rectify_scale_argument, check_rectify_scale_argument, scale_label
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -73,7 +73,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    refuse_rectify_scale_without_rectify(parser, args)
+    check_rectify_scale_argument(parser, args)
     logging.basicConfig(level=logging.WARNING if args.quiet else logging.INFO, format="%(message)s")
     keep_freed_memory()  # every method timed under the same allocator (benchmark.allocator)
     try:
@@ -87,7 +87,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (DatasetError, ValueError, FileExistsError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    rectified = f" on rectified views ({metrics['rectify_scale']:g} × box)" if metrics["rectify"] else ""
+    rectified = f" on rectified views ({scale_label(metrics['rectify_scale'])} × box)" if metrics["rectify"] else ""
     label = metrics["method"] + rectified
     label += " + true homography" if metrics["oracle_homography"] else " + keypoint homography"
     label += f" ({metrics['interpolation']})"

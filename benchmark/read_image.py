@@ -29,7 +29,7 @@ from .reading.evaluation import prediction_candidates
 from .reading.homography import HomographyMatcher, HomographyResult
 from .reading.pipeline import Candidate, match_meters, read_matched, read_meters, template_meters_of
 from .reading.rectify import (
-    add_rectify_scale_argument, frontal_patch_scale, matched_candidates, refuse_rectify_scale_without_rectify,
+    add_rectify_scale_argument, frontal_patch_scale, matched_candidates, check_rectify_scale_argument,
 )
 from .reading.scale import PointerReading
 from .reading.templates import Template, load_templates
@@ -61,12 +61,13 @@ def choose_template(templates: dict[str, Template], name: str | None, source: Pa
 
 def read_photo(image: np.ndarray, template: Template, boxes: Sequence[Box], method: ImageMethod | PatchMethod,
                pointers: int | None = None, matcher: HomographyMatcher | None = None,
-               rectify: bool = False, rectify_scale: float | None = None) -> list[MeterReading]:
+               rectify: bool = False, rectify_scale: float | Sequence[float] | None = None) -> list[MeterReading]:
     """Read every meter box of `image`: the method's `pointers` best-scored pointers per meter (default one
     per dial of its template meter), each read on its nearest dial through the keypoint homography.
 
     `rectify`: the method (a PatchMethod) looks at each matched meter's frontal view instead of its patch
-    (`benchmark.reading.rectify`), a patch of `rectify_scale` × the template box (None: the method's own)."""
+    (`benchmark.reading.rectify`), a patch of `rectify_scale` × the template box, or patches of several sides
+    pooled (None: the method's own)."""
     from .runner import predict_image
 
     if rectify and not isinstance(method, PatchMethod):
@@ -183,7 +184,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    refuse_rectify_scale_without_rectify(parser, args)
+    check_rectify_scale_argument(parser, args)
     logging.basicConfig(level=logging.WARNING, format="%(message)s")
     inputs = [args.image, args.templates, *([args.checkpoint] if args.checkpoint is not None else [])]
     try:

@@ -26,6 +26,7 @@ from pointer10k import fileio
 from .breakdown import meter_family
 from .reading.evaluation import (METRICS_FILE, READING_THRESHOLDS, READINGS_FILE, by_meter_size, by_pointer_kind,
                                  meter_size_labels, within_shares)
+from .reading.rectify import scale_label
 
 NEEDED_COLUMNS = ("meter_type", "error_pct", "failure")
 OUTCOME_TOLERANCE = 5.0  # % of span: the paper's first-line requirement
@@ -75,7 +76,7 @@ def run_label(metrics: Mapping, folder: Path) -> str:
         source = folder.name
     # Runs before session 28 have no rectify_scale: their frontal patches were the protocol's 1.25 × the box.
     scale = metrics.get("rectify_scale") or 1.25
-    rectified = f" on rectified views ({scale:g} × box)" if metrics.get("rectify") else ""
+    rectified = f" on rectified views ({scale_label(scale)} × box)" if metrics.get("rectify") else ""
     return source + rectified + (", true homography" if metrics.get("oracle_homography") else "")
 
 

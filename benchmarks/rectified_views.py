@@ -10,14 +10,16 @@ the template centre: 1 frontal, cos 45° ≈ 0.71 at 45°).
     python -m benchmark.run --method vdn --split val --out results/vdn-val
     python benchmarks/rectified_views.py --split val --pred results/vdn-val/predictions.json
 
-`--rectify-scale` sets the frontal patch's side (× the template box; default the VDN's own, 1.1 since
-session 28; session 27's numbers were measured at the protocol's 1.25).
+`--rectify-scale` sets the frontal patch's side or sides (× the template box; default the VDN's own: 1.0,
+1.1 and 1.25 pooled since session 33, 1.1 in sessions 28–32; session 27's numbers were measured at the
+protocol's 1.25).
 """
 
 from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import Sequence
 
 import numpy as np
 import pandas as pd
@@ -40,7 +42,7 @@ def anisotropy(homography: np.ndarray, at=(TEMPLATE_SIZE / 2, TEMPLATE_SIZE / 2)
 
 
 def compare(root: Path, split: str, pred: Path, max_aniso: float, vdn: VDNMethod,
-            rectify_scale: float | None = None) -> pd.DataFrame:
+            rectify_scale: float | Sequence[float] | None = None) -> pd.DataFrame:
     """readings.csv rows of both passes (column `views`: original or rectified) on the selected meters."""
     records, _ = load_split(root, split)
     records = load_predictions(pred, image_ids={r.id for r in records}).covered(records)  # both passes: its images
@@ -59,8 +61,9 @@ def main() -> None:
     parser.add_argument("--checkpoint", type=Path, help="VDN weights (default: the shipped ones)")
     parser.add_argument("--max-aniso", type=float, default=1.01,
                         help="only meters whose view is more tilted than this (default 1.01: all)")
-    parser.add_argument("--rectify-scale", type=positive_float,
-                        help="frontal patch side × the template box (default: the VDN's own, 1.1)")
+    parser.add_argument("--rectify-scale", type=positive_float, nargs="+",
+                        help="frontal patch side(s) × the template box, several pooled "
+                             "(default: the VDN's own, 1 1.1 1.25)")
     args = parser.parse_args()
     rows = compare(args.data or default_dataset_root(), args.split, args.pred, args.max_aniso,
                    VDNMethod(args.checkpoint), args.rectify_scale)

@@ -1303,13 +1303,56 @@ def test_the_rectify_scale_reaches_the_frontal_patch_from_every_entry_point(data
     assert seen and set(seen) == {1.4}
 
 
-def test_the_vdn_cuts_its_frontal_patches_at_1_1_and_hough_at_the_protocols_1_25():
+def test_the_vdn_pools_frontal_patches_of_three_sides_and_hough_cuts_the_protocols_1_25():
     from baselines.hough.method import HoughMethod
     from baselines.vdn.method import VDNFlipMethod, VDNMethod
     from benchmark.reading.rectify import frontal_patch_scale
 
-    assert VDNMethod.frontal_patch_scale == VDNFlipMethod.frontal_patch_scale == 1.1
+    assert VDNMethod.frontal_patch_scale == VDNFlipMethod.frontal_patch_scale == (1.0, 1.1, 1.25)
     assert frontal_patch_scale(HoughMethod()) == 1.25 and frontal_patch_scale(HoughMethod(), 1.1) == 1.1
+    assert frontal_patch_scale(HoughMethod(), [1.1]) == 1.1  # one side given as a list (the CLI's nargs)
+    assert frontal_patch_scale(HoughMethod(), [1.0, 1.25]) == (1.0, 1.25)
+
+
+def test_several_sides_are_read_in_one_call_and_their_sights_of_a_pointer_pooled():
+    from benchmark.reading.rectify import rectified_candidates
+
+    box = (20.0, 20.0, 360.0, 360.0)
+    centre = PointerEstimate((64.0, 64.0), (0.0, -1.0), 0.7)  # the box centre on a patch of any side
+
+    class Counting(FixedPatchPointers):
+        def predict_patches(self, patches):
+            self.batches = getattr(self, "batches", []) + [len(patches)]
+            return super().predict_patches(patches)
+
+    method = Counting([centre])
+    views = [(np.eye(3), box), (np.diag([0.5, 0.5, 1.0]), box)]
+    found = rectified_candidates(method, np.zeros((480, 640, 3), np.uint8), views, (1.0, 1.1, 1.25))
+    assert method.batches == [6]  # two views × three sides, one call
+    assert [len(f) for f in found] == [1, 1]
+    assert found[0][0].tip == pytest.approx((200.0, 200.0)) and found[1][0].tip == pytest.approx((100.0, 100.0))
+    assert found[0][0].score == 0.7
+
+
+def test_readings_on_pooled_sides_are_as_exact_as_on_one(dataset):
+    method = RedPointers()
+    rows = read_split(dataset, "test", method, oracle_homography=True, rectify=True, rectify_scale=(1.0, 1.25),
+                      progress=False)
+    assert rows["failure"].eq("").all(), rows
+    assert rows["error_pct"].abs().max() < 1.0
+    assert method.calls == [2, 2, 2]  # each meter's two frontal patches in one call
+
+
+def test_cli_pools_several_sides_into_its_own_folder(dataset, tmp_path, capsys, monkeypatch):
+    from benchmark.read import main
+
+    monkeypatch.chdir(tmp_path)
+    assert main(["--data", str(dataset), "--method", "test_reading:RedPointers", "--rectify", "--rectify-scale", "1",
+                 "1.25", "--quiet"]) == 0
+    assert "on rectified views (1 + 1.25 × box)" in capsys.readouterr().out
+    metrics = json.loads((tmp_path / "results" / "reading-test_reading-RedPointers-rect1.0+1.25-test" /
+                          "reading_metrics.json").read_text())
+    assert metrics["rectify_scale"] == [1.0, 1.25] and metrics["within_pct"]["1"] == 1.0
 
 
 @pytest.mark.parametrize("scale", [0, -1.0, float("nan"), float("inf"), "1.1", True])
@@ -1335,6 +1378,7 @@ def test_read_image_refuses_a_rectify_scale_without_rectify(dataset, capsys):
 @pytest.mark.parametrize("argv, message", [
     (["--rectify-scale", "1.25"], "give --rectify too"),
     (["--rectify", "--rectify-scale", "0"], "must be a finite number > 0"),
+    (["--rectify", "--rectify-scale", "1.1", "1.1"], "distinct sides"),
 ])
 def test_cli_refuses_a_rectify_scale_without_rectify_or_not_positive(dataset, tmp_path, capsys, argv, message):
     from benchmark.read import main

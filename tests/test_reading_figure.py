@@ -142,5 +142,7 @@ def test_a_rectified_run_is_labelled_with_its_patch_scale_and_older_runs_with_th
     assert run_label({"method": "vdn", "rectify": True, "rectify_scale": 1.1}, folder) == \
         "vdn on rectified views (1.1 × box)"
     assert run_label({"method": "vdn", "rectify": True}, folder) == "vdn on rectified views (1.25 × box)"
+    assert run_label({"method": "vdn", "rectify": True, "rectify_scale": [1.0, 1.1, 1.25]}, folder) == \
+        "vdn on rectified views (1 + 1.1 + 1.25 × box)"
     assert run_label({"method": "vdn", "rectify": False, "oracle_homography": True}, folder) == \
         "vdn, true homography"

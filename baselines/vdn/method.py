@@ -55,9 +55,10 @@ class VDNMethod(PatchMethod):
     """
 
     name = "vdn"
-    # `--rectify` cuts the VDN's frontal patches at 1.1 × the template box, not the protocol's 1.25:
-    # chosen on Pointer-Synth val in session 28 (90.89 % within ±5 % against 90.08 %; benchmark.reading.rectify).
-    frontal_patch_scale = 1.1
+    # `--rectify` cuts three frontal patches per meter, at 1.0, 1.1 and 1.25 × the template box, and pools their
+    # pointers: chosen on Pointer-Synth val in session 33 (93.93 % within ±5 % against 93.35 % for session 28's
+    # single 1.1, and 72.09 against 67.28 % within ±1 %; benchmark.reading.rectify, benchmark.reading.pooling).
+    frontal_patch_scale = (1.0, 1.1, 1.25)
 
     def __init__(self, checkpoint: str | Path | None = None, device: str = "cpu", batch_size: int = 8,
                  precision: str = "auto", threshold: float | None = None, min_distance: int | None = None,

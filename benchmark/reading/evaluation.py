@@ -22,7 +22,7 @@ from benchmark.predictions import Prediction, PredictionFile, load_predictions
 from benchmark.reading.failures import NO_POINTER, NO_TEMPLATE, OUT_OF_RANGE, WRONG_DIAL
 from benchmark.reading.homography import STAGE_TRUE, HomographyMatcher, HomographyResult
 from benchmark.reading.pipeline import INTERPOLATIONS, Candidate, match_meters, read_candidate, template_meters_of
-from benchmark.reading.rectify import frontal_patch_scale, matched_candidates
+from benchmark.reading.rectify import checked_patch_scale, frontal_patch_scale, matched_candidates, patch_sides
 from benchmark.reading.scale import beyond_error, reading_error
 from benchmark.reading.templates import TEMPLATES_DIR, Template, TemplateMeter, load_templates
 from benchmark.reading.truth import TrueMeter, TruePointer, load_truth
@@ -132,7 +132,7 @@ def read_split(root: str | Path, split: str = "test", method=None, *, oracle_poi
                batch_size: int = 16, interpolation: str = "chord", progress: bool = True,
                meters: Collection[tuple[int, int]] | None = None,
                predictions: str | Path | PredictionFile | None = None, rectify: bool = False,
-               rectify_scale: float | None = None) -> pd.DataFrame:
+               rectify_scale: float | Sequence[float] | None = None) -> pd.DataFrame:
     """Read every labelled pointer of `split` end to end and compare with its true reading (readings.csv rows).
 
     `method` (an ImageMethod or PatchMethod) detects the pointers, unless `predictions` (a prediction
@@ -145,8 +145,8 @@ def read_split(root: str | Path, split: str = "test", method=None, *, oracle_poi
     `rectify`: `method` (a PatchMethod) detects the pointers of each meter on its frontal view, warped back
     through the meter's homography into its template's frame (`benchmark.reading.rectify`), instead of on
     the image's patch; meters without a homography are not detected at all. `rectify_scale`: the frontal
-    patch's side as a multiple of the template box's longer side, the method's own `frontal_patch_scale`
-    where None (`benchmark.reading.rectify`).
+    patch's side as a multiple of the template box's longer side, or several sides whose pointers are pooled;
+    the method's own `frontal_patch_scale` where None (`benchmark.reading.rectify`).
     """
     if interpolation not in INTERPOLATIONS:
         raise ValueError(f"interpolation {interpolation!r}: expected one of {', '.join(INTERPOLATIONS)}")
@@ -203,7 +203,7 @@ def read_split(root: str | Path, split: str = "test", method=None, *, oracle_poi
 def _frontal_candidates(method, image: np.ndarray, record: ImageRecord,
                         views: Mapping[int, tuple[TemplateMeter | None, HomographyResult]],
                         meters: Collection[tuple[int, int]] | None,
-                        patch_scale: float) -> dict[tuple[int, int], list[Candidate]]:
+                        patch_scale: float | tuple[float, ...]) -> dict[tuple[int, int], list[Candidate]]:
     """The method's pointers on the frontal views of the meters of `record` (those in `meters`) that matched."""
     chosen = {m.id: views[m.id] for m in record.meters if meters is None or (record.id, m.id) in meters}
     return {(record.id, k): found for k, found in matched_candidates(method, image, chosen, patch_scale).items()}
@@ -383,13 +383,16 @@ def metrics_frame(metrics: Mapping[str, Any], label: str) -> pd.DataFrame:
 
 def default_reading_dir(label: str, split: str, oracle_homography: bool, interpolation: str,
                         detector: str = "sift+orb", refine: str = "ecc", equalize: bool = True,
-                        rectify: bool = False, rectify_scale: float | None = None, search: bool = True) -> Path:
+                        rectify: bool = False, rectify_scale: float | Sequence[float] | None = None,
+                        search: bool = True) -> Path:
     """`results/reading-<method>[-rect[<scale>]]-<split>[-oracle-h][-<detector>][-refine-<refine>][-no-eq]
     [-no-search][-arc]`:
     every setting that changes the numbers names the folder, so that runs with other settings never overwrite
-    each other (`-rect1.25`: rectified views at a patch scale given, not the method's own)."""
+    each other (`-rect1.25`: rectified views at a patch scale given, not the method's own; `-rect1.0+1.25`:
+    two sides given, pooled)."""
     label = re.sub(r"[^A-Za-z0-9_+-]", "-", label)  # a label from a prediction file is data
-    rect = ("-rect" + ("" if rectify_scale is None else repr(float(rectify_scale)))) if rectify else ""
+    given = "" if rectify_scale is None else "+".join(repr(s) for s in patch_sides(checked_patch_scale(rectify_scale)))
+    rect = "-rect" + given if rectify else ""
     name = f"reading-{label}{rect}-{split}"
     if oracle_homography:
         name += "-oracle-h"
@@ -406,7 +409,7 @@ def run_reading(method: str | None = None, data: str | Path | None = None, split
                 detector: str = "sift+orb", refine: str = "ecc", equalize: bool = True,
                 interpolation: str = "chord", limit: int | None = None, force: bool = False, progress: bool = True,
                 method_options: dict | None = None, predictions: str | Path | None = None,
-                rectify: bool = False, rectify_scale: float | None = None,
+                rectify: bool = False, rectify_scale: float | Sequence[float] | None = None,
                 search: bool = True) -> tuple[pd.DataFrame, dict, Path]:
     """The reading benchmark of one configuration: rows and metrics, written to `out` atomically.
 
@@ -414,8 +417,9 @@ def run_reading(method: str | None = None, data: str | Path | None = None, split
     from the labels: exactly one of the three. `equalize`: the matcher's round of keypoints on
     contrast-equalised patches (`HomographyMatcher.equalize`, on by default); `search`: its last resort, the
     rotation search (`HomographyMatcher.search`, on by default). `rectify`: the method runs
-    on each meter's frontal view (`read_split`), a patch of `rectify_scale` × the template box (None: the
-    method's own `frontal_patch_scale`).
+    on each meter's frontal view (`read_split`), a patch of `rectify_scale` × the template box, or patches of
+    several sides pooled (None: the method's own `frontal_patch_scale`). The metrics' `rectify_scale` is the
+    side, or the list of sides.
     """
     from benchmark.method import load_method
     from benchmark.runner import resolve_data, run_inputs

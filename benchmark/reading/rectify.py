@@ -7,11 +7,14 @@ interpolation, any template size). The method reads that frontal patch, and its 
 go back into the image through the inverse map, where the reading goes on as before.
 
 The side of the frontal patch is the method's `frontal_patch_scale` × the template box, unless the
-caller gives one. A patch method's default is the patch protocol's 1.25; the VDN's is 1.1, chosen on
-Pointer-Synth val in session 28 (90.89 % of the pointers within ±5 % of span, against 90.08 % at 1.25,
-90.77 % at 1.15 and 89.50 % at 1.0): the dial fills more of the patch and the tips are placed more
-finely, while at 1.0 the tips near a small meter's edge suffer. The Hough baseline keeps 1.25: its
-fixed fractions of the patch (`baselines/hough/params.py`) assume it.
+caller gives one. It may be several sides: the method then reads a frontal patch of each, and their
+pointers are pooled (`benchmark.reading.pooling`). A patch method's default is the patch protocol's
+1.25. The VDN's was 1.1 from session 28 (chosen on Pointer-Synth val: 90.89 % of the pointers within ±5 %
+of span, against 90.08 % at 1.25, 90.77 % at 1.15 and 89.50 % at 1.0: the dial fills more of the patch and
+the tips are placed more finely, while at 1.0 the tips near a small meter's edge suffer), and is 1.0, 1.1
+and 1.25 pooled since session 33 (val with matched homographies: 93.93 % against 93.35 % within ±5 %,
+72.09 against 67.28 % within ±1 %). The Hough baseline keeps 1.25: its fixed fractions of the patch
+(`baselines/hough/params.py`) assume it.
 """
 
 from __future__ import annotations
@@ -27,6 +30,7 @@ from benchmark.method import PatchMethod
 from benchmark.reading.coordinates import Box
 from benchmark.reading.homography import HomographyResult
 from benchmark.reading.pipeline import Candidate
+from benchmark.reading.pooling import pool_views
 from benchmark.reading.templates import TemplateMeter
 from benchmark.reading.scale import project_points
 from benchmark.runner import checked_answers
@@ -38,39 +42,66 @@ log = logging.getLogger(__name__)
 K = TypeVar("K", bound=Hashable)
 
 
-def checked_patch_scale(value) -> float:
-    """`value` as a frontal patch scale (a finite number > 0), else ValueError."""
+def _checked_side(value) -> float:
+    """`value` as one frontal patch side (a finite number > 0), else ValueError."""
     if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)) or \
             not (np.isfinite(value) and value > 0):
         raise ValueError(f"the rectified patch scale (--rectify-scale) must be a finite number > 0, got {value!r}")
     return float(value)
 
 
-def frontal_patch_scale(method: PatchMethod, patch_scale: float | None = None) -> float:
-    """The frontal patch's side for `method` (× the template box): `patch_scale` where given, else the
+def checked_patch_scale(value) -> float | tuple[float, ...]:
+    """`value` as a frontal patch scale: one side (a finite number > 0), or several as a tuple of distinct
+    sides; else ValueError. A one-side list is that side."""
+    if isinstance(value, (list, tuple)):
+        sides = tuple(_checked_side(v) for v in value)
+        if not sides or len(set(sides)) != len(sides):
+            raise ValueError(f"the rectified patch scales (--rectify-scale) must be one or more distinct sides, "
+                             f"got {list(value)!r}")
+        return sides[0] if len(sides) == 1 else sides
+    return _checked_side(value)
+
+
+def patch_sides(patch_scale: float | Sequence[float]) -> tuple[float, ...]:
+    """The sides of a checked frontal patch scale, one or several."""
+    return tuple(patch_scale) if isinstance(patch_scale, tuple) else (patch_scale,)
+
+
+def scale_label(patch_scale: float | Sequence[float]) -> str:
+    """A frontal patch scale as the CLIs print it: `1.1`, or `1 + 1.1 + 1.25` for several sides pooled."""
+    return " + ".join(f"{side:g}" for side in patch_sides(checked_patch_scale(patch_scale)))
+
+
+def frontal_patch_scale(method: PatchMethod, patch_scale: float | Sequence[float] | None = None
+                        ) -> float | tuple[float, ...]:
+    """The frontal patch's side or sides for `method` (× the template box): `patch_scale` where given, else the
     method's own `frontal_patch_scale` (the protocol's 1.25 for a method that does not say)."""
     return checked_patch_scale(method.frontal_patch_scale if patch_scale is None else patch_scale)
 
 
 def add_rectify_scale_argument(parser: argparse.ArgumentParser) -> None:
     """The `--rectify-scale F` flag of the CLIs that take `--rectify` (benchmark.read, benchmark.read_image)."""
-    parser.add_argument("--rectify-scale", type=positive_float, metavar="F",
+    parser.add_argument("--rectify-scale", type=positive_float, nargs="+", metavar="F",
                         help="with --rectify: the frontal patch's side as a multiple of the template box's longer "
-                             "side (default: the method's own, 1.1 for vdn, chosen on val; the patch protocol's "
-                             "1.25 for hough and plugins that do not say)")
+                             "side; several sides read a patch of each and pool their pointers (default: the "
+                             "method's own, 1 1.1 1.25 for vdn, chosen on val; the patch protocol's 1.25 for "
+                             "hough and plugins that do not say)")
 
 
-def refuse_rectify_scale_without_rectify(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
-    """A parser error (exit 2) where `--rectify-scale` is given without `--rectify`, which it would not change."""
+def check_rectify_scale_argument(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+    """A parser error (exit 2) where `--rectify-scale` is given without `--rectify`, which it would not change, or
+    names one side twice."""
     if args.rectify_scale is not None and not args.rectify:
         parser.error("--rectify-scale sets the frontal patch of --rectify: give --rectify too")
+    if args.rectify_scale is not None and len(set(args.rectify_scale)) != len(args.rectify_scale):
+        parser.error(f"--rectify-scale: give distinct sides, got {' '.join(f'{v:g}' for v in args.rectify_scale)}")
 
 
 def rectified_patch_map(homography: np.ndarray, template_box: Box, size: int,
                         patch_scale: float = PATCH_SCALE) -> np.ndarray:
     """3 × 3 map from the image to the `size`² frontal patch: H⁻¹, then the affine that puts the square of side
     `patch_scale` × the template box's longer side, centred on the box, onto the patch."""
-    scale = PATCH_SCALE / checked_patch_scale(patch_scale)
+    scale = PATCH_SCALE / _checked_side(patch_scale)
     affine = np.vstack([patch_affine(template_box, size, scale=scale), [0.0, 0.0, 1.0]])
     return affine @ np.linalg.inv(np.asarray(homography, dtype=np.float64))
 
@@ -92,44 +123,60 @@ def _frontal_patch(image: np.ndarray, patch_map: np.ndarray, size: int) -> np.nd
 
 
 def rectified_candidates(method: PatchMethod, image: np.ndarray, views: Sequence[tuple[np.ndarray, Box]],
-                         patch_scale: float | None = None) -> list[list[Candidate]]:
+                         patch_scale: float | Sequence[float] | None = None) -> list[list[Candidate]]:
     """For each (template → image homography, template meter box), the method's pointers on the frontal
     patch (of side `patch_scale` × the template box, the method's own where None), in image pixels; one call
-    of the method for all the views of an image. A pointer found past the horizon of a steep view (no image
+    of the method for all the views of an image. With several sides, each view's pointers on its patches
+    of every side are pooled (`pool_views`). A pointer found past the horizon of a steep view (no image
     point lies there) is left out."""
     if not views:
         return []
     size = method.input_size
-    patch_scale = frontal_patch_scale(method, patch_scale)
-    maps = [rectified_patch_map(h, box, size, patch_scale) for h, box in views]
+    sides = patch_sides(frontal_patch_scale(method, patch_scale))
+    maps = [rectified_patch_map(h, box, size, side) for h, box in views for side in sides]
     patches = np.stack([_frontal_patch(image, m, size) for m in maps])
     answers = method.predict_patches(np.ascontiguousarray(patches, dtype=np.uint8))
     answers = checked_answers(method, answers, len(maps))
-    out = []
-    for m, estimates in zip(maps, answers):
-        back = np.linalg.inv(m)
-        found = []
-        for e in estimates:
-            tip = np.asarray(e.tip, dtype=np.float64)
-            d = np.asarray(e.direction, dtype=np.float64)
-            norm = float(np.hypot(*d))
-            if not (norm > 0 and np.isfinite([*tip, norm, e.score]).all()):
-                log.warning("method %s: a pointer without a usable tip, direction or score is ignored", method.name)
-                continue
-            ends = np.array([tip, tip - d / norm])
-            if not _front_side(back, ends, size).all():
-                continue  # past the horizon: found in the blacked-out part of the patch
-            tip_image, behind = project_points(back, ends)  # lines stay lines
-            found.append(Candidate((float(tip_image[0]), float(tip_image[1])),
-                                   (float(tip_image[0] - behind[0]), float(tip_image[1] - behind[1])),
-                                   None, float(e.score)))
-        out.append(found)
-    return out
+    found = [_image_candidates(method, m, estimates, size) for m, estimates in zip(maps, answers)]
+    if len(sides) == 1:
+        return found
+    per_view = [found[i:i + len(sides)] for i in range(0, len(found), len(sides))]
+    return [pool_views(lists, _image_size(h, box)) for (h, box), lists in zip(views, per_view)]
+
+
+def _image_candidates(method: PatchMethod, patch_map: np.ndarray, estimates, size: int) -> list[Candidate]:
+    """A frontal patch's pointers (patch pixels) as candidates in image pixels, through the inverse map."""
+    back = np.linalg.inv(patch_map)
+    found = []
+    for e in estimates:
+        tip = np.asarray(e.tip, dtype=np.float64)
+        d = np.asarray(e.direction, dtype=np.float64)
+        norm = float(np.hypot(*d))
+        if not (norm > 0 and np.isfinite([*tip, norm, e.score]).all()):
+            log.warning("method %s: a pointer without a usable tip, direction or score is ignored", method.name)
+            continue
+        ends = np.array([tip, tip - d / norm])
+        if not _front_side(back, ends, size).all():
+            continue  # past the horizon: found in the blacked-out part of the patch
+        tip_image, behind = project_points(back, ends)  # lines stay lines
+        found.append(Candidate((float(tip_image[0]), float(tip_image[1])),
+                               (float(tip_image[0] - behind[0]), float(tip_image[1] - behind[1])),
+                               None, float(e.score)))
+    return found
+
+
+def _image_size(homography: np.ndarray, template_box: Box) -> float:
+    """The meter's size in the image: the longer side of the bounding box of its template box mapped by H (a
+    view the matcher accepts keeps the box on the camera's side, `plausibility`)."""
+    x, y, w, h = template_box
+    corners = project_points(np.asarray(homography, dtype=np.float64),
+                             np.array([[x, y], [x + w, y], [x + w, y + h], [x, y + h]], dtype=np.float64))
+    return float(np.ptp(corners, axis=0).max())
 
 
 def matched_candidates(method: PatchMethod, image: np.ndarray,
                        views: Mapping[K, tuple[TemplateMeter | None, HomographyResult]],
-                       patch_scale: float | None = None) -> dict[K, list[Candidate]]:
+                       patch_scale: float | Sequence[float] | None = None) -> dict[K, list[Candidate]]:
     """The method's pointers on the frontal views of those `views` (template meter, homography) that matched,
     under the same keys; the others are not detected."""
     keys = [k for k, (t_meter, homography) in views.items() if t_meter is not None and homography.ok]
