@@ -90,11 +90,15 @@ def add_rectify_scale_argument(parser: argparse.ArgumentParser) -> None:
 
 def check_rectify_scale_argument(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
     """A parser error (exit 2) where `--rectify-scale` is given without `--rectify`, which it would not change, or
-    names one side twice."""
-    if args.rectify_scale is not None and not args.rectify:
+    is not a valid frontal patch scale (`checked_patch_scale`: a side given twice)."""
+    if args.rectify_scale is None:
+        return
+    if not args.rectify:
         parser.error("--rectify-scale sets the frontal patch of --rectify: give --rectify too")
-    if args.rectify_scale is not None and len(set(args.rectify_scale)) != len(args.rectify_scale):
-        parser.error(f"--rectify-scale: give distinct sides, got {' '.join(f'{v:g}' for v in args.rectify_scale)}")
+    try:
+        checked_patch_scale(args.rectify_scale)
+    except ValueError as e:
+        parser.error(str(e))
 
 
 def rectified_patch_map(homography: np.ndarray, template_box: Box, size: int,
