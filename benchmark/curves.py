@@ -197,9 +197,8 @@ def build_parser() -> argparse.ArgumentParser:
                     "fig6_mask.png.")
     source = parser.add_mutually_exclusive_group()
     source.add_argument("--method", default="vdn",
-                        help="vdn, vdn-tta (flip test-time augmentation), vdn-ensemble (the 256 and 384 px VDNs pooled), "
-                             "hough or package.module:ClassName "
-                             "(default vdn)")
+                        help="vdn, vdn-tta (flip test-time augmentation), vdn-ensemble (the 256 and 384 px "
+                             "VDNs pooled), hough or package.module:ClassName (default vdn)")
     source.add_argument("--from-dir", type=Path,
                         help="score predictions made on exported perturbed sets: DIR/<set>/ from "
                              "`benchmark.perturb export`, each with its prediction file")

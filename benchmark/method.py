@@ -112,7 +112,8 @@ def parse_method_options(items: Sequence[str] | None) -> dict[str, Any]:
 
 
 def load_method(spec: str, method_options: dict[str, Any] | None = None, **options) -> ImageMethod | PatchMethod:
-    """Instantiate a built-in method (`vdn`, `vdn-tta`, `vdn-ensemble`, `hough`) or a plugin given as `package.module:ClassName`.
+    """Instantiate a built-in method (`vdn`, `vdn-tta`, `vdn-ensemble`, `hough`) or a plugin given as
+    `package.module:ClassName`.
 
     `options` (the runner's checkpoint, device, batch_size) are passed to the constructor where it
     accepts them; `method_options` (a user's `--method-option`s) must all be accepted, else ValueError.

@@ -24,9 +24,9 @@ def build_parser() -> argparse.ArgumentParser:
         description="Read every labelled pointer of a split through the paper's pipeline (template, homography, "
                     "Eq. 1 projection of the scale points, Eq. 2 reading) and compare with the true readings of "
                     "extras.json. Writes readings.csv and reading_metrics.json to the output folder.")
-    parser.add_argument("--method", help="vdn, vdn-tta (flip test-time augmentation), vdn-ensemble (the 256 and 384 px VDNs "
-                                         "pooled), hough, or a plugin as "
-                                         "package.module:ClassName (not with --pred or --oracle-pointers)")
+    parser.add_argument("--method", help="vdn, vdn-tta (flip test-time augmentation), vdn-ensemble (the 256 and "
+                                         "384 px VDNs pooled), hough, or a plugin as package.module:ClassName "
+                                         "(not with --pred or --oracle-pointers)")
     parser.add_argument("--pred", type=Path,
                         help="read the pointers of this prediction file (DESIGN §5, as benchmark.run writes it) "
                              "instead of running a method; it is read as data, nothing in it runs")

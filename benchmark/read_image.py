@@ -167,7 +167,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help="a meter's dial-plate box, repeatable (default: the whole photo is one meter); "
                              "write one that starts with a minus as --box=-5,10,200,200")
     parser.add_argument("--pointers", type=int, help="pointers to read per meter (default: one per dial)")
-    parser.add_argument("--method", default="vdn", help="vdn, vdn-tta, vdn-ensemble, hough, or package.module:ClassName")
+    parser.add_argument("--method", default="vdn",
+                        help="vdn, vdn-tta, vdn-ensemble, hough, or package.module:ClassName")
     parser.add_argument("--rectify", action="store_true",
                         help="run the method on each matched meter's frontal view, warped back through its "
                              "homography, instead of on its patch (patch methods such as vdn)")

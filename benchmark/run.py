@@ -24,9 +24,8 @@ def build_parser() -> argparse.ArgumentParser:
         description="Run a pointer detection method on a split, score it (OKS, VDS, vector AP) and write "
                     "predictions.json, metrics.json, timing.json, table.md and table.csv to a run folder.")
     parser.add_argument("--method", default="vdn",
-                        help="vdn, vdn-tta (flip test-time augmentation), vdn-ensemble (the 256 and 384 px VDNs pooled), "
-                             "hough, or a plugin as "
-                             "package.module:ClassName (default vdn)")
+                        help="vdn, vdn-tta (flip test-time augmentation), vdn-ensemble (the 256 and 384 px "
+                             "VDNs pooled), hough, or a plugin as package.module:ClassName (default vdn)")
     parser.add_argument("--data", type=Path,
                         help="dataset root (DESIGN §2 layout); default: the embedded Pointer-Synth set, built on first use")
     parser.add_argument("--split", default="test", help="train, val or test (default test)")
