@@ -77,7 +77,7 @@ class VDNEnsembleMethod(PatchMethod):
 
 
 def _checked_paths(checkpoints) -> tuple[Path, ...]:
-    """`checkpoints` as two or more distinct paths, else a ValueError saying what was given."""
+    """`checkpoints` as two or more distinct paths of existing files, else a ValueError saying what was given."""
     if isinstance(checkpoints, (str, Path)) or not isinstance(checkpoints, Sequence):
         raise ValueError(f"checkpoints must be a list of two or more VDN checkpoints, not {checkpoints!r}")
     if not all(isinstance(p, (str, Path)) and str(p) for p in checkpoints):
@@ -85,6 +85,10 @@ def _checked_paths(checkpoints) -> tuple[Path, ...]:
     paths = tuple(Path(p) for p in checkpoints)
     if len(paths) < 2 or len(set(paths)) != len(paths):
         raise ValueError(f"checkpoints must name two or more distinct VDN checkpoints, got {list(checkpoints)!r}")
+    missing = [str(p) for p in paths if not p.is_file()]
+    if missing:
+        raise ValueError(f"{', '.join(missing)}: no VDN checkpoint there (--method-option checkpoints names the "
+                         "ensemble's networks; train one with `python -m baselines.vdn.train`)")
     return paths
 
 
