@@ -15,7 +15,7 @@ from pointer10k.groundtruth import DatasetError
 from .allocator import keep_freed_memory
 from .method import add_method_option_argument, parse_method_options
 from .reading import REFINEMENTS, meter_size_frame, metrics_frame, pointer_kind_frame, run_reading
-from .reading.rectify import add_rectify_scale_argument, check_rectify_scale_argument, scale_label
+from .reading.rectify import add_rectify_arguments, check_rectify_arguments, scale_label
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -56,14 +56,14 @@ def build_parser() -> argparse.ArgumentParser:
                         help="run the method on each meter's frontal view, warped back through its homography into "
                              "the template's frame, instead of on the image's patch (patch methods such as vdn; "
                              "meters without a homography are not detected)")
-    add_rectify_scale_argument(parser)
+    add_rectify_arguments(parser)
     parser.add_argument("--checkpoint", type=Path, help="model weights for methods that take them (vdn)")
     add_method_option_argument(parser)
     parser.add_argument("--device", help="cpu or cuda (methods that use torch)")
     parser.add_argument("--batch-size", type=positive_int, default=16, help="patches per method call (default 16)")
     parser.add_argument("--limit", type=positive_int, help="only the first N images of the split")
     parser.add_argument("--out", type=Path,
-                        help="output folder (default results/reading-<method>[-rect[<F> if given]]-<split>"
+                        help="output folder (default results/reading-<method>[-rect[<F> if given][-plain]]-<split>"
                              "[-oracle-h][-<detector>][-refine-<refine>][-no-eq][-no-search][-arc], each part only "
                              "where it differs from the default)")
     parser.add_argument("--force", action="store_true", help="replace an existing output folder")
@@ -74,7 +74,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    check_rectify_scale_argument(parser, args)
+    check_rectify_arguments(parser, args)
     logging.basicConfig(level=logging.WARNING if args.quiet else logging.INFO, format="%(message)s")
     keep_freed_memory()  # every method timed under the same allocator (benchmark.allocator)
     try:
@@ -84,11 +84,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             batch_size=args.batch_size, detector=args.detector, refine=args.refine, equalize=args.equalize,
             interpolation=args.interpolation, limit=args.limit, force=args.force, progress=not args.quiet,
             method_options=parse_method_options(args.method_option), predictions=args.pred, rectify=args.rectify,
-            rectify_scale=args.rectify_scale, search=args.search)
+            rectify_scale=args.rectify_scale, search=args.search, plain_view=args.plain_view)
     except (DatasetError, ValueError, FileExistsError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    rectified = f" on rectified views ({scale_label(metrics['rectify_scale'])} × box)" if metrics["rectify"] else ""
+    rectified = f" on rectified views ({scale_label(metrics['rectify_scale'])} × box" + \
+        (" + plain view)" if metrics["plain_view"] else ")") if metrics["rectify"] else ""
     label = metrics["method"] + rectified
     label += " + true homography" if metrics["oracle_homography"] else " + keypoint homography"
     label += f" ({metrics['interpolation']})"

@@ -28,9 +28,7 @@ from .reading.coordinates import Box
 from .reading.evaluation import prediction_candidates
 from .reading.homography import HomographyMatcher, HomographyResult
 from .reading.pipeline import Candidate, match_meters, read_matched, read_meters, template_meters_of
-from .reading.rectify import (
-    add_rectify_scale_argument, frontal_patch_scale, matched_candidates, check_rectify_scale_argument,
-)
+from .reading.rectify import add_rectify_arguments, check_rectify_arguments, frontal_patch_scale, matched_candidates
 from .reading.scale import PointerReading
 from .reading.templates import Template, load_templates
 
@@ -61,23 +59,27 @@ def choose_template(templates: dict[str, Template], name: str | None, source: Pa
 
 def read_photo(image: np.ndarray, template: Template, boxes: Sequence[Box], method: ImageMethod | PatchMethod,
                pointers: int | None = None, matcher: HomographyMatcher | None = None,
-               rectify: bool = False, rectify_scale: float | Sequence[float] | None = None) -> list[MeterReading]:
+               rectify: bool = False, rectify_scale: float | Sequence[float] | None = None,
+               plain_view: bool = False) -> list[MeterReading]:
     """Read every meter box of `image`: the method's `pointers` best-scored pointers per meter (default one
     per dial of its template meter), each read on its nearest dial through the keypoint homography.
 
     `rectify`: the method (a PatchMethod) looks at each matched meter's frontal view instead of its patch
     (`benchmark.reading.rectify`), a patch of `rectify_scale` × the template box, or patches of several sides
-    pooled (None: the method's own)."""
+    pooled (None: the method's own); `plain_view` pools each meter's own patch of the photo in."""
     from .runner import predict_image
 
     if rectify and not isinstance(method, PatchMethod):
         raise ValueError(f"--rectify needs a patch method (such as vdn); {method.name} reads whole images")
+    if plain_view and not rectify:
+        raise ValueError("the plain view (--plain-view) is pooled with the frontal views: give --rectify too")
     matcher = matcher or HomographyMatcher()
     t_meters = template_meters_of(boxes, template)
     if rectify:
         rectify_scale = frontal_patch_scale(method, rectify_scale)  # a bad side fails before the matching
         views = match_meters(image, boxes, template, matcher)
-        frontal = matched_candidates(method, image, dict(enumerate(views)), rectify_scale)
+        frontal = matched_candidates(method, image, dict(enumerate(views)), rectify_scale,
+                                     dict(enumerate(boxes)) if plain_view else None)
         found = {(0, k): f for k, f in frontal.items()}
     else:
         record = ImageRecord(0, "photo", image.shape[1], image.shape[0],
@@ -172,7 +174,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--rectify", action="store_true",
                         help="run the method on each matched meter's frontal view, warped back through its "
                              "homography, instead of on its patch (patch methods such as vdn)")
-    add_rectify_scale_argument(parser)
+    add_rectify_arguments(parser)
     parser.add_argument("--checkpoint", type=Path, help="model weights for methods that take them (vdn)")
     add_method_option_argument(parser)
     parser.add_argument("--device", help="cpu or cuda (methods that use torch)")
@@ -185,7 +187,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    check_rectify_scale_argument(parser, args)
+    check_rectify_arguments(parser, args)
     logging.basicConfig(level=logging.WARNING, format="%(message)s")
     inputs = [args.image, args.templates, *([args.checkpoint] if args.checkpoint is not None else [])]
     try:
@@ -202,7 +204,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         method = load_method(args.method, parse_method_options(args.method_option), checkpoint=args.checkpoint,
                              device=args.device)
         readings = read_photo(image, template, boxes, method, args.pointers, rectify=args.rectify,
-                              rectify_scale=args.rectify_scale)
+                              rectify_scale=args.rectify_scale, plain_view=args.plain_view)
     except (DatasetError, ValueError, FileExistsError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

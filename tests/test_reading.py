@@ -1132,6 +1132,8 @@ def test_default_reading_folders_keep_runs_with_other_settings_apart():
     assert default_reading_dir("vdn", "val", False, "arc", refine="none") == Path("results/reading-vdn-val-refine-none-arc")
     assert default_reading_dir("vdn", "test", True, "chord", detector="orb") == Path("results/reading-vdn-test-oracle-h")
     assert default_reading_dir("vdn", "test", False, "chord", rectify=True) == Path("results/reading-vdn-rect-test")
+    assert default_reading_dir("vdn", "test", False, "chord", rectify=True, rectify_scale=1.1, plain_view=True) == \
+        Path("results/reading-vdn-rect1.1-plain-test")
     assert default_reading_dir("vdn", "test", False, "chord", search=False) == \
         Path("results/reading-vdn-test-no-search")
     assert default_reading_dir("vdn", "test", True, "chord", search=False) == \
@@ -1355,6 +1357,66 @@ def test_cli_pools_several_sides_into_its_own_folder(dataset, tmp_path, capsys, 
     assert metrics["rectify_scale"] == [1.0, 1.25] and metrics["within_pct"]["1"] == 1.0
 
 
+def test_the_plain_view_is_read_in_the_same_call_and_pooled_with_the_frontal_views():
+    from benchmark.reading.rectify import rectified_candidates
+
+    box = (20.0, 20.0, 360.0, 360.0)
+    centre = PointerEstimate((64.0, 64.0), (0.0, -1.0), 0.7)  # the box centre on a patch of any side
+
+    class Counting(FixedPatchPointers):
+        def predict_patches(self, patches):
+            self.batches = getattr(self, "batches", []) + [len(patches)]
+            return super().predict_patches(patches)
+
+    method = Counting([centre])
+    image = np.zeros((480, 640, 3), np.uint8)
+    # The meter seen at its template's place, but its image box said to lie 100 px to the right: the plain
+    # view's pointer comes back at that box's centre, too far from the frontal views' to be one pointer.
+    (found,) = rectified_candidates(method, image, [(np.eye(3), box)], (1.0, 1.25), [(120.0, 20.0, 360.0, 360.0)])
+    assert method.batches == [3]  # two frontal patches and the plain one, one call
+    assert sorted(c.tip for c in found) == [pytest.approx((200.0, 200.0)), pytest.approx((300.0, 200.0))]
+    (same,) = rectified_candidates(method, image, [(np.eye(3), box)], 1.1, [box])  # one side: pooled as well
+    assert len(same) == 1 and same[0].tip == pytest.approx((200.0, 200.0))
+    with pytest.raises(ValueError, match="one per view"):
+        rectified_candidates(method, image, [(np.eye(3), box)], 1.1, [box, box])
+
+
+def test_readings_with_the_plain_view_are_as_exact_and_go_to_their_own_folder(dataset, tmp_path, capsys, monkeypatch):
+    from benchmark.read import main
+
+    method = RedPointers()
+    rows = read_split(dataset, "test", method, oracle_homography=True, rectify=True, plain_view=True, progress=False)
+    assert rows["failure"].eq("").all(), rows
+    assert rows["error_pct"].abs().max() < 1.0
+    assert method.calls == [2, 2, 2]  # each meter's frontal patch and its own patch of the image, in one call
+    with pytest.raises(ValueError, match="give --rectify too"):
+        read_split(dataset, "test", method, oracle_homography=True, plain_view=True, progress=False)
+    monkeypatch.chdir(tmp_path)
+    assert main(["--data", str(dataset), "--method", "test_reading:RedPointers", "--rectify", "--plain-view",
+                 "--quiet"]) == 0
+    assert "on rectified views (1.25 × box + plain view)" in capsys.readouterr().out
+    metrics = json.loads((tmp_path / "results" / "reading-test_reading-RedPointers-rect-plain-test" /
+                          "reading_metrics.json").read_text())
+    assert metrics["plain_view"] is True and metrics["within_pct"]["1"] == 1.0
+
+
+def test_read_image_pools_the_plain_view_of_each_matched_box(dataset):
+    from benchmark.read_image import choose_template, read_photo
+
+    records, image_dir = load_split(dataset, "test")
+    first = records[0]
+    image = cv2.imread(str(image_dir / first.file_name))
+    template = choose_template(load_templates(dataset / "templates"), None, dataset / "templates")
+    blank = (500.0, 380.0, 90.0, 90.0)  # noise only: no homography, so no view of it is read at all
+    method = RedPointers()
+    failed, meter = read_photo(image, template, [blank, first.meters[0].bbox], method, pointers=2, rectify=True,
+                               plain_view=True)
+    assert method.calls == [2] and meter.homography.ok and failed.pointers == ()
+    assert sorted(r.value for _, r in meter.pointers) == pytest.approx([37.5, 81.0], abs=1.0)
+    with pytest.raises(ValueError, match="give --rectify too"):
+        read_photo(image, template, [first.meters[0].bbox], method, plain_view=True)
+
+
 @pytest.mark.parametrize("scale", [0, -1.0, float("nan"), float("inf"), "1.1", True])
 def test_a_bad_rectify_scale_is_refused_before_any_reading(dataset, scale):
     method = RedPointers()
@@ -1377,6 +1439,7 @@ def test_read_image_refuses_a_rectify_scale_without_rectify(dataset, capsys):
 
 @pytest.mark.parametrize("argv, message", [
     (["--rectify-scale", "1.25"], "give --rectify too"),
+    (["--plain-view"], "give --rectify too"),
     (["--rectify", "--rectify-scale", "0"], "must be a finite number > 0"),
     (["--rectify", "--rectify-scale", "1.1", "1.1"], "distinct sides"),
 ])

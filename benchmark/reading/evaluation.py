@@ -132,7 +132,7 @@ def read_split(root: str | Path, split: str = "test", method=None, *, oracle_poi
                batch_size: int = 16, interpolation: str = "chord", progress: bool = True,
                meters: Collection[tuple[int, int]] | None = None,
                predictions: str | Path | PredictionFile | None = None, rectify: bool = False,
-               rectify_scale: float | Sequence[float] | None = None) -> pd.DataFrame:
+               rectify_scale: float | Sequence[float] | None = None, plain_view: bool = False) -> pd.DataFrame:
     """Read every labelled pointer of `split` end to end and compare with its true reading (readings.csv rows).
 
     `method` (an ImageMethod or PatchMethod) detects the pointers, unless `predictions` (a prediction
@@ -146,13 +146,16 @@ def read_split(root: str | Path, split: str = "test", method=None, *, oracle_poi
     through the meter's homography into its template's frame (`benchmark.reading.rectify`), instead of on
     the image's patch; meters without a homography are not detected at all. `rectify_scale`: the frontal
     patch's side as a multiple of the template box's longer side, or several sides whose pointers are pooled;
-    the method's own `frontal_patch_scale` where None (`benchmark.reading.rectify`).
+    the method's own `frontal_patch_scale` where None (`benchmark.reading.rectify`). `plain_view`: with
+    `rectify`, each meter's own patch of the image is read too and pooled with its frontal patches.
     """
     if interpolation not in INTERPOLATIONS:
         raise ValueError(f"interpolation {interpolation!r}: expected one of {', '.join(INTERPOLATIONS)}")
     if rectify and (oracle_pointers or predictions is not None or not isinstance(method, PatchMethod)):
         raise ValueError("--rectify needs a patch method (such as vdn) to run on the rectified views, "
                          "not a prediction file, the pointer oracle or a whole-image method")
+    if plain_view and not rectify:
+        raise ValueError("the plain view (--plain-view) is pooled with the frontal views: give --rectify too")
     if rectify:
         rectify_scale = frontal_patch_scale(method, rectify_scale)
     root = Path(root)
@@ -188,7 +191,7 @@ def read_split(root: str | Path, split: str = "test", method=None, *, oracle_poi
         views = _homographies(record, image, truth, templates, None if oracle_homography else matcher,
                               template_images)
         if rectify:
-            candidates.update(_frontal_candidates(method, image, record, views, meters, rectify_scale))
+            candidates.update(_frontal_candidates(method, image, record, views, meters, rectify_scale, plain_view))
         for meter in record.meters:
             if meters is not None and (record.id, meter.id) not in meters:
                 continue
@@ -203,10 +206,13 @@ def read_split(root: str | Path, split: str = "test", method=None, *, oracle_poi
 def _frontal_candidates(method, image: np.ndarray, record: ImageRecord,
                         views: Mapping[int, tuple[TemplateMeter | None, HomographyResult]],
                         meters: Collection[tuple[int, int]] | None,
-                        patch_scale: float | tuple[float, ...]) -> dict[tuple[int, int], list[Candidate]]:
-    """The method's pointers on the frontal views of the meters of `record` (those in `meters`) that matched."""
+                        patch_scale: float | tuple[float, ...], plain_view: bool = False
+                        ) -> dict[tuple[int, int], list[Candidate]]:
+    """The method's pointers on the frontal views of the meters of `record` (those in `meters`) that matched,
+    with each meter's own patch of the image pooled in where `plain_view`."""
     chosen = {m.id: views[m.id] for m in record.meters if meters is None or (record.id, m.id) in meters}
-    return {(record.id, k): found for k, found in matched_candidates(method, image, chosen, patch_scale).items()}
+    boxes = {m.id: m.bbox for m in record.meters} if plain_view else None
+    return {(record.id, k): found for k, found in matched_candidates(method, image, chosen, patch_scale, boxes).items()}
 
 
 def _truth_candidates(truth: Mapping[tuple[int, int], TrueMeter]) -> dict[tuple[int, int], list[Candidate]]:
@@ -384,15 +390,15 @@ def metrics_frame(metrics: Mapping[str, Any], label: str) -> pd.DataFrame:
 def default_reading_dir(label: str, split: str, oracle_homography: bool, interpolation: str,
                         detector: str = "sift+orb", refine: str = "ecc", equalize: bool = True,
                         rectify: bool = False, rectify_scale: float | Sequence[float] | None = None,
-                        search: bool = True) -> Path:
-    """`results/reading-<method>[-rect[<scale>]]-<split>[-oracle-h][-<detector>][-refine-<refine>][-no-eq]
+                        search: bool = True, plain_view: bool = False) -> Path:
+    """`results/reading-<method>[-rect[<scale>][-plain]]-<split>[-oracle-h][-<detector>][-refine-<refine>][-no-eq]
     [-no-search][-arc]`:
     every setting that changes the numbers names the folder, so that runs with other settings never overwrite
     each other (`-rect1.25`: rectified views at a patch scale given, not the method's own; `-rect1.0+1.25`:
-    two sides given, pooled)."""
+    two sides given, pooled; `-plain`: the plain view pooled in)."""
     label = re.sub(r"[^A-Za-z0-9_+-]", "-", label)  # a label from a prediction file is data
     given = "" if rectify_scale is None else "+".join(repr(s) for s in patch_sides(checked_patch_scale(rectify_scale)))
-    rect = "-rect" + given if rectify else ""
+    rect = "-rect" + given + ("-plain" if plain_view else "") if rectify else ""
     name = f"reading-{label}{rect}-{split}"
     if oracle_homography:
         name += "-oracle-h"
@@ -410,7 +416,7 @@ def run_reading(method: str | None = None, data: str | Path | None = None, split
                 interpolation: str = "chord", limit: int | None = None, force: bool = False, progress: bool = True,
                 method_options: dict | None = None, predictions: str | Path | None = None,
                 rectify: bool = False, rectify_scale: float | Sequence[float] | None = None,
-                search: bool = True) -> tuple[pd.DataFrame, dict, Path]:
+                search: bool = True, plain_view: bool = False) -> tuple[pd.DataFrame, dict, Path]:
     """The reading benchmark of one configuration: rows and metrics, written to `out` atomically.
 
     The pointers come from `method`, from the prediction file `predictions`, or, with `oracle_pointers`,
@@ -418,8 +424,8 @@ def run_reading(method: str | None = None, data: str | Path | None = None, split
     contrast-equalised patches (`HomographyMatcher.equalize`, on by default); `search`: its last resort, the
     rotation search (`HomographyMatcher.search`, on by default). `rectify`: the method runs
     on each meter's frontal view (`read_split`), a patch of `rectify_scale` × the template box, or patches of
-    several sides pooled (None: the method's own `frontal_patch_scale`). The metrics' `rectify_scale` is the
-    side, or the list of sides.
+    several sides pooled (None: the method's own `frontal_patch_scale`), with each meter's own patch of the
+    image pooled in where `plain_view`. The metrics' `rectify_scale` is the side, or the list of sides.
     """
     from benchmark.method import load_method
     from benchmark.runner import resolve_data, run_inputs
@@ -434,6 +440,8 @@ def run_reading(method: str | None = None, data: str | Path | None = None, split
     if rectify and not method:
         raise ValueError("--rectify runs a method on the rectified views: "
                          "give --method, not --pred or --oracle-pointers")
+    if plain_view and not rectify:
+        raise ValueError("the plain view (--plain-view) is pooled with the frontal views: give --rectify too")
     root = resolve_data(data)
     records, _ = load_split(root, split)
     loaded = None if predictions is None else load_predictions(predictions, image_ids={r.id for r in records})
@@ -449,21 +457,22 @@ def run_reading(method: str | None = None, data: str | Path | None = None, split
     used_scale = frontal_patch_scale(model, rectify_scale) if rectify else None  # checked before any reading
     out_dir = Path(out) if out is not None else default_reading_dir(label, short, oracle_homography, interpolation,
                                                                   detector, refine, equalize, rectify, rectify_scale,
-                                                                  search)
+                                                                  search, plain_view)
     inputs = run_inputs(root, model) + ([] if predictions is None else [Path(predictions)])
     fileio.check_output_path(out_dir, force, inputs=inputs)  # before the readings, not after them
     matcher = None if oracle_homography else HomographyMatcher(
         detector=detector, refine=refine, search=search, **({} if equalize else {"equalize": None}))
     rows = read_split(root, split, model, oracle_pointers=oracle_pointers, oracle_homography=oracle_homography,
                       matcher=matcher, limit=limit, batch_size=batch_size, interpolation=interpolation,
-                      progress=progress, predictions=loaded, rectify=rectify, rectify_scale=used_scale)
+                      progress=progress, predictions=loaded, rectify=rectify, rectify_scale=used_scale,
+                      plain_view=plain_view)
     metrics = {
         **reading_metrics(rows),
         "method": label, "split": split, "data": str(root),
         "predictions": None if predictions is None else str(predictions),
         "method_options": method_options or {},
         "oracle_pointers": oracle_pointers, "oracle_homography": oracle_homography, "rectify": rectify,
-        "rectify_scale": used_scale,
+        "rectify_scale": used_scale, "plain_view": plain_view,
         "matcher": None if matcher is None else matcher.parameters(),
         "interpolation": interpolation,
         "reading": ("Eq. 2 on the chord between consecutive scale points, in image pixels (Sec. III-A)"

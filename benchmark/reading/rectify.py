@@ -15,6 +15,12 @@ the tips are placed more finely, while at 1.0 the tips near a small meter's edge
 and 1.25 pooled since session 33 (val with matched homographies: 93.93 % against 93.35 % within ±5 %,
 72.09 against 67.28 % within ±1 %). The Hough baseline keeps 1.25: its fixed fractions of the patch
 (`baselines/hough/params.py`) assume it.
+
+The plain view (`--plain-view`): the meter's own patch of the image, cut by the patch protocol from its box,
+read in the same call and pooled with the frontal patches. Where the matched homography is a little off,
+the frontal patches are a little distorted and the plain patch is not: on Pointer-Synth val with matched
+homographies it added 0.34 points within ±5 % for `vdn` and 0.39 for `vdn-ensemble`, most on meters under
+100 px (docs/sections/reading.md, "v6, session 35"), for one more patch per meter.
 """
 
 from __future__ import annotations
@@ -25,7 +31,7 @@ from typing import Hashable, Mapping, Sequence, TypeVar
 
 import numpy as np
 
-from benchmark.geometry import patch_affine, warp_patch_homography
+from benchmark.geometry import patch_affine, warp_patch, warp_patch_homography
 from benchmark.method import PatchMethod
 from benchmark.reading.coordinates import Box
 from benchmark.reading.homography import HomographyResult
@@ -79,22 +85,29 @@ def frontal_patch_scale(method: PatchMethod, patch_scale: float | Sequence[float
     return checked_patch_scale(method.frontal_patch_scale if patch_scale is None else patch_scale)
 
 
-def add_rectify_scale_argument(parser: argparse.ArgumentParser) -> None:
-    """The `--rectify-scale F` flag of the CLIs that take `--rectify` (benchmark.read, benchmark.read_image)."""
+def add_rectify_arguments(parser: argparse.ArgumentParser) -> None:
+    """The `--rectify-scale F` and `--plain-view` flags of the CLIs that take `--rectify` (benchmark.read,
+    benchmark.read_image)."""
     parser.add_argument("--rectify-scale", type=positive_float, nargs="+", metavar="F",
                         help="with --rectify: the frontal patch's side as a multiple of the template box's longer "
                              "side; several sides read a patch of each and pool their pointers (default: the "
                              "method's own, 1 1.1 1.25 for vdn, chosen on val; the patch protocol's 1.25 for "
                              "hough and plugins that do not say)")
+    parser.add_argument("--plain-view", action="store_true",
+                        help="with --rectify: also read each meter's own patch of the image (the patch protocol's "
+                             "cut of its box) and pool its pointers with the frontal views' (one more patch per "
+                             "meter)")
 
 
-def check_rectify_scale_argument(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
-    """A parser error (exit 2) where `--rectify-scale` is given without `--rectify`, which it would not change, or
-    is not a valid frontal patch scale (`checked_patch_scale`: a side given twice)."""
+def check_rectify_arguments(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+    """A parser error (exit 2) where `--rectify-scale` or `--plain-view` is given without `--rectify`, which
+    they would not change, or `--rectify-scale` is not a valid frontal patch scale (`checked_patch_scale`: a
+    side given twice)."""
+    for flag, given in (("--rectify-scale", args.rectify_scale is not None), ("--plain-view", args.plain_view)):
+        if given and not args.rectify:
+            parser.error(f"{flag} changes the frontal views of --rectify: give --rectify too")
     if args.rectify_scale is None:
         return
-    if not args.rectify:
-        parser.error("--rectify-scale sets the frontal patch of --rectify: give --rectify too")
     try:
         checked_patch_scale(args.rectify_scale)
     except ValueError as e:
@@ -127,24 +140,35 @@ def _frontal_patch(image: np.ndarray, patch_map: np.ndarray, size: int) -> np.nd
 
 
 def rectified_candidates(method: PatchMethod, image: np.ndarray, views: Sequence[tuple[np.ndarray, Box]],
-                         patch_scale: float | Sequence[float] | None = None) -> list[list[Candidate]]:
+                         patch_scale: float | Sequence[float] | None = None,
+                         image_boxes: Sequence[Box] | None = None) -> list[list[Candidate]]:
     """For each (template → image homography, template meter box), the method's pointers on the frontal
     patch (of side `patch_scale` × the template box, the method's own where None), in image pixels; one call
     of the method for all the views of an image. With several sides, each view's pointers on its patches
-    of every side are pooled (`pool_views`). A pointer found past the horizon of a steep view (no image
+    of every side are pooled (`pool_views`). `image_boxes`, where given (one meter box in the image per
+    view), adds the plain view: each meter's own patch of the image by the patch protocol, read in the same
+    call and pooled with its frontal patches. A pointer found past the horizon of a steep view (no image
     point lies there) is left out."""
     if not views:
         return []
+    if image_boxes is not None and len(image_boxes) != len(views):
+        raise ValueError(f"{len(image_boxes)} image boxes for {len(views)} views: give one per view")
     size = method.input_size
     sides = patch_sides(frontal_patch_scale(method, patch_scale))
     maps = [rectified_patch_map(h, box, size, side) for h, box in views for side in sides]
-    patches = np.stack([_frontal_patch(image, m, size) for m in maps])
-    answers = method.predict_patches(np.ascontiguousarray(patches, dtype=np.uint8))
+    patches = [_frontal_patch(image, m, size) for m in maps]
+    if image_boxes is not None:
+        plain = [patch_affine(box, size) for box in image_boxes]
+        patches += [warp_patch(image, a, size) for a in plain]
+        maps += [np.vstack([a, [0.0, 0.0, 1.0]]) for a in plain]
+    answers = method.predict_patches(np.ascontiguousarray(np.stack(patches), dtype=np.uint8))
     answers = checked_answers(method, answers, len(maps))
     found = [_image_candidates(method, m, estimates, size) for m, estimates in zip(maps, answers)]
-    if len(sides) == 1:
-        return found
-    per_view = [found[i:i + len(sides)] for i in range(0, len(found), len(sides))]
+    per_view = [found[i:i + len(sides)] for i in range(0, len(views) * len(sides), len(sides))]
+    if image_boxes is not None:
+        per_view = [lists + [own] for lists, own in zip(per_view, found[len(views) * len(sides):])]
+    if len(per_view[0]) == 1:
+        return [lists[0] for lists in per_view]
     return [pool_views(lists, _image_size(h, box)) for (h, box), lists in zip(views, per_view)]
 
 
@@ -180,10 +204,12 @@ def _image_size(homography: np.ndarray, template_box: Box) -> float:
 
 def matched_candidates(method: PatchMethod, image: np.ndarray,
                        views: Mapping[K, tuple[TemplateMeter | None, HomographyResult]],
-                       patch_scale: float | Sequence[float] | None = None) -> dict[K, list[Candidate]]:
+                       patch_scale: float | Sequence[float] | None = None,
+                       image_boxes: Mapping[K, Box] | None = None) -> dict[K, list[Candidate]]:
     """The method's pointers on the frontal views of those `views` (template meter, homography) that matched,
-    under the same keys; the others are not detected."""
+    under the same keys; the others are not detected. `image_boxes` (the meters' boxes in the image, by the
+    same keys) adds the plain view to each (`rectified_candidates`)."""
     keys = [k for k, (t_meter, homography) in views.items() if t_meter is not None and homography.ok]
     found = rectified_candidates(method, image, [(views[k][1].homography, views[k][0].bbox) for k in keys],
-                                 patch_scale)
+                                 patch_scale, None if image_boxes is None else [image_boxes[k] for k in keys])
     return dict(zip(keys, found))
