@@ -16,11 +16,12 @@ and 1.25 pooled since session 33 (val with matched homographies: 93.93 % against
 72.09 against 67.28 % within ±1 %). The Hough baseline keeps 1.25: its fixed fractions of the patch
 (`baselines/hough/params.py`) assume it.
 
-The plain view (`--plain-view`): the meter's own patch of the image, cut by the patch protocol from its box,
-read in the same call and pooled with the frontal patches. Where the matched homography is a little off,
-the frontal patches are a little distorted and the plain patch is not: on Pointer-Synth val with matched
-homographies it added 0.34 points within ±5 % for `vdn` and 0.39 for `vdn-ensemble`, most on meters under
-100 px (docs/sections/reading.md, "v6, session 35"), for one more patch per meter.
+The plain view (`--plain-view`, off by default): the meter's own patch of the image, cut by the patch
+protocol from its box, read in the same call and pooled with the frontal patches, for one more patch per
+meter. Where the matched homography is a little off, the frontal patches are a little distorted and the
+plain patch is not: on Pointer-Synth val with matched homographies it raised `vdn-ensemble`'s share
+within ±5 % of span from 94.66 to 95.00 %, but on test it moved the shares of `vdn`, `vdn-ensemble` and
+its flip TTA by −0.26, +0.13 and −0.06 points (docs/sections/reading.md, "v6, session 35").
 """
 
 from __future__ import annotations
