@@ -88,8 +88,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (DatasetError, ValueError, FileExistsError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    rectified = f" on rectified views ({scale_label(metrics['rectify_scale'])} × box" + \
-        (" + plain view)" if metrics["plain_view"] else ")") if metrics["rectify"] else ""
+    rectified = ""
+    if metrics["rectify"]:
+        plain = " + plain view" if metrics["plain_view"] else ""
+        rectified = f" on rectified views ({scale_label(metrics['rectify_scale'])} × box{plain})"
     label = metrics["method"] + rectified
     label += " + true homography" if metrics["oracle_homography"] else " + keypoint homography"
     label += f" ({metrics['interpolation']})"
