@@ -1316,18 +1316,26 @@ def test_the_vdn_pools_frontal_patches_of_three_sides_and_hough_cuts_the_protoco
     assert frontal_patch_scale(HoughMethod(), [1.0, 1.25]) == (1.0, 1.25)
 
 
+class CountingPatchPointers(FixedPatchPointers):
+    """FixedPatchPointers that also records how many patches each call got."""
+
+    def __init__(self, estimates):
+        super().__init__(estimates)
+        self.batches = []
+
+    def predict_patches(self, patches):
+        self.batches.append(len(patches))
+        return super().predict_patches(patches)
+
+
+CENTRE = PointerEstimate((64.0, 64.0), (0.0, -1.0), 0.7)  # the box centre on a 128 px patch of any side
+
+
 def test_several_sides_are_read_in_one_call_and_their_sights_of_a_pointer_pooled():
     from benchmark.reading.rectify import rectified_candidates
 
     box = (20.0, 20.0, 360.0, 360.0)
-    centre = PointerEstimate((64.0, 64.0), (0.0, -1.0), 0.7)  # the box centre on a patch of any side
-
-    class Counting(FixedPatchPointers):
-        def predict_patches(self, patches):
-            self.batches = getattr(self, "batches", []) + [len(patches)]
-            return super().predict_patches(patches)
-
-    method = Counting([centre])
+    method = CountingPatchPointers([CENTRE])
     views = [(np.eye(3), box), (np.diag([0.5, 0.5, 1.0]), box)]
     found = rectified_candidates(method, np.zeros((480, 640, 3), np.uint8), views, (1.0, 1.1, 1.25))
     assert method.batches == [6]  # two views × three sides, one call
@@ -1361,14 +1369,7 @@ def test_the_plain_view_is_read_in_the_same_call_and_pooled_with_the_frontal_vie
     from benchmark.reading.rectify import rectified_candidates
 
     box = (20.0, 20.0, 360.0, 360.0)
-    centre = PointerEstimate((64.0, 64.0), (0.0, -1.0), 0.7)  # the box centre on a patch of any side
-
-    class Counting(FixedPatchPointers):
-        def predict_patches(self, patches):
-            self.batches = getattr(self, "batches", []) + [len(patches)]
-            return super().predict_patches(patches)
-
-    method = Counting([centre])
+    method = CountingPatchPointers([CENTRE])
     image = np.zeros((480, 640, 3), np.uint8)
     # The meter seen at its template's place, but its image box said to lie 100 px to the right: the plain
     # view's pointer comes back at that box's centre, too far from the frontal views' to be one pointer.
