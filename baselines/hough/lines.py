@@ -173,6 +173,7 @@ def line_segments(skeleton: np.ndarray, grey: np.ndarray, params: HoughParams, p
     gap = params.max_gap_frac * size
     out: list[LineSegment] = []
     fitted: list[tuple[np.ndarray, np.ndarray]] = []
+    ends = (np.empty((0, 2)), np.empty((0, 2)))  # the fitted lines' end points, as K × 2 arrays
     for x0, y0, x1, y1 in segments:
         p0, p1 = np.array([x0, y0]), np.array([x1, y1])
         # A fragment lying on a line fitted already would refine to that line again.
