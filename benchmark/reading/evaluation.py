@@ -440,8 +440,6 @@ def run_reading(method: str | None = None, data: str | Path | None = None, split
     if rectify and not method:
         raise ValueError("--rectify runs a method on the rectified views: "
                          "give --method, not --pred or --oracle-pointers")
-    if plain_view and not rectify:
-        raise ValueError("the plain view (--plain-view) is pooled with the frontal views: give --rectify too")
     root = resolve_data(data)
     records, _ = load_split(root, split)
     loaded = None if predictions is None else load_predictions(predictions, image_ids={r.id for r in records})
