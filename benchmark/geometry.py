@@ -47,11 +47,14 @@ def invert_affine(affine: np.ndarray) -> np.ndarray:
     return cv2.invertAffineTransform(np.asarray(affine, dtype=np.float64))
 
 
+def affine_as_3x3(affine: np.ndarray) -> np.ndarray:
+    """A 2 × 3 affine as the 3 × 3 homography it is, to compose or invert with homographies."""
+    return np.vstack([np.asarray(affine, dtype=np.float64), [0.0, 0.0, 1.0]])
+
+
 def compose_affine(outer: np.ndarray, inner: np.ndarray) -> np.ndarray:
     """The affine `outer ∘ inner` (apply `inner` first)."""
-    o = np.vstack([outer, [0.0, 0.0, 1.0]])
-    i = np.vstack([inner, [0.0, 0.0, 1.0]])
-    return (o @ i)[:2]
+    return (affine_as_3x3(outer) @ affine_as_3x3(inner))[:2]
 
 
 def apply_affine(affine: np.ndarray, points) -> np.ndarray:

@@ -1,7 +1,7 @@
 """Dense template → image alignment by ECC, the matcher's stage for meters keypoints cannot match.
 
 Also the meter patches both stages cut: `_native_cut` renders a meter with the patch protocol at the
-resolution the camera saw it, `_as_3x3` lifts a patch affine to 3 × 3.
+resolution the camera saw it.
 """
 
 from __future__ import annotations
@@ -12,15 +12,11 @@ from typing import Sequence
 import cv2
 import numpy as np
 
-from benchmark.geometry import apply_affine, patch_affine, warp_patch
+from benchmark.geometry import affine_as_3x3, apply_affine, patch_affine, warp_patch
 from benchmark.reading.coordinates import Box
 from benchmark.reading.plausibility import _plate_outlines
 from benchmark.reading.scale import project_points
 from pointer10k.protocol import PATCH_SCALE
-
-
-def _as_3x3(affine: np.ndarray) -> np.ndarray:
-    return np.vstack([np.asarray(affine, dtype=np.float64), [0.0, 0.0, 1.0]])
 
 
 def _box_to_box_homography(template_box: Box, image_box: Box) -> np.ndarray:
@@ -205,7 +201,7 @@ class EccAligner:
                             resize(t_gray, cv2.INTER_AREA), resize(i_gray, cv2.INTER_AREA),
                             resize(t_mask, cv2.INTER_NEAREST), resize(i_valid, cv2.INTER_NEAREST)))
         criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, self.iterations, self.epsilon)
-        to_i, to_t = _as_3x3(i_affine), _as_3x3(t_affine)
+        to_i, to_t = affine_as_3x3(i_affine), affine_as_3x3(t_affine)
         out = []
         for start in starts:
             warp = to_i @ np.asarray(start, dtype=np.float64) @ np.linalg.inv(to_t)  # template patch → image patch
@@ -235,7 +231,7 @@ class EccAligner:
         rotation grid, scored as it stands (no iterations), best first."""
         size, t_affine, t_gray, t_mask, i_affine, i_gray, i_valid = self._patches(template_image, template_box,
                                                                                   image, image_box)
-        to_i, from_t = _as_3x3(i_affine), np.linalg.inv(_as_3x3(t_affine))
+        to_i, from_t = affine_as_3x3(i_affine), np.linalg.inv(affine_as_3x3(t_affine))
         rotations = np.arange(-self.search_range, self.search_range + self.search_step / 2, self.search_step)
         out = []
         for start in self.starts(template_box, image_box, rotations):

@@ -12,9 +12,9 @@ from typing import Sequence
 import cv2
 import numpy as np
 
-from benchmark.geometry import apply_affine, patch_affine, warp_patch
+from benchmark.geometry import affine_as_3x3, apply_affine, patch_affine, warp_patch
 from benchmark.reading.coordinates import Box
-from benchmark.reading.ecc import EccAligner, _as_3x3, _native_cut
+from benchmark.reading.ecc import EccAligner, _native_cut
 from benchmark.reading.failures import DEGENERATE_HOMOGRAPHY, FEW_KEYPOINTS, FEW_MATCHES, NO_HOMOGRAPHY
 from benchmark.reading.plausibility import box_agreement, plausible_homography
 from pointer10k.protocol import PATCH_SCALE
@@ -340,10 +340,10 @@ class HomographyMatcher:
             return KeypointFit(HomographyResult(None, FEW_MATCHES, n_matches=n_good))
         matched = t_pts[keep], i_pts[order[keep, 0]]
         src, dst = matched
-        to_image = np.linalg.inv(_as_3x3(i_affine))
+        to_image = np.linalg.inv(affine_as_3x3(i_affine))
 
         def in_image(h_patch: np.ndarray) -> np.ndarray:
-            full = to_image @ h_patch @ _as_3x3(t_affine)
+            full = to_image @ h_patch @ affine_as_3x3(t_affine)
             return full / full[2, 2]
 
         fit = KeypointFit(HomographyResult(None, NO_HOMOGRAPHY, n_matches=n_good))
@@ -384,7 +384,7 @@ class HomographyMatcher:
                                               maxIters=5000, confidence=0.999)
         if model is None or int(inliers.sum()) < self.affine_min_inliers:
             return None
-        full = in_image(_as_3x3(model))
+        full = in_image(affine_as_3x3(model))
         if not plausible_homography(full, template_box, image_box, self.max_area_ratio) or \
                 box_agreement(full, template_box, image_box) < self.affine_box_iou:
             return None

@@ -32,10 +32,9 @@ from typing import Hashable, Mapping, Sequence, TypeVar
 
 import numpy as np
 
-from benchmark.geometry import patch_affine, warp_patch, warp_patch_homography
+from benchmark.geometry import affine_as_3x3, patch_affine, warp_patch, warp_patch_homography
 from benchmark.method import PatchMethod
 from benchmark.reading.coordinates import Box
-from benchmark.reading.ecc import _as_3x3
 from benchmark.reading.homography import HomographyResult
 from benchmark.reading.pipeline import Candidate
 from benchmark.reading.pooling import pool_views
@@ -121,7 +120,7 @@ def rectified_patch_map(homography: np.ndarray, template_box: Box, size: int,
     """3 × 3 map from the image to the `size`² frontal patch: H⁻¹, then the affine that puts the square of side
     `patch_scale` × the template box's longer side, centred on the box, onto the patch."""
     scale = PATCH_SCALE / _checked_side(patch_scale)
-    affine = _as_3x3(patch_affine(template_box, size, scale=scale))
+    affine = affine_as_3x3(patch_affine(template_box, size, scale=scale))
     return affine @ np.linalg.inv(np.asarray(homography, dtype=np.float64))
 
 
@@ -162,7 +161,7 @@ def rectified_candidates(method: PatchMethod, image: np.ndarray, views: Sequence
     if image_boxes is not None:
         plain = [patch_affine(box, size) for box in image_boxes]
         patches += [warp_patch(image, a, size) for a in plain]
-        maps += [_as_3x3(a) for a in plain]
+        maps += [affine_as_3x3(a) for a in plain]
     answers = method.predict_patches(np.ascontiguousarray(np.stack(patches), dtype=np.uint8))
     answers = checked_answers(method, answers, len(maps))
     found = [_image_candidates(method, m, estimates, size) for m, estimates in zip(maps, answers)]
