@@ -28,7 +28,9 @@ from .reading.coordinates import Box
 from .reading.evaluation import prediction_candidates
 from .reading.homography import HomographyMatcher, HomographyResult
 from .reading.pipeline import Candidate, match_meters, read_matched, read_meters, template_meters_of
-from .reading.rectify import add_rectify_arguments, check_rectify_arguments, frontal_patch_scale, matched_candidates
+from .reading.rectify import (
+    add_rectify_arguments, check_plain_view, check_rectify_arguments, frontal_patch_scale, matched_candidates,
+)
 from .reading.scale import PointerReading
 from .reading.templates import Template, load_templates
 
@@ -71,8 +73,7 @@ def read_photo(image: np.ndarray, template: Template, boxes: Sequence[Box], meth
 
     if rectify and not isinstance(method, PatchMethod):
         raise ValueError(f"--rectify needs a patch method (such as vdn); {method.name} reads whole images")
-    if plain_view and not rectify:
-        raise ValueError("the plain view (--plain-view) is pooled with the frontal views: give --rectify too")
+    check_plain_view(plain_view, rectify)
     matcher = matcher or HomographyMatcher()
     t_meters = template_meters_of(boxes, template)
     if rectify:

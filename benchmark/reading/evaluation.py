@@ -22,7 +22,9 @@ from benchmark.predictions import Prediction, PredictionFile, load_predictions
 from benchmark.reading.failures import NO_POINTER, NO_TEMPLATE, OUT_OF_RANGE, WRONG_DIAL
 from benchmark.reading.homography import STAGE_TRUE, HomographyMatcher, HomographyResult
 from benchmark.reading.pipeline import INTERPOLATIONS, Candidate, match_meters, read_candidate, template_meters_of
-from benchmark.reading.rectify import checked_patch_scale, frontal_patch_scale, matched_candidates, patch_sides
+from benchmark.reading.rectify import (
+    check_plain_view, checked_patch_scale, frontal_patch_scale, matched_candidates, patch_sides,
+)
 from benchmark.reading.scale import beyond_error, reading_error
 from benchmark.reading.templates import TEMPLATES_DIR, Template, TemplateMeter, load_templates
 from benchmark.reading.truth import TrueMeter, TruePointer, load_truth
@@ -154,8 +156,7 @@ def read_split(root: str | Path, split: str = "test", method=None, *, oracle_poi
     if rectify and (oracle_pointers or predictions is not None or not isinstance(method, PatchMethod)):
         raise ValueError("--rectify needs a patch method (such as vdn) to run on the rectified views, "
                          "not a prediction file, the pointer oracle or a whole-image method")
-    if plain_view and not rectify:
-        raise ValueError("the plain view (--plain-view) is pooled with the frontal views: give --rectify too")
+    check_plain_view(plain_view, rectify)
     if rectify:
         rectify_scale = frontal_patch_scale(method, rectify_scale)
     root = Path(root)

@@ -115,6 +115,12 @@ def check_rectify_arguments(parser: argparse.ArgumentParser, args: argparse.Name
         parser.error(str(e))
 
 
+def check_plain_view(plain_view: bool, rectify: bool) -> None:
+    """The API's refusal of the plain view without `rectify`: it is pooled with the frontal views."""
+    if plain_view and not rectify:
+        raise ValueError("the plain view (--plain-view) is pooled with the frontal views: give --rectify too")
+
+
 def rectified_patch_map(homography: np.ndarray, template_box: Box, size: int,
                         patch_scale: float = PATCH_SCALE) -> np.ndarray:
     """3 × 3 map from the image to the `size`² frontal patch: H⁻¹, then the affine that puts the square of side
