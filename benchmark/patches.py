@@ -8,14 +8,14 @@ from __future__ import annotations
 
 from collections import deque
 from concurrent.futures import ThreadPoolExecutor, wait
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Iterable, Iterator, Sequence
 
 import cv2
 import numpy as np
 
-from pointer10k.groundtruth import DatasetError, ImageRecord, Meter, Pointer
+from pointer10k.groundtruth import DatasetError, ImageRecord, Meter
 from pointer10k.protocol import PATCH_SCALE
 
 from .geometry import Perturbation, apply_affine, apply_linear, invert_affine, warp_patch
@@ -153,8 +153,7 @@ def identity_box(size: int) -> tuple[float, float, float, float]:
 def transform_meter(meter: Meter, affine: np.ndarray, bbox=None) -> Meter:
     """`meter` with its pointers mapped through `affine` (and its box replaced by `bbox` if given)."""
     pointers = tuple(
-        Pointer(id=p.id, meter_id=p.meter_id, tip=tuple(map(float, apply_affine(affine, p.tip))),
-                tail=tuple(map(float, apply_affine(affine, p.tail))))
+        replace(p, tip=tuple(map(float, apply_affine(affine, p.tip))), tail=tuple(map(float, apply_affine(affine, p.tail))))
         for p in meter.pointers)
     if bbox is None:
         corners = apply_affine(affine, [meter.bbox[:2], (meter.bbox[0] + meter.bbox[2], meter.bbox[1] + meter.bbox[3])])

@@ -10,7 +10,7 @@ from __future__ import annotations
 import json
 import math
 import posixpath
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -26,12 +26,18 @@ class DatasetError(ValueError):
 
 @dataclass(frozen=True)
 class Pointer:
-    """One labelled pointer: tip and tail (visible-end rule) in original image pixels."""
+    """One labelled pointer: tip and tail (visible-end rule) in original image pixels.
+
+    `order`: the annotation's position in the COCO file it was read from (0 for pointers made in code).
+    COCOeval breaks an exact tie between two pointers by the order of the file, so the scorer keeps it;
+    it is not part of the label, so records compare equal wherever they were read from.
+    """
 
     id: int
     meter_id: int
     tip: Point
     tail: Point
+    order: int = field(default=0, compare=False)
 
     @property
     def direction(self) -> Point:
@@ -98,9 +104,20 @@ def read_json(path: str | Path, error: type[Exception] = DatasetError) -> Any:
 def parse_json(raw: bytes, name: str, error: type[Exception] = DatasetError) -> Any:
     """JSON from the bytes of file `name` (UTF-8, BOM tolerated); `error` naming it if they are not JSON."""
     try:
-        return json.loads(raw.decode("utf-8-sig"))
+        return json.loads(raw.decode("utf-8-sig"), object_pairs_hook=_unique_keys)
     except (ValueError, RecursionError) as e:  # JSONDecodeError, bad UTF-8, an integer of > 4300 digits
         raise error(f"{name}: malformed JSON: {e}") from None
+
+
+def _unique_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    """A JSON object as a dict; ValueError on a repeated key, which `json` would settle silently by the last value."""
+    obj = dict(pairs)
+    if len(obj) < len(pairs):
+        keys = [k for k, _ in pairs]
+        repeated = next(k for i, k in enumerate(keys) if k in keys[:i])
+        record = f"; image_id {obj['image_id']!r}" if "image_id" in obj else ""
+        raise ValueError(f"key {repeated!r} appears twice in one object (keys {', '.join(keys)}{record})")
+    return obj
 
 
 def load_coco(source: str | Path | Mapping[str, Any]) -> list[ImageRecord]:
@@ -151,6 +168,9 @@ def load_coco(source: str | Path | Mapping[str, Any]) -> list[ImageRecord]:
                 raise DatasetError(f"{name}: {where}: field 'keypoints': the {label} has visibility 0 (not "
                                    f"labelled); every pointer needs its tip and tail (DESIGN §2, the tail by the "
                                    f"visible-end rule)")
+        if "num_keypoints" in ann and _integer(ann["num_keypoints"], name, where, "num_keypoints") == 0:
+            raise DatasetError(f"{name}: {where}: field 'num_keypoints' is 0, but its tip and tail are labelled; "
+                               "COCOeval would ignore this pointer (DESIGN §2 has num_keypoints 3)")
         if _integer(ann.get("iscrowd", 0), name, where, "iscrowd") != 0:
             raise DatasetError(f"{name}: {where}: field 'iscrowd' is {ann['iscrowd']}: a crowd region is not a "
                                "pointer; every pointer is one annotation with iscrowd 0 (DESIGN §2)")
@@ -179,14 +199,14 @@ def load_coco(source: str | Path | Mapping[str, Any]) -> list[ImageRecord]:
                                f"#{pointer_ids[pointer_id]}")
         pointer_ids[pointer_id] = k
         pointers.setdefault(meter_id, []).append(
-            Pointer(id=pointer_id, meter_id=meter_id, tip=(tip_x, tip_y), tail=(tail_x, tail_y)))
+            Pointer(id=pointer_id, meter_id=meter_id, tip=(tip_x, tip_y), tail=(tail_x, tail_y), order=k))
 
     records, files = [], {}
     for image_id in sorted(images):
         im, where = images[image_id], f"image {image_id}"
-        for field in ("width", "height"):
-            if _integer(im.get(field), name, where, field) < 1:
-                raise DatasetError(f"{name}: {where}: field '{field}' must be at least 1, got {im.get(field)!r}")
+        for side in ("width", "height"):
+            if _integer(im.get(side), name, where, side) < 1:
+                raise DatasetError(f"{name}: {where}: field '{side}' must be at least 1, got {im.get(side)!r}")
         meters = tuple(
             Meter(id=mid, image_id=image_id, bbox=box, pointers=tuple(pointers.get(mid, ())))
             for mid, box in sorted(meter_boxes[image_id].items())

@@ -16,7 +16,7 @@ import cv2
 import numpy as np
 from PIL import Image, UnidentifiedImageError
 
-from .groundtruth import DatasetError, ImageRecord, Pointer
+from .groundtruth import DatasetError, ImageRecord
 from .protocol import MAX_IMAGE_WIDTH
 
 JPEG_QUALITY = 95
@@ -94,7 +94,7 @@ def scale_record(record: ImageRecord, width: int, height: int) -> ImageRecord:
         return record
     meters = tuple(
         replace(m, bbox=(m.bbox[0] * sx, m.bbox[1] * sy, m.bbox[2] * sx, m.bbox[3] * sy),
-                pointers=tuple(Pointer(p.id, p.meter_id, (p.tip[0] * sx, p.tip[1] * sy), (p.tail[0] * sx, p.tail[1] * sy))
+                pointers=tuple(replace(p, tip=(p.tip[0] * sx, p.tip[1] * sy), tail=(p.tail[0] * sx, p.tail[1] * sy))
                                for p in m.pointers))
         for m in record.meters
     )

@@ -223,19 +223,22 @@ def test_oks_equals_plain_pycocotools(seed):
         assert got[key] == pytest.approx(expected[key], abs=1e-12), key
 
 
-def test_an_exact_tie_goes_where_pycocotools_on_the_file_sends_it():
-    """Pointer 1 (meter 2) is listed before pointer 2 (meter 1); detection 1 is 10 px from both tips.
+@pytest.mark.parametrize("ids", [(1, 2), (9, 4)])
+def test_an_exact_tie_goes_where_pycocotools_on_the_file_sends_it(ids):
+    """The first pointer of the file (meter 2) is listed before the second (meter 1); detection 1 is 10 px
+    from both tips.
 
-    COCOeval gives a tie to the later ground truth of the file, pointer 2; detection 2, 2 px from
-    pointer 1, then matches it at every threshold. Scored in meter order instead, detection 1 would
-    take pointer 1 and leave detection 2 a false positive from OKS 0.55 on (AP 0.504, not 0.8505).
+    COCOeval gives a tie to the later ground truth of the file, the second pointer; detection 2, 2 px from
+    the first, then matches it at every threshold. Scored in meter order instead, or by annotation id where
+    the ids fall along the file (9, 4), detection 1 would take the first pointer and leave detection 2 a
+    false positive from OKS 0.55 on (AP 0.504, not 0.8505).
     """
     boxes = {1: [0, 0, 100, 100], 2: [200, 0, 100, 100]}
     file = {"images": [{"id": 1, "width": 400, "height": 400}],
             "meters": [{"id": k, "image_id": 1, "bbox": b} for k, b in boxes.items()],
             "annotations": [{"id": k, "image_id": 1, "meter_id": meter, "bbox": boxes[meter], "iscrowd": 0,
                              "keypoints": [100, tip_y, 2, 100, 70, 2, 100, 80, 2]}
-                            for k, meter, tip_y in ((1, 2, 40), (2, 1, 60))]}
+                            for k, meter, tip_y in ((ids[0], 2, 40), (ids[1], 1, 60))]}
     predictions = [Prediction(1, (100.0, 50.0), (0.0, -1.0), 0.9, 1), Prediction(1, (100.0, 38.0), (0.0, -1.0), 0.8, 1)]
     raw = {**file, "categories": [{"id": 1, "name": "meter", "keypoints": ["tip"], "skeleton": []}],
            "annotations": [{**a, "category_id": 1, "keypoints": [*a["keypoints"][:2], 2], "num_keypoints": 1,

@@ -81,11 +81,11 @@ def sorted_images(images: Sequence[ImageRecord]) -> list[ImageRecord]:
 
 
 def scoring_order(image: ImageRecord) -> list[tuple[Meter, Pointer]]:
-    """An image's pointers (with their meters) in the order the scorer hands them to COCOeval: by the
-    annotation id of the file, stable. COCOeval gives a detection that is exactly as close to two pointers
-    to the later one, so this resolves ties as pycocotools on the file itself does wherever the file's
-    ids increase along it, even where the pointers of two meters interleave."""
-    return sorted(((m, p) for m in image.meters for p in m.pointers), key=lambda mp: mp[1].id)
+    """An image's pointers (with their meters) in the order the scorer hands them to COCOeval: the order of
+    their annotations in the file (`Pointer.order`), then by id for pointers made in code. COCOeval gives a
+    detection that is exactly as close to two pointers to the later one, so this resolves ties as
+    pycocotools run on the file itself does, even where the pointers of two meters interleave."""
+    return sorted(((m, p) for m in image.meters for p in m.pointers), key=lambda mp: (mp[1].order, mp[1].id))
 
 
 def coco_ground_truth(images: Sequence[ImageRecord]) -> COCO:
