@@ -21,7 +21,7 @@ import jsonschema
 
 from pointer10k.fileio import atomic_write_json
 from pointer10k.groundtruth import ImageRecord, read_json
-from pointer10k.protocol import MAX_DETS, PREDICTION_FORMAT, PREDICTION_VERSION, SPLIT_ALIASES
+from pointer10k.protocol import CATEGORY_ID, MAX_DETS, PREDICTION_FORMAT, PREDICTION_VERSION, SPLIT_ALIASES
 
 log = logging.getLogger(__name__)
 
@@ -261,13 +261,17 @@ def _finite(value: float) -> bool:
 
 
 def _semantic_problems(records: list[dict[str, Any]], image_ids: Collection[int] | None) -> list[str]:
-    """What the schema cannot check: unknown image ids, NaN/inf, a zero direction."""
+    """What the schema cannot check: unknown image ids, another category than the pointers', NaN/inf, a zero
+    direction."""
     known = None if image_ids is None else set(image_ids)
     problems = []
     for k, r in enumerate(records):
         where = _where(k, r)
         if known is not None and r["image_id"] not in known:
             problems.append(f"{where}: field 'image_id': {r['image_id']} is not an image of the ground truth")
+        if r.get("category_id", CATEGORY_ID) != CATEGORY_ID:
+            problems.append(f"{where}: field 'category_id': {r['category_id']} is not the pointer category "
+                            f"{CATEGORY_ID}")
         finite = True
         for field in ("tip", "direction", "tail", "score"):
             value = r.get(field)

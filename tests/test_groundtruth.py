@@ -124,6 +124,8 @@ MALFORMED = {
     "box of negative width": (_set(["meters", 0, "bbox"], [0, 0, -5, 50]), r"meter #0 \(id 3\): .*negative width"),
     "another category": (_set(["annotations", 0, "category_id"], 99), "field 'category_id' is 99; pointers are"),
     "crowd": (_set(["annotations", 0, "iscrowd"], 1), "field 'iscrowd' is 1: a crowd region is not a pointer"),
+    "no keypoints counted": (_set(["annotations", 0, "num_keypoints"], 0),
+                             "annotation #0 .*field 'num_keypoints' is 0.*COCOeval would ignore this pointer"),
 }
 
 
@@ -136,6 +138,15 @@ def test_malformed_records_are_errors_naming_file_record_and_field(case, tmp_pat
     path = tmp_path / "ann.json"
     path.write_text(json.dumps(coco))
     with pytest.raises(DatasetError, match=f"ann.json: .*{message}"):
+        load_coco(path)
+
+
+def test_a_repeated_key_is_an_error_naming_it(tmp_path):
+    """`json` keeps the last of two equal keys; a labelled file that says two things is refused instead."""
+    text = json.dumps(_one_image_file()).replace('"iscrowd": 0', '"iscrowd": 0, "iscrowd": 1', 1)
+    path = tmp_path / "ann.json"
+    path.write_text(text)
+    with pytest.raises(DatasetError, match="ann.json: malformed JSON: key 'iscrowd' appears twice in one object"):
         load_coco(path)
 
 

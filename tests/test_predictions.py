@@ -96,6 +96,7 @@ def test_invalid_field_is_named_with_record_and_image(change, field):
     ({"image_id": 17, "tip": [2 ** 53 + 1, 5], "tail": [2 ** 53, 5], "score": 1},
      "field 'tail': equals the tip (as floating-point numbers)"),
     ({**GOOD, "direction": [0.0, -0.0]}, "field 'direction': zero vector"),
+    ({**GOOD, "category_id": 2}, "field 'category_id': 2 is not the pointer category 1"),
 ])
 def test_structural_problems_are_named(record, words):
     with pytest.raises(PredictionError, match="nothing was scored") as err:
@@ -132,6 +133,15 @@ def test_files_nan_literals_bom_and_malformed_json(tmp_path):
         load_predictions(path)
     with pytest.raises(PredictionError, match="file not found"):
         load_predictions(tmp_path / "missing.json")
+
+
+def test_a_repeated_key_is_refused_not_settled_by_the_last_value(tmp_path):
+    path = tmp_path / "p.json"
+    path.write_text('[{"image_id": 17, "tip": [NaN, 1], "tip": [1, 1], "direction": [1, 0], "score": 1}]')
+    with pytest.raises(PredictionError, match=r"malformed JSON: key 'tip' appears twice in one object "
+                                              r"\(keys image_id, tip, tip, direction, score; image_id 17\)"):
+        load_predictions(path)
+    assert load_predictions([{**GOOD, "category_id": 1}]).predictions == load_predictions([GOOD]).predictions
 
 
 def test_numbers_beyond_float_range_are_named_not_crashed(tmp_path):
