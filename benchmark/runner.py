@@ -244,7 +244,7 @@ def run(method: str | ImageMethod | PatchMethod = "vdn", data: str | Path | None
     out_dir, inputs = None, run_inputs(root, model)
     if write:
         out_dir = Path(out) if out is not None else default_out_dir(method_slug(method, model), split, perturbation)
-        fileio.check_output_path(out_dir, force, inputs=inputs)  # before the inference, not after it
+        fileio.check_output_path(out_dir, force, inputs=inputs, folder=True)  # before the inference, not after it
     for extra in model.side_outputs():  # a method's own folder may neither land in the run folder nor in the data
         here = Path(extra).resolve()
         if out_dir is not None and out_dir.resolve() in (here, *here.parents):

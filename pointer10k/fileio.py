@@ -50,15 +50,19 @@ def refuse_inputs_inside(out: str | Path, inputs: Iterable[str | Path]) -> None:
                                         "choose a path outside it")
 
 
-def check_output_path(path: str | Path, force: bool = False, inputs: Iterable[str | Path] = ()) -> None:
+def check_output_path(path: str | Path, force: bool = False, inputs: Iterable[str | Path] = (),
+                      folder: bool = False) -> None:
     """Fail now, before any work, where writing `path` at the end would fail or destroy something.
 
-    Refused: an existing non-empty output without `force`, an output that is or holds an input, and a
-    path below a file or in a folder this process may not write to (tried by making and removing an
-    empty temporary folder there).
+    Refused: an existing non-empty output without `force`, an output that is or holds an input, an
+    existing file where the output is a `folder` (even with `force`, which replaces an earlier output
+    folder, not a user's file), and a path below a file or in a folder this process may not write to
+    (tried by making and removing an empty temporary folder there).
     """
     refuse_inputs_inside(path, inputs)
     path = Path(path).absolute()
+    if folder:
+        _refuse_file_as_folder(path)
     _refuse_existing(path, force)
     ancestor = path.parent
     while not ancestor.exists():
@@ -76,6 +80,12 @@ def check_output_path(path: str | Path, force: bool = False, inputs: Iterable[st
 def _holds_something(path: Path) -> bool:
     """Whether `path` is taken: a file, or a folder that is not empty (an empty one may be filled)."""
     return path.exists() and not (path.is_dir() and not any(path.iterdir()))
+
+
+def _refuse_file_as_folder(path: Path) -> None:
+    if (path.exists() or path.is_symlink()) and not path.is_dir():
+        raise OutputPathError(f"{path}: is a file, and this output is a folder; --force replaces an earlier output "
+                              "folder, never a file: give another --out")
 
 
 def _refuse_existing(path: Path, force: bool) -> None:
@@ -179,9 +189,9 @@ def atomic_output_dir(path: str | Path, force: bool = False, inputs: Iterable[st
 
     A non-empty existing `path` is refused unless `force`, at the start and again at the end (another
     process may have written it meanwhile); with `force` it is replaced only once the new content is
-    complete. A `path` that is one of `inputs` or holds one is refused even with `force`.
+    complete. A `path` that is one of `inputs` or holds one, or is a file, is refused even with `force`.
     """
-    check_output_path(path, force, inputs)
+    check_output_path(path, force, inputs, folder=True)
     path = Path(path).absolute()
     created = _make_parents(path)
     tmp = Path(tempfile.mkdtemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp"))
@@ -190,6 +200,7 @@ def atomic_output_dir(path: str | Path, force: bool = False, inputs: Iterable[st
         yield tmp
         if not force and (path.is_symlink() or _holds_something(path)):
             raise OutputRaceError(f"{path}: written meanwhile by another process (use --force to replace it)")
+        _refuse_file_as_folder(path)  # a file put there meanwhile is not an earlier output either
         old = None
         if path.exists() or path.is_symlink():
             old = path.parent / f".{path.name}.{tmp.name.rsplit('.', 2)[-2]}.old"

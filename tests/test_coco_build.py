@@ -202,6 +202,23 @@ def test_an_output_folder_written_meanwhile_by_another_process_is_kept_without_f
     assert [p.name for p in out.iterdir()] == ["mine.txt"]
 
 
+def test_force_never_replaces_a_file_with_an_output_folder(tmp_path):
+    """`--out notes.txt --force` to a command that writes a folder: the file stays, at the start and at the end."""
+    notes = tmp_path / "notes.txt"
+    notes.write_text("mine")
+    with pytest.raises(fileio.OutputPathError, match="is a file, and this output is a folder"):
+        with fileio.atomic_output_dir(notes, force=True):
+            pass
+    out = tmp_path / "out"
+    with pytest.raises(fileio.OutputPathError, match="is a file, and this output is a folder"):
+        with fileio.atomic_output_dir(out, force=True) as tmp:
+            (tmp / "mine.txt").write_text("new")
+            out.write_text("theirs")
+    assert notes.read_text() == "mine" and out.read_text() == "theirs"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["notes.txt", "out"]
+    fileio.check_output_path(notes, force=True)  # a file output may replace a file
+
+
 def test_force_never_replaces_the_current_folder_or_one_above_it(tmp_path, monkeypatch):
     here = tmp_path / "work" / "here"
     here.mkdir(parents=True)

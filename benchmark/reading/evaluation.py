@@ -458,7 +458,7 @@ def run_reading(method: str | None = None, data: str | Path | None = None, split
                                                                   detector, refine, equalize, rectify, rectify_scale,
                                                                   search, plain_view)
     inputs = run_inputs(root, model) + ([] if predictions is None else [Path(predictions)])
-    fileio.check_output_path(out_dir, force, inputs=inputs)  # before the readings, not after them
+    fileio.check_output_path(out_dir, force, inputs=inputs, folder=True)  # before the readings, not after them
     matcher = None if oracle_homography else HomographyMatcher(
         detector=detector, refine=refine, search=search, **({} if equalize else {"equalize": None}))
     rows = read_split(root, split, model, oracle_pointers=oracle_pointers, oracle_homography=oracle_homography,
