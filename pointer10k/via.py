@@ -242,7 +242,7 @@ def _load_via3(origin: str, data: dict) -> list[LabelledImage]:
             name = names.get(str(k), str(k))
             read = _flag_value if name == HARD_ATTRIBUTE else _value
             av[name] = read(v, options.get(str(k), {}), f"{ctx}: attribute '{name}'", checkbox.get(str(k), False))
-        xy = m.get("xy") or []
+        xy = m.get("xy", [])  # VIA writes [] for file-level metadata; null is not a list either
         if not isinstance(xy, list):
             raise ViaError(f"{ctx}: field 'xy' must be a list: [shape code, coordinates…]")
         if not xy:  # no spatial extent: file-level attributes
@@ -403,10 +403,12 @@ def _flag_value(value: Any, options: Mapping[str, str], ctx: str, checkbox: bool
         stored = [part for part in text.split(",") if part] if checkbox else [text]
 
     def word(option: str) -> str:
-        label = options.get(option, "").strip()
         if option.strip().lower() in _TRUE | _FALSE:
             return option
-        return label if label.lower() in _TRUE | _FALSE else ("true" if ticks else option)
+        label = options.get(option)  # only a defined option has a label; free text ("ture") stays itself
+        if label is not None and label.strip().lower() in _TRUE | _FALSE:
+            return label.strip()
+        return "true" if ticks else option
 
     return ",".join(map(word, stored)) or "false"
 

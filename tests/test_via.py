@@ -165,6 +165,14 @@ def test_the_hard_checkbox_reads_the_same_from_a_project_and_its_export(tmp_path
     assert a.hard is hard
 
 
+@pytest.mark.parametrize("stored", ["ture", "maybe", "2", "t"])
+def test_a_hard_text_that_is_no_flag_word_is_an_error_not_false(tmp_path, stored):
+    project = via2_project()
+    project["_via_img_metadata"]["a.jpg1234"]["file_attributes"]["hard"] = stored
+    with pytest.raises(via.ViaError, match=rf"image 'a.jpg'.*expected true/false, got '{stored}'"):
+        via.load(write_json(tmp_path / "v2.json", project))
+
+
 def test_pointers_are_numbered_in_region_order_whatever_their_shape(tmp_path):
     regions = [RECT, _point(20, 20, keypoint="tip", pointer="p"), _point(50, 50, keypoint="tail", pointer="p"),
                _line([80, 50], [30, 50])]
@@ -175,6 +183,7 @@ def test_pointers_are_numbered_in_region_order_whatever_their_shape(tmp_path):
 @pytest.mark.parametrize("change, message", [
     (lambda p: p["file"].update({"1": "a.jpg"}), "file '1' is not in 'file' or has no 'fname'"),
     (lambda p: p["metadata"]["1_p2"].update(xy=5), "metadata '1_p2': field 'xy' must be a list"),
+    (lambda p: p["metadata"]["1_p2"].update(xy=None), "metadata '1_p2': field 'xy' must be a list"),
     (lambda p: p["metadata"]["1_p2"].update(av=["x"]), "metadata '1_p2': field 'av' must be an object"),
 ])
 def test_via3_values_of_the_wrong_type_are_errors_naming_the_record(tmp_path, change, message):
