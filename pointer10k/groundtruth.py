@@ -129,6 +129,8 @@ def load_coco(source: str | Path | Mapping[str, Any]) -> list[ImageRecord]:
     coco = read_json(source) if not isinstance(source, Mapping) else source
     if not isinstance(coco, Mapping) or not isinstance(coco.get("images"), list):
         raise DatasetError(f"{name}: not a COCO file: expected an object with an 'images' list")
+    if "annotations" not in coco:  # an empty list is a split without pointers; no list at all is another file
+        raise DatasetError(f"{name}: not a COCO annotation file: no 'annotations' list (give [] for no pointers)")
     images: dict[int, Mapping[str, Any]] = {}
     for k, im in enumerate(coco["images"]):
         where = f"image #{k}"
@@ -330,10 +332,13 @@ def _number(value: Any, name: str, where: str, field: str) -> float:
 
 
 def _box(value: Any, name: str, where: str) -> Box:
-    """A meter box [x, y, w, h] of finite numbers with a width and height of at least 0."""
+    """A meter box [x, y, w, h] of finite numbers with a positive width and height (its area scales OKS)."""
     if not isinstance(value, (list, tuple)) or len(value) != 4:
         raise DatasetError(f"{name}: {where}: field 'bbox' must be [x, y, w, h]")
     box = tuple(_number(v, name, where, "bbox") for v in value)
     if box[2] < 0 or box[3] < 0:
         raise DatasetError(f"{name}: {where}: field 'bbox' {list(value)} has a negative width or height")
+    if box[2] == 0 or box[3] == 0:
+        raise DatasetError(f"{name}: {where}: field 'bbox' {list(value)} has a zero width or height: a meter box "
+                           "needs an area (OKS is scaled by it)")
     return box  # type: ignore[return-value]

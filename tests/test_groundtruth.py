@@ -122,6 +122,8 @@ MALFORMED = {
     "width zero": (_set(["images", 0, "width"], 0), "image 1: field 'width' must be at least 1"),
     "height negative": (_set(["images", 0, "height"], -640), "image 1: field 'height' must be at least 1"),
     "box of negative width": (_set(["meters", 0, "bbox"], [0, 0, -5, 50]), r"meter #0 \(id 3\): .*negative width"),
+    "box of no height": (_set(["meters", 0, "bbox"], [0, 0, 40, 0]), r"meter #0 \(id 3\): .*zero width or height"),
+    "no annotations list": (_set(["annotations"], KeyError), "not a COCO annotation file: no 'annotations' list"),
     "another category": (_set(["annotations", 0, "category_id"], 99), "field 'category_id' is 99; pointers are"),
     "crowd": (_set(["annotations", 0, "iscrowd"], 1), "field 'iscrowd' is 1: a crowd region is not a pointer"),
     "no keypoints counted": (_set(["annotations", 0, "num_keypoints"], 0),

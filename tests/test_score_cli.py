@@ -127,9 +127,12 @@ def test_nan_literal_and_bad_ground_truth_exit_2(tmp_path, capsys):
     with pytest.raises(SystemExit) as exit_:
         main(["--pred", str(pred), "--data", str(tmp_path), "--split", "dev"])
     assert exit_.value.code == 2 and "unknown split 'dev'" in capsys.readouterr().err
-    gt.write_text(json.dumps({"images": [{"id": 1}]}))  # no width/height
+    gt.write_text(json.dumps({"images": [{"id": 1}], "annotations": []}))  # no width/height
     assert main(["--pred", str(pred), "--gt", str(gt)]) == 2
     assert f"{gt}: image 1: field 'width' must be an integer" in capsys.readouterr().err
+    gt.write_text(json.dumps({"images": [{"id": 1, "width": 9, "height": 9}]}))  # no annotations at all
+    assert main(["--pred", str(pred), "--gt", str(gt)]) == 2
+    assert f"{gt}: not a COCO annotation file: no 'annotations' list" in capsys.readouterr().err
 
 
 def test_split_mismatch_is_warned(tmp_path, caplog):
