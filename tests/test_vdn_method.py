@@ -1,5 +1,6 @@
 """VDNMethod (the patch interface around a trained VDN) and the fp16 export of the shipped checkpoint."""
 
+import re
 from pathlib import Path
 
 import numpy as np
@@ -351,3 +352,17 @@ def test_a_checkpoint_holding_code_is_refused_without_running_it_or_advising_to(
     with pytest.raises(ValueError, match="evil.pt: not a loadable VDN checkpoint: it holds objects") as info:
         read_checkpoint(evil)
     assert not marker.exists() and "weights_only=False" not in str(info.value)
+
+
+def test_damaged_and_non_finite_checkpoints_are_refused_naming_why(tmp_path):
+    damaged = tmp_path / "damaged.pt"
+    damaged.write_bytes(bytes(range(256)) * 8)
+    with pytest.raises(ValueError, match="damaged.pt: not a loadable VDN checkpoint: the file is damaged") as info:
+        read_checkpoint(damaged)
+    assert "weights_only=False" not in str(info.value)
+    ckpt = make_checkpoint(TINY, VDN.from_config(TINY), {})
+    name = next(k for k, v in ckpt["state_dict"].items() if v.is_floating_point())
+    ckpt["state_dict"][name] = torch.full_like(ckpt["state_dict"][name], float("nan"))
+    torch.save(ckpt, tmp_path / "nan.pt")
+    with pytest.raises(ValueError, match=rf"nan.pt: field state_dict: '{re.escape(name)}' holds NaN or infinite"):
+        read_checkpoint(tmp_path / "nan.pt")

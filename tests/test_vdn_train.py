@@ -225,10 +225,12 @@ def test_bad_out_pretrained_and_checkpoint_files_are_errors_naming_them(root, tm
     text = tmp_path / "text.pt"
     text.write_text("not a torch file")
     assert main([*base, "--out", str(tmp_path / "p"), "--pretrained", str(text)]) == 2
-    assert f"{text}: not a loadable state dict" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert f"{text}: not a loadable state dict: the file is damaged or was not written by torch.save" in err
+    assert "weights_only" not in err.replace("(files load with weights_only=True)", "")
     (tmp_path / "empty.pt").write_bytes(b"")
     assert main([*base, "--out", str(tmp_path / "e"), "--pretrained", str(tmp_path / "empty.pt")]) == 2
-    assert "empty.pt: not a loadable state dict: empty file" in capsys.readouterr().err
+    assert "empty.pt: empty file, not a state dict" in capsys.readouterr().err
     torch.save(torch.zeros(3), tmp_path / "tensor.pt")
     assert main([*base, "--out", str(tmp_path / "q"), "--pretrained", str(tmp_path / "tensor.pt")]) == 2
     assert "not an ImageNet state dict" in capsys.readouterr().err

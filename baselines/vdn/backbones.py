@@ -13,6 +13,8 @@ from typing import Callable
 import torch
 from torch import Tensor, nn
 
+from .safe_load import check_finite, load_weights_only
+
 
 def conv3x3(in_planes: int, out_planes: int, stride: int = 1) -> nn.Conv2d:
     return nn.Conv2d(in_planes, out_planes, kernel_size=3, stride=stride, padding=1, bias=False)
@@ -187,16 +189,13 @@ def load_pretrained(backbone: ResNet, path: str | Path) -> None:
 
     Fails naming the file and the first mismatching keys when the file does not fit the backbone.
     """
-    try:
-        state = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as e:  # missing, a folder, truncated, not a torch file, or non-tensor (pickled code) content
-        reason = "empty file" if Path(path).is_file() and Path(path).stat().st_size == 0 else str(e) or type(e).__name__
-        raise ValueError(f"{path}: not a loadable state dict: {reason}") from None
+    state = load_weights_only(path, "state dict")
     if isinstance(state, dict) and "state_dict" in state and isinstance(state["state_dict"], dict):
         state = state["state_dict"]
     if not isinstance(state, dict) or not all(isinstance(k, str) and isinstance(v, torch.Tensor)
                                               for k, v in state.items()):
         raise ValueError(f"{path}: not an ImageNet state dict (expected parameter names mapped to tensors)")
+    check_finite(state, str(path))
     state = {k.removeprefix("module."): v for k, v in state.items() if not k.split(".")[0] in ("fc", "avgpool")}
     own = backbone.state_dict()
     missing = [k for k in own if k not in state and not k.endswith("num_batches_tracked")]

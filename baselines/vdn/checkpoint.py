@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import io
-import pickle
 from pathlib import Path
 from typing import Any
 
@@ -13,6 +12,7 @@ from pointer10k import fileio
 
 from .configs import VDNConfig
 from .model import VDN
+from .safe_load import check_finite, load_weights_only
 
 
 def make_checkpoint(config: VDNConfig, model: torch.nn.Module, meta: dict[str, Any], **extra: Any) -> dict[str, Any]:
@@ -35,23 +35,14 @@ def read_checkpoint(path: str | Path) -> dict[str, Any]:
         raise ValueError(f"{path}: is a folder; give the checkpoint file (e.g. runs/NAME/best.pt)")
     if not path.is_file():
         raise ValueError(f"{path}: checkpoint not found")
-    if path.stat().st_size == 0:
-        raise ValueError(f"{path}: empty file, not a VDN checkpoint (an interrupted copy or download?)")
-    try:
-        ckpt = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as e:  # corrupt file or disallowed (non-tensor) content
-        if isinstance(e, pickle.UnpicklingError):  # torch's own message advises weights_only=False: not here
-            reason = ("it holds objects other than tensors and plain data, which are never loaded "
-                      "(checkpoints load with weights_only=True)")
-        else:
-            reason = str(e) or type(e).__name__
-        raise ValueError(f"{path}: not a loadable VDN checkpoint: {reason}") from None
+    ckpt = load_weights_only(path, "VDN checkpoint")
     if not isinstance(ckpt, dict) or not {"config", "state_dict", "meta"} <= set(ckpt):
         raise ValueError(f"{path}: not a VDN checkpoint (expected a dict with config, state_dict, meta)")
     state = ckpt["state_dict"]
     if not isinstance(state, dict) or not all(isinstance(k, str) and isinstance(v, torch.Tensor)
                                               for k, v in state.items()):
         raise ValueError(f"{path}: field state_dict must map parameter names to tensors")
+    check_finite(state, str(path))
     if not isinstance(ckpt["meta"], dict):
         raise ValueError(f"{path}: field meta must be a dict, got {type(ckpt['meta']).__name__}")
     return ckpt
