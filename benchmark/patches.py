@@ -17,6 +17,7 @@ import numpy as np
 
 from pointer10k.groundtruth import DatasetError, ImageRecord, Meter
 from pointer10k.protocol import PATCH_SCALE
+from pointer10k.resize import check_decodes
 
 from .geometry import Perturbation, apply_affine, apply_linear, invert_affine, warp_patch
 from .method import PointerEstimate
@@ -34,11 +35,13 @@ class MeterPatch:
 
 
 def read_image(image_dir: str | Path, record: ImageRecord) -> np.ndarray:
-    """The BGR pixels of `record`; raise DatasetError naming the file if it is missing or mis-sized."""
+    """The BGR pixels of `record`; raise DatasetError naming the file if it is missing, truncated or mis-sized
+    (OpenCV only warns of a truncated JPEG, without naming it, and pads it grey)."""
     path = Path(image_dir) / record.file_name
     image = cv2.imread(str(path), cv2.IMREAD_COLOR)
     if image is None:
         raise DatasetError(f"{path}: image {record.id}: file missing or not a readable image")
+    check_decodes(path)
     if image.shape[:2] != (record.height, record.width):
         raise DatasetError(f"{path}: image {record.id}: pixels are {image.shape[1]}×{image.shape[0]}, "
                            f"annotation says width {record.width}, height {record.height}")

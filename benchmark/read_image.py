@@ -22,6 +22,7 @@ import numpy as np
 
 from pointer10k import fileio
 from pointer10k.groundtruth import DatasetError, ImageRecord, Meter
+from pointer10k.resize import check_decodes
 
 from .method import ImageMethod, PatchMethod, add_method_option_argument, load_method, parse_method_options
 from .reading.coordinates import Box
@@ -196,6 +197,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         image = cv2.imread(str(args.image), cv2.IMREAD_COLOR)
         if image is None:
             raise ValueError(f"{args.image}: file missing or not a readable image")
+        check_decodes(args.image)  # a truncated JPEG, which OpenCV pads grey with a warning that names no file
         template = choose_template(load_templates(args.templates), args.template, args.templates)
         boxes = args.box or [(0.0, 0.0, float(image.shape[1]), float(image.shape[0]))]
         if len(template.meters) > 1 and len(boxes) != len(template.meters):

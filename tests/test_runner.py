@@ -3,6 +3,7 @@ written atomically, the embedded default dataset."""
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -225,6 +226,17 @@ def test_bad_inputs_exit_2_with_a_message(tiny, tmp_path, capsys):
     assert "nope.module" in capsys.readouterr().err
     assert run_cli.main(["--method", "hough", "--data", str(tiny), "--perturb", "blur=3", "--quiet"]) == 2
     assert "blur" in capsys.readouterr().err
+
+
+def test_a_truncated_image_is_an_error_naming_it(tiny, tmp_path, capsys):
+    """OpenCV pads a truncated JPEG grey and only warns, naming no file; the run stops and names it."""
+    data = tmp_path / "data"
+    shutil.copytree(tiny, data)
+    victim = sorted((data / "images" / "test_pointer").iterdir())[0]
+    victim.write_bytes(victim.read_bytes()[:len(victim.read_bytes()) // 2])
+    out = tmp_path / "run"
+    assert run_cli.main(["--method", "hough", "--data", str(data), "--out", str(out), "--quiet"]) == 2
+    assert f"{victim.name}: unreadable image" in capsys.readouterr().err and not out.exists()
 
 
 @pytest.mark.parametrize("limit", ["0", "-1"])
