@@ -106,5 +106,7 @@ def test_curves_cli_writes_the_csv_and_figures(tiny, tmp_path, capsys):
 def test_curves_cli_refuses_an_output_that_is_a_file(tiny, tmp_path, capsys):
     blocker = tmp_path / "afile"
     blocker.write_text("mine")
-    assert curves.main(["--method", "hough", "--data", str(tiny), "--limit", "1", "--out", str(blocker), "--quiet"]) == 2
-    assert "already exists" in capsys.readouterr().err and blocker.read_text() == "mine"
+    for force in ([], ["--force"]):
+        assert curves.main(["--method", "hough", "--data", str(tiny), "--limit", "1", "--out", str(blocker), "--quiet",
+                            *force]) == 2
+        assert "is a file, and this output is a folder" in capsys.readouterr().err and blocker.read_text() == "mine"

@@ -1578,8 +1578,9 @@ def test_read_refuses_an_output_that_is_a_file(dataset, tmp_path, capsys):
     blocker = tmp_path / "afile"
     blocker.write_text("mine")
     argv = ["--oracle-pointers", "--oracle-homography", "--data", str(dataset), "--out", str(blocker), "--quiet"]
-    assert read.main(argv) == 2
-    assert "already exists" in capsys.readouterr().err and blocker.read_text() == "mine"
+    for force in ([], ["--force"]):
+        assert read.main([*argv, *force]) == 2
+        assert "is a file, and this output is a folder" in capsys.readouterr().err and blocker.read_text() == "mine"
 
 
 def _true_predictions(dataset, path, method="true-vectors", drop_image=None):
