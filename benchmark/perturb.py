@@ -31,6 +31,7 @@ from pointer10k.protocol import CATEGORY, CATEGORY_ID, PROTOCOL_VERSION, canonic
 
 from .geometry import Perturbation
 from .method import PointerEstimate
+from .metrics.oks import scoring_order
 from .patches import identity_box, iter_image_patches, to_original, transform_meter
 from .predictions import Prediction
 
@@ -64,7 +65,9 @@ class ExportedSet:
 
 
 def records_to_coco(records: Sequence[ImageRecord]) -> dict:
-    """Image records back to a COCO dict with explicit meter ids (DESIGN §2) that `load_coco` reads unchanged."""
+    """Image records back to a COCO dict with explicit meter ids (DESIGN §2) that `load_coco` reads unchanged,
+    each image's pointers in the order the scorer hands them to COCOeval (`scoring_order`), which breaks exact
+    ties by it."""
     images, meters, annotations = [], [], []
     for r in records:
         image = {"id": r.id, "file_name": r.file_name, "width": r.width, "height": r.height, "hard": r.hard}
@@ -73,15 +76,14 @@ def records_to_coco(records: Sequence[ImageRecord]) -> dict:
         if r.source is not None:
             image["source"] = r.source
         images.append(image)
-        for m in r.meters:
-            meters.append({"id": m.id, "image_id": r.id, "bbox": list(m.bbox)})
-            for p in m.pointers:
-                mid = ((p.tip[0] + p.tail[0]) / 2.0, (p.tip[1] + p.tail[1]) / 2.0)
-                annotations.append({
-                    "id": p.id, "image_id": r.id, "category_id": CATEGORY_ID, "meter_id": m.id,
-                    "bbox": list(m.bbox), "area": m.area, "iscrowd": 0, "num_keypoints": 3,
-                    "keypoints": [p.tip[0], p.tip[1], 2, mid[0], mid[1], 2, p.tail[0], p.tail[1], 2],
-                })
+        meters += [{"id": m.id, "image_id": r.id, "bbox": list(m.bbox)} for m in r.meters]
+        for m, p in scoring_order(r):
+            mid = ((p.tip[0] + p.tail[0]) / 2.0, (p.tip[1] + p.tail[1]) / 2.0)
+            annotations.append({
+                "id": p.id, "image_id": r.id, "category_id": CATEGORY_ID, "meter_id": m.id,
+                "bbox": list(m.bbox), "area": m.area, "iscrowd": 0, "num_keypoints": 3,
+                "keypoints": [p.tip[0], p.tip[1], 2, mid[0], mid[1], 2, p.tail[0], p.tail[1], 2],
+            })
     return {"images": images, "annotations": annotations, "meters": meters, "categories": [CATEGORY]}
 
 

@@ -10,9 +10,10 @@ import pytest
 from benchmark import perturb
 from benchmark.geometry import Perturbation, patch_affine, warp_patch
 from benchmark.method import PointerEstimate
+from benchmark.metrics.oks import scoring_order
 from benchmark.patches import identity_box, meter_patch, to_original, transform_meter
 from benchmark.predictions import Prediction
-from pointer10k.groundtruth import DatasetError, Meter, Pointer, load_split
+from pointer10k.groundtruth import DatasetError, Meter, Pointer, load_coco, load_split
 from runner_tiny import DarkestPixelImageMethod, DarkestPixelMethod, make_dataset
 
 BOX = (100.0, 50.0, 200.0, 100.0)  # centre (200, 100); patch square side 1.25 · 200 = 250 px
@@ -175,3 +176,17 @@ def test_image_methods_score_alike_in_process_and_on_an_exported_set(tiny, tmp_p
     exp = perturb.export(tiny, "test", "mask_tip=9", tmp_path / "exp", progress=False)  # default size 256
     on_export = run(DarkestPixelImageMethod(), exp, "test", write=False, progress=False)
     assert on_export.metrics == inproc.metrics and inproc.metrics["n_predictions"] > 0
+
+
+def test_the_source_block_keeps_the_order_that_breaks_exact_ties():
+    """An exported set's source ground truth lists each image's pointers in the order of the original file,
+    even where two meters' pointers interleave there, so that the scorer breaks exact ties as in-process."""
+    boxes = {1: [0, 0, 100, 100], 2: [200, 0, 100, 100]}
+    file = {"images": [{"id": 1, "width": 400, "height": 400}],
+            "meters": [{"id": k, "image_id": 1, "bbox": b} for k, b in boxes.items()],
+            "annotations": [{"id": k, "image_id": 1, "meter_id": meter, "bbox": boxes[meter],
+                             "keypoints": [250, 40 + k, 2, 250, 70, 2, 250, 80, 2]}
+                            for k, meter in ((9, 2), (4, 1), (7, 2))]}
+    records = load_coco(file)
+    again = load_coco(perturb.records_to_coco(records))
+    assert [p.id for _, p in scoring_order(again[0])] == [p.id for _, p in scoring_order(records[0])] == [9, 4, 7]
