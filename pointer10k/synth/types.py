@@ -84,7 +84,8 @@ class DialSpec:
         return lo + f * (hi - lo)
 
     def scale_points(self) -> list[tuple[float, np.ndarray]]:
-        """(value, template point) at every major and minor tick, on the scale radius."""
+        """(value, template point) on the scale radius: at every major and minor tick, and between them every
+        ≤ MAX_SCALE_POINT_GAP degrees (≥ 20 per interval on non-linear scales), where no tick need be drawn."""
         fracs = self.major_fractions()
         out = []
         # Dense points (every ≤ 3°, ≥ 20 per interval on non-linear scales) so that Eq. 2, which interpolates
