@@ -156,7 +156,8 @@ def identity_box(size: int) -> tuple[float, float, float, float]:
 def transform_meter(meter: Meter, affine: np.ndarray, bbox=None) -> Meter:
     """`meter` with its pointers mapped through `affine` (and its box replaced by `bbox` if given)."""
     pointers = tuple(
-        replace(p, tip=tuple(map(float, apply_affine(affine, p.tip))), tail=tuple(map(float, apply_affine(affine, p.tail))))
+        replace(p, tip=tuple(map(float, apply_affine(affine, p.tip))),
+                tail=tuple(map(float, apply_affine(affine, p.tail))))
         for p in meter.pointers)
     if bbox is None:
         corners = apply_affine(affine, [meter.bbox[:2], (meter.bbox[0] + meter.bbox[2], meter.bbox[1] + meter.bbox[3])])

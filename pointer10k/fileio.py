@@ -83,7 +83,7 @@ def _holds_something(path: Path) -> bool:
 
 
 def _refuse_file_as_folder(path: Path) -> None:
-    if (path.exists() or path.is_symlink()) and not path.is_dir():
+    if path.exists() and not path.is_dir():  # a dangling link is no one's data: replaced as before
         raise OutputPathError(f"{path}: is a file, and this output is a folder; --force replaces an earlier output "
                               "folder, never a file: give another --out")
 
