@@ -774,6 +774,44 @@ def test_a_round_scale_with_two_values_swapped_is_refused_and_a_full_circle_is_n
 
 
 
+def _dial_points(values, radius=60.0, sweep=270.0, centre=(100.0, 100.0)):
+    """Integer clicks on a circle, one per value, evenly over `sweep` degrees clockwise from the left."""
+    t = np.radians(np.linspace(-135, -135 + sweep, len(values)))
+    return [(round(centre[0] + radius * np.cos(a)), round(centre[1] + radius * np.sin(a))) for a in t]
+
+
+@pytest.mark.parametrize("swap", [(0, 1), (9, 10)])
+def test_a_template_with_its_two_end_values_swapped_is_refused_naming_the_region(tmp_path, swap):
+    """The polyline A, C, B, D, … never crosses itself, so only its turn back gives the mislabelling away."""
+    values = list(range(11))
+    values[swap[0]], values[swap[1]] = values[swap[1]], values[swap[0]]
+    regions = [_rect(20, 20, 160, 160), *(_point(x, y, v) for (x, y), v in zip(_dial_points(range(11)), values))]
+    turn = swap[0] if swap[0] == 0 else swap[1]  # where the click labelled with the turning value lies
+    with pytest.raises(DatasetError, match=rf"region #{turn + 1} \(point\): in value order the scale turns back"):
+        load_templates(_via2(tmp_path, regions))
+
+
+def test_a_full_circle_closing_click_a_pixel_past_its_start_is_closed(tmp_path):
+    clicks = _dial_points(range(11), sweep=360.0)
+    for dx, dy in ((1, 0), (0, 1), (1, 1), (-1, 0), (0, -1), (-1, -1), (1, -1), (-1, 1)):
+        points = np.array(clicks[:-1] + [(clicks[0][0] + dx, clicks[0][1] + dy)], dtype=float)
+        assert Scale(points, np.arange(11.0)).closed
+
+
+def test_a_full_circle_labelled_without_its_closing_point_is_warned(tmp_path, caplog):
+    clicks = _dial_points(range(11), sweep=360.0)[:-1]  # 0 … 9, no second point on the 0
+    regions = [_rect(20, 20, 160, 160), *(_point(x, y, v) for (x, y), v in zip(clicks, range(10)))]
+    with caplog.at_level(logging.WARNING, logger="benchmark.reading.templates"):
+        (template,) = load_templates(_via2(tmp_path, regions)).values()
+    assert not template.meters[0].dials[0].closed
+    assert "lie a step apart, as on a full-circle dial: label its start once more with the end value (0 … 10" in caplog.text
+    caplog.clear()
+    regions = [_rect(20, 20, 160, 160), *(_point(x, y, v) for (x, y), v in zip(_dial_points(range(11)), range(11)))]
+    with caplog.at_level(logging.WARNING, logger="benchmark.reading.templates"):
+        load_templates(_via2(tmp_path, regions))  # an open 270° scale: its ends are far apart
+    assert caplog.text == ""
+
+
 def _first_crossing_pair_by_pair(points):
     """first_crossing's definition, one pair of segments at a time: the reference for the vectorised one."""
     p = np.asarray(points, dtype=np.float64)

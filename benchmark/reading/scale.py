@@ -26,6 +26,32 @@ CLOSED_TOLERANCE = 0.02
 CIRCLE_TOLERANCE = 0.01
 
 
+def _closes(points: np.ndarray) -> bool:
+    """Whether a scale's last point lies on its first, within CLOSED_TOLERANCE of its extent (a full circle)."""
+    extent = float(np.hypot(*(points.max(axis=0) - points.min(axis=0))))
+    return bool(np.hypot(*(points[-1] - points[0])) <= CLOSED_TOLERANCE * extent)
+
+
+def first_reversal(points: np.ndarray, max_turn_deg: float = 150.0) -> int | None:
+    """The first point i at which the polyline `points` turns back by more than `max_turn_deg` (from segment
+    i−1 → i to segment i → i+1), else None.
+
+    Along a round scale the chords turn by half the arc the two of them span, so a scale labelled at least
+    every 150° never turns back this far; one whose two end values were swapped (…, B, D, C) does, by nearly
+    180°, without any of its segments crossing another. Zero-length segments are skipped.
+    """
+    p = np.asarray(points, dtype=np.float64)
+    steps = np.diff(p, axis=0)
+    lengths = np.hypot(steps[:, 0], steps[:, 1])
+    steps, index = steps[lengths > 0], np.flatnonzero(lengths > 0)
+    if len(steps) < 2:
+        return None
+    a, b = steps[:-1], steps[1:]
+    cosine = (a * b).sum(axis=1) / (np.hypot(a[:, 0], a[:, 1]) * np.hypot(b[:, 0], b[:, 1]))
+    back = np.flatnonzero(cosine < np.cos(np.deg2rad(max_turn_deg)))
+    return int(index[back[0] + 1]) if len(back) else None
+
+
 def first_crossing(points: np.ndarray) -> tuple[int, int] | None:
     """The first pair (i, j) of segments of the polyline `points` that cross or run over each other, else None.
 
@@ -79,6 +105,8 @@ class Scale:
         if not ((steps > 0).all() or (steps < 0).all()):
             raise ValueError(f"scale {self.name!r}: values must be strictly monotonic along the scale")
         crossing = first_crossing(pts)
+        if crossing == (0, len(pts) - 2) and _closes(pts):
+            crossing = None  # a full circle's closing click a pixel past its start: the two ends' segments touch
         if crossing is not None:
             i, j = crossing
             raise ValueError(f"scale {self.name!r}: in value order the scale runs back over itself (segment "
@@ -103,7 +131,7 @@ class Scale:
     @property
     def closed(self) -> bool:
         """A full-circle scale (water meters): its last point is its first, and readings wrap around."""
-        return bool(np.hypot(*(self.points[-1] - self.points[0])) <= CLOSED_TOLERANCE * self.extent)
+        return _closes(self.points)
 
     @property
     def extent(self) -> float:

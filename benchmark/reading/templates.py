@@ -6,6 +6,7 @@ labelling convention. A dataset keeps its templates in `ROOT/templates` (`TEMPLA
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
@@ -15,7 +16,7 @@ import numpy as np
 
 from benchmark.reading.coordinates import Box, Point
 from benchmark.reading.fields import _number, _text, _typed
-from benchmark.reading.scale import Scale
+from benchmark.reading.scale import Scale, first_reversal
 from pointer10k.groundtruth import DatasetError, read_json
 from pointer10k.via import KEYPOINT_ATTRIBUTE, KEYPOINT_ROLES
 
@@ -30,6 +31,8 @@ _VIA3_SHAPES = {1: "point", 2: "rect", 3: "circle", 4: "ellipse", 5: "line", 6: 
 # A scale point may sit a little outside its meter's box (a scale running past the plate's edge, a
 # click beside the border): up to this fraction of the box's larger side it still belongs to it.
 POINT_BOX_TOLERANCE = 0.1
+
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -236,9 +239,11 @@ def _template(path: Path, image: str, file_attributes: Mapping, regions: list) -
             here = f"{ctx}: meter box #{k}, dial {dial!r}"
             _distinct_values(labelled, here)
             try:
-                scales.append(Scale.from_unordered([p for _, p, _ in labelled], [v for _, _, v in labelled], dial))
+                scale = Scale.from_unordered([p for _, p, _ in labelled], [v for _, _, v in labelled], dial)
             except ValueError as e:
                 raise DatasetError(f"{here}: {e}") from None
+            _check_scale_path(scale, {v: where for where, _, v in labelled}, here)
+            scales.append(scale)
         meters.append(TemplateMeter(box, tuple(scales)))
     image_path = (path.parent / image).resolve()
     if path.parent.resolve() not in image_path.parents:
@@ -246,6 +251,25 @@ def _template(path: Path, image: str, file_attributes: Mapping, regions: list) -
     if not image_path.is_file():
         raise DatasetError(f"{ctx}: template image {image_path} not found")
     return Template(name=name, image_path=image_path, meters=tuple(meters))
+
+
+def _check_scale_path(scale: Scale, regions: Mapping[float, str], here: str) -> None:
+    """Refuse a scale that turns back on itself in value order (two end values swapped, which the crossing test
+    of `Scale` cannot see), and warn of a full circle labelled without its closing point."""
+    turn = first_reversal(scale.points)
+    if turn is not None:
+        value = scale.values[turn]
+        raise DatasetError(f"{here}: {regions[value]}: in value order the scale turns back on itself at {value:g} "
+                           f"(from {scale.values[turn - 1]:g}, on to {scale.values[turn + 1]:g}): a point's value is "
+                           "probably mislabelled (two end values swapped?)")
+    steps = np.hypot(*np.diff(scale.points, axis=0).T)
+    gap = float(np.hypot(*(scale.points[-1] - scale.points[0])))
+    if not scale.closed and len(steps) >= 3 and gap <= 1.5 * float(np.median(steps)):
+        log.warning("%s: the scale's ends (%g and %g) lie a step apart, as on a full-circle dial: label its start "
+                    "once more with the end value (%g … %g, the last point on the first) so that readings wrap "
+                    "around; as labelled, it is an open scale of span %g", here, scale.values[0], scale.values[-1],
+                    scale.values[0], scale.values[-1] + (scale.values[-1] - scale.values[-2]),
+                    scale.span)
 
 
 def _is_pointer_keypoint(attributes: Mapping, ctx: str) -> bool:
