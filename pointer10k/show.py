@@ -76,22 +76,26 @@ MIN_CELL = 2 * CAPTION_HEIGHT  # the caption strip takes at most half a cell
 MAX_CELL = 2048  # a larger cell only upsamples the ≤ 1280 px images (and can exhaust memory)
 
 
-def _cell(image: np.ndarray, record: ImageRecord, size: int, caption: str) -> np.ndarray:
-    """Letterbox `image` into a `size` × `size` cell, draw its ground truth at cell scale, add a caption strip."""
+def _cell(image: np.ndarray, record: ImageRecord, size: int, caption: str, labels: bool = True) -> np.ndarray:
+    """Letterbox `image` into a `size` × `size` cell, draw its ground truth at cell scale (unless not `labels`),
+    add a caption strip."""
     cell = np.full((size, size, 3), 32, np.uint8)
     k = size / max(image.shape[:2])
     w, h = max(1, round(image.shape[1] * k)), max(1, round(image.shape[0] * k))
     x, y = (size - w) // 2, (size - h) // 2
     small = cv2.resize(image, (w, h), interpolation=cv2.INTER_AREA)
-    cell[y:y + h, x:x + w] = draw_ground_truth(small, scale_record(record, w, h).meters, thickness=1)
+    if labels:
+        small = draw_ground_truth(small, scale_record(record, w, h).meters, thickness=1)
+    cell[y:y + h, x:x + w] = small
     cv2.rectangle(cell, (0, size - CAPTION_HEIGHT), (size - 1, size - 1), (0, 0, 0), -1)
     cv2.putText(cell, caption, (4, size - 5), cv2.FONT_HERSHEY_SIMPLEX, 0.42, (255, 255, 255), 1, cv2.LINE_AA)
     return cell
 
 
 def contact_sheet(records: Sequence[ImageRecord], image_dir: str | Path, cell: int = 320,
-                  columns: int | None = None) -> np.ndarray:
-    """A grid of the records' images with their ground truth drawn, captioned with id, type and hard flag."""
+                  columns: int | None = None, labels: bool = True) -> np.ndarray:
+    """A grid of the records' images with their ground truth drawn (or, without `labels`, as they are: to judge
+    how the images look), captioned with id, type and hard flag."""
     if not records:
         raise DatasetError("no images to show")
     columns = columns or math.ceil(math.sqrt(len(records)))
@@ -107,7 +111,7 @@ def contact_sheet(records: Sequence[ImageRecord], image_dir: str | Path, cell: i
                                f"{r.id}) says {r.width}x{r.height}")
         caption = f"#{r.id} {r.meter_type or ''}{' HARD' if r.hard else ''} {len(r.pointers)}p"
         y, x = divmod(k, columns)
-        sheet[y * cell:(y + 1) * cell, x * cell:(x + 1) * cell] = _cell(image, r, cell, caption)
+        sheet[y * cell:(y + 1) * cell, x * cell:(x + 1) * cell] = _cell(image, r, cell, caption, labels)
     return sheet
 
 
@@ -130,6 +134,8 @@ def register(subparsers) -> None:
     p.add_argument("--cell", type=int_at_least(MIN_CELL, MAX_CELL), default=320,
                    help=f"cell size in px (default 320, {MIN_CELL} to {MAX_CELL})")
     p.add_argument("--out", required=True, metavar="grid.png", help="PNG or JPEG (by extension) to write")
+    p.add_argument("--plain", action="store_true",
+                   help="the images as they are, without boxes and arrows (to judge how they look)")
     p.add_argument("--force", action="store_true", help="replace an existing output file")
     p.set_defaults(func=_run_show)
 
@@ -143,7 +149,7 @@ def _run_show(args) -> int:
         raise DatasetError(f"{args.out}: the contact sheet is written as PNG or JPEG; name it .png or .jpg")
     fileio.check_output_path(args.out, args.force, inputs=[args.root])  # before the drawing
     records, image_dir = load_split(args.root, args.split)
-    sheet = contact_sheet(sample(records, args.n, args.seed), image_dir, cell=args.cell)
+    sheet = contact_sheet(sample(records, args.n, args.seed), image_dir, cell=args.cell, labels=not args.plain)
     ok, encoded = cv2.imencode(suffix, sheet, SHEET_FORMATS[suffix])
     if not ok:
         raise DatasetError(f"{args.out}: {suffix[1:].upper()} encoding failed")

@@ -80,6 +80,22 @@ def test_show_writes_a_contact_sheet_and_refuses_to_overwrite(root, tmp_path, ca
     assert "already exists" in capsys.readouterr().err
 
 
+def test_show_plain_draws_no_labels_and_keeps_the_images_pixels(root, tmp_path):
+    records, image_dir = load_split(root, "train")
+    labelled = show.contact_sheet(records[:1], image_dir, cell=200)
+    plain = show.contact_sheet(records[:1], image_dir, cell=200, labels=False)
+    image = cv2.imread(str(image_dir / records[0].file_name))
+    k = 200 / max(image.shape[:2])
+    w, h = max(1, round(image.shape[1] * k)), max(1, round(image.shape[0] * k))
+    x, y = (200 - w) // 2, (200 - h) // 2
+    np.testing.assert_array_equal(plain[y:y + h, x:x + w][:200 - show.CAPTION_HEIGHT - y],
+                                  cv2.resize(image, (w, h), interpolation=cv2.INTER_AREA)[:200 - show.CAPTION_HEIGHT - y])
+    assert (labelled == show.TIP_COLOR).all(axis=2).any() and not np.array_equal(labelled, plain)
+    out = tmp_path / "plain.png"
+    assert main(["show", str(root), "--split", "train", "--n", "2", "--plain", "--out", str(out)]) == 0
+    assert cv2.imread(str(out)).shape[0] > 0
+
+
 def test_show_never_writes_into_the_dataset_it_reads(root, capsys):
     image = next((root / "images" / "train_pointer").iterdir())
     before = image.read_bytes()
