@@ -27,7 +27,7 @@ from pointer10k.resize import check_decodes
 from .method import ImageMethod, PatchMethod, add_method_option_argument, load_method, parse_method_options
 from .reading.coordinates import Box
 from .reading.evaluation import prediction_candidates
-from .reading.homography import HomographyMatcher, HomographyResult
+from .reading.homography import STAGE_SEARCH, STAGE_WEAK, HomographyMatcher, HomographyResult
 from .reading.pipeline import Candidate, match_meters, read_matched, read_meters, template_meters_of
 from .reading.rectify import (
     add_rectify_arguments, check_plain_view, check_rectify_arguments, frontal_patch_scale, matched_candidates,
@@ -238,6 +238,15 @@ def _check_outputs(args: argparse.Namespace, inputs: Sequence[Path]) -> None:
             fileio.check_output_path(path, args.force, inputs=inputs)
 
 
+# The rotation search and a weak model give a view wherever something in the box correlates with the template,
+# even a meter of another type (docs/sections/reading.md); a reader of one photo is told so.
+UNSURE_VIEW = "no keypoint model was sure: check that the drawn scale sits on the meter's"
+
+
+def _unsure(stage: str | None) -> bool:
+    return bool(stage) and (stage == STAGE_SEARCH or stage.endswith(STAGE_WEAK))
+
+
 def readings_text(readings: Sequence[MeterReading], template: Template) -> str:
     """One line per meter (its box, and its homography stage or why there is none) and per pointer read."""
     lines = []
@@ -246,7 +255,8 @@ def readings_text(readings: Sequence[MeterReading], template: Template) -> str:
         if not m.homography.ok:
             lines.append(f"meter {k} [{box}]: no reading ({m.homography.reason})")
             continue
-        lines.append(f"meter {k} [{box}]: template {template.name!r}, homography {m.homography.stage}")
+        lines.append(f"meter {k} [{box}]: template {template.name!r}, homography {m.homography.stage}"
+                     + (f" ({UNSURE_VIEW})" if _unsure(m.homography.stage) else ""))
         if not m.pointers:
             lines.append("  no pointer found")
         for j, (c, r) in enumerate(m.pointers):

@@ -1928,3 +1928,16 @@ def test_read_image_cli_writes_json_and_a_drawing_and_refuses_bad_input(dataset,
     assert "none.jpg: file missing or not a readable image" in capsys.readouterr().err
     assert read_image.main([str(photo), "--templates", str(dataset / "templates"), "--template", "x"]) == 2
     assert "no template 'x'" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("stage, unsure", [("search", True), ("sift-weak", True), ("sift", False), ("ecc", False),
+                                           ("sift+ecc", False)])
+def test_read_image_says_where_no_keypoint_model_was_sure(stage, unsure):
+    """The rotation search and weak models also give views of meters of another type: a reader is told."""
+    from benchmark.read_image import UNSURE_VIEW, MeterReading, readings_text
+    from benchmark.reading.homography import HomographyResult
+    from benchmark.reading.templates import Template
+
+    reading = MeterReading((0.0, 0.0, 50.0, 50.0), 0, HomographyResult(np.eye(3), stage=stage), ())
+    text = readings_text([reading], Template("dial-a", Path("dial-a.png"), ()))
+    assert f"homography {stage}" in text and (UNSURE_VIEW in text) is unsure
