@@ -5,7 +5,8 @@ else every type; a seeded search picks the subset whose image count is closest t
 hard_fraction × test ratio × N. All other groups (a type, or an untyped image on its own) are dealt
 largest first to the split furthest below its target, test's target being the non-hard count that
 makes the hard share exactly `hard_fraction`, capped so that test never takes more than 20 % of the
-images (7:2:1 comes first; hard types holding more than that make up test alone, with a warning);
+images (7:2:1 comes first; hard types holding more than that make up test alone, with a warning; hard
+types too few for the hard share of a test split of 8 % leave test at 10 ± 2 % with a lower share, warned);
 single-group moves and swaps then pull the share inside the ±2-point band where the group sizes allow it. In the output, `hard` says whether the type was held out.
 """
 
@@ -93,6 +94,7 @@ def split(records: Sequence[ImageRecord], seed: int = 0, hard_fraction: float = 
                     "only them, and the split is not 7:2:1 (choose smaller ones with --hard-types, or pass "
                     "--hard-fraction 0)", ", ".join(chosen), n_hard, n, 100 * MAX_TEST_SHARE)
     cap = max(0.0, MAX_TEST_SHARE * n - n_hard)  # non-hard images test may take
+    too_few = False  # the hard types cannot give test its hard share at 10 ± 2 % of the images
     test_target = min(n_hard * (1 - hard_fraction) / hard_fraction, cap) if n_hard else SPLIT_RATIOS[TEST] * n
     if n_hard:
         lo = n_hard * (1 - hard_fraction - tolerance) / (hard_fraction + tolerance)
@@ -104,6 +106,13 @@ def split(records: Sequence[ImageRecord], seed: int = 0, hard_fraction: float = 
         size_lo, size_hi = ((SPLIT_RATIOS[TEST] + d) * n - n_hard for d in (-RATIO_TOLERANCE, RATIO_TOLERANCE))
         if max(lo, size_lo) <= min(hi, size_hi):
             lo, hi = max(lo, size_lo), min(hi, size_hi)
+        elif hi < size_lo:  # too few hard images for the hard share of a test split of 10 ± 2 %: 7:2:1 comes first
+            lo, hi = max(size_lo, 0.0), max(size_hi, 0.0)
+            too_few = True
+            log.warning("the hard types %s hold only %d of %d images, too few for %.0f%% of a test split of %.0f%%: "
+                        "test keeps its share and a lower hard share (flag more types hard, or name them with "
+                        "--hard-types)", ", ".join(chosen), n_hard, n, 100 * hard_fraction,
+                        100 * SPLIT_RATIOS[TEST])
         if not lo <= test_target <= hi:
             test_target = float(np.clip(SPLIT_RATIOS[TEST] * n - n_hard, lo, hi))
     train_val = SPLIT_RATIOS[TRAIN] + SPLIT_RATIOS[VAL]
@@ -127,7 +136,7 @@ def split(records: Sequence[ImageRecord], seed: int = 0, hard_fraction: float = 
         log.warning("%s %s empty: the split goes by meter type and %d type(s) cannot fill all three (label more "
                     "types, or pass --hard-fraction 0 to hold none out)", " and ".join(empty),
                     "is" if len(empty) == 1 else "are", len(groups))
-    if n_hard and abs(result.hard_share - hard_fraction) > tolerance:
+    if n_hard and not too_few and abs(result.hard_share - hard_fraction) > tolerance:
         log.warning("hard share of the test split is %.1f%%, outside %.0f ± %.0f%%: the meter-type groups are "
                     "too coarse for this dataset", 100 * result.hard_share, 100 * hard_fraction, 100 * tolerance)
     return result

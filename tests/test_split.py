@@ -132,6 +132,17 @@ def test_hard_types_too_big_for_test_make_it_alone_and_leave_train_and_val_their
     assert "not 7:2:1" in caplog.text
 
 
+def test_hard_types_too_few_for_the_hard_share_leave_test_its_share_with_a_warning(caplog):
+    """Two hard types of 20 images among 100: 40 % of test would make test 5 % of the images; 7:2:1 comes first."""
+    records = _typed({f"t{j:03d}": (20, j < 2) for j in range(100)})
+    result = splitting.split(records, seed=0)
+    n = len(records)
+    assert len(result.splits[TEST]) / n == pytest.approx(0.1, abs=0.02)
+    assert set(result.hard_types) == {"t000", "t001"} and result.hard_share < 0.38
+    assert "hold only 40 of 2000 images, too few for 40% of a test split of 10%" in caplog.text
+    assert "too coarse" not in caplog.text
+
+
 def test_write_split_writes_three_coco_files_and_a_summary(tmp_path):
     result = splitting.split(RECORDS[:400], seed=0)
     splitting.write_split(result, tmp_path / "out")
