@@ -13,7 +13,7 @@ import re
 import unicodedata
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Mapping, Sequence
 
 import jsonschema
 
@@ -21,7 +21,7 @@ from benchmark.geometry import paper_perturbations
 from benchmark.reading.evaluation import POINTER_KINDS, READING_THRESHOLDS, meter_size_labels
 from pointer10k.fileio import manifest_hash
 from pointer10k.groundtruth import DatasetError, read_json
-from pointer10k.protocol import SPLITS, STAT_KEYS
+from pointer10k.protocol import SPLITS, STAT_KEYS, canonical_split
 
 ENTRY_FORMAT = "pointer10k-leaderboard-entry"
 ENTRY_VERSION = 1
@@ -41,6 +41,8 @@ MAX_DATASET_NAME_LENGTH = 100
 # (the bidirectional overrides and isolates U+202A–U+202E / U+2066–U+2069 that reorder a rendered row, zero-width
 # spaces and joiners that make two names look alike), line and paragraph separators, and lone surrogates.
 FORBIDDEN_TEXT_CATEGORIES = ("Cc", "Cf", "Cs", "Zl", "Zp")
+# Letters (category Lo/So) that render blank: a name with one would pass for another without it.
+INVISIBLE_LETTERS = frozenset("\u115f\u1160\u3164\uffa0\u2800")
 
 _number = {"type": "number"}
 READING_THRESHOLD_KEYS = tuple(f"{t:g}" for t in READING_THRESHOLDS)  # as reading_metrics.json names them
@@ -231,6 +233,10 @@ def validate_entry(entry: Any, where: str = "<entry>") -> dict[str, Any]:
     if entry["curves"]:
         check_curve_grid(entry["curves"], f"{where}: field curves")
     check_metric_ranges(entry["metrics"], where)
+    if entry["timing"]:
+        check_timing_matches(entry["timing"], entry["split"], entry["metrics"]["n_images"], f"{where}: timing")
+    if entry["curves"]:
+        check_curves_match(entry["curves"], entry["metrics"]["n_pointers"], f"{where}: curves")
     if "reading" in entry:
         check_reading(entry["reading"], where)
     try:
@@ -255,11 +261,53 @@ def check_text(text: str, where: str, allow: str = "") -> str:
     """Text shown on the board may hold no control, format or separator characters (FORBIDDEN_TEXT_CATEGORIES)
     but those in `allow`: an RTL override would reorder the rendered row, a zero-width space fake another name."""
     for i, c in enumerate(text):
-        if c not in allow and unicodedata.category(c) in FORBIDDEN_TEXT_CATEGORIES:
+        if c not in allow and (unicodedata.category(c) in FORBIDDEN_TEXT_CATEGORIES or c in INVISIBLE_LETTERS):
             label = unicodedata.name(c, "control character")
             raise EntryError(f"{where}: character {i} is U+{ord(c):04X} ({label}); control and invisible "
                              "formatting characters are not allowed")
     return text
+
+
+def check_timing_matches(timing: Mapping[str, Any], split: str, n_images: int, where: str) -> None:
+    """A board entry is a full, unperturbed split: refuse timing from a `--perturb` or `--limit` run."""
+    perturbation = timing.get("perturbation", "none")
+    if perturbation != "none":
+        raise EntryError(f"{where}: field perturbation: the run used {perturbation!r}; entries are scored on the "
+                         "unperturbed split (perturbation results belong in --curves)")
+    if timing.get("split") is not None:
+        try:
+            timing_split = canonical_split(str(timing["split"]))
+        except ValueError as e:
+            raise EntryError(f"{where}: field split: {e}") from None
+        if timing_split != split:
+            raise EntryError(f"{where}: field split: timing of {timing['split']!r}, entry for {split!r}")
+    if timing.get("n_images") is not None and timing["n_images"] != n_images:
+        raise EntryError(f"{where}: field n_images: the run read {timing['n_images']} images but {split} has "
+                         f"{n_images} (a --limit run cannot be an entry)")
+
+
+def check_curves_match(rows: list[dict[str, Any]], n_pointers: int, where: str) -> None:
+    """Curves belong to the entry's split: refuse curves made on a different number of pointers (e.g. --limit)."""
+    for i, row in enumerate(rows):
+        if row.get("n_pointers") is not None and row["n_pointers"] != n_pointers:
+            raise EntryError(f"{where}: row {i} ({row.get('perturbation', row['kind'])}): scored on "
+                             f"{row['n_pointers']} pointers, the split has {n_pointers}")
+
+
+def check_one_dataset_per_name(entries: Sequence[tuple[Path, Mapping[str, Any]]]) -> None:
+    """Entries of one dataset name share one content hash, and one hash of true readings and templates where they
+    were read: scores on different data cannot share a table (the rule `submit` applies, applied to the files)."""
+    first: dict[tuple[str, str], tuple[str, Path]] = {}
+    for path, entry in entries:
+        name = entry["dataset"]["name"]
+        for field, value in (("dataset/content_hash", entry["dataset"]["content_hash"]),
+                             ("reading/inputs_hash", (entry.get("reading") or {}).get("inputs_hash"))):
+            if value is None:
+                continue
+            hash_, where = first.setdefault((name, field), (value, path))
+            if hash_ != value:
+                raise EntryError(f"{path}: field {field}: {value} differs from {hash_} of {where.name}, an entry of the "
+                                 f"same dataset {name!r}; scores on different data cannot share a table")
 
 
 def check_url(url: str, where: str) -> str:
@@ -270,6 +318,10 @@ def check_url(url: str, where: str) -> str:
     return url
 
 
+# (stat, the stat it can never exceed): the mean over thresholds .50:.95, or the stricter .75, is at most .50's.
+BOUNDED_BY_OKS50 = (("AP", "AP50"), ("AP75", "AP50"), ("AR", "AR50"), ("AR75", "AR50"))
+
+
 def check_metric_ranges(metrics: Mapping[str, Any], where: str) -> None:
     """The scorer's numbers, as it can make them: APs and ARs in [0, 1] or -1 (COCO's "no such pointers"),
     errors non-negative, shares (`angle_within_*`, `recall_*`) at most 1. A hand-edited AP of 5 would top the board."""
@@ -278,13 +330,20 @@ def check_metric_ranges(metrics: Mapping[str, Any], where: str) -> None:
             if isinstance(value, (int, float)) and not isinstance(value, bool) and value != -1 \
                     and not 0.0 <= value <= 1.0:
                 raise EntryError(f"{where}: field metrics/{family}/{stat}: {value!r} is not in [0, 1] (or -1)")
+        for stat, loose in BOUNDED_BY_OKS50:
+            value, bound = metrics[family].get(stat), metrics[family].get(loose)
+            if isinstance(value, (int, float)) and isinstance(bound, (int, float)) and -1 not in (value, bound) \
+                    and value > bound + 1e-9:
+                raise EntryError(f"{where}: field metrics/{family}/{stat}: {value!r} is above its {loose} {bound!r}, "
+                                 "which the scorer cannot give")
     for key, value in metrics["errors"].items():
         if value is None:
             continue
         share = key.startswith(("angle_within_", "recall_"))
-        if value < 0 or (share and value > 1):
-            raise EntryError(f"{where}: field metrics/errors/{key}: {value!r} is not "
-                             f"{'a share in [0, 1]' if share else 'a non-negative number'}")
+        angle = key.startswith("angle_deg")  # an included angle: at most 180°
+        if value < 0 or (share and value > 1) or (angle and value > 180):
+            kind = "a share in [0, 1]" if share else "an angle in [0, 180]" if angle else "a non-negative number"
+            raise EntryError(f"{where}: field metrics/errors/{key}: {value!r} is not {kind}")
 
 
 def check_reading(reading: Mapping[str, Any], where: str) -> None:
@@ -351,7 +410,7 @@ def entry_path(slug: str, entries_dir: str | Path = ENTRIES_DIR) -> Path:
 
 def load_entries(entries_dir: str | Path = ENTRIES_DIR) -> list[dict[str, Any]]:
     """All entries of `entries_dir`, validated, in file-name order; each file must be named after its slug."""
-    entries = []
+    entries, paths = [], []
     for path in sorted(Path(entries_dir).glob("*.json")):
         if not path.is_file():
             raise EntryError(f"{path}: not a file; the entries folder holds one JSON file per entry")
@@ -363,6 +422,8 @@ def load_entries(entries_dir: str | Path = ENTRIES_DIR) -> list[dict[str, Any]]:
         if path.stem != entry["slug"]:
             raise EntryError(f"{path}: file name does not match the entry's slug {entry['slug']!r}")
         entries.append(entry)
+        paths.append(path)
+    check_one_dataset_per_name(list(zip(paths, entries)))
     return entries
 
 

@@ -167,7 +167,7 @@ def render_markdown(entries: Sequence[dict[str, Any]]) -> str:
     if not found:
         lines += ["No entries yet.", ""]
     for board in found:
-        lines += [f"## {_md_text(board.title)}", "",
+        lines += [f"## {_md_code(board.title)}", "",  # the dataset name is the submitter's meta.json: no links
                   f"Dataset content hash `{board.content_hash}`, protocol `{board.protocol}`.", ""]
         lines += _markdown_table(board)
         lines.append("")

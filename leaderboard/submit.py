@@ -27,8 +27,8 @@ from pointer10k.protocol import PROTOCOL_VERSION, canonical_split
 
 from .entry import (
     ENTRIES_DIR, ENTRY_FORMAT, ENTRY_SCHEMA, ENTRY_VERSION, MAX_NOTES_LENGTH, DatasetIdentity, EntryError,
-    check_curve_grid, check_curve_row, check_text, check_timing_numbers, check_url, dataset_identity, entry_path,
-    load_entries, slugify, validate_entry, verify_content_hash,
+    check_curve_grid, check_curve_row, check_curves_match, check_text, check_timing_matches, check_timing_numbers,
+    check_url, dataset_identity, entry_path, load_entries, slugify, validate_entry, verify_content_hash,
 )
 
 log = logging.getLogger(__name__)
@@ -103,10 +103,10 @@ def submit(predictions: str | Path | Any, name: str, data_root: str | Path | Non
         raise EntryError(f"{predictions}: field image_ids: the predictions cover {len(loaded.image_ids)} of "
                          f"the {len(images)} images of {split} (a --limit run cannot be an entry)")
     if timing_fields is not None:
-        _check_timing_matches(timing_fields, split, len(images), str(timing))
+        check_timing_matches(timing_fields, split, len(images), str(timing))
     metrics = evaluate(images, loaded.predictions)
     if curve_rows is not None:
-        _check_curves_match(curve_rows, metrics["n_pointers"], str(curves))
+        check_curves_match(curve_rows, metrics["n_pointers"], str(curves))
 
     reading = read_entry(root, split, loaded, reading_hash, progress) if read else None
 
@@ -245,32 +245,6 @@ def read_curves(source: str | Path | pd.DataFrame) -> list[dict[str, Any]]:
             raise EntryError(f"{where}: rows {first} and {i} are both {row['kind']} = {row['value']}")
     check_curve_grid(rows, where)
     return rows
-
-
-def _check_timing_matches(timing: Mapping[str, Any], split: str, n_images: int, where: str) -> None:
-    """A board entry is a full, unperturbed split: refuse timing from a `--perturb` or `--limit` run."""
-    perturbation = timing.get("perturbation", "none")
-    if perturbation != "none":
-        raise EntryError(f"{where}: field perturbation: the run used {perturbation!r}; entries are scored on the "
-                         "unperturbed split (perturbation results belong in --curves)")
-    if timing.get("split") is not None:
-        try:
-            timing_split = canonical_split(str(timing["split"]))
-        except ValueError as e:
-            raise EntryError(f"{where}: field split: {e}") from None
-        if timing_split != split:
-            raise EntryError(f"{where}: field split: timing of {timing['split']!r}, entry for {split!r}")
-    if timing.get("n_images") is not None and timing["n_images"] != n_images:
-        raise EntryError(f"{where}: field n_images: the run read {timing['n_images']} images but {split} has "
-                         f"{n_images} (a --limit run cannot be an entry)")
-
-
-def _check_curves_match(rows: list[dict[str, Any]], n_pointers: int, where: str) -> None:
-    """Curves belong to the entry's split: refuse curves made on a different number of pointers (e.g. --limit)."""
-    for i, row in enumerate(rows):
-        if row.get("n_pointers") is not None and row["n_pointers"] != n_pointers:
-            raise EntryError(f"{where}: row {i} ({row.get('perturbation', row['kind'])}): scored on "
-                             f"{row['n_pointers']} pointers, the split has {n_pointers}")
 
 
 def _flatten(obj: Mapping, prefix: str, out: dict[str, Any], where: str) -> None:

@@ -310,7 +310,7 @@ def test_submit_scores_writes_an_entry_and_build_ranks_it(tiny, tmp_path, capsys
     text = readme.read_text()
     assert text.index("| 1 | [` Oracle One `](https://example.org/o) | ` oracle ` | 1.000 | 1.000 | 1.000 |") \
         < text.index("| 2 | ` Shifted ` | ` oracle ` |")
-    assert "## tiny-synth · test\\_pointer" in text and meta["content_hash"] in text
+    assert "## ` tiny-synth · test_pointer `" in text and meta["content_hash"] in text
     page = site.read_text()
     assert page.count('<tr data-slug="') == 2 and page.count("data:image/png;base64,") == 1
 
@@ -633,3 +633,49 @@ def test_build_refuses_two_spellings_of_one_output_path(tmp_path):
     with pytest.raises(EntryError, match="two different paths"):
         lb_build.build(entries, tmp_path / "board", tmp_path / "sub" / ".." / "board")
     assert not (tmp_path / "board").exists()
+
+
+# ------------------------------------------------------------------ cross-checks on the files (session 37)
+
+
+def test_build_refuses_hand_placed_entries_that_submit_would_refuse(tmp_path):
+    """load_entries (and so leaderboard.build) runs submit's cross-checks on the files, not only the schema."""
+    good = _entry("A", 0.5, 0.5)
+    cases = [
+        ([good, _entry("B", 0.5, 0.5, content_hash="cd" * 32)], "b.json: field dataset/content_hash: cdcd.* differs "
+                                                                  "from abab.* of a.json"),
+        ([{**_entry("P", 0.5, 0.5), "timing": {"perturbation": "scale=0.5"}}], "p.json: timing: field perturbation"),
+        ([{**_entry("L", 0.5, 0.5), "timing": {"n_images": 2}}], "l.json: timing: field n_images: the run read 2"),
+        ([{**_entry("S", 0.5, 0.5), "timing": {"split": "val"}}], "s.json: timing: field split"),
+    ]
+    for k, (entries, message) in enumerate(cases):
+        folder = tmp_path / f"e{k}"
+        with pytest.raises(EntryError, match=message):
+            _write_entries(folder, entries)
+            load_entries(folder)
+    rows = _curve_rows(n_pointers=5)
+    with pytest.raises(EntryError, match="c.json: curves: row 0 .*scored on 5 pointers, the split has 4"):
+        validate_entry({**good, "name": "C", "slug": "c", "curves": rows}, "c.json")
+
+
+def test_a_dataset_name_in_a_board_heading_is_a_code_span():
+    text = render_markdown([_entry("A", 0.5, 0.5, dataset="see https://evil.example/login")])
+    assert "## ` see https://evil.example/login · test_pointer `" in text
+
+
+@pytest.mark.parametrize("blank", ["\u3164", "\u115f", "\u2800", "\uffa0"])
+def test_letters_that_render_blank_are_refused_in_names(blank):
+    with pytest.raises(EntryError, match=f"U\\+{ord(blank):04X}"):
+        _entry(f"Hough{blank}baseline", 0.5, 0.5)
+
+
+@pytest.mark.parametrize("path, value, message", [
+    (("errors", "angle_deg_median"), 720.0, "metrics/errors/angle_deg_median: 720.0 is not an angle in \\[0, 180\\]"),
+    (("vector", "AP50"), 0.1, "metrics/vector/AP: 0.5 is above its AP50 0.1"),
+    (("oks", "AR50"), 0.2, "metrics/oks/AR: 0.5 is above its AR50 0.2"),
+])
+def test_hand_edited_metrics_that_contradict_each_other_are_refused(path, value, message):
+    entry = _entry("A", 0.5, 0.5)
+    entry["metrics"][path[0]][path[1]] = value
+    with pytest.raises(EntryError, match=f"x.json: field {message}"):
+        validate_entry(entry, "x.json")
