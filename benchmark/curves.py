@@ -56,7 +56,7 @@ def run_curves(method: str | ImageMethod | PatchMethod = "vdn", data: str | Path
     With `runs_dir`, each perturbation's predictions.json and metrics.json go to runs_dir/<label>/.
     """
     split = canonical_split(split)
-    root = resolve_data(data)
+    root = resolve_data(data, progress)
     records, image_dir = load_split(root, split)
     exported = load_export(split_paths(root, split)[0])
     if exported is not None:

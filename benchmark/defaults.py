@@ -37,8 +37,9 @@ def is_complete(root: Path) -> bool:
     return (root / "meta.json").is_file() and (root / "annotations" / "ann_test_pointer.json").is_file()
 
 
-def ensure_default_dataset(workers: int | None = None) -> Path:
-    """Return the default dataset's root, generating it first (with a progress bar) if it is missing."""
+def ensure_default_dataset(workers: int | None = None, progress: bool = True) -> Path:
+    """Return the default dataset's root, generating it first (with progress bars unless not `progress`) if it
+    is missing."""
     root = default_dataset_root()
     if is_complete(root):
         return root
@@ -52,7 +53,8 @@ def ensure_default_dataset(workers: int | None = None) -> Path:
                 log.info("building the default Pointer-Synth dataset (%d images, seed %d) into %s",
                          DEFAULT_N_IMAGES, DEFAULT_SEED, root)
                 # make_synthetic fills a temporary sibling and renames it whole, extras and templates included.
-                make_synthetic(root, n_images=DEFAULT_N_IMAGES, seed=DEFAULT_SEED, workers=workers, force=root.exists())
+                make_synthetic(root, n_images=DEFAULT_N_IMAGES, seed=DEFAULT_SEED, workers=workers, force=root.exists(),
+                               progress=progress)
         finally:
             fcntl.flock(lock, fcntl.LOCK_UN)
     return root

@@ -200,13 +200,14 @@ def default_out_dir(slug: str, split: str, perturbation: Perturbation) -> Path:
     return RESULTS_DIR / name
 
 
-def resolve_data(data: str | Path | None) -> Path:
-    """`data`, or the embedded default dataset (built on first use), with its location logged."""
+def resolve_data(data: str | Path | None, progress: bool = True) -> Path:
+    """`data`, or the embedded default dataset (built on first use, with progress bars unless not `progress`),
+    with its location logged."""
     if data is not None:
         return Path(data)
     from .defaults import ensure_default_dataset
 
-    root = ensure_default_dataset()
+    root = ensure_default_dataset(progress=progress)
     log.info("dataset: Pointer-Synth default at %s", root)
     return root
 
@@ -228,7 +229,7 @@ def run(method: str | ImageMethod | PatchMethod = "vdn", data: str | Path | None
 
     perturbation = perturb if isinstance(perturb, Perturbation) else Perturbation.parse(perturb)
     split = canonical_split(split)
-    root = resolve_data(data)
+    root = resolve_data(data, progress)
     records, image_dir = load_split(root, split)
     exported = load_export(split_paths(root, split)[0])
     if exported is not None and perturbation.kind != "none":

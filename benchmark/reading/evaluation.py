@@ -441,7 +441,7 @@ def run_reading(method: str | None = None, data: str | Path | None = None, split
     if rectify and not method:
         raise ValueError("--rectify runs a method on the rectified views: "
                          "give --method, not --pred or --oracle-pointers")
-    root = resolve_data(data)
+    root = resolve_data(data, progress)
     records, _ = load_split(root, split)
     loaded = None if predictions is None else load_predictions(predictions, image_ids={r.id for r in records})
     if oracle_pointers:
