@@ -4,6 +4,7 @@ import contextlib
 import io
 import logging
 import math
+import warnings
 
 import numpy as np
 import pytest
@@ -390,3 +391,13 @@ def tie_heavy_cases(draw):
 def test_joint_pass_breaks_ties_like_cocoeval(case):
     images, predictions = case
     assert evaluate(images, predictions) == evaluate(images, predictions, engine="cocoeval")
+
+
+def test_a_tip_far_beyond_float_squares_scores_as_a_miss_without_warnings():
+    """(1e300 px)² overflows to inf: OKS exp(-inf) is 0, the right value, and no RuntimeWarning reaches the user."""
+    images, _ = random_case(9, n_images=4)
+    far = [Prediction(im.id, (1e300, -1e300), (1.0, 0.0), 0.9) for im in images]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        got = evaluate(images, far)
+    assert got["oks"]["AP"] == 0.0 and got["errors"]["recall_oks50"] == 0.0

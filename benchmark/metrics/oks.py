@@ -39,7 +39,8 @@ def oks(dt_tip: np.ndarray, gt_tip: np.ndarray, gt_area: np.ndarray) -> np.ndarr
     var = ((np.array([OKS_SIGMA]) * 2) ** 2)[0]
     dx = dt_tip[..., 0] - gt_tip[..., 0]
     dy = dt_tip[..., 1] - gt_tip[..., 1]
-    e = (dx ** 2 + dy ** 2) / var / (gt_area + np.spacing(1)) / 2
+    with np.errstate(over="ignore"):  # a tip ~1e154 px off squares to inf: OKS exp(-inf) = 0, as it should be
+        e = (dx ** 2 + dy ** 2) / var / (gt_area + np.spacing(1)) / 2
     return np.exp(-e)
 
 
@@ -130,7 +131,8 @@ def detection_boxes(images: Sequence[ImageRecord], predictions: Sequence[Predict
     for lo in range(0, len(tips), 4096):
         box, tip = padded[rows[lo:lo + 4096]], tips[lo:lo + 4096, None, :]
         gap = np.maximum(np.maximum(box[..., :2] - tip, tip - box[..., :2] - box[..., 2:]), 0)
-        gap = np.where(np.isnan(box[..., 0]), np.inf, (gap ** 2).sum(-1))
+        with np.errstate(over="ignore"):  # a tip beyond ~1e154 px is infinitely far from every box
+            gap = np.where(np.isnan(box[..., 0]), np.inf, (gap ** 2).sum(-1))
         area = box[..., 2] * box[..., 3]
         nearest = gap == gap.min(-1, keepdims=True)
         choice = np.argmin(np.where(nearest, area, np.inf), axis=-1)
