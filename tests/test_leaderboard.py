@@ -650,8 +650,8 @@ def test_build_refuses_hand_placed_entries_that_submit_would_refuse(tmp_path):
     ]
     for k, (entries, message) in enumerate(cases):
         folder = tmp_path / f"e{k}"
+        _write_entries(folder, entries)
         with pytest.raises(EntryError, match=message):
-            _write_entries(folder, entries)
             load_entries(folder)
     rows = _curve_rows(n_pointers=5)
     with pytest.raises(EntryError, match="c.json: curves: row 0 .*scored on 5 pointers, the split has 4"):

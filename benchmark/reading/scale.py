@@ -26,10 +26,14 @@ CLOSED_TOLERANCE = 0.02
 CIRCLE_TOLERANCE = 0.01
 
 
+def _extent(points: np.ndarray) -> float:
+    """Diagonal of the box around `points`, in pixels."""
+    return float(np.hypot(*(points.max(axis=0) - points.min(axis=0))))
+
+
 def _closes(points: np.ndarray) -> bool:
     """Whether a scale's last point lies on its first, within CLOSED_TOLERANCE of its extent (a full circle)."""
-    extent = float(np.hypot(*(points.max(axis=0) - points.min(axis=0))))
-    return bool(np.hypot(*(points[-1] - points[0])) <= CLOSED_TOLERANCE * extent)
+    return bool(np.hypot(*(points[-1] - points[0])) <= CLOSED_TOLERANCE * _extent(points))
 
 
 def first_reversal(points: np.ndarray, max_turn_deg: float = 150.0) -> int | None:
@@ -43,11 +47,11 @@ def first_reversal(points: np.ndarray, max_turn_deg: float = 150.0) -> int | Non
     p = np.asarray(points, dtype=np.float64)
     steps = np.diff(p, axis=0)
     lengths = np.hypot(steps[:, 0], steps[:, 1])
-    steps, index = steps[lengths > 0], np.flatnonzero(lengths > 0)
+    kept = lengths > 0
+    steps, lengths, index = steps[kept], lengths[kept], np.flatnonzero(kept)
     if len(steps) < 2:
         return None
-    a, b = steps[:-1], steps[1:]
-    cosine = (a * b).sum(axis=1) / (np.hypot(a[:, 0], a[:, 1]) * np.hypot(b[:, 0], b[:, 1]))
+    cosine = (steps[:-1] * steps[1:]).sum(axis=1) / (lengths[:-1] * lengths[1:])
     back = np.flatnonzero(cosine < np.cos(np.deg2rad(max_turn_deg)))
     return int(index[back[0] + 1]) if len(back) else None
 
@@ -136,7 +140,7 @@ class Scale:
     @property
     def extent(self) -> float:
         """Diagonal of the box around the scale points, in pixels."""
-        return float(np.hypot(*(self.points.max(axis=0) - self.points.min(axis=0))))
+        return _extent(self.points)
 
     def project(self, homography: np.ndarray) -> "Scale":
         """The scale seen through `homography` (Eq. 1: s^I = M s^T)."""
