@@ -1,5 +1,9 @@
 """The embedded default dataset: Pointer-Synth v6, generated once (seed 0) into a cache folder and reused.
 
+It stays generator 6's rendering while the generator has moved on to version 7: the leaderboard's
+entries and every table of the docs are scored on it, and the generator renders each version to the
+same bytes as when it was current.
+
 `default_dataset_root()` names the folder (`$POINTER10K_CACHE/pointer-synth-v6`, default
 `~/.cache/pointer10k/pointer-synth-v6`); `ensure_default_dataset()` builds it when missing. Two
 processes asking at once are serialised by a lock file, and the dataset is generated into a
@@ -16,7 +20,8 @@ from pathlib import Path
 
 log = logging.getLogger(__name__)
 
-DEFAULT_DATASET_NAME = "pointer-synth-v6"  # follows pointer10k.synth.types.GENERATOR_VERSION
+DEFAULT_GENERATOR_VERSION = 6  # the generator version the default dataset is rendered by
+DEFAULT_DATASET_NAME = f"pointer-synth-v{DEFAULT_GENERATOR_VERSION}"
 DEFAULT_N_IMAGES = 5440
 DEFAULT_SEED = 0
 CACHE_ENV = "POINTER10K_CACHE"
@@ -50,11 +55,11 @@ def ensure_default_dataset(workers: int | None = None, progress: bool = True) ->
             if not is_complete(root):
                 from pointer10k.synth import make_synthetic
 
-                log.info("building the default Pointer-Synth dataset (%d images, seed %d) into %s",
-                         DEFAULT_N_IMAGES, DEFAULT_SEED, root)
+                log.info("building the default Pointer-Synth dataset (generator %d, %d images, seed %d) into %s",
+                         DEFAULT_GENERATOR_VERSION, DEFAULT_N_IMAGES, DEFAULT_SEED, root)
                 # make_synthetic fills a temporary sibling and renames it whole, extras and templates included.
                 make_synthetic(root, n_images=DEFAULT_N_IMAGES, seed=DEFAULT_SEED, workers=workers, force=root.exists(),
-                               progress=progress)
+                               progress=progress, version=DEFAULT_GENERATOR_VERSION)
         finally:
             fcntl.flock(lock, fcntl.LOCK_UN)
     return root

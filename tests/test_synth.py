@@ -458,15 +458,17 @@ def test_types_by_range_reach_beyond_the_default_pool():
             select_types(bad)
 
 
-def test_default_dataset_is_named_after_the_generator_version():
-    from benchmark.defaults import DEFAULT_DATASET_NAME
-    from pointer10k.synth.types import GENERATOR_VERSION
-    assert DEFAULT_DATASET_NAME == f"pointer-synth-v{GENERATOR_VERSION}"
+def test_default_dataset_is_named_after_the_generator_version_it_is_rendered_by():
+    from benchmark.defaults import DEFAULT_DATASET_NAME, DEFAULT_GENERATOR_VERSION
+    from pointer10k.synth.types import GENERATOR_VERSIONS
+    assert DEFAULT_DATASET_NAME == f"pointer-synth-v{DEFAULT_GENERATOR_VERSION}"
+    assert DEFAULT_GENERATOR_VERSION in GENERATOR_VERSIONS
 
 
 def test_camera_effects_do_not_move_the_image_under_its_labels():
-    """Every transform of the camera pipeline, forced on, leaves a round blob's centroid in place (< 0.1 px on
-    average): labels come from the geometry, so no degradation may shift pixels."""
+    """Every transform of the camera pipeline (generator 7's, which holds generator 6's), forced on, leaves a round
+    blob's centroid in place (< 0.1 px on average): labels come from the geometry, so no degradation may shift
+    pixels."""
     import copy
 
     import albumentations as A
@@ -485,7 +487,7 @@ def test_camera_effects_do_not_move_the_image_under_its_labels():
             yield from leaves(t.transforms) if isinstance(t, A.OneOf) else [t]
 
     c0 = centroid(image)
-    for t in leaves(camera_pipeline().transforms):
+    for t in leaves(camera_pipeline(7).transforms):
         t = copy.deepcopy(t)
         t.p = 1.0
         pipeline = A.Compose([t])

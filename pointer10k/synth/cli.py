@@ -6,6 +6,7 @@ import time
 
 from ..argtypes import int_at_least, positive_int
 from .generate import DEFAULT_IMAGES, make_synthetic, synthesize
+from .types import GENERATOR_VERSION, GENERATOR_VERSIONS
 
 MAX_IMAGES = 1_000_000  # a mistyped count (an extra zero or ten) fails at once instead of filling the disk
 
@@ -42,12 +43,16 @@ def _common(p, metavar: str, help_out: str) -> None:
                         "ids past 239 are designs outside the default pool (default: the 240 default types)")
     p.add_argument("--workers", type=positive_int, default=None, help="worker processes (default: CPU count)")
     p.add_argument("--force", action="store_true", help="replace an existing non-empty output folder")
+    p.add_argument("--generator-version", type=int, choices=GENERATOR_VERSIONS, default=GENERATOR_VERSION,
+                   metavar="V", help=f"render as generator version V ({', '.join(map(str, GENERATOR_VERSIONS))}; "
+                                     f"default {GENERATOR_VERSION}); each version keeps its bytes, so version 6 "
+                                     "rebuilds the benchmark's default dataset")
 
 
 def _run_synth(args) -> int:
     start = time.perf_counter()
     out = synthesize(args.out, args.images, args.seed, types=args.types, workers=args.workers, force=args.force,
-                     progress=not args.quiet, templates=args.templates)
+                     progress=not args.quiet, templates=args.templates, version=args.generator_version)
     dt = time.perf_counter() - start
     print(f"synthesized {args.images} images into {out} in {dt:.1f} s ({args.images / dt:.1f} images/s)")
     return 0
@@ -55,6 +60,6 @@ def _run_synth(args) -> int:
 
 def _run_make(args) -> int:
     out = make_synthetic(args.out, args.images, args.seed, workers=args.workers, force=args.force, types=args.types,
-                         progress=not args.quiet)
+                         progress=not args.quiet, version=args.generator_version)
     print(f"built Pointer-Synth dataset at {out}")
     return 0

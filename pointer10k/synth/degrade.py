@@ -169,14 +169,19 @@ CENTRED_MOTION_BLUR = {"allow_shifted": False, "direction_range": (0.0, 0.0)}
 CENTRED_DOWNSCALE = {"downscale": cv2.INTER_AREA, "upscale": cv2.INTER_LINEAR}
 
 
-def camera_pipeline() -> A.Compose:
-    """Photometric camera effects (no geometry: labels come exactly from the homography).
+def camera_pipeline(version: int = 6) -> A.Compose:
+    """Photometric camera effects of generator `version` (no geometry: labels come exactly from the homography).
 
-    albumentations is loaded here (`_albumentations`), not at module level, so the parent process of
-    a parallel run, which only schedules and writes, never pays for it.
+    Version 7 adds the colour fringes a lens leaves towards the corners (lateral chromatic aberration: red
+    and blue move apart, each by at most about 1 px at a 1280 px frame's corner, so the luminance stays in
+    place; the image processor's sharpening follows in `photo.sharpen`). albumentations is loaded here (`_albumentations`),
+    not at module level, so the parent process of a parallel run, which only schedules and writes, never
+    pays for it.
     """
     A = _albumentations()
     SensorNoise = _sensor_noise_transform(A)
+    lens = [A.ChromaticAberration(primary_distortion_limit=(-0.004, 0.004), secondary_distortion_limit=(0.0, 0.0),
+                                  mode="red_blue", p=0.25)] if version >= 7 else []
 
     return A.Compose([
         A.OneOf([A.RandomBrightnessContrast(brightness_limit=(-0.25, 0.25), contrast_limit=(-0.3, 0.25)),
@@ -187,6 +192,7 @@ def camera_pipeline() -> A.Compose:
                  A.Defocus(radius=(2, 5), alias_blur=(0.1, 0.3))], p=0.45),
         A.Downscale(scale_range=(0.3, 0.7), interpolation_pair=CENTRED_DOWNSCALE, p=0.15),
         SensorNoise(std_range=(0.01, 0.06), p=0.6),
+        *lens,
     ])
 
 

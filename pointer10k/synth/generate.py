@@ -22,7 +22,7 @@ from ..portable import numpy_baseline_env, use_portable_opencv
 from ..protocol import SPLITS
 from .export import EXTRAS_FORMAT, EXTRAS_VERSION, extras_entry, template_jpeg, via_entry, via_project, write_templates
 from .render import choose_type, render_image
-from .types import FAMILIES, GENERATOR_VERSION, N_TYPES, TEMPLATE_SIZE, MeterType, make_type, meter_types
+from .types import FAMILIES, GENERATOR_VERSION, GENERATOR_VERSIONS, N_TYPES, TEMPLATE_SIZE, MeterType, make_type, meter_types
 
 log = logging.getLogger(__name__)
 
@@ -32,6 +32,13 @@ EXTRAS_FILE = "extras.json"
 TEMPLATES_DIR = "templates"
 _CHUNK = 8
 MAX_TYPE_ID = 99_999  # designs beyond the default pool that `--types` may name (extra training data)
+
+
+def check_version(version: int) -> None:
+    """Refuse a generator version this code does not render (before any work or output)."""
+    if version not in GENERATOR_VERSIONS:
+        raise ValueError(f"--generator-version {version}: this generator renders versions "
+                         f"{', '.join(map(str, GENERATOR_VERSIONS))}")
 
 
 def image_name(index: int) -> str:
@@ -98,16 +105,16 @@ def _worker_init(types: list[MeterType]) -> None:
     _TYPES[:] = types
 
 
-def _render_chunk(args: tuple[int, list[int], bool]):
+def _render_chunk(args: tuple[int, int, list[int], bool]):
     """Worker: render and JPEG-encode a chunk of images of one type (and that type's template if asked).
 
     Returns ([(index, jpeg bytes, VIA entry, extras entry)], (type id, template jpeg) or None).
     """
-    seed, indices, with_template = args
+    version, seed, indices, with_template = args
     out = []
     template = None
     for i in indices:
-        image, label = render_image(seed, i, _TYPES)
+        image, label = render_image(seed, i, _TYPES, version=version)
         ok, buf = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, label.jpeg_quality])
         if not ok:
             raise RuntimeError(f"JPEG encoding failed for image {i}")
@@ -120,7 +127,8 @@ def _render_chunk(args: tuple[int, list[int], bool]):
     return out, template
 
 
-def _jobs(seed: int, n_images: int, types: list[MeterType], templates: bool) -> list[tuple[int, list[int], bool]]:
+def _jobs(version: int, seed: int, n_images: int, types: list[MeterType],
+          templates: bool) -> list[tuple[int, int, list[int], bool]]:
     """Chunks of image indices of one meter type each (so a worker's face cache is hit; output is order-free)."""
     by_type: dict[int, list[int]] = {}
     for i in range(n_images):
@@ -129,19 +137,22 @@ def _jobs(seed: int, n_images: int, types: list[MeterType], templates: bool) -> 
     for t in sorted(by_type):
         idx = by_type[t]
         for k in range(0, len(idx), _CHUNK):
-            jobs.append((seed, idx[k:k + _CHUNK], templates and k == 0))
+            jobs.append((version, seed, idx[k:k + _CHUNK], templates and k == 0))
     return jobs
 
 
 def synthesize(out_dir: str | Path, n_images: int, seed: int, types: str | Sequence[str | int] | None = None,
-               workers: int | None = None, force: bool = False, progress: bool = True, templates: bool = False) -> Path:
-    """Render `n_images` into `out_dir`: images/*.jpg, via_project.json, extras.json (atomically).
+               workers: int | None = None, force: bool = False, progress: bool = True, templates: bool = False,
+               version: int = GENERATOR_VERSION) -> Path:
+    """Render `n_images` into `out_dir` as generator `version` does: images/*.jpg, via_project.json, extras.json
+    (atomically).
 
     `templates`: also templates/, the frontal template of every type used, which `benchmark.read` needs;
     `make_synthetic` always writes them, a plain image run only on request (they cost ~25 ms per type).
     """
     if n_images < 1:
         raise ValueError(f"--images must be ≥ 1, got {n_images}")
+    check_version(version)
     chosen = select_types(types)
     workers = max(1, workers or os.cpu_count() or 1)
     out_dir = Path(out_dir)
@@ -150,7 +161,7 @@ def synthesize(out_dir: str | Path, n_images: int, seed: int, types: str | Seque
     with fileio.atomic_output_dir(out_dir, force=force) as tmp:
         images = tmp / "images"
         images.mkdir()
-        jobs = _jobs(seed, n_images, chosen, templates)
+        jobs = _jobs(version, seed, n_images, chosen, templates)
         by_id = {t.type_id: t for t in chosen}
         rendered: dict[int, tuple[MeterType, bytes]] = {}
         bar = tqdm(total=n_images, desc="rendering", unit="img", disable=not progress)
@@ -179,7 +190,7 @@ def synthesize(out_dir: str | Path, n_images: int, seed: int, types: str | Seque
         order = sorted(vias)
         fileio.atomic_write_json(tmp / VIA_FILE, via_project([vias[i] for i in order], "pointer-synth"))
         fileio.atomic_write_json(tmp / EXTRAS_FILE, {
-            "format": EXTRAS_FORMAT, "version": EXTRAS_VERSION, "generator_version": GENERATOR_VERSION,
+            "format": EXTRAS_FORMAT, "version": EXTRAS_VERSION, "generator_version": version,
             "seed": seed, "n_images": n_images,
             "template_size": TEMPLATE_SIZE, "coordinates": "continuous image pixels; pixel (i, j) covers [i, i+1)",
             "homography": "template → image, applied to continuous template coordinates (x, y, 1)",
@@ -192,7 +203,7 @@ def synthesize(out_dir: str | Path, n_images: int, seed: int, types: str | Seque
 
 def make_synthetic(out_root: str | Path, n_images: int = DEFAULT_IMAGES, seed: int = 0, workers: int | None = None,
                    force: bool = False, types: str | Sequence[str | int] | None = None,
-                   progress: bool = True) -> Path:
+                   progress: bool = True, version: int = GENERATOR_VERSION) -> Path:
     """Synthesize into a temporary folder, build the DESIGN §2 dataset at `out_root`, add extras.json and templates/.
 
     All of it is assembled in a temporary sibling of `out_root` that replaces it only when complete,
@@ -200,15 +211,16 @@ def make_synthetic(out_root: str | Path, n_images: int = DEFAULT_IMAGES, seed: i
     """
     from ..build import build
 
+    check_version(version)
     with fileio.atomic_output_dir(out_root, force=force) as final, \
             tempfile.TemporaryDirectory(dir=final.parent, prefix=f"{final.name}.synth.") as tmp:
         src = synthesize(Path(tmp) / "raw", n_images, seed, types=types, workers=workers, progress=progress,
-                         templates=True)
+                         templates=True, version=version)
         meta = build([src / VIA_FILE], src / "images", final, seed=seed, force=True, name="pointer-synth",
                      workers=workers, progress=progress)
         # The build names its sources by path, here a temporary folder: name the generator run instead,
         # so that meta.json too is the same for the same seed (built_at aside).
-        meta["sources"] = {"generator": "pointer-synth", "generator_version": GENERATOR_VERSION, "seed": seed,
+        meta["sources"] = {"generator": "pointer-synth", "generator_version": version, "seed": seed,
                            "images": n_images, "types": "all" if types is None else types,
                            "via": [{"path": VIA_FILE, "sha256": v["sha256"]} for v in meta["sources"]["via"]]}
         fileio.atomic_write_json(final / "meta.json", meta, indent=2, force=True)

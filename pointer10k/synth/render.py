@@ -8,13 +8,14 @@ from functools import lru_cache
 import cv2
 import numpy as np
 
+from . import photo
 from . import pointers as ptr
 from .degrade import camera_pipeline, glass, illumination
 from .dial import fill_circle, fill_poly, layers_at, rounded_rect
 from .mount import body_outline_points, draw_case_side, draw_mount
 from .pixels import box_strips, nonzero_box, per_pixel, row_strips
 from .scene import IMAGE_SIZE_WEIGHTS, IMAGE_SIZES, CameraPose, background, camera_pose, composite, project
-from .types import TEMPLATE_SIZE, DialSpec, MeterType
+from .types import GENERATOR_VERSION, GENERATOR_VERSIONS, TEMPLATE_SIZE, DialSpec, MeterType
 
 
 
@@ -107,14 +108,18 @@ def _level(size_px: float) -> int:
     return next((L for L in LEVELS if L >= 1.25 * size_px), LEVELS[-1])
 
 
-def _render_meter(rng, m: MeterType, side: int) -> tuple[np.ndarray, np.ndarray, list[ptr.PlacedPointer]]:
+def _render_meter(rng, m: MeterType, side: int, photo_rng=None) -> tuple[np.ndarray, np.ndarray, list[ptr.PlacedPointer]]:
     """The meter at `side` px (template × side / TEMPLATE_SIZE) with its pointers placed and its glass degraded.
 
-    Labels are computed in the template frame; pixels are drawn at the working scale.
+    Labels are computed in the template frame; pixels are drawn at the working scale. `photo_rng` (generator 7
+    on): the stream of the photographic layer, which ages the face and mirrors the surroundings in the glass.
     """
     k = side / TEMPLATE_SIZE
     face, _, sil = layers_at(m.type_id, m, side)
-    img = face.copy()
+    plate = _plate_mask(m, side)
+    img = face.copy()  # the face layer is cached per type: every image draws on its own copy
+    if photo_rng is not None:
+        img = photo.age_face(photo_rng, img, plate)
     placed, draws = place_pointers(rng, m)
     # Every pointer casts a soft shadow on the dial.
     off = rng.normal(0, 3.0, 2)
@@ -136,8 +141,10 @@ def _render_meter(rng, m: MeterType, side: int) -> tuple[np.ndarray, np.ndarray,
         o *= keep[r]
         o += add[r]
         img[r] = o.astype(np.uint8)
-    plate = _plate_mask(m, side)
-    img = glass(rng, img, plate, np.asarray(m.plate_centre) * k, float(max(m.plate_size)) * k)
+    centre, radius = np.asarray(m.plate_centre) * k, float(max(m.plate_size)) * k
+    img = glass(rng, img, plate, centre, radius)
+    if photo_rng is not None:
+        img = photo.reflect(photo_rng, img, plate, centre, radius)
     return img, sil, placed
 
 
@@ -198,23 +205,27 @@ def _gain_at(gain: np.ndarray, point) -> float:
     return float(gain[int(np.clip(point[1], 0, h - 1)), int(np.clip(point[0], 0, w - 1)), 0])
 
 
-_PIPELINE = None
+_PIPELINES: dict[int, object] = {}  # the camera pipeline of each generator version, built once per process
 
 
-def render_image(seed: int, index: int, types: list[MeterType], camera=None) -> tuple[np.ndarray, ImageLabel]:
-    """Render image `index` of a run with `seed` (BGR uint8) and its exact labels.
+def render_image(seed: int, index: int, types: list[MeterType], camera=None,
+                 version: int = GENERATOR_VERSION) -> tuple[np.ndarray, ImageLabel]:
+    """Render image `index` of a run with `seed` (BGR uint8) and its exact labels, as generator `version` does.
 
-    `camera` replaces the camera pipeline by an equivalent callable (one that records which effects an
-    image got, say); it receives the same random seed.
+    Version 7 is version 6's scene (the same draws, the same labels) under the photographic layer of
+    `photo`, drawn from a stream of its own. `camera` replaces the camera pipeline by an equivalent
+    callable (one that records which effects an image got, say); it receives the same random seed.
     """
-    global _PIPELINE
+    if version not in GENERATOR_VERSIONS:
+        raise ValueError(f"generator version {version} is not one this generator renders: {GENERATOR_VERSIONS}")
     rng = np.random.default_rng([seed, index])
+    photo_rng = photo.photo_stream(seed, index) if version >= 7 else None
     m = types[int(rng.integers(len(types)))]
     w, h = IMAGE_SIZES[int(rng.choice(len(IMAGE_SIZES), p=IMAGE_SIZE_WEIGHTS))]
     if rng.random() < 0.5 and w > h and rng.random() < 0.2:
         w, h = h, w
     gain = illumination(rng, w, h)
-    image = background(rng, w, h, gain)
+    image = background(rng, w, h, gain, None if photo_rng is None else lambda img, kind: photo.wear(photo_rng, img, kind))
     poses = _poses(rng, m, w, h)
     # Everything behind the dials first (mounts, then cases), so that no dial is ever covered.
     gains = [_gain_at(gain, pose.centre) for pose in poses]
@@ -226,7 +237,7 @@ def render_image(seed: int, index: int, types: list[MeterType], camera=None) -> 
         hm = pose.homography()
         size = float(np.sqrt(cv2.contourArea(project(hm, m.outer_outline(48)).astype(np.float32))))
         side = _level(size)
-        rgb, sil, placed = _render_meter(rng, m, side)
+        rgb, sil, placed = _render_meter(rng, m, side, photo_rng)
         composite(image, rgb, sil, hm @ np.diag([TEMPLATE_SIZE / side, TEMPLATE_SIZE / side, 1.0]), rng, gain)
         plate = project(hm, m.plate_outline())
         x0, y0 = plate.min(axis=0)
@@ -236,11 +247,14 @@ def render_image(seed: int, index: int, types: list[MeterType], camera=None) -> 
                                         None if p.tail_visible is None else project(hm, p.tail_visible)[0])
                       for p in placed]
         labels.append(MeterLabel(m, hm, (float(x0), float(y0), float(x1 - x0), float(y1 - y0)), image_ptrs))
-    if _PIPELINE is None:
-        _PIPELINE = camera_pipeline()
-    camera = _PIPELINE if camera is None else camera
+    if photo_rng is not None:
+        image = photo.expose(photo_rng, photo.cast_shadow(photo_rng, image))
+    if camera is None:
+        camera = _PIPELINES.get(version) or _PIPELINES.setdefault(version, camera_pipeline(version))
     camera.set_random_seed(int(rng.integers(2**31 - 1)))
     image = camera(image=image)["image"]
+    if photo_rng is not None:
+        image = photo.sharpen(photo_rng, image)
     quality = int(rng.choice([int(rng.integers(30, 60)), int(rng.integers(60, 96))], p=(0.25, 0.75)))
     return image, ImageLabel(w, h, labels, quality)
 

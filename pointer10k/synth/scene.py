@@ -39,8 +39,12 @@ def _colour(rng, lo=45, hi=220) -> np.ndarray:
     return np.clip(grey + tint, 0, 255).astype(np.float32)
 
 
-def background(rng, w: int, h: int, gain: np.ndarray) -> np.ndarray:
-    """A procedural background of `w`×`h` (BGR uint8) under illumination `gain`, rendered at half resolution."""
+def background(rng, w: int, h: int, gain: np.ndarray, finish=None) -> np.ndarray:
+    """A procedural background of `w`×`h` (BGR uint8) under illumination `gain`, rendered at half resolution.
+
+    `finish` (optional) takes the half-resolution float32 picture and its kind before the light falls on it,
+    and returns the picture changed: generator 7 wears its surfaces there (`photo.wear`).
+    """
     hw, hh = (w + 1) // 2, (h + 1) // 2
     kind = BACKGROUNDS[int(rng.integers(len(BACKGROUNDS)))]
     yy = np.linspace(0, 1, hh, dtype=np.float32)[:, None, None]
@@ -105,6 +109,8 @@ def background(rng, w: int, h: int, gain: np.ndarray) -> np.ndarray:
     else:  # tank
         img = _tank(rng, hw, hh, xx, yy)
     img = _clutter(rng, np.ascontiguousarray(img, np.float32), hw, hh)
+    if finish is not None:
+        img = finish(img, kind)
     img *= per_pixel(cv2.resize(gain, (hw, hh), interpolation=cv2.INTER_AREA))
     return cv2.resize(np.clip(img, 0, 255, out=img).astype(np.uint8), (w, h), interpolation=cv2.INTER_LINEAR)
 
