@@ -369,8 +369,8 @@ def test_default_dataset_is_built_once_into_the_cache(tiny, tmp_path, monkeypatc
 
     calls = []
 
-    def fake_make_synthetic(out_root, n_images=5440, seed=0, workers=None, force=False, progress=True):
-        calls.append((Path(out_root).parent, n_images, seed, progress))
+    def fake_make_synthetic(out_root, n_images=5440, seed=0, workers=None, force=False, progress=True, version=7):
+        calls.append((Path(out_root).parent, n_images, seed, progress, version))
         assert not (root_path / "meta.json").exists(), "the dataset must appear only when complete"
         shutil.copytree(tiny, out_root, dirs_exist_ok=True)
         return Path(out_root)
@@ -380,7 +380,7 @@ def test_default_dataset_is_built_once_into_the_cache(tiny, tmp_path, monkeypatc
     monkeypatch.setitem(sys.modules, "pointer10k.synth", types.SimpleNamespace(make_synthetic=fake_make_synthetic))
     root = defaults.ensure_default_dataset(progress=False)  # as `benchmark.run --quiet` asks: no bars
     assert root == tmp_path / "cache" / defaults.DEFAULT_DATASET_NAME and defaults.is_complete(root)
-    assert calls == [(root.parent, 5440, 0, False)]
+    assert calls == [(root.parent, 5440, 0, False, 6)]  # generator 6's rendering: the benchmark's set
     assert defaults.ensure_default_dataset() == root and len(calls) == 1
     result = run(DarkestPixelMethod(64), None, "test", write=False, progress=False)
     assert result.timing["data"] == str(root) and len(calls) == 1

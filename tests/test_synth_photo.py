@@ -166,3 +166,16 @@ def test_an_image_is_the_same_whatever_was_rendered_before_it(version):
     for i in same[:-1]:
         render_image(9, i, types, version=version)
     assert np.array_equal(render_image(9, same[-1], types, version=version)[0], first)
+
+
+def test_solid_clutter_keeps_its_shape_and_casts_its_shadow_away_from_the_light():
+    layer = np.full((100, 100, 3), 200.0, np.float32)
+    surfaces = photo.Surfaces(np.random.default_rng(4))
+    surfaces.solid(layer, lambda im, col: cv2.rectangle(im, (40, 40), (60, 60), col, -1), (100, 100, 100), 1.5)
+    body = layer[43:58, 43:58]
+    assert np.abs(body - 100).max() <= 35.0 + 1e-3  # the object's colour, lit by at most ±35 %
+    lx, ly = surfaces.light
+    side = (int(round(50 - 16 * lx)), int(round(50 - 16 * ly)))  # just outside the box, away from the light
+    front = (int(round(50 + 16 * lx)), int(round(50 + 16 * ly)))
+    assert layer[side[1], side[0]].mean() < 195 and layer[front[1], front[0]].mean() > 199.5
+    assert (layer[:20] == 200).all() and (layer[81:] == 200).all()  # outside its box nothing is computed

@@ -49,6 +49,48 @@ def wear(rng, img: np.ndarray, kind: str) -> np.ndarray:
     return img
 
 
+class Surfaces:
+    """Generator 7's man-made surfaces: clutter drawn as solid objects under one light, each with a soft drop
+    shadow, and worn paint (`wear`), before depth of field blurs the background."""
+
+    def __init__(self, rng):
+        self.rng = rng
+        a = rng.uniform(-np.pi, np.pi)
+        self.light = (float(np.cos(a)), float(np.sin(a)))  # where the light comes from, in the image plane
+        self.drop = rng.uniform(1.5, 6.0)  # shadow offset, px of the half-resolution background
+        self.softness = rng.uniform(1.0, 3.0)
+        self.shadow_depth = rng.uniform(0.2, 0.5)
+
+    def solid(self, layer: np.ndarray, draw, colour, roundness: float) -> None:
+        """Paint `draw(image, colour)`'s shape on the float32 `layer` as a solid object: its shadow falls away from
+        the light, and its edges (or, `roundness` px wide, its whole body) turn lighter towards the light."""
+        h, w = layer.shape[:2]
+        mask = np.zeros((h, w), np.uint8)
+        draw(mask, 255)
+        rows, cols = nonzero_box(mask)
+        if rows.start == rows.stop:
+            return
+        pad = int(np.ceil(self.drop + 3 * self.softness + 2 * roundness)) + 2
+        r0, r1 = max(0, rows.start - pad), min(h, rows.stop + pad)
+        c0, c1 = max(0, cols.start - pad), min(w, cols.stop + pad)
+        inside = mask[r0:r1, c0:c1].astype(np.float32) * (1 / 255.0)
+        lx, ly = self.light
+        away = np.float32([[1, 0, -lx * self.drop], [0, 1, -ly * self.drop]])
+        shadow = cv2.GaussianBlur(cv2.warpAffine(inside, away, (c1 - c0, r1 - r0)), (0, 0), self.softness)
+        patch = layer[r0:r1, c0:c1]
+        patch *= per_pixel(1 - self.shadow_depth * shadow * (1 - inside))
+        bump = cv2.GaussianBlur(inside, (0, 0), max(0.8, roundness))
+        lit = -(cv2.Sobel(bump, cv2.CV_32F, 1, 0) * lx + cv2.Sobel(bump, cv2.CV_32F, 0, 1) * ly)
+        lit *= 1 / (float(np.abs(lit).max()) + 1e-6)
+        body = per_channel(np.asarray(colour, np.float32), c1 - c0) * per_pixel(1 + 0.35 * lit)
+        a = per_pixel(inside)
+        patch *= 1 - a
+        patch += body * a
+
+    def wear(self, img: np.ndarray, kind: str) -> np.ndarray:
+        return wear(self.rng, img, kind)
+
+
 def age_face(rng, face: np.ndarray, plate_mask: np.ndarray, p: float = 0.45) -> np.ndarray:
     """An old dial face in a share `p` of the meters (BGR uint8, dial frame): yellowed paper and print, water
     stains, faded contrast."""
@@ -112,7 +154,7 @@ def reflect(rng, img: np.ndarray, plate_mask: np.ndarray, centre, radius: float,
 
 
 def cast_shadow(rng, image: np.ndarray, p: float = 0.3) -> np.ndarray:
-    """A shadow across a share `p` of the scenes (BGR uint8): a roof edge, a beam or a pole, or leaves, with a soft
+    """A shadow across a share `p` of the scenes (BGR uint8): of a roof edge, or of a beam or a pole, with a soft
     penumbra.
 
     Shade is lit by the sky only, so it is darker and bluer than the sunlit part it meets.
@@ -120,23 +162,17 @@ def cast_shadow(rng, image: np.ndarray, p: float = 0.3) -> np.ndarray:
     if rng.random() >= p:
         return image
     h, w = image.shape[:2]
-    kind = rng.choice(["edge", "band", "leaves"], p=(0.5, 0.35, 0.15))
-    if kind == "leaves":
-        small = noise(rng, max(2, h // 4), max(2, w // 4), int(rng.integers(6, 20)), 3)
-        shade = np.clip((small - rng.uniform(0.4, 0.6)) * rng.uniform(4, 12) + 0.5, 0, 1)
-        shade = cv2.resize(shade, (w, h), interpolation=cv2.INTER_LINEAR)
-    else:
-        th = rng.uniform(0, np.pi)
-        nx, ny = np.float32(np.cos(th)), np.float32(np.sin(th))
-        penumbra = np.float32(rng.uniform(1.0, 0.03 * max(w, h)))
-        x = np.arange(w, dtype=np.float32)[None, :] * nx
-        y = np.arange(h, dtype=np.float32)[:, None] * ny
-        offset = np.float32(rng.uniform(0.25, 0.75) * (abs(nx) * w + abs(ny) * h) + min(0.0, nx * w) + min(0.0, ny * h))
-        d = x + y - offset  # signed distance to the shadow's edge, in px
-        shade = np.clip(0.5 + d / penumbra, 0, 1)
-        if kind == "band":  # a beam or a pole: shadow on one side of the edge, out to its width
-            width = np.float32(rng.uniform(0.05, 0.3) * max(w, h))
-            shade = np.minimum(shade, np.clip(0.5 - (d - width) / penumbra, 0, 1))
+    th = rng.uniform(0, np.pi)
+    nx, ny = np.float32(np.cos(th)), np.float32(np.sin(th))
+    penumbra = np.float32(rng.uniform(1.0, 0.03 * max(w, h)))
+    x = np.arange(w, dtype=np.float32)[None, :] * nx
+    y = np.arange(h, dtype=np.float32)[:, None] * ny
+    offset = np.float32(rng.uniform(0.25, 0.75) * (abs(nx) * w + abs(ny) * h) + min(0.0, nx * w) + min(0.0, ny * h))
+    d = x + y - offset  # signed distance to the shadow's edge, in px
+    shade = np.clip(0.5 + d / penumbra, 0, 1)
+    if rng.random() < 0.4:  # a beam or a pole: shadow on one side of the edge, out to its width
+        width = np.float32(rng.uniform(0.05, 0.3) * max(w, h))
+        shade = np.minimum(shade, np.clip(0.5 - (d - width) / penumbra, 0, 1))
     depth = rng.uniform(0.3, 0.65)
     sky = np.array([1.0 + 0.1 * depth, 1.0, 1.0 - 0.12 * depth], np.float32)  # BGR: the shade's blue cast
     loss = per_channel(1 - (1 - depth) * sky, w)  # what the full shadow takes from each channel
@@ -169,5 +205,5 @@ def sharpen(rng, image: np.ndarray, p: float = 0.35) -> np.ndarray:
     if rng.random() >= p:
         return image
     amount = rng.uniform(0.3, 0.9)
-    soft = cv2.GaussianBlur(image, (0, 0), rng.uniform(0.8, 1.8))
+    soft = cv2.GaussianBlur(image, (5, 5), rng.uniform(0.6, 1.2))  # a processor's small kernel
     return cv2.addWeighted(image, 1 + amount, soft, -amount, 0)

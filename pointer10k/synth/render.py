@@ -225,7 +225,7 @@ def render_image(seed: int, index: int, types: list[MeterType], camera=None,
     if rng.random() < 0.5 and w > h and rng.random() < 0.2:
         w, h = h, w
     gain = illumination(rng, w, h)
-    image = background(rng, w, h, gain, None if photo_rng is None else lambda img, kind: photo.wear(photo_rng, img, kind))
+    image = background(rng, w, h, gain, None if photo_rng is None else photo.Surfaces(photo_rng))
     poses = _poses(rng, m, w, h)
     # Everything behind the dials first (mounts, then cases), so that no dial is ever covered.
     gains = [_gain_at(gain, pose.centre) for pose in poses]

@@ -39,11 +39,11 @@ def _colour(rng, lo=45, hi=220) -> np.ndarray:
     return np.clip(grey + tint, 0, 255).astype(np.float32)
 
 
-def background(rng, w: int, h: int, gain: np.ndarray, finish=None) -> np.ndarray:
+def background(rng, w: int, h: int, gain: np.ndarray, surfaces=None) -> np.ndarray:
     """A procedural background of `w`×`h` (BGR uint8) under illumination `gain`, rendered at half resolution.
 
-    `finish` (optional) takes the half-resolution float32 picture and its kind before the light falls on it,
-    and returns the picture changed: generator 7 wears its surfaces there (`photo.wear`).
+    `surfaces` (generator 7 on, a `photo.Surfaces`): draws the clutter as solid objects and wears the
+    surfaces before depth of field blurs them; without it, generator 6's flat shapes.
     """
     hw, hh = (w + 1) // 2, (h + 1) // 2
     kind = BACKGROUNDS[int(rng.integers(len(BACKGROUNDS)))]
@@ -108,9 +108,7 @@ def background(rng, w: int, h: int, gain: np.ndarray, finish=None) -> np.ndarray
         img = _substation(rng, hw, hh, yy)
     else:  # tank
         img = _tank(rng, hw, hh, xx, yy)
-    img = _clutter(rng, np.ascontiguousarray(img, np.float32), hw, hh)
-    if finish is not None:
-        img = finish(img, kind)
+    img = _clutter(rng, np.ascontiguousarray(img, np.float32), hw, hh, kind, surfaces)
     img *= per_pixel(cv2.resize(gain, (hw, hh), interpolation=cv2.INTER_AREA))
     return cv2.resize(np.clip(img, 0, 255, out=img).astype(np.uint8), (w, h), interpolation=cv2.INTER_LINEAR)
 
@@ -188,26 +186,39 @@ def _tank(rng, w: int, h: int, xx: np.ndarray, yy: np.ndarray) -> np.ndarray:
     return img
 
 
-def _clutter(rng, img: np.ndarray, w: int, h: int) -> np.ndarray:
-    """Blurred random objects (boxes, discs, cables, labels) in front of the background."""
+def _flat(layer: np.ndarray, draw, colour, roundness: float) -> None:
+    """Generator 6's clutter: `draw(image, colour)` paints a flat shape."""
+    draw(layer, colour)
+
+
+def _clutter(rng, img: np.ndarray, w: int, h: int, kind: str, surfaces=None) -> np.ndarray:
+    """Blurred random objects (boxes, discs, cables, labels) in front of the background of `kind`.
+
+    The draws are generator 6's whatever `surfaces` paints with, so generator 7's scenes keep every object.
+    """
     layer = img.copy()
+    paint = _flat if surfaces is None else surfaces.solid
     for _ in range(int(rng.integers(0, 6))):
         c = (_colour(rng, 10, 240) if rng.random() < 0.92 else rng.integers(0, 255, 3).astype(np.float32)).tolist()
         k = rng.random()
         x, y = int(rng.integers(0, w)), int(rng.integers(0, h))
         s = int(rng.integers(5, max(6, min(w, h) // 3)))
-        if k < 0.35:
-            cv2.rectangle(layer, (x, y), (x + s, y + int(s * rng.uniform(0.3, 2))), c, -1)
-        elif k < 0.6:
-            cv2.circle(layer, (x, y), s // 2, c, -1, cv2.LINE_AA)
+        if k < 0.35:  # boxes: cabinets, junction boxes, plates
+            y1 = y + int(s * rng.uniform(0.3, 2))
+            paint(layer, lambda im, col: cv2.rectangle(im, (x, y), (x + s, y1), col, -1), c, 1.5)
+        elif k < 0.6:  # round covers, gland nuts, lamps
+            paint(layer, lambda im, col: cv2.circle(im, (x, y), s // 2, col, -1, cv2.LINE_AA), c, s / 5)
         elif k < 0.85:  # cables
-            pts = np.cumsum(rng.normal(0, s / 3, (6, 2)), axis=0) + [x, y]
-            cv2.polylines(layer, [pts.astype(np.int32)], False, c, int(rng.integers(2, 8)), cv2.LINE_AA)
+            pts = (np.cumsum(rng.normal(0, s / 3, (6, 2)), axis=0) + [x, y]).astype(np.int32)
+            t = int(rng.integers(2, 8))
+            paint(layer, lambda im, col: cv2.polylines(im, [pts], False, col, t, cv2.LINE_AA), c, t / 2)
         else:
             lw, lh = s, max(6, s // 3)  # a printed label: light card with dark lines of text
-            cv2.rectangle(layer, (x, y), (x + lw, y + lh), (225, 225, 220), -1)
+            paint(layer, lambda im, col: cv2.rectangle(im, (x, y), (x + lw, y + lh), col, -1), (225, 225, 220), 1.0)
             for k in range(y + 3, y + lh - 2, 5):
                 cv2.line(layer, (x + 3, k), (x + 3 + int(rng.integers(lw // 3, lw)) - 6, k), (40, 40, 40), 1)
+    if surfaces is not None:
+        layer = surfaces.wear(layer, kind)
     # Depth of field: a meter photographed up close blurs what is behind it, but often the background is sharp too.
     sigma = float(rng.choice([0.0, 0.7, 1.5, 3.0, 6.0], p=(0.25, 0.25, 0.2, 0.18, 0.12)))
     return cv2.GaussianBlur(layer, (0, 0), sigma) if sigma > 0 else layer
