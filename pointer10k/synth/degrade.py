@@ -174,9 +174,9 @@ def camera_pipeline(version: int = 6) -> A.Compose:
 
     Version 7 adds the colour fringes a lens leaves towards the corners (lateral chromatic aberration: red
     and blue move apart, each by at most about 1 px at a 1280 px frame's corner, so the luminance stays in
-    place; the image processor's sharpening follows in `photo.sharpen`). albumentations is loaded here (`_albumentations`),
-    not at module level, so the parent process of a parallel run, which only schedules and writes, never
-    pays for it.
+    place; the image processor's sharpening follows in `photo.sharpen`). albumentations is loaded here
+    (`_albumentations`), not at module level, so the parent process of a parallel run, which only
+    schedules and writes, never pays for it.
     """
     A = _albumentations()
     SensorNoise = _sensor_noise_transform(A)

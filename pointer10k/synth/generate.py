@@ -22,7 +22,8 @@ from ..portable import numpy_baseline_env, use_portable_opencv
 from ..protocol import SPLITS
 from .export import EXTRAS_FORMAT, EXTRAS_VERSION, extras_entry, template_jpeg, via_entry, via_project, write_templates
 from .render import choose_type, render_image
-from .types import FAMILIES, GENERATOR_VERSION, GENERATOR_VERSIONS, N_TYPES, TEMPLATE_SIZE, MeterType, make_type, meter_types
+from .types import (FAMILIES, GENERATOR_VERSION, N_TYPES, TEMPLATE_SIZE, MeterType, check_version, make_type,
+                    meter_types)
 
 log = logging.getLogger(__name__)
 
@@ -32,13 +33,6 @@ EXTRAS_FILE = "extras.json"
 TEMPLATES_DIR = "templates"
 _CHUNK = 8
 MAX_TYPE_ID = 99_999  # designs beyond the default pool that `--types` may name (extra training data)
-
-
-def check_version(version: int) -> None:
-    """Refuse a generator version this code does not render (before any work or output)."""
-    if version not in GENERATOR_VERSIONS:
-        raise ValueError(f"--generator-version {version}: this generator renders versions "
-                         f"{', '.join(map(str, GENERATOR_VERSIONS))}")
 
 
 def image_name(index: int) -> str:

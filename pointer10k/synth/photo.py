@@ -1,7 +1,8 @@
-"""Generator 7's photographic layer: worn surfaces, aged dial faces, reflections in the glass, cast shadows, exposure.
+"""Generator 7's photographic layer: solid clutter, worn surfaces, aged faces, reflections, cast shadows, exposure.
 
-None of these moves a pixel (labels come from the geometry alone): each is a gain, a tint or light added
-in place. They draw from their own random stream, so generator 6's images stay what they were.
+None of these moves a pixel under the labels (they come from the geometry alone): each is a gain, a tint
+or light added in place, a symmetric kernel, or background drawn before the meters. They draw from a
+random stream of their own, so generator 6's images stay what they were.
 """
 
 from __future__ import annotations

@@ -15,7 +15,7 @@ from .dial import fill_circle, fill_poly, layers_at, rounded_rect
 from .mount import body_outline_points, draw_case_side, draw_mount
 from .pixels import box_strips, nonzero_box, per_pixel, row_strips
 from .scene import IMAGE_SIZE_WEIGHTS, IMAGE_SIZES, CameraPose, background, camera_pose, composite, project
-from .types import GENERATOR_VERSION, GENERATOR_VERSIONS, TEMPLATE_SIZE, DialSpec, MeterType
+from .types import GENERATOR_VERSION, TEMPLATE_SIZE, DialSpec, MeterType, check_version
 
 
 
@@ -108,7 +108,8 @@ def _level(size_px: float) -> int:
     return next((L for L in LEVELS if L >= 1.25 * size_px), LEVELS[-1])
 
 
-def _render_meter(rng, m: MeterType, side: int, photo_rng=None) -> tuple[np.ndarray, np.ndarray, list[ptr.PlacedPointer]]:
+def _render_meter(rng, m: MeterType, side: int,
+                  photo_rng=None) -> tuple[np.ndarray, np.ndarray, list[ptr.PlacedPointer]]:
     """The meter at `side` px (template × side / TEMPLATE_SIZE) with its pointers placed and its glass degraded.
 
     Labels are computed in the template frame; pixels are drawn at the working scale. `photo_rng` (generator 7
@@ -216,8 +217,7 @@ def render_image(seed: int, index: int, types: list[MeterType], camera=None,
     `photo`, drawn from a stream of its own. `camera` replaces the camera pipeline by an equivalent
     callable (one that records which effects an image got, say); it receives the same random seed.
     """
-    if version not in GENERATOR_VERSIONS:
-        raise ValueError(f"generator version {version} is not one this generator renders: {GENERATOR_VERSIONS}")
+    check_version(version)
     rng = np.random.default_rng([seed, index])
     photo_rng = photo.photo_stream(seed, index) if version >= 7 else None
     m = types[int(rng.integers(len(types)))]
@@ -250,7 +250,9 @@ def render_image(seed: int, index: int, types: list[MeterType], camera=None,
     if photo_rng is not None:
         image = photo.expose(photo_rng, photo.cast_shadow(photo_rng, image))
     if camera is None:
-        camera = _PIPELINES.get(version) or _PIPELINES.setdefault(version, camera_pipeline(version))
+        if version not in _PIPELINES:
+            _PIPELINES[version] = camera_pipeline(version)
+        camera = _PIPELINES[version]
     camera.set_random_seed(int(rng.integers(2**31 - 1)))
     image = camera(image=image)["image"]
     if photo_rng is not None:

@@ -415,3 +415,10 @@ def meter_types(n_types: int = N_TYPES) -> list[MeterType]:
     designs = [make_type(t) for t in range(n_types)]
     hard = _hard_ids(designs)
     return [MeterType(**{**m.__dict__, "hard": t in hard}) for t, m in enumerate(designs)]
+
+
+def check_version(version: int) -> None:
+    """Refuse a generator version this code does not render (before any work or output)."""
+    if version not in GENERATOR_VERSIONS:
+        raise ValueError(f"--generator-version {version}: this generator renders versions "
+                         f"{', '.join(map(str, GENERATOR_VERSIONS))}")
