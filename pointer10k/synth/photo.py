@@ -158,7 +158,8 @@ def cast_shadow(rng, image: np.ndarray, p: float = 0.3) -> np.ndarray:
     """A shadow across a share `p` of the scenes (BGR uint8): of a roof edge, or of a beam or a pole, with a soft
     penumbra.
 
-    Shade is lit by the sky only, so it is darker and bluer than the sunlit part it meets.
+    Shade is lit by the sky only, so it is darker and bluer than the sunlit part it meets (albumentations'
+    `RandomShadow` draws hard-edged grey polygons, with neither the penumbra nor the blue).
     """
     if rng.random() >= p:
         return image
