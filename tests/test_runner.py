@@ -369,7 +369,7 @@ def test_default_dataset_is_built_once_into_the_cache(tiny, tmp_path, monkeypatc
 
     calls = []
 
-    def fake_make_synthetic(out_root, n_images=5440, seed=0, workers=None, force=False, progress=True, version=7):
+    def fake_make_synthetic(out_root, n_images=5440, seed=0, workers=None, force=False, progress=True, version=8):
         calls.append((Path(out_root).parent, n_images, seed, progress, version))
         assert not (root_path / "meta.json").exists(), "the dataset must appear only when complete"
         shutil.copytree(tiny, out_root, dirs_exist_ok=True)

@@ -1,4 +1,4 @@
-"""Generator 7's photographic layer: it changes pixels only, never labels, and leaves generator 6 as it was."""
+"""Generators 7 and 8 change pixels only, never labels, and leave the versions before them as they were."""
 
 from __future__ import annotations
 
@@ -21,6 +21,10 @@ V6_LIBRARIES = ("5.1.0", "2.0.8")
 V6_SHA256 = {"images": "c4214d91a5dd4cdefb844a1d78e61864362a0693b3e42cdfcc63964eaf550d11",
              "via_project.json": "8e8a6885051c9008a7782ea19c3c1c2496284ab8d165f03a96183c77e70bd19d",
              "extras.json": "35f6faa85bb45446049da681911e4a98c4858cadd5b56e6aa0dd284833f9cf43"}
+# The same for generator 7, recorded before generator 8 existed (session 39, from commit 396d5d8).
+V7_SHA256 = {"images": "16e126e76be153a8847d7c8676d942580e58806df7a1821101d40e161413cdb4",
+             "via_project.json": "c59118540a5edc27e3678f89e0c1c2f75b8c284311fe129ad96eaeaa2265fdf3",
+             "extras.json": "8b4a9e8ebcbc39c3d25616409a5fe377b50f18b0b87b250eb853c8ff59d40d32"}
 
 
 def _digests(out) -> dict[str, str]:
@@ -39,25 +43,33 @@ def test_generator_6_renders_the_bytes_it_rendered_before_version_7(tmp_path):
     assert _digests(synthesize(tmp_path / "v6", 4, seed=5, workers=1, progress=False, version=6)) == V6_SHA256
 
 
-def test_version_7_is_version_6s_scenes_and_labels_in_other_pixels(tmp_path):
+@pytest.mark.skipif((cv2.__version__, albumentations.__version__) != V6_LIBRARIES,
+                    reason=f"generator 7's bytes were recorded with OpenCV {V6_LIBRARIES[0]}, "
+                           f"albumentations {V6_LIBRARIES[1]}")
+def test_generator_7_renders_the_bytes_it_rendered_before_version_8(tmp_path):
+    assert _digests(synthesize(tmp_path / "v7", 4, seed=5, workers=1, progress=False, version=7)) == V7_SHA256
+
+
+@pytest.mark.parametrize("version", [7, 8])
+def test_later_versions_are_version_6s_scenes_and_labels_in_other_pixels(tmp_path, version):
     v6 = synthesize(tmp_path / "v6", 12, seed=8, workers=1, progress=False, version=6)
-    v7 = synthesize(tmp_path / "v7", 12, seed=8, workers=1, progress=False, version=7)
-    assert GENERATOR_VERSION == 7 and GENERATOR_VERSIONS == (6, 7)
-    e6, e7 = (json.loads((d / "extras.json").read_text()) for d in (v6, v7))
-    assert (e6.pop("generator_version"), e7.pop("generator_version")) == (6, 7)
-    assert e6 == e7  # pivots, scale points, readings, tails, homographies: all the same
+    later = synthesize(tmp_path / f"v{version}", 12, seed=8, workers=1, progress=False, version=version)
+    assert GENERATOR_VERSION == 8 and GENERATOR_VERSIONS == (6, 7, 8)
+    e6, e_later = (json.loads((d / "extras.json").read_text()) for d in (v6, later))
+    assert (e6.pop("generator_version"), e_later.pop("generator_version")) == (6, version)
+    assert e6 == e_later  # pivots, scale points, readings, tails, homographies: all the same
 
     def regions(d):
         via = json.loads((d / "via_project.json").read_text())["_via_img_metadata"]
         return [(e["filename"], e["regions"], e["file_attributes"]) for e in via.values()]
 
-    assert regions(v6) == regions(v7)
-    changed = [(v6 / "images" / f.name).read_bytes() != f.read_bytes() for f in sorted((v7 / "images").iterdir())]
+    assert regions(v6) == regions(later)
+    changed = [(v6 / "images" / f.name).read_bytes() != f.read_bytes() for f in sorted((later / "images").iterdir())]
     assert all(changed)
 
 
 def test_an_unknown_generator_version_is_refused_before_any_output(tmp_path):
-    with pytest.raises(ValueError, match="renders versions 6, 7"):
+    with pytest.raises(ValueError, match="renders versions 6, 7, 8"):
         synthesize(tmp_path / "v5", 2, seed=0, version=5)
     assert not (tmp_path / "v5").exists()
     run = subprocess.run([sys.executable, "-m", "pointer10k", "synth", "--out", str(tmp_path / "cli"), "--images", "2",

@@ -8,7 +8,7 @@ from functools import lru_cache
 import cv2
 import numpy as np
 
-from . import photo
+from . import photo, wall
 from . import pointers as ptr
 from .degrade import camera_pipeline, glass, illumination
 from .dial import fill_circle, fill_poly, layers_at, rounded_rect
@@ -214,7 +214,8 @@ def render_image(seed: int, index: int, types: list[MeterType], camera=None,
     """Render image `index` of a run with `seed` (BGR uint8) and its exact labels, as generator `version` does.
 
     Version 7 is version 6's scene (the same draws, the same labels) under the photographic layer of
-    `photo`, drawn from a stream of its own. `camera` replaces the camera pipeline by an equivalent
+    `photo`, drawn from a stream of its own; version 8 is version 7 with the wall of `wall` behind the
+    first meter, from a third stream. `camera` replaces the camera pipeline by an equivalent
     callable (one that records which effects an image got, say); it receives the same random seed.
     """
     check_version(version)
@@ -227,6 +228,8 @@ def render_image(seed: int, index: int, types: list[MeterType], camera=None,
     gain = illumination(rng, w, h)
     image = background(rng, w, h, gain, None if photo_rng is None else photo.Surfaces(photo_rng))
     poses = _poses(rng, m, w, h)
+    if version >= 8:
+        wall.draw_wall(wall.wall_stream(seed, index), image, m, poses[0], gain)
     # Everything behind the dials first (mounts, then cases), so that no dial is ever covered.
     gains = [_gain_at(gain, pose.centre) for pose in poses]
     lights = [draw_mount(image, m, pose, rng, g, crowded=len(poses) > 1) for pose, g in zip(poses, gains)]

@@ -1,0 +1,285 @@
+"""Generator 8's wall: the surface a meter hangs on, textured and foreshortened exactly as the dial is.
+
+A photograph of a meter shows the brickwork, blockwork, cast concrete, tiles, ribbed sheet or bolted
+panels it is mounted on, in the same perspective as its dial. Generator 6's backgrounds lie flat in the
+image plane, so nothing in them agrees with the dial's tilt. The wall is a plane behind the meter's
+case, drawn before any mount or meter, so no label changes; it draws from a random stream of its own.
+
+The patterns are evaluated per pixel from the plane coordinates (in cm) and filtered over each pixel's
+footprint on the plane, so joints stay crisp nearby and average out, instead of aliasing, far away.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import cv2
+import numpy as np
+
+from .mount import body_depth
+from .photo import wear
+from .scene import CameraPose
+from .types import SCENE_PAINTS, MeterType
+
+WALLS = ("brick", "block", "formwork", "tile", "sheet", "panel")
+WALL_WEIGHTS = (0.2, 0.17, 0.18, 0.13, 0.16, 0.16)
+BRICKS = ((55, 75, 150), (60, 95, 165), (140, 165, 185), (85, 90, 105), (45, 60, 120))  # BGR: red, orange, buff, blue, dark red
+TILES = ((232, 236, 238), (205, 225, 232), (215, 220, 200), (200, 215, 205), (180, 185, 190))
+GRAIN = {"brick": (0.3, 0.12), "block": (0.4, 0.1), "formwork": (0.4, 0.15), "tile": (0.05, 0.03),
+         "sheet": (0.1, 0.08), "panel": (0.08, 0.08)}  # (fine, coarse) albedo noise of each wall: pores, cloud
+_NOISE = 256  # side of the periodic noise tile
+
+
+def wall_stream(seed: int, index: int) -> np.random.Generator:
+    """The random stream of image `index`'s wall, apart from the streams of its scene and its photographic layer."""
+    return np.random.default_rng([seed, index, 8])
+
+
+def periodic_noise(rng, side: int = _NOISE, slope: float = 1.8) -> np.ndarray:
+    """A `side`² tile of 1/f^`slope` noise (zero mean, unit deviation) that wraps around both ways, as natural
+    surfaces' albedo does over a range of scales."""
+    fy = np.fft.fftfreq(side)[:, None]
+    fx = np.fft.rfftfreq(side)[None, :]
+    f = np.sqrt(fx * fx + fy * fy)
+    f[0, 0] = 1.0
+    spectrum = (rng.normal(size=f.shape) + 1j * rng.normal(size=f.shape)) / f ** (slope / 2 + 0.5)
+    spectrum[0, 0] = 0
+    tile = np.fft.irfft2(spectrum, s=(side, side)).astype(np.float32)
+    return tile / (float(tile.std()) + 1e-9)
+
+
+@lru_cache(maxsize=2)
+def noise_bank(slope: float, n: int = 8) -> tuple[np.ndarray, ...]:
+    """`n` fixed `periodic_noise` tiles of `slope`, made once per process (the same in every worker); a wall picks one
+    and where on it its origin falls."""
+    rng = np.random.default_rng([8, int(slope * 100)])
+    return tuple(periodic_noise(rng, slope=slope) for _ in range(n))
+
+
+def _nearest(x: np.ndarray, period: float, offset: float = 0.0) -> np.ndarray:
+    """x minus the nearest of offset + k · period (signed; floor and products, as NumPy's float `mod` is slow)."""
+    y = x - np.float32(offset)
+    k = y * np.float32(1 / period)
+    k += np.float32(0.5)
+    np.floor(k, out=k)
+    k *= np.float32(period)
+    y -= k
+    return y
+
+
+def line_coverage(x: np.ndarray, period: float, width: float, footprint: np.ndarray) -> np.ndarray:
+    """How much of each pixel (footprint wide along x) lines `width` wide at every multiple of `period` cover.
+
+    A box filter of the pixel's footprint over the lines, faded to the lines' mean cover where a pixel
+    spans more than a quarter of a period.
+    """
+    d = np.abs(_nearest(x, period))  # distance to the nearest line's centre
+    half = footprint * np.float32(0.5)
+    cover = np.minimum(d + half, np.float32(width / 2))
+    d -= half
+    cover -= np.maximum(d, np.float32(-width / 2), out=d)
+    np.maximum(cover, 0, out=cover)
+    cover /= footprint
+    far = footprint * np.float32(4 / period)
+    far -= 1
+    np.clip(far, 0, 1, out=far)
+    cover += far * (np.float32(width / period) - cover)
+    return cover
+
+
+def _step(x: np.ndarray, footprint: np.ndarray) -> np.ndarray:
+    """Anti-aliased 0 → 1 step at x = 0 over a pixel's footprint."""
+    return np.clip(x / footprint + 0.5, 0, 1)
+
+
+class _Plane:
+    """A wall plane's coordinates in cm (u right, v down, as the template's axes, from `origin`) at every pixel of a
+    half-resolution grid, with each pixel's footprint along u and v, and how far the plane lies in front of the
+    camera there (`valid`, 0…1: beyond the horizon it does not show)."""
+
+    def __init__(self, pose: CameraPose, depth: float, w: int, h: int, cm_per_px: float, origin, turn: float,
+                 step: int = 8):
+        # Computed every `step` px and interpolated linearly: the map is smooth, and this costs a 64th.
+        cw, ch = -(-w // step) + 1, -(-h // step) + 1
+        g = np.linalg.inv(pose.homography(depth))
+        # Coarse samples where cv2.resize to (w, h) expects them, in full-resolution continuous coordinates.
+        xs = 2 * ((np.arange(cw) + 0.5) * w / cw - 0.5) + 1
+        ys = 2 * ((np.arange(ch) + 0.5) * h / ch - 0.5) + 1
+        xs, ys = np.meshgrid(xs, ys)
+        q = g[2, 0] * xs + g[2, 1] * ys + g[2, 2]
+        centre = np.asarray(pose.centre, float)
+        ahead = np.sign(g[2, 0] * centre[0] + g[2, 1] * centre[1] + g[2, 2])
+        valid = q * ahead > 1e-9
+        q = np.where(valid, q, ahead)
+        u = (g[0, 0] * xs + g[0, 1] * ys + g[0, 2]) / q
+        v = (g[1, 0] * xs + g[1, 1] * ys + g[1, 2]) / q
+        # d(u, v)/d(x, y) of the projective map, × 2 full-resolution px per pixel of the grid
+        dudx, dudy = 2 * (g[0, 0] - u * g[2, 0]) / q, 2 * (g[0, 1] - u * g[2, 1]) / q
+        dvdx, dvdy = 2 * (g[1, 0] - v * g[2, 0]) / q, 2 * (g[1, 1] - v * g[2, 1]) / q
+        c, s = np.cos(turn), np.sin(turn)
+        u, v = u - origin[0], v - origin[1]
+        su = np.hypot(c * dudx - s * dvdx, c * dudy - s * dvdy) * cm_per_px + 1e-3
+        sv = np.hypot(s * dudx + c * dvdx, s * dudy + c * dvdy) * cm_per_px + 1e-3
+        su[~valid] = sv[~valid] = 1e6
+        fields = np.stack([(c * u - s * v) * cm_per_px, (s * u + c * v) * cm_per_px, su, sv, valid], axis=-1)
+        fields = cv2.resize(np.clip(fields, -1e7, 1e7).astype(np.float32), (w, h), interpolation=cv2.INTER_LINEAR)
+        self.u, self.v, self.su, self.sv, self.valid = (np.ascontiguousarray(fields[..., k]) for k in range(5))
+
+    def sample(self, tile: np.ndarray, cm: float) -> np.ndarray:
+        """`tile` (wrapping around), one of its px to `cm` of wall, at every pixel; faded out where a pixel spans
+        several of its px."""
+        k = np.float32(1 / cm)
+        out = cv2.remap(tile, self.u * k, self.v * k, cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
+        fade = np.maximum(self.su, self.sv)
+        fade *= -k
+        fade += 2
+        out *= np.clip(fade, 0, 1, out=fade)
+        return out
+
+
+def _cell_jitter(rng, row: np.ndarray, col: np.ndarray, amount: float) -> np.ndarray:
+    """A random factor around 1 per (row, col) cell of a pattern (a brick, a tile), repeating every 64 cells."""
+    lut = rng.uniform(1 - amount, 1 + amount, (64, 64)).astype(np.float32)
+    return cv2.remap(lut, col, row, cv2.INTER_NEAREST, borderMode=cv2.BORDER_WRAP)
+
+
+def _joints(p: _Plane, pw: float, ph: float, width: float, x=None) -> np.ndarray:
+    """How much of each pixel the joints of a grid of `pw` × `ph` cm cells cover (`x`: the u of shifted courses)."""
+    across = line_coverage(p.v, ph, width, p.sv)
+    along = line_coverage(p.u if x is None else x, pw, width, p.su)
+    across -= 1
+    along -= 1
+    across *= along
+    return np.subtract(1, across, out=across)
+
+
+def _masonry(rng, p: _Plane, unit, joint: float, bond: float, colour, mortar, jitter: float):
+    """Brick or block courses: units `unit` (w, h cm, joint included), each course shifted by `bond` of a unit."""
+    uw, uh = unit
+    row = np.floor(p.v * np.float32(1 / uh))
+    uu = p.u + (row - 2 * np.floor(row * np.float32(0.5))) * np.float32(bond * uw)  # odd courses shift
+    col = np.floor(uu * np.float32(1 / uw))
+    cover = _joints(p, uw, uh, joint, uu)
+    fade = np.clip(2 - 4 * np.maximum(p.su * np.float32(1 / uw), p.sv * np.float32(1 / uh)), 0, 1)
+    tint = _cell_jitter(rng, row, col, jitter)  # cell tints average out far away
+    tint -= 1
+    tint *= fade
+    tint += 1
+    tint *= 1 - cover
+    return [tint, cover], [colour, mortar]
+
+
+def _brick(rng, p):
+    colour = np.asarray(BRICKS[int(rng.integers(len(BRICKS)))], np.float32) * rng.uniform(0.8, 1.1)
+    mortar = np.full(3, rng.uniform(120, 205), np.float32)
+    return _masonry(rng, p, (rng.uniform(22, 25), rng.uniform(7, 8)), rng.uniform(0.8, 1.3), 0.5, colour, mortar, 0.12)
+
+
+def _block(rng, p):
+    grey = rng.uniform(110, 200)
+    colour = np.array([grey, grey * 1.01, grey * rng.uniform(0.98, 1.06)], np.float32)
+    bond = 0.5 if rng.random() < 0.7 else 0.0
+    return _masonry(rng, p, (40.0, 20.0), rng.uniform(0.8, 1.3), bond, colour, colour * rng.uniform(0.75, 1.15), 0.06)
+
+
+def _tile(rng, p):
+    side = float(rng.choice([10.0, 15.0, 20.0, 30.0]))
+    colour = np.asarray(TILES[int(rng.integers(len(TILES)))], np.float32) * rng.uniform(0.85, 1.02)
+    grout = np.full(3, rng.uniform(90, 190), np.float32)
+    return _masonry(rng, p, (side, side), rng.uniform(0.2, 0.5), 0.0, colour, grout, 0.03)
+
+
+def _formwork(rng, p):
+    """Cast concrete: formwork panel seams and rows of tie holes."""
+    grey = rng.uniform(105, 185)
+    pw, ph = rng.uniform(90, 150), rng.uniform(45, 75)
+    base = np.array([grey, grey, grey * rng.uniform(0.97, 1.05)], np.float32)
+    seams = _joints(p, pw, ph, 0.4)
+    hole = _step(1.3 - np.hypot(_nearest(p.u, pw / 2, pw / 4), _nearest(p.v, ph, ph / 2)), np.maximum(p.su, p.sv))
+    return [1 - 0.25 * seams - 0.45 * hole], [base]
+
+
+def _sheet(rng, p, light: float):
+    """Ribbed or corrugated steel sheet: its profile lit from one side."""
+    pitch = rng.uniform(7, 20)
+    ribs_along_v = rng.random() < 0.75
+    x, s = (p.u, p.su) if ribs_along_v else (p.v, p.sv)
+    phase = x * np.float32(1 / pitch)
+    phase -= np.floor(phase)
+    if rng.random() < 0.5:  # corrugated: a sine profile
+        slope = np.cos(np.float32(2 * np.pi) * phase)
+    else:  # trapezoidal: flat crests and troughs, two sloped webs
+        slope = (phase < 0.2).astype(np.float32) - ((phase >= 0.5) & (phase < 0.7))
+    slope *= np.clip(2 - 4 * s / np.float32(pitch), 0, 1)
+    colour = (np.full(3, rng.uniform(150, 200), np.float32) if rng.random() < 0.5
+              else np.asarray(SCENE_PAINTS[int(rng.integers(len(SCENE_PAINTS)))], np.float32))
+    return [1 + np.float32(light * 0.3) * slope], [colour]
+
+
+def _panel(rng, p):
+    """Painted steel panels: dark seams with bolt heads along them."""
+    pw, ph = rng.uniform(50, 120), rng.uniform(80, 200)
+    colour = np.asarray(SCENE_PAINTS[int(rng.integers(len(SCENE_PAINTS)))], np.float32) * rng.uniform(0.8, 1.1)
+    seams = _joints(p, pw, ph, 0.5)
+    step = rng.uniform(10, 25)
+    su, sv = _nearest(p.u, pw), _nearest(p.v, ph)
+    d = np.minimum(np.hypot(np.abs(su) - 2, _nearest(p.v, step)), np.hypot(np.abs(sv) - 2, _nearest(p.u, step)))
+    bolt = _step(0.7 - d, np.maximum(p.su, p.sv))  # zinc-plated heads, lighter than the paint
+    return [(1 - 0.45 * seams) * (1 - bolt) + 1.3 * bolt], [colour]
+
+
+PATTERNS = {"brick": _brick, "block": _block, "tile": _tile, "formwork": _formwork, "panel": _panel}
+
+
+def _bounds(rng, p: _Plane, reach: float) -> np.ndarray:
+    """Where the wall is (0…1, anti-aliased): everywhere, or ended by 1–3 edges beyond the meter (a corner, a roof)."""
+    inside = np.clip(p.valid, 0, 1)
+    if rng.random() < 0.5:
+        return inside
+    for side in rng.permutation(4)[: int(rng.integers(1, 4))]:
+        edge = rng.uniform(1.3, 5.0) * reach
+        x, s = (p.u, p.su) if side < 2 else (p.v, p.sv)
+        inside *= _step(edge - (x if side % 2 == 0 else -x), s)
+    return inside
+
+
+def draw_wall(rng, image: np.ndarray, m: MeterType, pose: CameraPose, gain: np.ndarray, p: float = 0.5) -> None:
+    """In a share `p` of the images, paint into `image` (BGR uint8, in place) the wall behind meter `m` seen through
+    `pose`, under the scene's illumination `gain`: just behind a panel meter's case, up to 3 radii behind the others."""
+    if rng.random() >= p:
+        return
+    height, width = image.shape[:2]
+    w, h = (width + 1) // 2, (height + 1) // 2
+    radius = float(np.max(np.ptp(m.outer_outline(48), axis=0))) / 2
+    depth = body_depth(m) + radius * rng.uniform(0.02, 0.1 if m.mount == "panel" else 3.0)
+    dial_cm = rng.uniform(8, 30)  # the case's real size: a panel meter's 8 cm to a tank gauge's 30
+    plane = _Plane(pose, depth, w, h, dial_cm / (2 * radius), m.plate_centre, rng.normal(0, 0.03))
+    alpha = _bounds(rng, plane, dial_cm)
+    plane.u += np.float32(rng.uniform(0, 1000))  # the courses and joints do not line up with the meter
+    plane.v += np.float32(rng.uniform(0, 1000))
+    kind = WALLS[int(rng.choice(len(WALLS), p=WALL_WEIGHTS))]
+    a = rng.uniform(-np.pi, np.pi)
+    if kind == "sheet":
+        layers, colours = _sheet(rng, plane, float(np.cos(a)))
+    else:
+        layers, colours = PATTERNS[kind](rng, plane)
+    fine, coarse = GRAIN[kind]
+    pores, cloud = noise_bank(1.8), noise_bank(2.2)
+    detail = (fine * plane.sample(pores[int(rng.integers(len(pores)))], rng.uniform(0.05, 0.2))
+              + coarse * plane.sample(cloud[int(rng.integers(len(cloud)))], rng.uniform(0.6, 1.5)))
+    light = 1 + rng.uniform(0, 0.25) * np.tanh((np.cos(a) * plane.u + np.sin(a) * plane.v) / (dial_cm * 4))
+    shade = (rng.uniform(0.65, 1.1) * light * (1 + 0.35 * np.clip(detail, -2.5, 2.5))).astype(np.float32)
+    shade *= cv2.resize(gain, (w, h), interpolation=cv2.INTER_AREA).reshape(h, w)
+    # Σ layer × colour, under the shade: one colour transform of the stacked layers
+    mix = cv2.merge([layer * shade for layer in layers])
+    wall = cv2.transform(mix, np.stack(colours, axis=1).astype(np.float32))
+    wall = wear(rng, wall, kind)
+    sigma = float(rng.choice([0.0, 0.0, 0.6, 1.2, 2.5]))
+    if sigma > 0:
+        wall = cv2.GaussianBlur(wall, (0, 0), sigma)
+    wall = cv2.resize(np.clip(wall, 0, 255, out=wall).astype(np.uint8), (width, height), interpolation=cv2.INTER_LINEAR)
+    if alpha.min() >= 1:
+        image[...] = wall
+        return
+    alpha = cv2.resize(alpha, (width, height), interpolation=cv2.INTER_LINEAR)
+    image[...] = cv2.blendLinear(wall, image, alpha, 1 - alpha)

@@ -1,0 +1,90 @@
+"""Generator 8's wall: plane coordinates that agree with the dial's homography, filtered joints, seamless grain."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pointer10k.synth import wall
+from pointer10k.synth.scene import camera_pose, project
+from pointer10k.synth.types import meter_types
+
+
+def _pose(tilt_max: float, seed: int = 3):
+    m = meter_types()[0]
+    return m, camera_pose(np.random.default_rng(seed), m, (640, 360), 300, tilt_max=tilt_max, image_width=1280)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_the_walls_coordinates_are_those_of_the_plane_behind_the_dial(seed):
+    """Each pixel's (u, v), taken back through the template → image homography of the wall's plane, lands on it."""
+    m, pose = _pose(45.0, seed)
+    depth, cm_per_px = 40.0, 0.05
+    plane = wall._Plane(pose, depth, 640, 360, cm_per_px, m.plate_centre, 0.0)
+    rows, cols = np.mgrid[20:340:37, 20:620:53]
+    ok = plane.valid[rows, cols] >= 1
+    u = plane.u[rows, cols][ok] / cm_per_px + m.plate_centre[0]
+    v = plane.v[rows, cols][ok] / cm_per_px + m.plate_centre[1]
+    back = project(pose.homography(depth), np.c_[u, v])
+    centres = np.c_[2 * cols[ok] + 1, 2 * rows[ok] + 1]  # half-resolution pixel centres, full-resolution px
+    assert ok.sum() > 50 and np.abs(back - centres).max() < 0.5
+
+
+def test_a_tilted_wall_is_foreshortened_and_a_frontal_one_is_not():
+    _, frontal = _pose(0.0)
+    m, tilted = _pose(45.0, seed=5)
+    flat = wall._Plane(frontal, 40.0, 640, 360, 0.05, m.plate_centre, 0.0)
+    assert np.ptp(flat.su) < 1e-3 * flat.su.mean() and np.allclose(flat.su, flat.sv, rtol=1e-3)
+    steep = wall._Plane(tilted, 40.0, 640, 360, 0.05, m.plate_centre, 0.0)
+    area = steep.su * steep.sv
+    assert area.max() > 1.3 * area.min()  # the far side of the wall spans more cm per pixel
+    # the footprints are the derivatives of the coordinates
+    du = np.hypot(np.diff(steep.u, axis=1)[:-1], np.diff(steep.u, axis=0)[:, :-1])
+    assert np.allclose(du[100:200, 100:400], steep.su[100:200, 100:400], rtol=0.05)
+
+
+@pytest.mark.parametrize("footprint", [0.05, 0.7, 3.0, 40.0])
+def test_joints_keep_their_mean_cover_at_any_distance(footprint):
+    """A box filter of the pixel's footprint keeps the joints' mean cover (width / period): no moiré, no fading."""
+    x = np.linspace(0, 100, 200_001, dtype=np.float32)[:-1]
+    cover = wall.line_coverage(x, 10.0, 1.0, np.full_like(x, footprint))
+    assert cover.min() >= 0 and cover.max() <= 1 + 1e-6
+    assert cover.mean() == pytest.approx(0.1, abs=2e-3)
+
+
+def test_near_joints_are_crisp():
+    x = np.array([0.0, 0.4, 0.6, 5.0, 9.6], np.float32)
+    cover = wall.line_coverage(x, 10.0, 1.0, np.full_like(x, 0.01))
+    assert np.allclose(cover, [1, 1, 0, 0, 1], atol=1e-4)
+
+
+def test_the_grain_tile_has_no_seam():
+    tile = wall.periodic_noise(np.random.default_rng(0))
+    steps = np.abs(np.diff(tile, axis=0)).mean()
+    seam = np.abs(tile[0] - tile[-1]).mean()
+    assert seam < 1.5 * steps and abs(tile.std() - 1) < 1e-3
+    assert wall.noise_bank(1.8)[0] is wall.noise_bank(1.8)[0]  # made once per process, the same in every worker
+
+
+@pytest.mark.parametrize("kind", wall.WALLS)
+def test_every_wall_kind_renders_finite_light(kind):
+    m, pose = _pose(30.0)
+    plane = wall._Plane(pose, 40.0, 320, 180, 0.05, m.plate_centre, 0.02)
+    rng = np.random.default_rng(1)
+    layers, colours = wall._sheet(rng, plane, 0.7) if kind == "sheet" else wall.PATTERNS[kind](rng, plane)
+    assert len(layers) == len(colours)
+    for layer in layers:
+        assert layer.shape == (180, 320) and np.isfinite(layer).all() and -1e-5 <= layer.min() and layer.max() <= 1.5
+
+
+def test_draw_wall_paints_the_frame_or_leaves_it():
+    m, pose = _pose(30.0)
+    gain = np.ones((720, 1280, 1), np.float32)
+    untouched = np.full((720, 1280, 3), 77, np.uint8)
+    wall.draw_wall(np.random.default_rng(0), untouched, m, pose, gain, p=0.0)
+    assert (untouched == 77).all()
+    painted = [np.full((720, 1280, 3), 77, np.uint8) for _ in range(6)]
+    for seed, image in enumerate(painted):
+        wall.draw_wall(np.random.default_rng(seed), image, m, pose, gain, p=1.0)
+    assert all((image != 77).any(axis=2).mean() > 0.2 for image in painted)
+    assert len({image.tobytes() for image in painted}) == 6
