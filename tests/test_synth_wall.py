@@ -77,14 +77,16 @@ def test_every_wall_kind_renders_finite_light(kind):
         assert layer.shape == (180, 320) and np.isfinite(layer).all() and -1e-5 <= layer.min() and layer.max() <= 1.5
 
 
-def test_draw_wall_paints_the_frame_or_leaves_it():
+def test_draw_wall_paints_the_layer_or_leaves_it():
     m, pose = _pose(30.0)
-    gain = np.ones((720, 1280, 1), np.float32)
-    untouched = np.full((720, 1280, 3), 77, np.uint8)
-    wall.draw_wall(np.random.default_rng(0), untouched, m, pose, gain, p=0.0)
+    untouched = np.full((360, 640, 3), 77, np.float32)
+    assert wall.draw_wall(np.random.default_rng(0), untouched, m, pose, (1280, 720), p=0.0) is None
     assert (untouched == 77).all()
-    painted = [np.full((720, 1280, 3), 77, np.uint8) for _ in range(6)]
-    for seed, image in enumerate(painted):
-        wall.draw_wall(np.random.default_rng(seed), image, m, pose, gain, p=1.0)
-    assert all((image != 77).any(axis=2).mean() > 0.2 for image in painted)
-    assert len({image.tobytes() for image in painted}) == 6
+    painted = [np.full((360, 640, 3), 77, np.float32) for _ in range(6)]
+    alphas = [wall.draw_wall(np.random.default_rng(seed), layer, m, pose, (1280, 720), p=1.0)
+              for seed, layer in enumerate(painted)]
+    for layer, alpha in zip(painted, alphas):
+        assert alpha.shape == (360, 640) and 0 <= alpha.min() and alpha.max() <= 1 and alpha.mean() > 0.2
+        assert np.abs(layer - 77).max(axis=2)[alpha == 0].max(initial=0) == 0  # beyond the wall, the scene as it was
+        assert (np.abs(layer - 77).max(axis=2) > 0.5).mean() > 0.2
+    assert len({layer.tobytes() for layer in painted}) == 6

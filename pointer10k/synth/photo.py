@@ -154,9 +154,9 @@ def reflect(rng, img: np.ndarray, plate_mask: np.ndarray, centre, radius: float,
     return out
 
 
-def cast_shadow(rng, image: np.ndarray, p: float = 0.3) -> np.ndarray:
+def cast_shadow(rng, image: np.ndarray, p: float = 0.3, receives: np.ndarray | None = None) -> np.ndarray:
     """A shadow across a share `p` of the scenes (BGR uint8): of a roof edge, or of a beam or a pole, with a soft
-    penumbra.
+    penumbra; only where `receives` (H × W, 0…1; generator 8: not on a distant sky), or everywhere.
 
     Shade is lit by the sky only, so it is darker and bluer than the sunlit part it meets (albumentations'
     `RandomShadow` draws hard-edged grey polygons, with neither the penumbra nor the blue).
@@ -175,6 +175,8 @@ def cast_shadow(rng, image: np.ndarray, p: float = 0.3) -> np.ndarray:
     if rng.random() < 0.4:  # a beam or a pole: shadow on one side of the edge, out to its width
         width = np.float32(rng.uniform(0.05, 0.3) * max(w, h))
         shade = np.minimum(shade, np.clip(0.5 - (d - width) / penumbra, 0, 1))
+    if receives is not None:
+        shade = shade * receives
     depth = rng.uniform(0.3, 0.65)
     sky = np.array([1.0 + 0.1 * depth, 1.0, 1.0 - 0.12 * depth], np.float32)  # BGR: the shade's blue cast
     loss = per_channel(1 - (1 - depth) * sky, w)  # what the full shadow takes from each channel

@@ -14,7 +14,9 @@ from .degrade import camera_pipeline, glass, illumination
 from .dial import fill_circle, fill_poly, layers_at, rounded_rect
 from .mount import body_outline_points, draw_case_side, draw_mount
 from .pixels import box_strips, nonzero_box, per_pixel, row_strips
-from .scene import IMAGE_SIZE_WEIGHTS, IMAGE_SIZES, CameraPose, background, camera_pose, composite, project
+from .scene import (IMAGE_SIZE_WEIGHTS, IMAGE_SIZES, CameraPose, background, background_layer, camera_pose, composite,
+                    finish_background, project)
+from .sky import SkyPainter, near
 from .types import GENERATOR_VERSION, TEMPLATE_SIZE, DialSpec, MeterType, check_version
 
 
@@ -214,8 +216,8 @@ def render_image(seed: int, index: int, types: list[MeterType], camera=None,
     """Render image `index` of a run with `seed` (BGR uint8) and its exact labels, as generator `version` does.
 
     Version 7 is version 6's scene (the same draws, the same labels) under the photographic layer of
-    `photo`, drawn from a stream of its own; version 8 is version 7 with the wall of `wall` behind the
-    first meter, from a third stream. `camera` replaces the camera pipeline by an equivalent
+    `photo`, drawn from a stream of its own; version 8 is version 7 with `sky`'s skies (which cast shadows
+    leave alone) and the wall of `wall` behind the first meter, from a third stream. `camera` replaces the camera pipeline by an equivalent
     callable (one that records which effects an image got, say); it receives the same random seed.
     """
     check_version(version)
@@ -226,15 +228,27 @@ def render_image(seed: int, index: int, types: list[MeterType], camera=None,
     if rng.random() < 0.5 and w > h and rng.random() < 0.2:
         w, h = h, w
     gain = illumination(rng, w, h)
-    image = background(rng, w, h, gain, None if photo_rng is None else photo.Surfaces(photo_rng))
-    poses = _poses(rng, m, w, h)
-    if version >= 8:
-        wall.draw_wall(wall.wall_stream(seed, index), image, m, poses[0], gain)
+    surfaces = None if photo_rng is None else photo.Surfaces(photo_rng)
+    backdrop = wall_alpha = None
+    if version < 8:
+        image = background(rng, w, h, gain, surfaces)
+        poses = _poses(rng, m, w, h)
+    else:  # the wall goes into the background before it is lit and brought to full size
+        wall_rng = wall.wall_stream(seed, index)
+        painter = SkyPainter(wall_rng)
+        layer = background_layer(rng, w, h, surfaces, painter)
+        poses = _poses(rng, m, w, h)
+        wall_alpha = wall.draw_wall(wall_rng, layer, m, poses[0], (w, h))
+        image = finish_background(layer, w, h, gain)
+        backdrop = image.copy() if painter.drawn else None
     # Everything behind the dials first (mounts, then cases), so that no dial is ever covered.
     gains = [_gain_at(gain, pose.centre) for pose in poses]
     lights = [draw_mount(image, m, pose, rng, g, crowded=len(poses) > 1) for pose, g in zip(poses, gains)]
     for pose, light, g in zip(poses, lights, gains):
         draw_case_side(image, m, pose, light, g)
+    # Generator 8's sky is far behind the meters: a near shadow falls on what stands in front of it (mounts, cases,
+    # the wall and, below, the meters), not on it, nor on the meters' own shadows cast on it.
+    near_mask = None if backdrop is None else near(image, backdrop, wall_alpha)
     labels = []
     for pose in poses:
         hm = pose.homography()
@@ -242,6 +256,8 @@ def render_image(seed: int, index: int, types: list[MeterType], camera=None,
         side = _level(size)
         rgb, sil, placed = _render_meter(rng, m, side, photo_rng)
         composite(image, rgb, sil, hm @ np.diag([TEMPLATE_SIZE / side, TEMPLATE_SIZE / side, 1.0]), rng, gain)
+        if near_mask is not None:
+            fill_poly(near_mask, project(hm, m.outer_outline(48)), 255)
         plate = project(hm, m.plate_outline())
         x0, y0 = plate.min(axis=0)
         x1, y1 = plate.max(axis=0)
@@ -251,7 +267,8 @@ def render_image(seed: int, index: int, types: list[MeterType], camera=None,
                       for p in placed]
         labels.append(MeterLabel(m, hm, (float(x0), float(y0), float(x1 - x0), float(y1 - y0)), image_ptrs))
     if photo_rng is not None:
-        image = photo.expose(photo_rng, photo.cast_shadow(photo_rng, image))
+        receives = None if near_mask is None else near_mask.astype(np.float32) * (1 / 255)
+        image = photo.expose(photo_rng, photo.cast_shadow(photo_rng, image, receives=receives))
     if camera is None:
         if version not in _PIPELINES:
             _PIPELINES[version] = camera_pipeline(version)

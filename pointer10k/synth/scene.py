@@ -45,6 +45,20 @@ def background(rng, w: int, h: int, gain: np.ndarray, surfaces=None) -> np.ndarr
     `surfaces` (generator 7 on, a `photo.Surfaces`): draws the clutter as solid objects and wears the
     surfaces before depth of field blurs them; without it, generator 6's flat shapes.
     """
+    return finish_background(background_layer(rng, w, h, surfaces), w, h, gain)
+
+
+def finish_background(layer: np.ndarray, w: int, h: int, gain: np.ndarray) -> np.ndarray:
+    """A `background_layer` under illumination `gain`, brought to `w`×`h` (BGR uint8)."""
+    hh, hw = layer.shape[:2]
+    layer *= per_pixel(cv2.resize(gain, (hw, hh), interpolation=cv2.INTER_AREA))
+    return cv2.resize(np.clip(layer, 0, 255, out=layer).astype(np.uint8), (w, h), interpolation=cv2.INTER_LINEAR)
+
+
+def background_layer(rng, w: int, h: int, surfaces=None, sky=None) -> np.ndarray:
+    """`background`'s scene at half resolution, unlit (BGR float32): generator 8 draws its wall into it before
+    `finish_background` lights it. `sky` (generator 8, `sky(w, h)` → BGR float32) replaces generator 6's
+    skies once their draws are made."""
     hw, hh = (w + 1) // 2, (h + 1) // 2
     kind = BACKGROUNDS[int(rng.integers(len(BACKGROUNDS)))]
     yy = np.linspace(0, 1, hh, dtype=np.float32)[:, None, None]
@@ -95,6 +109,8 @@ def background(rng, w: int, h: int, gain: np.ndarray, surfaces=None) -> np.ndarr
         img = top * (1 - yy) + bottom * yy
         clouds = per_pixel(np.clip(noise(rng, hh, hw, 120, 4) * 1.6 - 0.6, 0, 1))
         img = np.repeat(img, hw, axis=1) * (1 - clouds) + 245 * clouds
+        if sky is not None:
+            img = sky(hw, hh)
         if rng.random() < 0.5:  # structures against the sky: a steel frame
             for _ in range(int(rng.integers(1, 4))):
                 x = int(rng.integers(0, hw))
@@ -105,21 +121,23 @@ def background(rng, w: int, h: int, gain: np.ndarray, surfaces=None) -> np.ndarr
         img = (per_channel(np.array([40, 90, 50], np.float32), hw) * per_pixel(0.4 + leaf * 1.5)
                + per_channel(np.array([10, 20, 30]), hw) * per_pixel(n2) * 2)
     elif kind == "substation":
-        img = _substation(rng, hw, hh, yy)
+        img = _substation(rng, hw, hh, yy, sky)
     else:  # tank
         img = _tank(rng, hw, hh, xx, yy)
-    img = _clutter(rng, np.ascontiguousarray(img, np.float32), hw, hh, kind, surfaces)
-    img *= per_pixel(cv2.resize(gain, (hw, hh), interpolation=cv2.INTER_AREA))
-    return cv2.resize(np.clip(img, 0, 255, out=img).astype(np.uint8), (w, h), interpolation=cv2.INTER_LINEAR)
+    return _clutter(rng, np.ascontiguousarray(img, np.float32), hw, hh, kind, surfaces)
 
 
-def _substation(rng, w: int, h: int, yy: np.ndarray) -> np.ndarray:
-    """Outdoor switchyard behind the meter: sky, steel lattice towers and gantries, insulator stacks, conductors."""
+def _substation(rng, w: int, h: int, yy: np.ndarray, sky=None) -> np.ndarray:
+    """Outdoor switchyard behind the meter: sky, steel lattice towers and gantries, insulator stacks, conductors.
+
+    `sky`: as in `background`."""
     top = np.array([rng.uniform(170, 230), rng.uniform(130, 190), rng.uniform(80, 140)], np.float32)
     bottom = np.array([rng.uniform(210, 245)] * 3, np.float32) * np.array([1.0, 0.98, 0.95], np.float32)
     if rng.random() < 0.3:  # overcast
         top = bottom = np.full(3, rng.uniform(170, 225), np.float32)
     img = np.ascontiguousarray(np.repeat(top * (1 - yy) + bottom * yy, w, axis=1), np.float32)
+    if sky is not None:
+        img = np.ascontiguousarray(sky(w, h), np.float32)
     steel = (rng.uniform(60, 130),) * 3
     for _ in range(int(rng.integers(1, 4))):  # lattice towers: two legs with zig-zag bracing
         x = float(rng.uniform(0, w))

@@ -18,6 +18,7 @@ import numpy as np
 
 from .mount import body_depth
 from .photo import wear
+from .pixels import per_pixel
 from .scene import CameraPose
 from .types import SCENE_PAINTS, MeterType
 
@@ -94,17 +95,21 @@ def _step(x: np.ndarray, footprint: np.ndarray) -> np.ndarray:
 
 class _Plane:
     """A wall plane's coordinates in cm (u right, v down, as the template's axes, from `origin`) at every pixel of a
-    half-resolution grid, with each pixel's footprint along u and v, and how far the plane lies in front of the
-    camera there (`valid`, 0…1: beyond the horizon it does not show)."""
+    half-resolution grid, with each pixel's footprint along u and v (`su`, `sv`, and the larger, `s`), and how far
+    the plane lies in front of the camera there (`valid`, 0…1: beyond the horizon it does not show)."""
 
     def __init__(self, pose: CameraPose, depth: float, w: int, h: int, cm_per_px: float, origin, turn: float,
-                 step: int = 8):
-        # Computed every `step` px and interpolated linearly: the map is smooth, and this costs a 64th.
-        cw, ch = -(-w // step) + 1, -(-h // step) + 1
+                 size=None, step: int = 8):
+        # `size`: the full image's (w, h) that the grid is resized to (default twice the grid's). Computed every `step`
+        # px and interpolated linearly: the map is smooth, and this costs a 64th.
+        sx, sy = (2.0, 2.0) if size is None else (size[0] / w, size[1] / h)
+        self.u_shape = (w, h)
+        cw, ch = -(-(w - 1) // step) + 1, -(-(h - 1) // step) + 1
         g = np.linalg.inv(pose.homography(depth))
-        # Coarse samples where cv2.resize to (w, h) expects them, in full-resolution continuous coordinates.
-        xs = 2 * ((np.arange(cw) + 0.5) * w / cw - 0.5) + 1
-        ys = 2 * ((np.arange(ch) + 0.5) * h / ch - 0.5) + 1
+        # Coarse samples at every `step`-th pixel centre of the grid, from its first to past its last, as
+        # full-resolution continuous coordinates.
+        xs = (np.arange(cw) * step + 0.5) * sx
+        ys = (np.arange(ch) * step + 0.5) * sy
         xs, ys = np.meshgrid(xs, ys)
         q = g[2, 0] * xs + g[2, 1] * ys + g[2, 2]
         centre = np.asarray(pose.centre, float)
@@ -113,25 +118,40 @@ class _Plane:
         q = np.where(valid, q, ahead)
         u = (g[0, 0] * xs + g[0, 1] * ys + g[0, 2]) / q
         v = (g[1, 0] * xs + g[1, 1] * ys + g[1, 2]) / q
-        # d(u, v)/d(x, y) of the projective map, × 2 full-resolution px per pixel of the grid
-        dudx, dudy = 2 * (g[0, 0] - u * g[2, 0]) / q, 2 * (g[0, 1] - u * g[2, 1]) / q
-        dvdx, dvdy = 2 * (g[1, 0] - v * g[2, 0]) / q, 2 * (g[1, 1] - v * g[2, 1]) / q
+        # d(u, v)/d(x, y) of the projective map, per pixel of the grid
+        dudx, dudy = sx * (g[0, 0] - u * g[2, 0]) / q, sy * (g[0, 1] - u * g[2, 1]) / q
+        dvdx, dvdy = sx * (g[1, 0] - v * g[2, 0]) / q, sy * (g[1, 1] - v * g[2, 1]) / q
         c, s = np.cos(turn), np.sin(turn)
         u, v = u - origin[0], v - origin[1]
         su = np.hypot(c * dudx - s * dvdx, c * dudy - s * dvdy) * cm_per_px + 1e-3
         sv = np.hypot(s * dudx + c * dvdx, s * dudy + c * dvdy) * cm_per_px + 1e-3
         su[~valid] = sv[~valid] = 1e6
-        fields = np.stack([(c * u - s * v) * cm_per_px, (s * u + c * v) * cm_per_px, su, sv, valid], axis=-1)
-        fields = cv2.resize(np.clip(fields, -1e7, 1e7).astype(np.float32), (w, h), interpolation=cv2.INTER_LINEAR)
-        self.u, self.v, self.su, self.sv, self.valid = (np.ascontiguousarray(fields[..., k]) for k in range(5))
+        self.coarse = ((c * u - s * v) * cm_per_px, (s * u + c * v) * cm_per_px, np.maximum(su, sv))
+        self.upsample = np.float32([[1 / step, 0, 0], [0, 1 / step, 0]])
+        self.u, self.v, self.su, self.sv, self.valid, self.s = (
+            self._up(f) for f in (*self.coarse[:2], su, sv, valid.astype(np.float32), self.coarse[2]))
 
-    def sample(self, tile: np.ndarray, cm: float) -> np.ndarray:
+    def _up(self, field: np.ndarray) -> np.ndarray:
+        """A field of the coarse grid at every pixel (linear interpolation)."""
+        return cv2.warpAffine(np.clip(field, -1e7, 1e7).astype(np.float32), self.upsample, self.u_shape,
+                              flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderMode=cv2.BORDER_REPLICATE)
+
+    def shift(self, du: float, dv: float) -> None:
+        """Move the plane's origin by (du, dv) cm."""
+        self.u += np.float32(du)
+        self.v += np.float32(dv)
+        self.coarse = (self.coarse[0] + du, self.coarse[1] + dv, self.coarse[2])
+
+    def sample(self, tile: np.ndarray, cm: float, smooth: bool = False) -> np.ndarray:
         """`tile` (wrapping around), one of its px to `cm` of wall, at every pixel; faded out where a pixel spans
-        several of its px."""
+        several of its px. `smooth`: sampled on the coarse grid and interpolated, for features of many pixels."""
         k = np.float32(1 / cm)
+        if smooth:
+            u, v, spread = (f.astype(np.float32) for f in self.coarse)
+            out = cv2.remap(tile, u * k, v * k, cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
+            return self._up(out * np.clip(2 - spread * k, 0, 1))
         out = cv2.remap(tile, self.u * k, self.v * k, cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
-        fade = np.maximum(self.su, self.sv)
-        fade *= -k
+        fade = self.s * -k
         fade += 2
         out *= np.clip(fade, 0, 1, out=fade)
         return out
@@ -195,7 +215,7 @@ def _formwork(rng, p):
     pw, ph = rng.uniform(90, 150), rng.uniform(45, 75)
     base = np.array([grey, grey, grey * rng.uniform(0.97, 1.05)], np.float32)
     seams = _joints(p, pw, ph, 0.4)
-    hole = _step(1.3 - np.hypot(_nearest(p.u, pw / 2, pw / 4), _nearest(p.v, ph, ph / 2)), np.maximum(p.su, p.sv))
+    hole = _step(1.3 - np.hypot(_nearest(p.u, pw / 2, pw / 4), _nearest(p.v, ph, ph / 2)), p.s)
     return [1 - 0.25 * seams - 0.45 * hole], [base]
 
 
@@ -224,7 +244,7 @@ def _panel(rng, p):
     step = rng.uniform(10, 25)
     su, sv = _nearest(p.u, pw), _nearest(p.v, ph)
     d = np.minimum(np.hypot(np.abs(su) - 2, _nearest(p.v, step)), np.hypot(np.abs(sv) - 2, _nearest(p.u, step)))
-    bolt = _step(0.7 - d, np.maximum(p.su, p.sv))  # zinc-plated heads, lighter than the paint
+    bolt = _step(0.7 - d, p.s)  # zinc-plated heads, lighter than the paint
     return [(1 - 0.45 * seams) * (1 - bolt) + 1.3 * bolt], [colour]
 
 
@@ -243,20 +263,19 @@ def _bounds(rng, p: _Plane, reach: float) -> np.ndarray:
     return inside
 
 
-def draw_wall(rng, image: np.ndarray, m: MeterType, pose: CameraPose, gain: np.ndarray, p: float = 0.5) -> None:
-    """In a share `p` of the images, paint into `image` (BGR uint8, in place) the wall behind meter `m` seen through
-    `pose`, under the scene's illumination `gain`: just behind a panel meter's case, up to 3 radii behind the others."""
+def draw_wall(rng, layer: np.ndarray, m: MeterType, pose: CameraPose, size, p: float = 0.5) -> np.ndarray | None:
+    """In a share `p` of the images, paint into `layer` (the unlit half-resolution background of an image of `size`
+    (w, h), BGR float32, in place) the wall behind meter `m` seen through `pose`: just behind a panel meter's
+    case, up to 3 radii behind the others. Returns where the wall is (half resolution, 0…1), or None."""
     if rng.random() >= p:
-        return
-    height, width = image.shape[:2]
-    w, h = (width + 1) // 2, (height + 1) // 2
+        return None
+    h, w = layer.shape[:2]
     radius = float(np.max(np.ptp(m.outer_outline(48), axis=0))) / 2
     depth = body_depth(m) + radius * rng.uniform(0.02, 0.1 if m.mount == "panel" else 3.0)
     dial_cm = rng.uniform(8, 30)  # the case's real size: a panel meter's 8 cm to a tank gauge's 30
-    plane = _Plane(pose, depth, w, h, dial_cm / (2 * radius), m.plate_centre, rng.normal(0, 0.03))
+    plane = _Plane(pose, depth, w, h, dial_cm / (2 * radius), m.plate_centre, rng.normal(0, 0.03), size)
     alpha = _bounds(rng, plane, dial_cm)
-    plane.u += np.float32(rng.uniform(0, 1000))  # the courses and joints do not line up with the meter
-    plane.v += np.float32(rng.uniform(0, 1000))
+    plane.shift(rng.uniform(0, 1000), rng.uniform(0, 1000))  # the courses and joints do not line up with the meter
     kind = WALLS[int(rng.choice(len(WALLS), p=WALL_WEIGHTS))]
     a = rng.uniform(-np.pi, np.pi)
     if kind == "sheet":
@@ -266,20 +285,21 @@ def draw_wall(rng, image: np.ndarray, m: MeterType, pose: CameraPose, gain: np.n
     fine, coarse = GRAIN[kind]
     pores, cloud = noise_bank(1.8), noise_bank(2.2)
     detail = (fine * plane.sample(pores[int(rng.integers(len(pores)))], rng.uniform(0.05, 0.2))
-              + coarse * plane.sample(cloud[int(rng.integers(len(cloud)))], rng.uniform(0.6, 1.5)))
+              + coarse * plane.sample(cloud[int(rng.integers(len(cloud)))], rng.uniform(0.6, 1.5), smooth=True))
     light = 1 + rng.uniform(0, 0.25) * np.tanh((np.cos(a) * plane.u + np.sin(a) * plane.v) / (dial_cm * 4))
     shade = (rng.uniform(0.65, 1.1) * light * (1 + 0.35 * np.clip(detail, -2.5, 2.5))).astype(np.float32)
-    shade *= cv2.resize(gain, (w, h), interpolation=cv2.INTER_AREA).reshape(h, w)
     # Σ layer × colour, under the shade: one colour transform of the stacked layers
-    mix = cv2.merge([layer * shade for layer in layers])
+    mix = cv2.merge([layer_ * shade for layer_ in layers])
     wall = cv2.transform(mix, np.stack(colours, axis=1).astype(np.float32))
     wall = wear(rng, wall, kind)
     sigma = float(rng.choice([0.0, 0.0, 0.6, 1.2, 2.5]))
     if sigma > 0:
         wall = cv2.GaussianBlur(wall, (0, 0), sigma)
-    wall = cv2.resize(np.clip(wall, 0, 255, out=wall).astype(np.uint8), (width, height), interpolation=cv2.INTER_LINEAR)
     if alpha.min() >= 1:
-        image[...] = wall
-        return
-    alpha = cv2.resize(alpha, (width, height), interpolation=cv2.INTER_LINEAR)
-    image[...] = cv2.blendLinear(wall, image, alpha, 1 - alpha)
+        layer[...] = wall
+    else:
+        a3 = per_pixel(alpha)
+        layer *= 1 - a3
+        wall *= a3
+        layer += wall
+    return alpha
