@@ -29,6 +29,7 @@ TILES = ((232, 236, 238), (205, 225, 232), (215, 220, 200), (200, 215, 205), (18
 GRAIN = {"brick": (0.3, 0.12), "block": (0.4, 0.1), "formwork": (0.4, 0.15), "tile": (0.05, 0.03),
          "sheet": (0.1, 0.08), "panel": (0.08, 0.08)}  # (fine, coarse) albedo noise of each wall: pores, cloud
 _NOISE = 256  # side of the periodic noise tile
+WALL_SIDE = 400  # the longest side a wall is drawn at, px (a 1280 px frame's background layer is 640)
 
 
 def wall_stream(seed: int, index: int) -> np.random.Generator:
@@ -269,7 +270,10 @@ def draw_wall(rng, layer: np.ndarray, m: MeterType, pose: CameraPose, size, p: f
     case, up to 3 radii behind the others. Returns where the wall is (half resolution, 0…1), or None."""
     if rng.random() >= p:
         return None
-    h, w = layer.shape[:2]
+    lh, lw = layer.shape[:2]
+    # Drawn at most WALL_SIDE px across and resized to the layer: a wall is texture, and it costs per pixel.
+    f = min(1.0, WALL_SIDE / max(lw, lh))
+    w, h = max(2, round(lw * f)), max(2, round(lh * f))
     radius = float(np.max(np.ptp(m.outer_outline(48), axis=0))) / 2
     depth = body_depth(m) + radius * rng.uniform(0.02, 0.1 if m.mount == "panel" else 3.0)
     dial_cm = rng.uniform(8, 30)  # the case's real size: a panel meter's 8 cm to a tank gauge's 30
@@ -295,6 +299,9 @@ def draw_wall(rng, layer: np.ndarray, m: MeterType, pose: CameraPose, size, p: f
     sigma = float(rng.choice([0.0, 0.0, 0.6, 1.2, 2.5]))
     if sigma > 0:
         wall = cv2.GaussianBlur(wall, (0, 0), sigma)
+    if (w, h) != (lw, lh):
+        wall = cv2.resize(wall, (lw, lh), interpolation=cv2.INTER_LINEAR)
+        alpha = cv2.resize(alpha, (lw, lh), interpolation=cv2.INTER_LINEAR)
     if alpha.min() >= 1:
         layer[...] = wall
     else:
