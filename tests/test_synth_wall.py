@@ -90,3 +90,8 @@ def test_draw_wall_paints_the_layer_or_leaves_it():
         assert np.abs(layer - 77).max(axis=2)[alpha == 0].max(initial=0) == 0  # beyond the wall, the scene as it was
         assert (np.abs(layer - 77).max(axis=2) > 0.5).mean() > 0.2
     assert len({layer.tobytes() for layer in painted}) == 6
+
+
+def test_every_background_kind_has_a_wall_share():
+    from pointer10k.synth.scene import BACKGROUNDS
+    assert set(wall.WALL_SHARE) == set(BACKGROUNDS) and all(0 < p < 1 for p in wall.WALL_SHARE.values())

@@ -236,9 +236,9 @@ def render_image(seed: int, index: int, types: list[MeterType], camera=None,
     else:  # the wall goes into the background before it is lit and brought to full size
         wall_rng = wall.wall_stream(seed, index)
         painter = SkyPainter(wall_rng)
-        layer = background_layer(rng, w, h, surfaces, painter)
+        layer, kind = background_layer(rng, w, h, surfaces, painter)
         poses = _poses(rng, m, w, h)
-        wall_alpha = wall.draw_wall(wall_rng, layer, m, poses[0], (w, h))
+        wall_alpha = wall.draw_wall(wall_rng, layer, m, poses[0], (w, h), p=wall.WALL_SHARE[kind])
         image = finish_background(layer, w, h, gain)
         backdrop = image.copy() if painter.drawn else None
     # Everything behind the dials first (mounts, then cases), so that no dial is ever covered.

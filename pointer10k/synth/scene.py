@@ -45,7 +45,7 @@ def background(rng, w: int, h: int, gain: np.ndarray, surfaces=None) -> np.ndarr
     `surfaces` (generator 7 on, a `photo.Surfaces`): draws the clutter as solid objects and wears the
     surfaces before depth of field blurs them; without it, generator 6's flat shapes.
     """
-    return finish_background(background_layer(rng, w, h, surfaces), w, h, gain)
+    return finish_background(background_layer(rng, w, h, surfaces)[0], w, h, gain)
 
 
 def finish_background(layer: np.ndarray, w: int, h: int, gain: np.ndarray) -> np.ndarray:
@@ -55,10 +55,10 @@ def finish_background(layer: np.ndarray, w: int, h: int, gain: np.ndarray) -> np
     return cv2.resize(np.clip(layer, 0, 255, out=layer).astype(np.uint8), (w, h), interpolation=cv2.INTER_LINEAR)
 
 
-def background_layer(rng, w: int, h: int, surfaces=None, sky=None) -> np.ndarray:
-    """`background`'s scene at half resolution, unlit (BGR float32): generator 8 draws its wall into it before
-    `finish_background` lights it. `sky` (generator 8, `sky(w, h)` → BGR float32) replaces generator 6's
-    skies once their draws are made."""
+def background_layer(rng, w: int, h: int, surfaces=None, sky=None) -> tuple[np.ndarray, str]:
+    """`background`'s scene at half resolution, unlit (BGR float32), and its kind (one of BACKGROUNDS): generator 8
+    draws its wall into it before `finish_background` lights it. `sky` (generator 8, `sky(w, h)` → BGR float32)
+    replaces generator 6's skies once their draws are made."""
     hw, hh = (w + 1) // 2, (h + 1) // 2
     kind = BACKGROUNDS[int(rng.integers(len(BACKGROUNDS)))]
     yy = np.linspace(0, 1, hh, dtype=np.float32)[:, None, None]
@@ -124,7 +124,7 @@ def background_layer(rng, w: int, h: int, surfaces=None, sky=None) -> np.ndarray
         img = _substation(rng, hw, hh, yy, sky)
     else:  # tank
         img = _tank(rng, hw, hh, xx, yy)
-    return _clutter(rng, np.ascontiguousarray(img, np.float32), hw, hh, kind, surfaces)
+    return _clutter(rng, np.ascontiguousarray(img, np.float32), hw, hh, kind, surfaces), kind
 
 
 def _substation(rng, w: int, h: int, yy: np.ndarray, sky=None) -> np.ndarray:

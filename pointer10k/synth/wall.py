@@ -24,6 +24,10 @@ from .types import SCENE_PAINTS, MeterType
 
 WALLS = ("brick", "block", "formwork", "tile", "sheet", "panel")
 WALL_WEIGHTS = (0.2, 0.17, 0.18, 0.13, 0.16, 0.16)
+# The share of the images of each background kind that get a wall: most of the flat indoor kinds, which gave
+# generator 6's scenes away as rendered; some of the outdoor ones, where a sky or a switchyard is the point.
+WALL_SHARE = {"gradient": 0.8, "concrete": 0.8, "painted": 0.8, "cabinet": 0.8, "pipes": 0.5, "tank": 0.5,
+              "sky": 0.3, "foliage": 0.3, "substation": 0.3}
 BRICKS = ((55, 75, 150), (60, 95, 165), (140, 165, 185), (85, 90, 105), (45, 60, 120))  # BGR: red, orange, buff, blue, dark red
 TILES = ((232, 236, 238), (205, 225, 232), (215, 220, 200), (200, 215, 205), (180, 185, 190))
 GRAIN = {"brick": (0.3, 0.12), "block": (0.4, 0.1), "formwork": (0.4, 0.15), "tile": (0.05, 0.03),
