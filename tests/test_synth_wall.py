@@ -95,3 +95,15 @@ def test_draw_wall_paints_the_layer_or_leaves_it():
 def test_every_background_kind_has_a_wall_share():
     from pointer10k.synth.scene import BACKGROUNDS
     assert set(wall.WALL_SHARE) == set(BACKGROUNDS) and all(0 < p < 1 for p in wall.WALL_SHARE.values())
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_clutter_left_out_of_a_sky_makes_the_same_draws(seed):
+    """Generator 8 paints no boxes or cards in the air, and its scene's later draws stay generator 6's."""
+    from pointer10k.synth.scene import _clutter
+    sky = np.full((120, 160, 3), 200.0, np.float32)
+    with_objects, without = np.random.default_rng(seed), np.random.default_rng(seed)
+    _clutter(with_objects, sky.copy(), 160, 120, "sky")
+    bare = _clutter(without, sky.copy(), 160, 120, "sky", objects=False)
+    assert np.allclose(bare, 200.0, atol=1e-3)
+    assert with_objects.random() == without.random()

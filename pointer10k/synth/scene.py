@@ -58,7 +58,7 @@ def finish_background(layer: np.ndarray, w: int, h: int, gain: np.ndarray) -> np
 def background_layer(rng, w: int, h: int, surfaces=None, sky=None) -> tuple[np.ndarray, str]:
     """`background`'s scene at half resolution, unlit (BGR float32), and its kind (one of BACKGROUNDS): generator 8
     draws its wall into it before `finish_background` lights it. `sky` (generator 8, `sky(w, h)` → BGR float32)
-    replaces generator 6's skies once their draws are made."""
+    replaces generator 6's skies once their draws are made, and leaves the clutter out of them."""
     hw, hh = (w + 1) // 2, (h + 1) // 2
     kind = BACKGROUNDS[int(rng.integers(len(BACKGROUNDS)))]
     yy = np.linspace(0, 1, hh, dtype=np.float32)[:, None, None]
@@ -124,7 +124,8 @@ def background_layer(rng, w: int, h: int, surfaces=None, sky=None) -> tuple[np.n
         img = _substation(rng, hw, hh, yy, sky)
     else:  # tank
         img = _tank(rng, hw, hh, xx, yy)
-    return _clutter(rng, np.ascontiguousarray(img, np.float32), hw, hh, kind, surfaces), kind
+    objects = sky is None or kind not in ("sky", "substation")
+    return _clutter(rng, np.ascontiguousarray(img, np.float32), hw, hh, kind, surfaces, objects), kind
 
 
 def _substation(rng, w: int, h: int, yy: np.ndarray, sky=None) -> np.ndarray:
@@ -209,13 +210,19 @@ def _flat(layer: np.ndarray, draw, colour, roundness: float) -> None:
     draw(layer, colour)
 
 
-def _clutter(rng, img: np.ndarray, w: int, h: int, kind: str, surfaces=None) -> np.ndarray:
+def _skip(layer: np.ndarray, draw, colour, roundness: float) -> None:
+    """Generator 8's clutter against a sky: none (its draws are still made)."""
+
+
+def _clutter(rng, img: np.ndarray, w: int, h: int, kind: str, surfaces=None, objects: bool = True) -> np.ndarray:
     """Blurred random objects (boxes, discs, cables, labels) in front of the background of `kind`.
 
-    The draws are generator 6's whatever `surfaces` paints with, so generator 7's scenes keep every object.
+    The draws are generator 6's whatever `surfaces` paints with, so generator 7's scenes keep every object;
+    without `objects` (generator 8's skies, where boxes and cards would float in the air) they are drawn and
+    not painted.
     """
     layer = img.copy()
-    paint = _flat if surfaces is None else surfaces.solid
+    paint = _skip if not objects else _flat if surfaces is None else surfaces.solid
     for _ in range(int(rng.integers(0, 6))):
         c = (_colour(rng, 10, 240) if rng.random() < 0.92 else rng.integers(0, 255, 3).astype(np.float32)).tolist()
         k = rng.random()
@@ -234,7 +241,9 @@ def _clutter(rng, img: np.ndarray, w: int, h: int, kind: str, surfaces=None) -> 
             lw, lh = s, max(6, s // 3)  # a printed label: light card with dark lines of text
             paint(layer, lambda im, col: cv2.rectangle(im, (x, y), (x + lw, y + lh), col, -1), (225, 225, 220), 1.0)
             for k in range(y + 3, y + lh - 2, 5):
-                cv2.line(layer, (x + 3, k), (x + 3 + int(rng.integers(lw // 3, lw)) - 6, k), (40, 40, 40), 1)
+                end = x + 3 + int(rng.integers(lw // 3, lw)) - 6
+                if objects:
+                    cv2.line(layer, (x + 3, k), (end, k), (40, 40, 40), 1)
     if surfaces is not None:
         layer = surfaces.wear(layer, kind)
     # Depth of field: a meter photographed up close blurs what is behind it, but often the background is sharp too.

@@ -41,14 +41,14 @@ def sky(rng, w: int, h: int) -> np.ndarray:
         low = np.minimum(zenith * rng.uniform(1.0, 1.15), 245)
     img = np.repeat((zenith * (1 - t[..., None]) + low * t[..., None]).astype(np.float32), w, axis=1)
     sun = rng.uniform([-0.3, -0.4], [1.3, 0.6]) * (w, h)  # often outside the frame, still brightening one side
-    # The smooth parts at a quarter of the size, the clouds at half of it: both are resized up.
-    qw, qh = max(2, w // 4), max(2, h // 4)
+    # The smooth parts at an eighth of the size, the clouds at a third of it: both are resized up.
+    qw, qh = max(2, w // 8), max(2, h // 8)
     if rng.random() < 0.6:
         ys, xs = np.mgrid[0:qh, 0:qw].astype(np.float32)
         d = np.hypot(xs * (w / qw) - sun[0], ys * (h / qh) - sun[1]) / max(w, h)
         glow = cv2.resize(np.exp(-d / rng.uniform(0.1, 0.35)).astype(np.float32), (w, h)) * rng.uniform(30, 90)
         img += per_pixel(glow) * per_channel(np.array([0.8, 0.95, 1.0], np.float32), w)
-    hw, hh = max(2, w // 2), max(2, h // 2)
+    hw, hh = max(2, w // 3), max(2, h // 3)
     cell = int(rng.integers(max(4, min(hw, hh) // 8), max(5, min(hw, hh) // 2)))
     density = _warped_fbm(rng, hh, hw, cell)
     cover = rng.uniform(0.45, 0.8) if not overcast else rng.uniform(0.0, 0.3)
@@ -56,7 +56,7 @@ def sky(rng, w: int, h: int) -> np.ndarray:
     if rng.random() < 0.5:  # thinning towards the horizon
         density *= np.clip(1.2 - cv2.resize(t, (1, hh)), 0, 1)
     # Sides facing the sun are lit; deep parts and bases grey: density seen a little towards the sun.
-    away = np.asarray(sun, np.float32) / 2 - (hw / 2, hh / 2)
+    away = np.asarray(sun, np.float32) * np.float32(hw / w) - (hw / 2, hh / 2)
     away *= np.float32(cell * 0.15 / (np.linalg.norm(away) + 1e-6))
     thick = cv2.GaussianBlur(density, (0, 0), max(0.5, cell * 0.08))
     toward = cv2.warpAffine(thick, np.float32([[1, 0, -away[0]], [0, 1, -away[1]]]), (hw, hh),

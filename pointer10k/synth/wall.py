@@ -33,7 +33,7 @@ TILES = ((232, 236, 238), (205, 225, 232), (215, 220, 200), (200, 215, 205), (18
 GRAIN = {"brick": (0.3, 0.12), "block": (0.4, 0.1), "formwork": (0.4, 0.15), "tile": (0.05, 0.03),
          "sheet": (0.1, 0.08), "panel": (0.08, 0.08)}  # (fine, coarse) albedo noise of each wall: pores, cloud
 _NOISE = 256  # side of the periodic noise tile
-WALL_SIDE = 400  # the longest side a wall is drawn at, px (a 1280 px frame's background layer is 640)
+WALL_SIDE = 320  # the longest side a wall is drawn at, px (a 1280 px frame's background layer is 640)
 
 
 def wall_stream(seed: int, index: int) -> np.random.Generator:
