@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 import pytest
 
@@ -107,3 +108,20 @@ def test_clutter_left_out_of_a_sky_makes_the_same_draws(seed):
     bare = _clutter(without, sky.copy(), 160, 120, "sky", objects=False)
     assert np.allclose(bare, 200.0, atol=1e-3)
     assert with_objects.random() == without.random()
+
+
+def test_weathering_touches_the_case_only():
+    """Dirt, rust and fading land on the bezel and housing: the dial plate and what lies outside the meter stay."""
+    from pointer10k.synth.weather import weather_case
+    img = np.full((200, 200, 3), 150, np.uint8)
+    silhouette = np.zeros((200, 200), np.uint8)
+    cv2.circle(silhouette, (100, 100), 90, 255, -1)
+    plate = np.zeros((200, 200), np.uint8)
+    cv2.circle(plate, (100, 100), 70, 255, -1)
+    assert weather_case(np.random.default_rng(0), img, silhouette, plate, p=0.0) is img
+    changed = 0
+    for seed in range(8):
+        out = weather_case(np.random.default_rng(seed), img, silhouette, plate, p=1.0)
+        assert (out[plate > 0] == 150).all() and (out[silhouette == 0] == 150).all()
+        changed += int((out != 150).any())
+    assert changed == 8

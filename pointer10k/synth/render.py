@@ -18,6 +18,7 @@ from .scene import (IMAGE_SIZE_WEIGHTS, IMAGE_SIZES, CameraPose, background, bac
                     finish_background, project)
 from .sky import SkyPainter, near
 from .types import GENERATOR_VERSION, TEMPLATE_SIZE, DialSpec, MeterType, check_version
+from .weather import weather_case
 
 
 
@@ -110,12 +111,13 @@ def _level(size_px: float) -> int:
     return next((L for L in LEVELS if L >= 1.25 * size_px), LEVELS[-1])
 
 
-def _render_meter(rng, m: MeterType, side: int,
-                  photo_rng=None) -> tuple[np.ndarray, np.ndarray, list[ptr.PlacedPointer]]:
+def _render_meter(rng, m: MeterType, side: int, photo_rng=None,
+                  case_rng=None) -> tuple[np.ndarray, np.ndarray, list[ptr.PlacedPointer]]:
     """The meter at `side` px (template × side / TEMPLATE_SIZE) with its pointers placed and its glass degraded.
 
     Labels are computed in the template frame; pixels are drawn at the working scale. `photo_rng` (generator 7
     on): the stream of the photographic layer, which ages the face and mirrors the surroundings in the glass.
+    `case_rng` (generator 8): the stream that weathers the case.
     """
     k = side / TEMPLATE_SIZE
     face, _, sil = layers_at(m.type_id, m, side)
@@ -148,6 +150,8 @@ def _render_meter(rng, m: MeterType, side: int,
     img = glass(rng, img, plate, centre, radius)
     if photo_rng is not None:
         img = photo.reflect(photo_rng, img, plate, centre, radius)
+    if case_rng is not None:
+        img = weather_case(case_rng, img, sil, plate)
     return img, sil, placed
 
 
@@ -217,7 +221,7 @@ def render_image(seed: int, index: int, types: list[MeterType], camera=None,
 
     Version 7 is version 6's scene (the same draws, the same labels) under the photographic layer of
     `photo`, drawn from a stream of its own; version 8 is version 7 with `sky`'s skies (which cast shadows
-    leave alone) and the wall of `wall` behind the first meter, from a third stream. `camera` replaces the camera pipeline by an equivalent
+    leave alone), the wall of `wall` behind the first meter and `weather`'s weathered cases, from a third stream. `camera` replaces the camera pipeline by an equivalent
     callable (one that records which effects an image got, say); it receives the same random seed.
     """
     check_version(version)
@@ -229,7 +233,7 @@ def render_image(seed: int, index: int, types: list[MeterType], camera=None,
         w, h = h, w
     gain = illumination(rng, w, h)
     surfaces = None if photo_rng is None else photo.Surfaces(photo_rng)
-    backdrop = wall_alpha = None
+    backdrop = wall_alpha = wall_rng = None
     if version < 8:
         image = background(rng, w, h, gain, surfaces)
         poses = _poses(rng, m, w, h)
@@ -254,7 +258,7 @@ def render_image(seed: int, index: int, types: list[MeterType], camera=None,
         hm = pose.homography()
         size = float(np.sqrt(cv2.contourArea(project(hm, m.outer_outline(48)).astype(np.float32))))
         side = _level(size)
-        rgb, sil, placed = _render_meter(rng, m, side, photo_rng)
+        rgb, sil, placed = _render_meter(rng, m, side, photo_rng, wall_rng)
         composite(image, rgb, sil, hm @ np.diag([TEMPLATE_SIZE / side, TEMPLATE_SIZE / side, 1.0]), rng, gain)
         if near_mask is not None:
             fill_poly(near_mask, project(hm, m.outer_outline(48)), 255)
