@@ -221,8 +221,9 @@ def render_image(seed: int, index: int, types: list[MeterType], camera=None,
 
     Version 7 is version 6's scene (the same draws, the same labels) under the photographic layer of
     `photo`, drawn from a stream of its own; version 8 is version 7 with `sky`'s skies (which cast shadows
-    leave alone), the wall of `wall` behind the first meter and `weather`'s weathered cases, from a third stream. `camera` replaces the camera pipeline by an equivalent
-    callable (one that records which effects an image got, say); it receives the same random seed.
+    leave alone), the wall of `wall` behind the first meter and `weather`'s weathered cases, from a third
+    stream. `camera` replaces the camera pipeline by an equivalent callable (one that records which effects
+    an image got, say); it receives the same random seed.
     """
     check_version(version)
     rng = np.random.default_rng([seed, index])

@@ -131,7 +131,7 @@ def background_layer(rng, w: int, h: int, surfaces=None, sky=None) -> tuple[np.n
 def _substation(rng, w: int, h: int, yy: np.ndarray, sky=None) -> np.ndarray:
     """Outdoor switchyard behind the meter: sky, steel lattice towers and gantries, insulator stacks, conductors.
 
-    `sky`: as in `background`."""
+    `sky`: as in `background_layer`."""
     top = np.array([rng.uniform(170, 230), rng.uniform(130, 190), rng.uniform(80, 140)], np.float32)
     bottom = np.array([rng.uniform(210, 245)] * 3, np.float32) * np.array([1.0, 0.98, 0.95], np.float32)
     if rng.random() < 0.3:  # overcast

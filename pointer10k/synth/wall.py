@@ -28,7 +28,8 @@ WALL_WEIGHTS = (0.2, 0.17, 0.18, 0.13, 0.16, 0.16)
 # generator 6's scenes away as rendered; some of the outdoor ones, where a sky or a switchyard is the point.
 WALL_SHARE = {"gradient": 0.8, "concrete": 0.8, "painted": 0.8, "cabinet": 0.8, "pipes": 0.5, "tank": 0.5,
               "sky": 0.3, "foliage": 0.3, "substation": 0.3}
-BRICKS = ((55, 75, 150), (60, 95, 165), (140, 165, 185), (85, 90, 105), (45, 60, 120))  # BGR: red, orange, buff, blue, dark red
+# BGR: red, orange, buff, blue and dark red bricks; white, cream, pale blue, pale green and grey tiles
+BRICKS = ((55, 75, 150), (60, 95, 165), (140, 165, 185), (85, 90, 105), (45, 60, 120))
 TILES = ((232, 236, 238), (205, 225, 232), (215, 220, 200), (200, 215, 205), (180, 185, 190))
 GRAIN = {"brick": (0.3, 0.12), "block": (0.4, 0.1), "formwork": (0.4, 0.15), "tile": (0.05, 0.03),
          "sheet": (0.1, 0.08), "panel": (0.08, 0.08)}  # (fine, coarse) albedo noise of each wall: pores, cloud
@@ -105,7 +106,7 @@ class _Plane:
 
     def __init__(self, pose: CameraPose, depth: float, w: int, h: int, cm_per_px: float, origin, turn: float,
                  size=None, step: int = 8):
-        # `size`: the full image's (w, h) that the grid is resized to (default twice the grid's). Computed every `step`
+        # `size`: the (w, h) of the full image the grid covers (default twice the grid's). Computed every `step`
         # px and interpolated linearly: the map is smooth, and this costs a 64th.
         sx, sy = (2.0, 2.0) if size is None else (size[0] / w, size[1] / h)
         self.u_shape = (w, h)
@@ -257,7 +258,8 @@ PATTERNS = {"brick": _brick, "block": _block, "tile": _tile, "formwork": _formwo
 
 
 def _bounds(rng, p: _Plane, reach: float) -> np.ndarray:
-    """Where the wall is (0…1, anti-aliased): everywhere, or ended by 1–3 edges beyond the meter (a corner, a roof)."""
+    """Where the wall is (0…1, anti-aliased): everywhere, or ended by 1–3 edges beyond the meter (a corner, a
+    roof line)."""
     inside = np.clip(p.valid, 0, 1)
     if rng.random() < 0.5:
         return inside
