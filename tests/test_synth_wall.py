@@ -125,3 +125,22 @@ def test_weathering_touches_the_case_only():
         assert (out[plate > 0] == 150).all() and (out[silhouette == 0] == 150).all()
         changed += int((out != 150).any())
     assert changed == 8
+
+
+def test_conduits_run_straight_along_the_wall_and_boxes_sit_beside_the_meter():
+    """On a frontal wall a conduit covers whole rows or whole columns; a box covers a rectangle off the meter."""
+    m = meter_types()[0]
+    frontal = camera_pose(np.random.default_rng(3), m, (640, 360), 300, tilt_max=0.0, roll_max=0.0, image_width=1280)
+    plane = wall._Plane(frontal, 40.0, 320, 180, 0.08, m.plate_centre, 0.0, (1280, 720))
+    runs = boxes = 0
+    for seed in range(30):
+        rng = np.random.default_rng(seed)
+        if rng.random() < 0.5:
+            cover, look, colour = wall._conduit(rng, plane, 15.0)
+            rows, cols = (cover > 0.99).all(axis=1).any(), (cover > 0.99).all(axis=0).any()
+            runs += int(rows or cols)
+        else:
+            cover, look, colour = wall._box(rng, plane, 15.0)
+            boxes += int(cover.max() > 0.99 and cover[90, 160] < 0.01)  # the meter's own centre stays clear
+        assert 0 <= cover.min() and cover.max() <= 1 and np.isfinite(look).all() and look.min() >= 0
+    assert runs > 3 and boxes > 3

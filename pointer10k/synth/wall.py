@@ -1,4 +1,5 @@
-"""Generator 8's wall: the surface a meter hangs on, textured and foreshortened exactly as the dial is.
+"""Generator 8's wall: the surface a meter hangs on, textured and foreshortened exactly as the dial is, with the
+conduits and junction boxes fixed to it.
 
 A photograph of a meter shows the brickwork, blockwork, cast concrete, tiles, ribbed sheet or bolted
 panels it is mounted on, in the same perspective as its dial. Generator 6's backgrounds lie flat in the
@@ -16,7 +17,7 @@ from functools import lru_cache
 import cv2
 import numpy as np
 
-from .mount import body_depth
+from .mount import PIPE_PAINTS, body_depth
 from .photo import wear
 from .pixels import per_pixel
 from .scene import CameraPose
@@ -257,6 +258,48 @@ def _panel(rng, p):
 PATTERNS = {"brick": _brick, "block": _block, "tile": _tile, "formwork": _formwork, "panel": _panel}
 
 
+def _conduit(rng, p: _Plane, reach: float):
+    """A conduit or small pipe run along the wall near the meter, with its round shading and a clamp every half
+    metre or so: (cover, shade, colour)."""
+    along_u = rng.random() < 0.5
+    x, s, y, t_s = (p.v, p.sv, p.u, p.su) if along_u else (p.u, p.su, p.v, p.sv)
+    centre, radius = rng.uniform(-1.5, 1.5) * reach, rng.uniform(0.8, 3.0)
+    t = np.clip((x - np.float32(centre)) * np.float32(1 / radius), -1, 1)
+    cover = _step(np.float32(radius) - np.abs(x - np.float32(centre)), s)
+    side = float(rng.choice([-1.0, 1.0]))  # which side of it faces the light
+    bulge = np.sqrt(1 - t * t)
+    shade = 0.35 + 0.5 * bulge + 0.25 * side * t + 0.5 * np.exp(-((t + side * 0.45) * 6) ** 2)
+    shade *= 1 - 0.3 * line_coverage(y, rng.uniform(50, 100), 2.0, t_s)
+    colour = np.asarray(PIPE_PAINTS[int(rng.integers(len(PIPE_PAINTS)))], np.float32)
+    return cover, shade.astype(np.float32), colour
+
+
+def _box(rng, p: _Plane, reach: float):
+    """A junction box or terminal box fixed to the wall beside the meter, its edges lit from the top left and
+    screwed at the corners: (cover, shade, colour)."""
+    angle = rng.uniform(-np.pi, np.pi)
+    cu, cv = np.array([np.cos(angle), np.sin(angle)]) * rng.uniform(1.2, 3.0) * reach
+    bw, bh = rng.uniform(8, 30, 2)
+    du, dv = p.u - np.float32(cu), p.v - np.float32(cv)
+    cover = _step(np.float32(bw / 2) - np.abs(du), p.su) * _step(np.float32(bh / 2) - np.abs(dv), p.sv)
+    rim = np.float32(1.2)
+    lit = _step(rim - (du + np.float32(bw / 2)), p.su) + _step(rim - (dv + np.float32(bh / 2)), p.sv)
+    dark = _step(rim - (np.float32(bw / 2) - du), p.su) + _step(rim - (np.float32(bh / 2) - dv), p.sv)
+    corner = np.hypot(np.abs(du) - np.float32(bw / 2 - 2), np.abs(dv) - np.float32(bh / 2 - 2))
+    screws = _step(np.float32(0.6) - corner, p.s)
+    shade = (1 + 0.25 * np.minimum(lit, 1) - 0.3 * np.minimum(dark, 1)) * (1 - 0.5 * screws)
+    colour = (np.asarray((200, 200, 196), np.float32) if rng.random() < 0.5
+              else np.asarray(SCENE_PAINTS[int(rng.integers(len(SCENE_PAINTS)))], np.float32))
+    return cover, shade.astype(np.float32), colour
+
+
+def _fixtures(rng, p: _Plane, reach: float) -> list:
+    """What is fixed to the wall around the meter (its cm coordinates still centred on the meter): none to three
+    conduits and junction boxes, each as (cover, shade, colour)."""
+    n = int(rng.choice(4, p=(0.3, 0.4, 0.2, 0.1)))
+    return [(_conduit if rng.random() < 0.6 else _box)(rng, p, reach) for _ in range(n)]
+
+
 def _bounds(rng, p: _Plane, reach: float) -> np.ndarray:
     """Where the wall is (0…1, anti-aliased): everywhere, or ended by 1–3 edges beyond the meter (a corner, a
     roof line)."""
@@ -285,6 +328,7 @@ def draw_wall(rng, layer: np.ndarray, m: MeterType, pose: CameraPose, size, p: f
     dial_cm = rng.uniform(8, 30)  # the case's real size: a panel meter's 8 cm to a tank gauge's 30
     plane = _Plane(pose, depth, w, h, dial_cm / (2 * radius), m.plate_centre, rng.normal(0, 0.03), size)
     alpha = _bounds(rng, plane, dial_cm)
+    fixtures = _fixtures(rng, plane, dial_cm)
     plane.shift(rng.uniform(0, 1000), rng.uniform(0, 1000))  # the courses and joints do not line up with the meter
     kind = WALLS[int(rng.choice(len(WALLS), p=WALL_WEIGHTS))]
     a = rng.uniform(-np.pi, np.pi)
@@ -292,6 +336,9 @@ def draw_wall(rng, layer: np.ndarray, m: MeterType, pose: CameraPose, size, p: f
         layers, colours = _sheet(rng, plane, float(np.cos(a)))
     else:
         layers, colours = PATTERNS[kind](rng, plane)
+    for cover, look, colour in fixtures:  # each over what lies under it
+        layers = [layer_ * (1 - cover) for layer_ in layers] + [cover * look]
+        colours = [*colours, colour]
     fine, coarse = GRAIN[kind]
     pores, cloud = noise_bank(1.8), noise_bank(2.2)
     detail = (fine * plane.sample(pores[int(rng.integers(len(pores)))], rng.uniform(0.05, 0.2))
