@@ -2,8 +2,9 @@
 
 A camera exposed for a meter sees the sky pale near the horizon and deeper towards the zenith, often
 burnt out around the sun, with clouds whose fractal edges are torn by the wind and whose sides facing
-the sun are brighter than their bases; or an even grey overcast. Drawn at the background's resolution,
-before generator 6 puts its steel frames and towers against it.
+the sun are brighter than their bases; or an even grey overcast. Drawn into the background's layer (the
+clouds at a third of its size, the glow at an eighth, both resized up), before generator 6 puts its steel
+frames and towers against it.
 """
 
 from __future__ import annotations
