@@ -11,9 +11,10 @@ from pointer10k.synth.scene import camera_pose, project
 from pointer10k.synth.types import meter_types
 
 
-def _pose(tilt_max: float, seed: int = 3):
+def _pose(tilt_max: float, seed: int = 3, roll_max: float = 20.0):
     m = meter_types()[0]
-    return m, camera_pose(np.random.default_rng(seed), m, (640, 360), 300, tilt_max=tilt_max, image_width=1280)
+    return m, camera_pose(np.random.default_rng(seed), m, (640, 360), 300, tilt_max=tilt_max, roll_max=roll_max,
+                          image_width=1280)
 
 
 @pytest.mark.parametrize("seed", range(4))
@@ -72,7 +73,7 @@ def test_every_wall_kind_renders_finite_light(kind):
     m, pose = _pose(30.0)
     plane = wall._Plane(pose, 40.0, 320, 180, 0.05, m.plate_centre, 0.02)
     rng = np.random.default_rng(1)
-    layers, colours = wall._sheet(rng, plane, 0.7) if kind == "sheet" else wall.PATTERNS[kind](rng, plane)
+    layers, colours = wall.PATTERNS[kind](rng, plane, 0.7)
     assert len(layers) == len(colours)
     for layer in layers:
         assert layer.shape == (180, 320) and np.isfinite(layer).all() and -1e-5 <= layer.min() and layer.max() <= 1.5
@@ -129,8 +130,7 @@ def test_weathering_touches_the_case_only():
 
 def test_conduits_run_straight_along_the_wall_and_boxes_sit_beside_the_meter():
     """On a frontal wall a conduit covers whole rows or whole columns; a box covers a rectangle off the meter."""
-    m = meter_types()[0]
-    frontal = camera_pose(np.random.default_rng(3), m, (640, 360), 300, tilt_max=0.0, roll_max=0.0, image_width=1280)
+    m, frontal = _pose(0.0, roll_max=0.0)
     plane = wall._Plane(frontal, 40.0, 320, 180, 0.08, m.plate_centre, 0.0, (1280, 720))
     runs = boxes = 0
     for seed in range(30):

@@ -110,7 +110,7 @@ class _Plane:
         # `size`: the (w, h) of the full image the grid covers (default twice the grid's). Computed every `step`
         # px and interpolated linearly: the map is smooth, and this costs a 64th.
         sx, sy = (2.0, 2.0) if size is None else (size[0] / w, size[1] / h)
-        self.u_shape = (w, h)
+        self.grid = (w, h)
         cw, ch = -(-(w - 1) // step) + 1, -(-(h - 1) // step) + 1
         g = np.linalg.inv(pose.homography(depth))
         # Coarse samples at every `step`-th pixel centre of the grid, from its first to past its last, as
@@ -140,7 +140,7 @@ class _Plane:
 
     def _up(self, field: np.ndarray) -> np.ndarray:
         """A field of the coarse grid at every pixel (linear interpolation)."""
-        return cv2.warpAffine(np.clip(field, -1e7, 1e7).astype(np.float32), self.upsample, self.u_shape,
+        return cv2.warpAffine(np.clip(field, -1e7, 1e7).astype(np.float32), self.upsample, self.grid,
                               flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderMode=cv2.BORDER_REPLICATE)
 
     def shift(self, du: float, dv: float) -> None:
@@ -196,27 +196,27 @@ def _masonry(rng, p: _Plane, unit, joint: float, bond: float, colour, mortar, ji
     return [tint, cover], [colour, mortar]
 
 
-def _brick(rng, p):
+def _brick(rng, p, light: float):
     colour = np.asarray(BRICKS[int(rng.integers(len(BRICKS)))], np.float32) * rng.uniform(0.8, 1.1)
     mortar = np.full(3, rng.uniform(120, 205), np.float32)
     return _masonry(rng, p, (rng.uniform(22, 25), rng.uniform(7, 8)), rng.uniform(0.8, 1.3), 0.5, colour, mortar, 0.12)
 
 
-def _block(rng, p):
+def _block(rng, p, light: float):
     grey = rng.uniform(110, 200)
     colour = np.array([grey, grey * 1.01, grey * rng.uniform(0.98, 1.06)], np.float32)
     bond = 0.5 if rng.random() < 0.7 else 0.0
     return _masonry(rng, p, (40.0, 20.0), rng.uniform(0.8, 1.3), bond, colour, colour * rng.uniform(0.75, 1.15), 0.06)
 
 
-def _tile(rng, p):
+def _tile(rng, p, light: float):
     side = float(rng.choice([10.0, 15.0, 20.0, 30.0]))
     colour = np.asarray(TILES[int(rng.integers(len(TILES)))], np.float32) * rng.uniform(0.85, 1.02)
     grout = np.full(3, rng.uniform(90, 190), np.float32)
     return _masonry(rng, p, (side, side), rng.uniform(0.2, 0.5), 0.0, colour, grout, 0.03)
 
 
-def _formwork(rng, p):
+def _formwork(rng, p, light: float):
     """Cast concrete: formwork panel seams and rows of tie holes."""
     grey = rng.uniform(105, 185)
     pw, ph = rng.uniform(90, 150), rng.uniform(45, 75)
@@ -243,7 +243,7 @@ def _sheet(rng, p, light: float):
     return [1 + np.float32(light * 0.3) * slope], [colour]
 
 
-def _panel(rng, p):
+def _panel(rng, p, light: float):
     """Painted steel panels: dark seams with bolt heads along them."""
     pw, ph = rng.uniform(50, 120), rng.uniform(80, 200)
     colour = np.asarray(SCENE_PAINTS[int(rng.integers(len(SCENE_PAINTS)))], np.float32) * rng.uniform(0.8, 1.1)
@@ -255,7 +255,9 @@ def _panel(rng, p):
     return [(1 - 0.45 * seams) * (1 - bolt) + 1.3 * bolt], [colour]
 
 
-PATTERNS = {"brick": _brick, "block": _block, "tile": _tile, "formwork": _formwork, "panel": _panel}
+# Each kind's pattern(rng, plane, light) → (layers, colours); `light`, the cosine of the light's direction across
+# the wall, shapes only the sheet's relief.
+PATTERNS = {"brick": _brick, "block": _block, "tile": _tile, "formwork": _formwork, "sheet": _sheet, "panel": _panel}
 
 
 def _conduit(rng, p: _Plane, reach: float):
@@ -332,10 +334,7 @@ def draw_wall(rng, layer: np.ndarray, m: MeterType, pose: CameraPose, size, p: f
     plane.shift(rng.uniform(0, 1000), rng.uniform(0, 1000))  # the courses and joints do not line up with the meter
     kind = WALLS[int(rng.choice(len(WALLS), p=WALL_WEIGHTS))]
     a = rng.uniform(-np.pi, np.pi)
-    if kind == "sheet":
-        layers, colours = _sheet(rng, plane, float(np.cos(a)))
-    else:
-        layers, colours = PATTERNS[kind](rng, plane)
+    layers, colours = PATTERNS[kind](rng, plane, float(np.cos(a)))
     for cover, look, colour in fixtures:  # each over what lies under it
         layers = [layer_ * (1 - cover) for layer_ in layers] + [cover * look]
         colours = [*colours, colour]
