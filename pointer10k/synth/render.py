@@ -257,12 +257,13 @@ def render_image(seed: int, index: int, types: list[MeterType], camera=None,
     labels = []
     for pose in poses:
         hm = pose.homography()
-        size = float(np.sqrt(cv2.contourArea(project(hm, m.outer_outline(48)).astype(np.float32))))
+        outline = project(hm, m.outer_outline(48))
+        size = float(np.sqrt(cv2.contourArea(outline.astype(np.float32))))
         side = _level(size)
         rgb, sil, placed = _render_meter(rng, m, side, photo_rng, wall_rng)
         composite(image, rgb, sil, hm @ np.diag([TEMPLATE_SIZE / side, TEMPLATE_SIZE / side, 1.0]), rng, gain)
         if near_mask is not None:
-            fill_poly(near_mask, project(hm, m.outer_outline(48)), 255)
+            fill_poly(near_mask, outline, 255)
         plate = project(hm, m.plate_outline())
         x0, y0 = plate.min(axis=0)
         x1, y1 = plate.max(axis=0)
