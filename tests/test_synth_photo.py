@@ -1,4 +1,4 @@
-"""Generators 7 and 8 change pixels only, never labels, and leave the versions before them as they were."""
+"""Generators 7, 8 and 9 change pixels only, never labels, and leave the versions before them as they were."""
 
 from __future__ import annotations
 
@@ -25,6 +25,10 @@ V6_SHA256 = {"images": "c4214d91a5dd4cdefb844a1d78e61864362a0693b3e42cdfcc63964e
 V7_SHA256 = {"images": "16e126e76be153a8847d7c8676d942580e58806df7a1821101d40e161413cdb4",
              "via_project.json": "c59118540a5edc27e3678f89e0c1c2f75b8c284311fe129ad96eaeaa2265fdf3",
              "extras.json": "8b4a9e8ebcbc39c3d25616409a5fe377b50f18b0b87b250eb853c8ff59d40d32"}
+# The same for generator 8, recorded before generator 9 existed (session 40, from commit 5fbbf88).
+V8_SHA256 = {"images": "4ee6fb4eee5829601fb4c07670aa554ec0e37a22b79c8cafbce49c7ccadbd7e7",
+             "via_project.json": "5be12c4e56afebe033e4b9908041b5f6bc5c0bc93c39ade044b2beb44fc308ca",
+             "extras.json": "c44410812c6e70198226c7bbb8fb53cc4d9cbeea92e48311b96074b2ad7bac49"}
 
 
 def _digests(out) -> dict[str, str]:
@@ -50,11 +54,18 @@ def test_generator_7_renders_the_bytes_it_rendered_before_version_8(tmp_path):
     assert _digests(synthesize(tmp_path / "v7", 4, seed=5, workers=1, progress=False, version=7)) == V7_SHA256
 
 
-@pytest.mark.parametrize("version", [7, 8])
+@pytest.mark.skipif((cv2.__version__, albumentations.__version__) != V6_LIBRARIES,
+                    reason=f"generator 8's bytes were recorded with OpenCV {V6_LIBRARIES[0]}, "
+                           f"albumentations {V6_LIBRARIES[1]}")
+def test_generator_8_renders_the_bytes_it_rendered_before_version_9(tmp_path):
+    assert _digests(synthesize(tmp_path / "v8", 4, seed=5, workers=1, progress=False, version=8)) == V8_SHA256
+
+
+@pytest.mark.parametrize("version", [7, 8, 9])
 def test_later_versions_are_version_6s_scenes_and_labels_in_other_pixels(tmp_path, version):
     v6 = synthesize(tmp_path / "v6", 12, seed=8, workers=1, progress=False, version=6)
     later = synthesize(tmp_path / f"v{version}", 12, seed=8, workers=1, progress=False, version=version)
-    assert GENERATOR_VERSION == 8 and GENERATOR_VERSIONS == (6, 7, 8)
+    assert GENERATOR_VERSION == 9 and GENERATOR_VERSIONS == (6, 7, 8, 9)
     e6, e_later = (json.loads((d / "extras.json").read_text()) for d in (v6, later))
     assert (e6.pop("generator_version"), e_later.pop("generator_version")) == (6, version)
     assert e6 == e_later  # pivots, scale points, readings, tails, homographies: all the same
@@ -69,7 +80,7 @@ def test_later_versions_are_version_6s_scenes_and_labels_in_other_pixels(tmp_pat
 
 
 def test_an_unknown_generator_version_is_refused_before_any_output(tmp_path):
-    with pytest.raises(ValueError, match="renders versions 6, 7, 8"):
+    with pytest.raises(ValueError, match="renders versions 6, 7, 8, 9"):
         synthesize(tmp_path / "v5", 2, seed=0, version=5)
     assert not (tmp_path / "v5").exists()
     run = subprocess.run([sys.executable, "-m", "pointer10k", "synth", "--out", str(tmp_path / "cli"), "--images", "2",

@@ -144,3 +144,96 @@ def test_conduits_run_straight_along_the_wall_and_boxes_sit_beside_the_meter():
             boxes += int(cover.max() > 0.99 and cover[90, 160] < 0.01)  # the meter's own centre stays clear
         assert 0 <= cover.min() and cover.max() <= 1 and np.isfinite(look).all() and look.min() >= 0
     assert runs > 3 and boxes > 3
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_what_stands_out_of_the_wall_is_seen_where_the_camera_sees_it(seed):
+    """At each pixel, the point of the plane `height` cm in front of the wall that `raised` names projects back onto
+    that pixel through the camera; `lift` takes it back to the wall's point there."""
+    m, pose = _pose(45.0, seed)
+    depth, cm_per_px, height = 40.0, 0.05, 6.0
+    plane = wall._Plane(pose, depth, 640, 360, cm_per_px, m.plate_centre, 0.0)
+    rows, cols = np.mgrid[20:340:37, 20:620:53]
+    ok = plane.valid[rows, cols] >= 1
+    ru, rv = (f[rows, cols][ok] for f in plane.raised(height))
+    template = np.c_[ru, rv] / cm_per_px + m.plate_centre
+    back = pose.project(template, depth - height / cm_per_px)
+    centres = np.c_[2 * cols[ok] + 1, 2 * rows[ok] + 1]
+    assert ok.sum() > 50 and np.abs(back - centres).max() < 0.5
+    on_wall = plane.lift(np.c_[ru, rv], height)
+    assert np.abs(on_wall - np.c_[plane.u[rows, cols][ok], plane.v[rows, cols][ok]]).max() < 1e-3
+    assert plane.shrink(0.0) == 1.0 and 0 < plane.shrink(height) < 1
+
+
+def _weighted_centre(weight: np.ndarray, plane) -> np.ndarray:
+    return np.array([(weight * plane.u).sum(), (weight * plane.v).sum()]) / weight.sum()
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_a_raised_box_shows_its_sides_away_from_the_cameras_foot_and_its_shadow_away_from_the_light(seed):
+    """Generator 9's box: its face stands out towards the camera, so perspective pushes it away from the camera's
+    foot on the wall and the sides facing the foot show; its shadow falls away from the light."""
+    m, pose = _pose(40.0, seed)
+    plane = wall._Plane(pose, 40.0, 320, 180, 0.2, m.plate_centre, 0.0, (1280, 720))
+    rng = np.random.default_rng(seed)
+    a = np.random.default_rng(100 + seed).uniform(-np.pi, np.pi)
+    light = (np.cos(a), np.sin(a))
+    probe = np.random.default_rng(seed)  # the same draws, to know where the base is
+    angle = probe.uniform(-np.pi, np.pi)
+    base_centre = np.array([np.cos(angle), np.sin(angle)]) * probe.uniform(1.2, 3.0) * 15.0
+    cover, shade, colour, shadow = wall._raised_box(rng, plane, 15.0, light, 0.8)
+    assert cover.max() == 1 and 0 <= shadow.min() and shadow.max() <= 1 and np.isfinite(shade).all()
+    seen = _weighted_centre(cover, plane) - base_centre
+    away = base_centre - plane.foot
+    assert seen @ away > 0
+    cast = shadow * (1 - cover)
+    assert (_weighted_centre(cast, plane) - base_centre) @ np.asarray(light) < 0
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_a_raised_conduit_casts_its_shadow_beside_it_away_from_the_light(seed):
+    m, frontal = _pose(0.0, roll_max=0.0)
+    plane = wall._Plane(frontal, 40.0, 320, 180, 0.08, m.plate_centre, 0.0, (1280, 720))
+    a = np.random.default_rng(100 + seed).uniform(-np.pi, np.pi)
+    light = (np.cos(a), np.sin(a))
+    cover, shade, colour, shadow = wall._raised_conduit(np.random.default_rng(seed), plane, 15.0, light, 0.7)
+    cast = shadow * (1 - cover)
+    assert cover.max() > 0.99 and cast.max() > 0.5
+    assert (_weighted_centre(cast, plane) - _weighted_centre(cover, plane)) @ np.asarray(light) < 0
+    lit, dim = shade[cover > 0.99].max(), shade[cover > 0.99].min()
+    assert lit > 1.5 * dim  # round: a lit side and a dark side
+
+
+def test_solid_fixtures_are_generator_9s_alone():
+    """draw_wall with solid=False is generator 8's wall, to the bit; with solid=True the fixtures change it."""
+    m, pose = _pose(30.0)
+    differ = 0
+    for seed in range(6):
+        flat, solid = (np.full((180, 320, 3), 77, np.float32) for _ in range(2))
+        wall.draw_wall(np.random.default_rng(seed), flat, m, pose, (640, 360), p=1.0)
+        again = np.full((180, 320, 3), 77, np.float32)
+        wall.draw_wall(np.random.default_rng(seed), again, m, pose, (640, 360), p=1.0, solid=False)
+        wall.draw_wall(np.random.default_rng(seed), solid, m, pose, (640, 360), p=1.0, solid=True)
+        assert np.array_equal(flat, again) and np.isfinite(solid).all()
+        differ += int(not np.array_equal(flat, solid))
+    assert differ == 6
+
+
+def test_dirt_in_the_groove_darkens_the_case_just_outside_the_plate():
+    from pointer10k.synth.weather import weather_case
+    img = np.full((200, 200, 3), 200, np.uint8)
+    silhouette = np.zeros((200, 200), np.uint8)
+    cv2.circle(silhouette, (100, 100), 90, 255, -1)
+    plate = np.zeros((200, 200), np.uint8)
+    cv2.circle(plate, (100, 100), 80, 255, -1)
+    groove = np.zeros((200, 200), np.uint8)
+    cv2.circle(groove, (100, 100), 84, 255, -1)
+    groove[plate > 0] = 0
+    darker = 0
+    for seed in range(8):
+        plain = weather_case(np.random.default_rng(seed), img, silhouette, plate, p=1.0).astype(float)
+        dirty = weather_case(np.random.default_rng(seed), img, silhouette, plate, p=1.0, groove=True).astype(float)
+        assert (dirty[plate > 0] == 200).all() and (dirty[silhouette == 0] == 200).all()
+        assert (dirty <= plain + 1).all()  # dirt only ever darkens here
+        darker += int(dirty[groove > 0].mean() < plain[groove > 0].mean() - 3)
+    assert darker >= 6

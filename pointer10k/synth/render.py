@@ -111,13 +111,14 @@ def _level(size_px: float) -> int:
     return next((L for L in LEVELS if L >= 1.25 * size_px), LEVELS[-1])
 
 
-def _render_meter(rng, m: MeterType, side: int, photo_rng=None,
-                  case_rng=None) -> tuple[np.ndarray, np.ndarray, list[ptr.PlacedPointer]]:
+def _render_meter(rng, m: MeterType, side: int, photo_rng=None, case_rng=None,
+                  groove: bool = False) -> tuple[np.ndarray, np.ndarray, list[ptr.PlacedPointer]]:
     """The meter at `side` px (template × side / TEMPLATE_SIZE) with its pointers placed and its glass degraded.
 
     Labels are computed in the template frame; pixels are drawn at the working scale. `photo_rng` (generator 7
     on): the stream of the photographic layer, which ages the face and mirrors the surroundings in the glass.
-    `case_rng` (generator 8): the stream that weathers the case.
+    `case_rng` (generator 8): the stream that weathers the case; `groove` (generator 9): with dirt in the
+    bezel's groove.
     """
     k = side / TEMPLATE_SIZE
     face, _, sil = layers_at(m.type_id, m, side)
@@ -151,7 +152,7 @@ def _render_meter(rng, m: MeterType, side: int, photo_rng=None,
     if photo_rng is not None:
         img = photo.reflect(photo_rng, img, plate, centre, radius)
     if case_rng is not None:
-        img = weather_case(case_rng, img, sil, plate)
+        img = weather_case(case_rng, img, sil, plate, groove=groove)
     return img, sil, placed
 
 
@@ -222,8 +223,9 @@ def render_image(seed: int, index: int, types: list[MeterType], camera=None,
     Version 7 is version 6's scene (the same draws, the same labels) under the photographic layer of
     `photo`, drawn from a stream of its own; version 8 is version 7 with `sky`'s skies (which cast shadows
     leave alone), the wall of `wall` behind the first meter and `weather`'s weathered cases, from a third
-    stream. `camera` replaces the camera pipeline by an equivalent callable (one that records which effects
-    an image got, say); it receives the same random seed.
+    stream; version 9 is version 8 with fixtures that stand out of the wall and cast shadows on it, and dirt
+    in the bezels' grooves. `camera` replaces the camera pipeline by an equivalent callable (one that records
+    which effects an image got, say); it receives the same random seed.
     """
     check_version(version)
     rng = np.random.default_rng([seed, index])
@@ -243,7 +245,8 @@ def render_image(seed: int, index: int, types: list[MeterType], camera=None,
         painter = SkyPainter(wall_rng)
         layer, kind = background_layer(rng, w, h, surfaces, painter)
         poses = _poses(rng, m, w, h)
-        wall_alpha = wall.draw_wall(wall_rng, layer, m, poses[0], (w, h), p=wall.WALL_SHARE[kind])
+        wall_alpha = wall.draw_wall(wall_rng, layer, m, poses[0], (w, h), p=wall.WALL_SHARE[kind],
+                                    solid=version >= 9)
         image = finish_background(layer, w, h, gain)
         backdrop = image.copy() if painter.drawn else None
     # Everything behind the dials first (mounts, then cases), so that no dial is ever covered.
@@ -260,7 +263,7 @@ def render_image(seed: int, index: int, types: list[MeterType], camera=None,
         outline = project(hm, m.outer_outline(48))
         size = float(np.sqrt(cv2.contourArea(outline.astype(np.float32))))
         side = _level(size)
-        rgb, sil, placed = _render_meter(rng, m, side, photo_rng, wall_rng)
+        rgb, sil, placed = _render_meter(rng, m, side, photo_rng, wall_rng, groove=version >= 9)
         composite(image, rgb, sil, hm @ np.diag([TEMPLATE_SIZE / side, TEMPLATE_SIZE / side, 1.0]), rng, gain)
         if near_mask is not None:
             fill_poly(near_mask, outline, 255)

@@ -137,6 +137,13 @@ class _Plane:
         self.upsample = np.float32([[1 / step, 0, 0], [0, 1 / step, 0]])
         self.u, self.v, self.su, self.sv, self.valid, self.s = (
             self._up(f) for f in (*self.coarse[:2], su, sv, valid.astype(np.float32), self.coarse[2]))
+        # The camera's foot on the plane (cm, as u and v) and its distance from the plane (template px), for what
+        # stands out of the wall (generator 9's fixtures).
+        eye = -pose.focal * pose.rotation[2] / pose.scale  # the camera centre in the template frame (x, y, depth)
+        fx, fy = eye[0] + pose.origin[0] - origin[0], eye[1] + pose.origin[1] - origin[1]
+        self.foot = np.array([c * fx - s * fy, s * fx + c * fy]) * cm_per_px
+        self.distance = depth - eye[2]
+        self.cm_per_px = cm_per_px
 
     def _up(self, field: np.ndarray) -> np.ndarray:
         """A field of the coarse grid at every pixel (linear interpolation)."""
@@ -148,6 +155,23 @@ class _Plane:
         self.u += np.float32(du)
         self.v += np.float32(dv)
         self.coarse = (self.coarse[0] + du, self.coarse[1] + dv, self.coarse[2])
+        self.foot = self.foot + (du, dv)
+
+    def shrink(self, height: float) -> float:
+        """How a plane `height` cm in front of the wall shows on it: its points seen at the wall's points
+        foot + (x − foot) / shrink, where foot is the camera's foot on the wall (< 1: nearer, so larger)."""
+        return 1 - height / (self.cm_per_px * self.distance)
+
+    def raised(self, height: float) -> tuple[np.ndarray, np.ndarray]:
+        """The (u, v) cm, at every pixel, of the plane `height` cm in front of the wall: what the face of a box
+        that stands out of the wall, or the crown of a conduit, shows there."""
+        k = np.float32(self.shrink(height))
+        fu, fv = (np.float32(f) for f in self.foot)
+        return (self.u - fu) * k + fu, (self.v - fv) * k + fv
+
+    def lift(self, points, height: float) -> np.ndarray:
+        """Where points (N × 2 cm) `height` cm in front of the wall show on it."""
+        return self.foot + (np.asarray(points, float) - self.foot) / self.shrink(height)
 
     def sample(self, tile: np.ndarray, cm: float, smooth: bool = False) -> np.ndarray:
         """`tile` (wrapping around), one of its px to `cm` of wall, at every pixel; faded out where a pixel spans
@@ -295,11 +319,102 @@ def _box(rng, p: _Plane, reach: float):
     return cover, shade.astype(np.float32), colour
 
 
-def _fixtures(rng, p: _Plane, reach: float) -> list:
+def _convex(p: _Plane, points, soft: float = 0.0, u=None, v=None) -> np.ndarray:
+    """How much of each pixel the convex hull of `points` (N × 2 cm) covers, anti-aliased over the pixel's footprint
+    (and `soft` cm more: a penumbra); in the wall's coordinates, or in (`u`, `v`)."""
+    u, v = (p.u, p.v) if u is None else (u, v)
+    hull = cv2.convexHull(np.asarray(points, np.float32)).reshape(-1, 2).astype(float)
+    middle = hull.mean(axis=0)
+    cover = None
+    for a, b in zip(hull, np.roll(hull, -1, axis=0)):
+        n = np.array([a[1] - b[1], b[0] - a[0]]) / (np.hypot(*(b - a)) + 1e-12)
+        n = n if n @ (middle - a) >= 0 else -n  # towards the inside
+        inside = u * np.float32(n[0]) + v * np.float32(n[1]) - np.float32(n @ a)
+        width = p.su * np.float32(abs(n[0])) + p.sv * np.float32(abs(n[1])) + np.float32(soft + 1e-3)
+        step = _step(inside, width)
+        cover = step if cover is None else np.minimum(cover, step, out=cover)
+    return cover
+
+
+def _raised_conduit(rng, p: _Plane, reach: float, light, elevation: float):
+    """Generator 9's conduit: a cylinder on the wall, its crown seen where the camera sees it, lit from the wall's
+    light and casting its shadow beside it: (cover, shade, colour, shadow)."""
+    along_u = rng.random() < 0.5
+    centre, radius = rng.uniform(-1.5, 1.5) * reach, rng.uniform(0.8, 3.0)
+    ru, rv = p.raised(radius)  # its axis stands a radius out of the wall
+    x, s, y, t_s, across = (rv, p.sv, p.u, p.su, light[1]) if along_u else (ru, p.su, p.v, p.sv, light[0])
+    t = np.clip((x - np.float32(centre)) * np.float32(1 / radius), -1, 1)
+    cover = _step(np.float32(radius) - np.abs(x - np.float32(centre)), s)
+    bulge = np.sqrt(1 - t * t)
+    towards = np.cos(elevation) * across  # the light's component across the run, towards +x
+    lit = np.clip(bulge * np.float32(np.sin(elevation)) + t * np.float32(towards), 0, 1)
+    shade = 0.35 + 0.75 * lit + 0.45 * np.exp(-((t - np.float32(0.5 * np.sign(towards))) * 6) ** 2)
+    shade *= 1 - 0.3 * line_coverage(y, rng.uniform(50, 100), 2.0, t_s)
+    colour = np.asarray(PIPE_PAINTS[int(rng.integers(len(PIPE_PAINTS)))], np.float32)
+    # The shadow of a cylinder a radius off the wall: a band beside it, away from the light.
+    g = towards / np.sin(elevation)
+    wall_x = p.v if along_u else p.u
+    band = np.float32(radius * np.hypot(1, g)) - np.abs(wall_x - np.float32(centre - g * radius))
+    shadow = _step(band, s + np.float32(0.15 * radius * (1 + abs(g))))
+    return cover, shade.astype(np.float32), colour, shadow
+
+
+def _raised_box(rng, p: _Plane, reach: float, light, elevation: float):
+    """Generator 9's junction box: a block standing out of the wall, with the sides the camera sees, a face whose
+    edges catch the wall's light, screws at its corners, and its shadow on the wall: (cover, shade, colour,
+    shadow)."""
+    angle = rng.uniform(-np.pi, np.pi)
+    centre = np.array([np.cos(angle), np.sin(angle)]) * rng.uniform(1.2, 3.0) * reach
+    bw, bh = rng.uniform(8, 30, 2)
+    depth = rng.uniform(0.25, 0.6) * min(bw, bh)
+    base = centre + np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]]) * (bw / 2, bh / 2)  # clockwise in (u, v)
+    face = p.lift(base, depth)
+    cover = _convex(p, np.vstack([base, face]))
+    fu, fv = p.raised(depth)
+    du, dv = fu - np.float32(centre[0]), fv - np.float32(centre[1])
+    on_face = _step(np.float32(bw / 2) - np.abs(du), p.su) * _step(np.float32(bh / 2) - np.abs(dv), p.sv)
+    rim = np.float32(1.2)
+    edges = ((du + np.float32(bw / 2), p.su, (-1, 0)), (np.float32(bw / 2) - du, p.su, (1, 0)),
+             (dv + np.float32(bh / 2), p.sv, (0, -1)), (np.float32(bh / 2) - dv, p.sv, (0, 1)))
+    shade = np.ones_like(du)
+    for inset, footprint, outward in edges:  # a bevel that faces the light is lit, one that faces away is dark
+        facing = float(np.dot(outward, light))
+        shade += np.float32(0.3 * facing) * _step(rim - inset, footprint)
+    corner = np.hypot(np.abs(du) - np.float32(bw / 2 - 2), np.abs(dv) - np.float32(bh / 2 - 2))
+    shade *= 1 - 0.5 * _step(np.float32(0.6) - corner, p.s)
+    # The sides that face the camera's foot show between the box's base and its face.
+    sides = np.zeros_like(shade)
+    for i in range(4):
+        a, b = base[i], base[(i + 1) % 4]
+        outward = np.array([b[1] - a[1], a[0] - b[0]]) / np.hypot(*(b - a))
+        if outward @ (p.foot - (a + b) / 2) > 0:
+            bright = 0.45 + 0.7 * np.cos(elevation) * max(0.0, float(outward @ light))
+            sides += np.float32(bright) * _convex(p, [a, b, face[(i + 1) % 4], face[i]])
+    shade = on_face * shade + (1 - on_face) * sides
+    colour = (np.asarray((200, 200, 196), np.float32) if rng.random() < 0.5
+              else np.asarray(SCENE_PAINTS[int(rng.integers(len(SCENE_PAINTS)))], np.float32))
+    reach_out = -np.asarray(light) * depth * np.cos(elevation) / np.sin(elevation)
+    shadow = _convex(p, np.vstack([base, base + reach_out]), soft=0.1 * depth)
+    return cover, shade.astype(np.float32), colour, shadow
+
+
+def _fixtures(rng, p: _Plane, reach: float, light=None) -> list:
     """What is fixed to the wall around the meter (its cm coordinates still centred on the meter): none to three
-    conduits and junction boxes, each as (cover, shade, colour)."""
+    conduits and junction boxes, each as (cover, shade, colour, shadow).
+
+    `light` (generator 9): the wall's light direction (unit, in u and v), for fixtures that stand out of the
+    wall and cast shadows; generator 8's are painted on it (shadow None)."""
     n = int(rng.choice(4, p=(0.3, 0.4, 0.2, 0.1)))
-    return [(_conduit if rng.random() < 0.6 else _box)(rng, p, reach) for _ in range(n)]
+    if light is None:
+        return [(_conduit if rng.random() < 0.6 else _box)(rng, p, reach) + (None,) for _ in range(n)]
+    elevation = rng.uniform(0.5, 1.2)  # the light's height above the wall, radians
+    conduits, boxes = [], []
+    for _ in range(n):
+        if rng.random() < 0.6:
+            conduits.append(_raised_conduit(rng, p, reach, light, elevation))
+        else:
+            boxes.append(_raised_box(rng, p, reach, light, elevation))
+    return conduits + boxes  # a box stands further out than a conduit: over it
 
 
 def _bounds(rng, p: _Plane, reach: float) -> np.ndarray:
@@ -315,10 +430,13 @@ def _bounds(rng, p: _Plane, reach: float) -> np.ndarray:
     return inside
 
 
-def draw_wall(rng, layer: np.ndarray, m: MeterType, pose: CameraPose, size, p: float = 0.5) -> np.ndarray | None:
+def draw_wall(rng, layer: np.ndarray, m: MeterType, pose: CameraPose, size, p: float = 0.5,
+              solid: bool = False) -> np.ndarray | None:
     """In a share `p` of the images, paint into `layer` (the unlit half-resolution background of an image of `size`
     (w, h), BGR float32, in place) the wall behind meter `m` seen through `pose`: just behind a panel meter's
-    case, up to 3 radii behind the others. Returns where the wall is (half resolution, 0…1), or None."""
+    case, up to 3 radii behind the others. Returns where the wall is (half resolution, 0…1), or None.
+
+    `solid` (generator 9): the conduits and boxes stand out of the wall and cast shadows on it."""
     if rng.random() >= p:
         return None
     lh, lw = layer.shape[:2]
@@ -330,12 +448,17 @@ def draw_wall(rng, layer: np.ndarray, m: MeterType, pose: CameraPose, size, p: f
     dial_cm = rng.uniform(8, 30)  # the case's real size: a panel meter's 8 cm to a tank gauge's 30
     plane = _Plane(pose, depth, w, h, dial_cm / (2 * radius), m.plate_centre, rng.normal(0, 0.03), size)
     alpha = _bounds(rng, plane, dial_cm)
-    fixtures = _fixtures(rng, plane, dial_cm)
+    # The light's direction along the wall; generator 9 draws it before the fixtures, which it lights.
+    a = rng.uniform(-np.pi, np.pi) if solid else None
+    fixtures = _fixtures(rng, plane, dial_cm, None if a is None else (np.cos(a), np.sin(a)))
     plane.shift(rng.uniform(0, 1000), rng.uniform(0, 1000))  # the courses and joints do not line up with the meter
     kind = WALLS[int(rng.choice(len(WALLS), p=WALL_WEIGHTS))]
-    a = rng.uniform(-np.pi, np.pi)
+    a = rng.uniform(-np.pi, np.pi) if a is None else a
     layers, colours = PATTERNS[kind](rng, plane, float(np.cos(a)))
-    for cover, look, colour in fixtures:  # each over what lies under it
+    darkness = rng.uniform(0.35, 0.6) if solid else 0.0  # how much of the light a fixture's shadow takes
+    for cover, look, colour, shadow in fixtures:  # each over what lies under it, with its shadow on that
+        if shadow is not None:
+            layers = [layer_ * (1 - darkness * shadow) for layer_ in layers]
         layers = [layer_ * (1 - cover) for layer_ in layers] + [cover * look]
         colours = [*colours, colour]
     fine, coarse = GRAIN[kind]
