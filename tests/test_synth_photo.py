@@ -161,13 +161,15 @@ def test_wear_leaves_sky_and_foliage_alone_and_marks_man_made_surfaces():
     assert 8 <= sum(worn) < 20  # most surfaces, not all
 
 
-def test_chromatic_aberration_keeps_the_luminance_in_place_at_a_frames_corner():
-    """Generator 7's lens fringes move red and blue by up to about a pixel at a 1280 × 960 corner, not the blob."""
+@pytest.mark.parametrize("version, kind", [(7, "ChromaticAberration"), (9, "LensFringes")])
+def test_chromatic_aberration_keeps_the_luminance_in_place_at_a_frames_corner(version, kind):
+    """Generator 7's and 9's lens fringes move red and blue by up to about a pixel at a 1280 × 960 corner, not
+    the blob."""
     import copy
 
     from pointer10k.synth.degrade import camera_pipeline
-    fringe = copy.deepcopy(camera_pipeline(7).transforms[-1])
-    assert type(fringe).__name__ == "ChromaticAberration"
+    fringe = copy.deepcopy(camera_pipeline(version).transforms[-1])
+    assert type(fringe).__name__ == kind
     fringe.p = 1.0
     image = _blob((960, 1280), (1200.0, 900.0))
     c0 = _centroid(image)
@@ -202,3 +204,23 @@ def test_solid_clutter_keeps_its_shape_and_casts_its_shadow_away_from_the_light(
     front = (int(round(50 + 16 * lx)), int(round(50 + 16 * ly)))
     assert layer[side[1], side[0]].mean() < 195 and layer[front[1], front[0]].mean() > 199.5
     assert (layer[:20] == 200).all() and (layer[81:] == 200).all()  # outside its box nothing is computed
+
+
+def test_lens_fringes_move_red_and_blue_apart_by_a_magnification_and_leave_green():
+    """A white dot near a 1280 × 960 corner: channels 0 and 2 move by about k / 4 of the frame, in opposite
+    directions for opposite k, as albumentations' k r² distortion moves them there; channel 1 stays."""
+    from pointer10k.synth.degrade import lens_fringes
+    image = _blob((960, 1280), (1230.0, 920.0), radius=5.0)
+    out = lens_fringes(image, 0.004, -0.004)
+
+    def centre(channel):
+        w = np.clip(channel.astype(float) - 120, 0, None)
+        ys, xs = np.mgrid[0:channel.shape[0], 0:channel.shape[1]]
+        return np.array([(w * xs).sum(), (w * ys).sum()]) / w.sum()
+
+    assert np.array_equal(out[..., 1], image[..., 1])
+    c0, c2, c1 = centre(out[..., 0]), centre(out[..., 2]), centre(image[..., 1])
+    offset = np.array([1230.0, 920.0]) - [639.5, 479.5]
+    # k = ±0.004: each channel is scaled by 1 / (1 ∓ 0.002) about the centre
+    assert np.allclose(c0 - c1, offset * (1 / 1.002 - 1), atol=0.05)
+    assert np.allclose(c2 - c1, offset * (1 / 0.998 - 1), atol=0.05)

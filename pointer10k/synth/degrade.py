@@ -162,6 +162,35 @@ def _sensor_noise_transform(A):
     return SensorNoise
 
 
+def lens_fringes(image: np.ndarray, red: float, blue: float) -> np.ndarray:
+    """Lateral chromatic aberration to first order: channels 0 and 2 of `image` scaled by 1 / (1 + k / 2) about the
+    frame's centre (k = `red`, `blue`), which moves each by k / 4 of the frame at its corners, as albumentations'
+    k r² distortion does there, and less towards the centre; channel 1, the luminance's bulk, stays."""
+    h, w = image.shape[:2]
+    cx, cy = (w - 1) / 2, (h - 1) / 2
+    out = image.copy()
+    for channel, k in ((0, red), (2, blue)):
+        s = 1 + 0.5 * k  # a pixel shows its channel from s times as far from the centre
+        to_source = np.float32([[s, 0, cx * (1 - s)], [0, s, cy * (1 - s)]])
+        out[..., channel] = cv2.warpAffine(np.ascontiguousarray(image[..., channel]), to_source, (w, h),
+                                           flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+                                           borderMode=cv2.BORDER_REPLICATE)
+    return out
+
+
+def _lens_fringes_transform(A):
+    """`LensFringes` (generator 9): albumentations' `ChromaticAberration`, drawn as it draws, applied by
+    `lens_fringes`: one affine warp per channel instead of a distortion map per pixel, a third of the cost on
+    OpenCV's portable code (the map alone cost 16 ms at 1280 × 960 here)."""
+
+    class LensFringes(A.ChromaticAberration):
+        def apply(self, img, primary_distortion_red: float, secondary_distortion_red: float,
+                  primary_distortion_blue: float, secondary_distortion_blue: float, **params):
+            return lens_fringes(img, primary_distortion_red, primary_distortion_blue)
+
+    return LensFringes
+
+
 # albumentations' defaults move image content while the labels stay: a MotionBlur kernel may be shifted
 # off centre or weighted towards one end (median 1.1 px, up to 4.6 px), and Downscale's nearest/nearest
 # round trip shifts the image by about +1.6 px. Centred kernels and area-down/linear-up keep labels exact.
@@ -174,14 +203,16 @@ def camera_pipeline(version: int = 6) -> A.Compose:
 
     Version 7 adds the colour fringes a lens leaves towards the corners (lateral chromatic aberration: red
     and blue move apart, each by at most about 1 px at a 1280 px frame's corner, so the luminance stays in
-    place; the image processor's sharpening follows in `photo.sharpen`). albumentations is loaded here
+    place; the image processor's sharpening follows in `photo.sharpen`); version 9 draws the same fringes and
+    moves the channels by a magnification instead (`lens_fringes`). albumentations is loaded here
     (`_albumentations`), not at module level, so the parent process of a parallel run, which only
     schedules and writes, never pays for it.
     """
     A = _albumentations()
     SensorNoise = _sensor_noise_transform(A)
-    lens = [A.ChromaticAberration(primary_distortion_limit=(-0.004, 0.004), secondary_distortion_limit=(0.0, 0.0),
-                                  mode="red_blue", p=0.25)] if version >= 7 else []
+    fringes = _lens_fringes_transform(A) if version >= 9 else A.ChromaticAberration
+    lens = [fringes(primary_distortion_limit=(-0.004, 0.004), secondary_distortion_limit=(0.0, 0.0),
+                    mode="red_blue", p=0.25)] if version >= 7 else []
 
     return A.Compose([
         A.OneOf([A.RandomBrightnessContrast(brightness_limit=(-0.25, 0.25), contrast_limit=(-0.3, 0.25)),
