@@ -8,6 +8,8 @@ case, drawn before any mount or meter, so no label changes; it draws from a rand
 
 The patterns are evaluated per pixel from the plane coordinates (in cm) and filtered over each pixel's
 footprint on the plane, so joints stay crisp nearby and average out, instead of aliasing, far away.
+Generator 8 paints the conduits and boxes on the plane; generator 9 stands them out of it, where the camera
+sees them, with the sides it sees and their shadows on the wall.
 """
 
 from __future__ import annotations
@@ -319,10 +321,10 @@ def _box(rng, p: _Plane, reach: float):
     return cover, shade.astype(np.float32), colour
 
 
-def _convex(p: _Plane, points, soft: float = 0.0, u=None, v=None) -> np.ndarray:
-    """How much of each pixel the convex hull of `points` (N × 2 cm) covers, anti-aliased over the pixel's footprint
-    (and `soft` cm more: a penumbra); in the wall's coordinates, or in (`u`, `v`)."""
-    u, v = (p.u, p.v) if u is None else (u, v)
+def _convex(p: _Plane, points, soft: float = 0.0) -> np.ndarray:
+    """How much of each pixel the convex hull of `points` (N × 2 cm, on the wall) covers, anti-aliased over the
+    pixel's footprint (and `soft` cm more: a penumbra)."""
+    u, v = p.u, p.v
     hull = cv2.convexHull(np.asarray(points, np.float32)).reshape(-1, 2).astype(float)
     middle = hull.mean(axis=0)
     cover = None
