@@ -237,3 +237,20 @@ def test_dirt_in_the_groove_darkens_the_case_just_outside_the_plate():
         assert (dirty <= plain + 1).all()  # dirt only ever darkens here
         darker += int(dirty[groove > 0].mean() < plain[groove > 0].mean() - 3)
     assert darker >= 6
+
+
+def test_a_box_stands_at_most_half_way_to_the_camera():
+    """A close-up can bring the camera within a box's depth of the wall; the box is then made shallower, and its
+    face stays in front of the camera (no perspective through the camera's centre)."""
+    m, pose = _pose(0.0, roll_max=0.0)
+    plane = wall._Plane(pose, 40.0, 320, 180, 0.002, m.plate_centre, 0.0, (1280, 720))
+    camera_cm = plane.cm_per_px * plane.distance
+    heights = []
+    lift = plane.lift
+    plane.lift = lambda points, height: heights.append(height) or lift(points, height)
+    for seed in range(10):
+        cover, shade, colour, shadow = wall._raised_box(np.random.default_rng(seed), plane, camera_cm, (1.0, 0.0), 0.8)
+        assert np.isfinite(shade).all() and 0 <= cover.min() and cover.max() <= 1
+    assert camera_cm < 2 * 18 and max(heights) <= 0.5 * camera_cm + 1e-9 and plane.shrink(max(heights)) >= 0.5
+    assert np.isclose(max(heights), 0.5 * camera_cm)  # some were made shallower
+    assert min(heights) < 0.5 * camera_cm  # the others keep their own depth

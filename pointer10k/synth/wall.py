@@ -368,7 +368,8 @@ def _raised_box(rng, p: _Plane, reach: float, light, elevation: float):
     angle = rng.uniform(-np.pi, np.pi)
     centre = np.array([np.cos(angle), np.sin(angle)]) * rng.uniform(1.2, 3.0) * reach
     bw, bh = rng.uniform(8, 30, 2)
-    depth = rng.uniform(0.25, 0.6) * min(bw, bh)
+    # At most half-way to the camera, which a close-up of a small meter can bring within a box's depth of the wall.
+    depth = min(rng.uniform(0.25, 0.6) * min(bw, bh), 0.5 * p.cm_per_px * p.distance)
     base = centre + np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]]) * (bw / 2, bh / 2)  # clockwise in (u, v)
     face = p.lift(base, depth)
     cover = _convex(p, np.vstack([base, face]))
