@@ -254,3 +254,38 @@ def test_a_box_stands_at_most_half_way_to_the_camera():
     assert camera_cm < 2 * 18 and max(heights) <= 0.5 * camera_cm + 1e-9 and plane.shrink(max(heights)) >= 0.5
     assert np.isclose(max(heights), 0.5 * camera_cm)  # some were made shallower
     assert min(heights) < 0.5 * camera_cm  # the others keep their own depth
+
+
+def test_the_leaf_tiles_wrap_without_a_seam_and_are_made_once():
+    from pointer10k.synth.foliage import leaf_tiles
+    tiles = leaf_tiles()
+    assert tiles is leaf_tiles() and len(tiles) == 3
+    for tile in tiles:
+        cover = tile[..., 0].astype(float)
+        steps = np.abs(np.diff(cover, axis=0)).mean()
+        assert np.abs(cover[0] - cover[-1]).mean() < 1.5 * steps and np.abs(cover[:, 0] - cover[:, -1]).mean() < 1.5 * steps
+        assert 0.6 < (cover > 127).mean() < 1.0  # mostly leaves, with gaps
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_a_canopy_of_leaves_fills_the_layer_with_finite_light(seed):
+    from pointer10k.synth.foliage import foliage
+    img = foliage(np.random.default_rng(seed), 320, 180)
+    assert img.shape == (180, 320, 3) and img.dtype == np.float32 and np.isfinite(img).all()
+    assert 0 <= img.min() and img.max() < 400 and img.std() > 5
+
+
+def test_generator_9s_foliage_replaces_generator_6s_and_keeps_its_draws():
+    """A foliage scene with `leaves` makes generator 6's draws (so the rest of the scene stays), paints the leaves
+    instead of its noise, and puts no clutter in front of them."""
+    from pointer10k.synth.foliage import FoliagePainter
+    from pointer10k.synth.scene import background_layer
+    seed = next(s for s in range(200) if background_layer(np.random.default_rng(s), 320, 180)[1] == "foliage")
+    plain, leafy = np.random.default_rng(seed), np.random.default_rng(seed)
+    old, kind = background_layer(plain, 320, 180)
+    new, kind2 = background_layer(leafy, 320, 180, leaves=FoliagePainter(np.random.default_rng(0)))
+    assert kind == kind2 == "foliage" and plain.random() == leafy.random()
+    canopy = FoliagePainter(np.random.default_rng(0))(160, 90)
+    focus = [canopy] + [cv2.GaussianBlur(canopy, (0, 0), sigma) for sigma in (0.7, 1.5, 3.0, 6.0)]
+    assert any(np.allclose(new, seen, atol=1e-3) for seen in focus)  # only depth of field over it
+    assert not np.allclose(old, new)

@@ -55,10 +55,11 @@ def finish_background(layer: np.ndarray, w: int, h: int, gain: np.ndarray) -> np
     return cv2.resize(np.clip(layer, 0, 255, out=layer).astype(np.uint8), (w, h), interpolation=cv2.INTER_LINEAR)
 
 
-def background_layer(rng, w: int, h: int, surfaces=None, sky=None) -> tuple[np.ndarray, str]:
+def background_layer(rng, w: int, h: int, surfaces=None, sky=None, leaves=None) -> tuple[np.ndarray, str]:
     """`background`'s scene at half resolution, unlit (BGR float32), and its kind (one of BACKGROUNDS): generator 8
     draws its wall into it before `finish_background` lights it. `sky` (generator 8, `sky(w, h)` → BGR float32)
-    replaces generator 6's skies once their draws are made, and leaves the clutter out of them."""
+    replaces generator 6's skies once their draws are made, and leaves the clutter out of them; `leaves`
+    (generator 9, the same way) replaces its foliage and leaves the clutter out of that too."""
     hw, hh = (w + 1) // 2, (h + 1) // 2
     kind = BACKGROUNDS[int(rng.integers(len(BACKGROUNDS)))]
     yy = np.linspace(0, 1, hh, dtype=np.float32)[:, None, None]
@@ -120,11 +121,13 @@ def background_layer(rng, w: int, h: int, surfaces=None, sky=None) -> tuple[np.n
         leaf = np.clip((n1 + n2) - 0.8, 0, 1)
         img = (per_channel(np.array([40, 90, 50], np.float32), hw) * per_pixel(0.4 + leaf * 1.5)
                + per_channel(np.array([10, 20, 30]), hw) * per_pixel(n2) * 2)
+        if leaves is not None:
+            img = leaves(hw, hh)
     elif kind == "substation":
         img = _substation(rng, hw, hh, yy, sky)
     else:  # tank
         img = _tank(rng, hw, hh, xx, yy)
-    objects = sky is None or kind not in ("sky", "substation")
+    objects = (sky is None or kind not in ("sky", "substation")) and (leaves is None or kind != "foliage")
     return _clutter(rng, np.ascontiguousarray(img, np.float32), hw, hh, kind, surfaces, objects), kind
 
 
