@@ -38,3 +38,19 @@ def positive_float(text: str) -> float:
 
 
 positive_float.__name__ = "finite number > 0"
+
+
+def id_list(text: str) -> list[int]:
+    """Comma-separated integer ids ≥ 0, each once (`--ids 12,340,5`)."""
+    try:
+        ids = [int(part) for part in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated integer ids, got {text!r}") from None
+    if any(i < 0 for i in ids):
+        raise argparse.ArgumentTypeError(f"ids are ≥ 0, got {text!r}")
+    if len(set(ids)) != len(ids):
+        raise argparse.ArgumentTypeError(f"an id is given twice in {text!r}")
+    return ids
+
+
+id_list.__name__ = "comma-separated ids"

@@ -14,7 +14,7 @@ import cv2
 import numpy as np
 
 from . import fileio
-from .argtypes import int_at_least, positive_int
+from .argtypes import id_list, int_at_least, positive_int
 from .groundtruth import DatasetError, ImageRecord, Meter, load_split
 from .resize import scale_record
 
@@ -123,6 +123,15 @@ def sample(records: Sequence[ImageRecord], n: int, seed: int = 0) -> list[ImageR
     return [records[i] for i in sorted(picked)]
 
 
+def pick(records: Sequence[ImageRecord], ids: Sequence[int], split: str) -> list[ImageRecord]:
+    """The records of image `ids`, in that order; an id the split does not hold is an error that names it."""
+    by_id = {r.id: r for r in records}
+    missing = [i for i in ids if i not in by_id]
+    if missing:
+        raise DatasetError(f"--ids: split {split} holds no image with id {', '.join(map(str, missing))}")
+    return [by_id[i] for i in ids]
+
+
 def register(subparsers) -> None:
     p = subparsers.add_parser("show", help="contact sheet of samples with the ground truth drawn",
                               description="Draw meter boxes, tail → tip arrows and tip dots on sample images of "
@@ -131,6 +140,8 @@ def register(subparsers) -> None:
     p.add_argument("--split", default="test", help="split (train/val/test or full name; default test)")
     p.add_argument("--n", type=positive_int, default=16, help="number of images (default 16)")
     p.add_argument("--seed", type=int_at_least(0), default=0, help="sampling seed ≥ 0 (default 0)")
+    p.add_argument("--ids", type=id_list, default=None, metavar="ID,…",
+                   help="these image ids of the split, in this order, instead of a sample (--n and --seed unused)")
     p.add_argument("--cell", type=int_at_least(MIN_CELL, MAX_CELL), default=320,
                    help=f"cell size in px (default 320, {MIN_CELL} to {MAX_CELL})")
     p.add_argument("--out", required=True, metavar="grid.png", help="PNG or JPEG (by extension) to write")
@@ -149,10 +160,11 @@ def _run_show(args) -> int:
         raise DatasetError(f"{args.out}: the contact sheet is written as PNG or JPEG; name it .png or .jpg")
     fileio.check_output_path(args.out, args.force, inputs=[args.root])  # before the drawing
     records, image_dir = load_split(args.root, args.split)
-    sheet = contact_sheet(sample(records, args.n, args.seed), image_dir, cell=args.cell, labels=not args.plain)
+    shown = sample(records, args.n, args.seed) if args.ids is None else pick(records, args.ids, args.split)
+    sheet = contact_sheet(shown, image_dir, cell=args.cell, labels=not args.plain)
     ok, encoded = cv2.imencode(suffix, sheet, SHEET_FORMATS[suffix])
     if not ok:
         raise DatasetError(f"{args.out}: {suffix[1:].upper()} encoding failed")
     fileio.atomic_write_bytes(args.out, encoded.tobytes(), force=args.force, inputs=[args.root])
-    print(f"wrote {args.out}: {min(args.n, len(records))} images of {args.split}")
+    print(f"wrote {args.out}: {len(shown)} images of {args.split}")
     return 0

@@ -117,3 +117,24 @@ def test_show_writes_jpeg_by_extension_and_refuses_unknown_formats(root, tmp_pat
     assert out.read_bytes()[:2] == b"\xff\xd8"  # a JPEG, not a PNG under a .jpg name
     assert main(["show", str(root), "--split", "train", "--out", str(tmp_path / "grid.gif")]) == 2
     assert "PNG or JPEG" in capsys.readouterr().err and not (tmp_path / "grid.gif").exists()
+
+
+def test_show_ids_draws_those_images_in_that_order_and_names_an_id_it_lacks(root, tmp_path, capsys):
+    everything = [r for split in SPLITS for r in load_split(root, split)[0]]
+    assert len(everything) >= 2
+    ids = [everything[-1].id, everything[0].id]
+    assert [r.id for r in show.pick(everything, ids, "all")] == ids
+    records, image_dir = load_split(root, "train")
+    out = tmp_path / "one.png"
+    assert main(["show", str(root), "--split", "train", "--ids", str(records[0].id), "--cell", "100",
+                 "--out", str(out)]) == 0
+    assert "1 images of train" in capsys.readouterr().out
+    np.testing.assert_array_equal(cv2.imread(str(out)), show.contact_sheet(records[:1], image_dir, cell=100))
+    absent = max(r.id for r in everything) + 1000
+    assert main(["show", str(root), "--split", "train", "--ids", f"{records[0].id},{absent}",
+                 "--out", str(tmp_path / "bad.png")]) == 2
+    err = capsys.readouterr().err
+    assert f"no image with id {absent}" in err and not (tmp_path / "bad.png").exists()
+    with pytest.raises(SystemExit):
+        main(["show", str(root), "--ids", "3,3", "--out", str(tmp_path / "twice.png")])
+    assert "twice" in capsys.readouterr().err
