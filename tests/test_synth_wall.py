@@ -111,14 +111,20 @@ def test_clutter_left_out_of_a_sky_makes_the_same_draws(seed):
     assert with_objects.random() == without.random()
 
 
-def test_weathering_touches_the_case_only():
-    """Dirt, rust and fading land on the bezel and housing: the dial plate and what lies outside the meter stay."""
-    from pointer10k.synth.weather import weather_case
-    img = np.full((200, 200, 3), 150, np.uint8)
+def _round_case(grey: int, plate_radius: int):
+    """A 200 px grey meter: its image, its silhouette (radius 90) and its dial plate."""
+    img = np.full((200, 200, 3), grey, np.uint8)
     silhouette = np.zeros((200, 200), np.uint8)
     cv2.circle(silhouette, (100, 100), 90, 255, -1)
     plate = np.zeros((200, 200), np.uint8)
-    cv2.circle(plate, (100, 100), 70, 255, -1)
+    cv2.circle(plate, (100, 100), plate_radius, 255, -1)
+    return img, silhouette, plate
+
+
+def test_weathering_touches_the_case_only():
+    """Dirt, rust and fading land on the bezel and housing: the dial plate and what lies outside the meter stay."""
+    from pointer10k.synth.weather import weather_case
+    img, silhouette, plate = _round_case(150, 70)
     assert weather_case(np.random.default_rng(0), img, silhouette, plate, p=0.0) is img
     changed = 0
     for seed in range(8):
@@ -221,11 +227,7 @@ def test_solid_fixtures_are_generator_9s_alone():
 
 def test_dirt_in_the_groove_darkens_the_case_just_outside_the_plate():
     from pointer10k.synth.weather import weather_case
-    img = np.full((200, 200, 3), 200, np.uint8)
-    silhouette = np.zeros((200, 200), np.uint8)
-    cv2.circle(silhouette, (100, 100), 90, 255, -1)
-    plate = np.zeros((200, 200), np.uint8)
-    cv2.circle(plate, (100, 100), 80, 255, -1)
+    img, silhouette, plate = _round_case(200, 80)
     groove = np.zeros((200, 200), np.uint8)
     cv2.circle(groove, (100, 100), 84, 255, -1)
     groove[plate > 0] = 0
