@@ -291,3 +291,16 @@ def test_generator_9s_foliage_replaces_generator_6s_and_keeps_its_draws():
     focus = [canopy] + [cv2.GaussianBlur(canopy, (0, 0), sigma) for sigma in (0.7, 1.5, 3.0, 6.0)]
     assert any(np.allclose(new, seen, atol=1e-3) for seen in focus)  # only depth of field over it
     assert not np.allclose(old, new)
+
+
+def test_cracked_glass_lies_on_the_plate_only_and_is_thin():
+    from pointer10k.synth.weather import crack_glass
+    img, silhouette, plate = _round_case(128, 80)
+    assert crack_glass(np.random.default_rng(0), img, plate, (100.0, 100.0), 80.0, p=0.0) is img
+    for seed in range(6):
+        out = crack_glass(np.random.default_rng(seed), img, plate, (100.0, 100.0), 80.0, p=1.0)
+        changed = (out != 128).any(axis=2)
+        assert changed.any() and not changed[plate == 0].any()
+        assert changed.mean() < 0.15  # lines, not a veil
+        assert (out > 128).any() and (out < 128).any()  # a bright edge beside a dark one
+        assert np.array_equal(out, crack_glass(np.random.default_rng(seed), img, plate, (100.0, 100.0), 80.0, p=1.0))

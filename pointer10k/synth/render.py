@@ -19,7 +19,7 @@ from .scene import (IMAGE_SIZE_WEIGHTS, IMAGE_SIZES, CameraPose, background, bac
                     finish_background, project)
 from .sky import SkyPainter, near
 from .types import GENERATOR_VERSION, TEMPLATE_SIZE, DialSpec, MeterType, check_version
-from .weather import weather_case
+from .weather import crack_glass, weather_case
 
 
 
@@ -113,13 +113,13 @@ def _level(size_px: float) -> int:
 
 
 def _render_meter(rng, m: MeterType, side: int, photo_rng=None, case_rng=None,
-                  groove: bool = False) -> tuple[np.ndarray, np.ndarray, list[ptr.PlacedPointer]]:
+                  aged: bool = False) -> tuple[np.ndarray, np.ndarray, list[ptr.PlacedPointer]]:
     """The meter at `side` px (template × side / TEMPLATE_SIZE) with its pointers placed and its glass degraded.
 
     Labels are computed in the template frame; pixels are drawn at the working scale. `photo_rng` (generator 7
     on): the stream of the photographic layer, which ages the face and mirrors the surroundings in the glass.
-    `case_rng` (generator 8): the stream that weathers the case; `groove` (generator 9): with dirt in the
-    bezel's groove.
+    `case_rng` (generator 8): the stream that weathers the case; `aged` (generator 9): with dirt in the
+    bezel's groove, and the glass of a few meters cracked.
     """
     k = side / TEMPLATE_SIZE
     face, _, sil = layers_at(m.type_id, m, side)
@@ -153,7 +153,9 @@ def _render_meter(rng, m: MeterType, side: int, photo_rng=None, case_rng=None,
     if photo_rng is not None:
         img = photo.reflect(photo_rng, img, plate, centre, radius)
     if case_rng is not None:
-        img = weather_case(case_rng, img, sil, plate, groove=groove)
+        img = weather_case(case_rng, img, sil, plate, groove=aged)
+        if aged:
+            img = crack_glass(case_rng, img, plate, centre, radius)
     return img, sil, placed
 
 
@@ -225,7 +227,7 @@ def render_image(seed: int, index: int, types: list[MeterType], camera=None,
     `photo`, drawn from a stream of its own; version 8 is version 7 with `sky`'s skies (which cast shadows
     leave alone), the wall of `wall` behind the first meter and `weather`'s weathered cases, from a third
     stream; version 9 is version 8 with fixtures that stand out of the wall and cast shadows on it, dirt in
-    the bezels' grooves and canopies of leaves for generator 6's foliage. `camera` replaces the camera pipeline by an equivalent callable (one that records
+    the bezels' grooves, cracked glass on a few meters and canopies of leaves for generator 6's foliage. `camera` replaces the camera pipeline by an equivalent callable (one that records
     which effects an image got, say); it receives the same random seed.
     """
     check_version(version)
@@ -265,7 +267,7 @@ def render_image(seed: int, index: int, types: list[MeterType], camera=None,
         outline = project(hm, m.outer_outline(48))
         size = float(np.sqrt(cv2.contourArea(outline.astype(np.float32))))
         side = _level(size)
-        rgb, sil, placed = _render_meter(rng, m, side, photo_rng, wall_rng, groove=version >= 9)
+        rgb, sil, placed = _render_meter(rng, m, side, photo_rng, wall_rng, aged=version >= 9)
         composite(image, rgb, sil, hm @ np.diag([TEMPLATE_SIZE / side, TEMPLATE_SIZE / side, 1.0]), rng, gain)
         if near_mask is not None:
             fill_poly(near_mask, outline, 255)
