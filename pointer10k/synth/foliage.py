@@ -72,7 +72,7 @@ def foliage(rng, w: int, h: int) -> np.ndarray:
     img = np.empty((h, w, 3), np.float32)
     img[...] = gap
     green = np.asarray(GREENS[int(rng.choice(len(GREENS), p=(0.3, 0.2, 0.2, 0.2, 0.1)))], np.float32)
-    size = rng.uniform(0.8, 1.8) * max(w, h) / 640  # leaves of 10–50 px in a 1280 px frame
+    size = rng.uniform(0.8, 1.8) * max(w, h) / 640  # leaves 12–150 px long in a 1280 px frame, far to near
     for brightness, scale, blur, sparse in DEPTHS:
         cover, tone = _layer(rng, w, h, scale * size, blur * size)
         if sparse > 0:
