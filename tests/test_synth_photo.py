@@ -29,6 +29,11 @@ V7_SHA256 = {"images": "16e126e76be153a8847d7c8676d942580e58806df7a1821101d40e16
 V8_SHA256 = {"images": "4ee6fb4eee5829601fb4c07670aa554ec0e37a22b79c8cafbce49c7ccadbd7e7",
              "via_project.json": "5be12c4e56afebe033e4b9908041b5f6bc5c0bc93c39ade044b2beb44fc308ca",
              "extras.json": "c44410812c6e70198226c7bbb8fb53cc4d9cbeea92e48311b96074b2ad7bac49"}
+# The same for generator 9 as session 40 released it (from commit 45c129d): a change to its images starts a
+# generator 10.
+V9_SHA256 = {"images": "8a09d1cff8f908398bf87fa378f9a86a6a002dfa3b7b2200f2e282141f60ce00",
+             "via_project.json": "cb57dee5089df6571a8c8ea772b4bec7a7bdc377c0d3213a0b7d00f6120c4afd",
+             "extras.json": "b00dcb0a4d63407c134ed6a9499b2e1cab71bd973b722dde6d566a8856601350"}
 
 
 def _digests(out) -> dict[str, str]:
@@ -59,6 +64,13 @@ def test_generator_7_renders_the_bytes_it_rendered_before_version_8(tmp_path):
                            f"albumentations {V6_LIBRARIES[1]}")
 def test_generator_8_renders_the_bytes_it_rendered_before_version_9(tmp_path):
     assert _digests(synthesize(tmp_path / "v8", 4, seed=5, workers=1, progress=False, version=8)) == V8_SHA256
+
+
+@pytest.mark.skipif((cv2.__version__, albumentations.__version__) != V6_LIBRARIES,
+                    reason=f"generator 9's bytes were recorded with OpenCV {V6_LIBRARIES[0]}, "
+                           f"albumentations {V6_LIBRARIES[1]}")
+def test_generator_9_renders_the_bytes_it_was_released_with(tmp_path):
+    assert _digests(synthesize(tmp_path / "v9", 4, seed=5, workers=1, progress=False, version=9)) == V9_SHA256
 
 
 @pytest.mark.parametrize("version", [7, 8, 9])
