@@ -46,31 +46,13 @@ def _digests(out) -> dict[str, str]:
 
 
 @pytest.mark.skipif((cv2.__version__, albumentations.__version__) != V6_LIBRARIES,
-                    reason=f"generator 6's bytes were recorded with OpenCV {V6_LIBRARIES[0]}, "
+                    reason=f"the generators' bytes were recorded with OpenCV {V6_LIBRARIES[0]}, "
                            f"albumentations {V6_LIBRARIES[1]}")
-def test_generator_6_renders_the_bytes_it_rendered_before_version_7(tmp_path):
-    assert _digests(synthesize(tmp_path / "v6", 4, seed=5, workers=1, progress=False, version=6)) == V6_SHA256
-
-
-@pytest.mark.skipif((cv2.__version__, albumentations.__version__) != V6_LIBRARIES,
-                    reason=f"generator 7's bytes were recorded with OpenCV {V6_LIBRARIES[0]}, "
-                           f"albumentations {V6_LIBRARIES[1]}")
-def test_generator_7_renders_the_bytes_it_rendered_before_version_8(tmp_path):
-    assert _digests(synthesize(tmp_path / "v7", 4, seed=5, workers=1, progress=False, version=7)) == V7_SHA256
-
-
-@pytest.mark.skipif((cv2.__version__, albumentations.__version__) != V6_LIBRARIES,
-                    reason=f"generator 8's bytes were recorded with OpenCV {V6_LIBRARIES[0]}, "
-                           f"albumentations {V6_LIBRARIES[1]}")
-def test_generator_8_renders_the_bytes_it_rendered_before_version_9(tmp_path):
-    assert _digests(synthesize(tmp_path / "v8", 4, seed=5, workers=1, progress=False, version=8)) == V8_SHA256
-
-
-@pytest.mark.skipif((cv2.__version__, albumentations.__version__) != V6_LIBRARIES,
-                    reason=f"generator 9's bytes were recorded with OpenCV {V6_LIBRARIES[0]}, "
-                           f"albumentations {V6_LIBRARIES[1]}")
-def test_generator_9_renders_the_bytes_it_was_released_with(tmp_path):
-    assert _digests(synthesize(tmp_path / "v9", 4, seed=5, workers=1, progress=False, version=9)) == V9_SHA256
+@pytest.mark.parametrize("version, recorded", [(6, V6_SHA256), (7, V7_SHA256), (8, V8_SHA256), (9, V9_SHA256)])
+def test_each_generator_renders_the_bytes_it_was_recorded_with(tmp_path, version, recorded):
+    """Versions 6, 7 and 8 as they rendered before the next one existed; version 9 as session 40 released it."""
+    out = synthesize(tmp_path / f"v{version}", 4, seed=5, workers=1, progress=False, version=version)
+    assert _digests(out) == recorded
 
 
 @pytest.mark.parametrize("version", [7, 8, 9])
