@@ -286,39 +286,76 @@ def _panel(rng, p, light: float):
 PATTERNS = {"brick": _brick, "block": _block, "tile": _tile, "formwork": _formwork, "sheet": _sheet, "panel": _panel}
 
 
+def _run(rng, reach: float):
+    """Where a conduit runs: along u or along v, its centre line (cm across the run) and its radius (cm)."""
+    along_u = rng.random() < 0.5
+    return along_u, rng.uniform(-1.5, 1.5) * reach, rng.uniform(0.8, 3.0)
+
+
+def _section(x: np.ndarray, footprint: np.ndarray, centre: float, radius: float):
+    """A run's cover across it (anti-aliased) and where each pixel lies on its section (t, −1…1)."""
+    t = np.clip((x - np.float32(centre)) * np.float32(1 / radius), -1, 1)
+    return t, _step(np.float32(radius) - np.abs(x - np.float32(centre)), footprint)
+
+
+def _clamped(rng, y: np.ndarray, footprint: np.ndarray) -> np.ndarray:
+    """The shade a conduit keeps between its clamps, one every half metre or so along it (y)."""
+    return 1 - 0.3 * line_coverage(y, rng.uniform(50, 100), 2.0, footprint)
+
+
+def _pipe_colour(rng) -> np.ndarray:
+    return np.asarray(PIPE_PAINTS[int(rng.integers(len(PIPE_PAINTS)))], np.float32)
+
+
 def _conduit(rng, p: _Plane, reach: float):
     """A conduit or small pipe run along the wall near the meter, with its round shading and a clamp every half
     metre or so: (cover, shade, colour)."""
-    along_u = rng.random() < 0.5
+    along_u, centre, radius = _run(rng, reach)
     x, s, y, t_s = (p.v, p.sv, p.u, p.su) if along_u else (p.u, p.su, p.v, p.sv)
-    centre, radius = rng.uniform(-1.5, 1.5) * reach, rng.uniform(0.8, 3.0)
-    t = np.clip((x - np.float32(centre)) * np.float32(1 / radius), -1, 1)
-    cover = _step(np.float32(radius) - np.abs(x - np.float32(centre)), s)
+    t, cover = _section(x, s, centre, radius)
     side = float(rng.choice([-1.0, 1.0]))  # which side of it faces the light
     bulge = np.sqrt(1 - t * t)
     shade = 0.35 + 0.5 * bulge + 0.25 * side * t + 0.5 * np.exp(-((t + side * 0.45) * 6) ** 2)
-    shade *= 1 - 0.3 * line_coverage(y, rng.uniform(50, 100), 2.0, t_s)
-    colour = np.asarray(PIPE_PAINTS[int(rng.integers(len(PIPE_PAINTS)))], np.float32)
-    return cover, shade.astype(np.float32), colour
+    shade *= _clamped(rng, y, t_s)
+    return cover, shade.astype(np.float32), _pipe_colour(rng)
+
+
+def _box_place(rng, reach: float):
+    """Where a junction box sits beside the meter (its centre, cm) and its width and height (cm)."""
+    angle = rng.uniform(-np.pi, np.pi)
+    centre = np.array([np.cos(angle), np.sin(angle)]) * rng.uniform(1.2, 3.0) * reach
+    bw, bh = rng.uniform(8, 30, 2)
+    return centre, bw, bh
+
+
+def _rectangle(p: _Plane, du: np.ndarray, dv: np.ndarray, bw: float, bh: float) -> np.ndarray:
+    """How much of each pixel a `bw` × `bh` cm rectangle centred at du = dv = 0 covers."""
+    return _step(np.float32(bw / 2) - np.abs(du), p.su) * _step(np.float32(bh / 2) - np.abs(dv), p.sv)
+
+
+def _screws(p: _Plane, du: np.ndarray, dv: np.ndarray, bw: float, bh: float) -> np.ndarray:
+    """The screw heads 2 cm in from the corners of a box's face centred at du = dv = 0."""
+    corner = np.hypot(np.abs(du) - np.float32(bw / 2 - 2), np.abs(dv) - np.float32(bh / 2 - 2))
+    return _step(np.float32(0.6) - corner, p.s)
+
+
+def _box_colour(rng) -> np.ndarray:
+    """Light grey plastic, or one of the scene's paints."""
+    return (np.asarray((200, 200, 196), np.float32) if rng.random() < 0.5
+            else np.asarray(SCENE_PAINTS[int(rng.integers(len(SCENE_PAINTS)))], np.float32))
 
 
 def _box(rng, p: _Plane, reach: float):
     """A junction box or terminal box fixed to the wall beside the meter, its edges lit from the top left and
     screwed at the corners: (cover, shade, colour)."""
-    angle = rng.uniform(-np.pi, np.pi)
-    cu, cv = np.array([np.cos(angle), np.sin(angle)]) * rng.uniform(1.2, 3.0) * reach
-    bw, bh = rng.uniform(8, 30, 2)
+    (cu, cv), bw, bh = _box_place(rng, reach)
     du, dv = p.u - np.float32(cu), p.v - np.float32(cv)
-    cover = _step(np.float32(bw / 2) - np.abs(du), p.su) * _step(np.float32(bh / 2) - np.abs(dv), p.sv)
+    cover = _rectangle(p, du, dv, bw, bh)
     rim = np.float32(1.2)
     lit = _step(rim - (du + np.float32(bw / 2)), p.su) + _step(rim - (dv + np.float32(bh / 2)), p.sv)
     dark = _step(rim - (np.float32(bw / 2) - du), p.su) + _step(rim - (np.float32(bh / 2) - dv), p.sv)
-    corner = np.hypot(np.abs(du) - np.float32(bw / 2 - 2), np.abs(dv) - np.float32(bh / 2 - 2))
-    screws = _step(np.float32(0.6) - corner, p.s)
-    shade = (1 + 0.25 * np.minimum(lit, 1) - 0.3 * np.minimum(dark, 1)) * (1 - 0.5 * screws)
-    colour = (np.asarray((200, 200, 196), np.float32) if rng.random() < 0.5
-              else np.asarray(SCENE_PAINTS[int(rng.integers(len(SCENE_PAINTS)))], np.float32))
-    return cover, shade.astype(np.float32), colour
+    shade = (1 + 0.25 * np.minimum(lit, 1) - 0.3 * np.minimum(dark, 1)) * (1 - 0.5 * _screws(p, du, dv, bw, bh))
+    return cover, shade.astype(np.float32), _box_colour(rng)
 
 
 def _convex(p: _Plane, points, soft: float = 0.0) -> np.ndarray:
@@ -341,18 +378,16 @@ def _convex(p: _Plane, points, soft: float = 0.0) -> np.ndarray:
 def _raised_conduit(rng, p: _Plane, reach: float, light, elevation: float):
     """Generator 9's conduit: a cylinder on the wall, its crown seen where the camera sees it, lit from the wall's
     light and casting its shadow beside it: (cover, shade, colour, shadow)."""
-    along_u = rng.random() < 0.5
-    centre, radius = rng.uniform(-1.5, 1.5) * reach, rng.uniform(0.8, 3.0)
+    along_u, centre, radius = _run(rng, reach)
     ru, rv = p.raised(radius)  # its axis stands a radius out of the wall
     x, s, y, t_s, across = (rv, p.sv, p.u, p.su, light[1]) if along_u else (ru, p.su, p.v, p.sv, light[0])
-    t = np.clip((x - np.float32(centre)) * np.float32(1 / radius), -1, 1)
-    cover = _step(np.float32(radius) - np.abs(x - np.float32(centre)), s)
+    t, cover = _section(x, s, centre, radius)
     bulge = np.sqrt(1 - t * t)
     towards = np.cos(elevation) * across  # the light's component across the run, towards +x
     lit = np.clip(bulge * np.float32(np.sin(elevation)) + t * np.float32(towards), 0, 1)
     shade = 0.35 + 0.75 * lit + 0.45 * np.exp(-((t - np.float32(0.5 * np.sign(towards))) * 6) ** 2)
-    shade *= 1 - 0.3 * line_coverage(y, rng.uniform(50, 100), 2.0, t_s)
-    colour = np.asarray(PIPE_PAINTS[int(rng.integers(len(PIPE_PAINTS)))], np.float32)
+    shade *= _clamped(rng, y, t_s)
+    colour = _pipe_colour(rng)
     # The shadow of a cylinder a radius off the wall: a band beside it, away from the light.
     g = towards / np.sin(elevation)
     wall_x = p.v if along_u else p.u
@@ -365,9 +400,7 @@ def _raised_box(rng, p: _Plane, reach: float, light, elevation: float):
     """Generator 9's junction box: a block standing out of the wall, with the sides the camera sees, a face whose
     edges catch the wall's light, screws at its corners, and its shadow on the wall: (cover, shade, colour,
     shadow)."""
-    angle = rng.uniform(-np.pi, np.pi)
-    centre = np.array([np.cos(angle), np.sin(angle)]) * rng.uniform(1.2, 3.0) * reach
-    bw, bh = rng.uniform(8, 30, 2)
+    centre, bw, bh = _box_place(rng, reach)
     # At most half-way to the camera, which a close-up of a small meter can bring within a box's depth of the wall.
     depth = min(rng.uniform(0.25, 0.6) * min(bw, bh), 0.5 * p.cm_per_px * p.distance)
     base = centre + np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]]) * (bw / 2, bh / 2)  # clockwise in (u, v)
@@ -375,7 +408,7 @@ def _raised_box(rng, p: _Plane, reach: float, light, elevation: float):
     cover = _convex(p, np.vstack([base, face]))
     fu, fv = p.raised(depth)
     du, dv = fu - np.float32(centre[0]), fv - np.float32(centre[1])
-    on_face = _step(np.float32(bw / 2) - np.abs(du), p.su) * _step(np.float32(bh / 2) - np.abs(dv), p.sv)
+    on_face = _rectangle(p, du, dv, bw, bh)
     rim = np.float32(1.2)
     edges = ((du + np.float32(bw / 2), p.su, (-1, 0)), (np.float32(bw / 2) - du, p.su, (1, 0)),
              (dv + np.float32(bh / 2), p.sv, (0, -1)), (np.float32(bh / 2) - dv, p.sv, (0, 1)))
@@ -383,8 +416,7 @@ def _raised_box(rng, p: _Plane, reach: float, light, elevation: float):
     for inset, footprint, outward in edges:  # a bevel that faces the light is lit, one that faces away is dark
         facing = float(np.dot(outward, light))
         shade += np.float32(0.3 * facing) * _step(rim - inset, footprint)
-    corner = np.hypot(np.abs(du) - np.float32(bw / 2 - 2), np.abs(dv) - np.float32(bh / 2 - 2))
-    shade *= 1 - 0.5 * _step(np.float32(0.6) - corner, p.s)
+    shade *= 1 - 0.5 * _screws(p, du, dv, bw, bh)
     # The sides that face the camera's foot show between the box's base and its face.
     sides = np.zeros_like(shade)
     for i in range(4):
@@ -394,8 +426,7 @@ def _raised_box(rng, p: _Plane, reach: float, light, elevation: float):
             bright = 0.45 + 0.7 * np.cos(elevation) * max(0.0, float(outward @ light))
             sides += np.float32(bright) * _convex(p, [a, b, face[(i + 1) % 4], face[i]])
     shade = on_face * shade + (1 - on_face) * sides
-    colour = (np.asarray((200, 200, 196), np.float32) if rng.random() < 0.5
-              else np.asarray(SCENE_PAINTS[int(rng.integers(len(SCENE_PAINTS)))], np.float32))
+    colour = _box_colour(rng)
     reach_out = -np.asarray(light) * depth * np.cos(elevation) / np.sin(elevation)
     shadow = _convex(p, np.vstack([base, base + reach_out]), soft=0.1 * depth)
     return cover, shade.astype(np.float32), colour, shadow
