@@ -1,6 +1,6 @@
 """The embedded default dataset: Pointer-Synth v6, generated once (seed 0) into a cache folder and reused.
 
-It stays generator 6's rendering while the generator has moved on (to version 8): the leaderboard's
+It stays generator 6's rendering while the generator has moved on to later versions: the leaderboard's
 entries and every table of the docs are scored on it, and the generator renders each version to the
 same bytes as when it was current.
 

@@ -280,14 +280,16 @@ def test_a_canopy_of_leaves_fills_the_layer_with_finite_light(seed):
 def test_generator_9s_foliage_replaces_generator_6s_and_keeps_its_draws():
     """A foliage scene with `leaves` makes generator 6's draws (so the rest of the scene stays), paints the leaves
     instead of its noise, and puts no clutter in front of them."""
-    from pointer10k.synth.foliage import FoliagePainter
+    from functools import partial
+
+    from pointer10k.synth.foliage import foliage
     from pointer10k.synth.scene import background_layer
     seed = next(s for s in range(200) if background_layer(np.random.default_rng(s), 320, 180)[1] == "foliage")
     plain, leafy = np.random.default_rng(seed), np.random.default_rng(seed)
     old, kind = background_layer(plain, 320, 180)
-    new, kind2 = background_layer(leafy, 320, 180, leaves=FoliagePainter(np.random.default_rng(0)))
+    new, kind2 = background_layer(leafy, 320, 180, leaves=partial(foliage, np.random.default_rng(0)))
     assert kind == kind2 == "foliage" and plain.random() == leafy.random()
-    canopy = FoliagePainter(np.random.default_rng(0))(160, 90)
+    canopy = foliage(np.random.default_rng(0), 160, 90)
     focus = [canopy] + [cv2.GaussianBlur(canopy, (0, 0), sigma) for sigma in (0.7, 1.5, 3.0, 6.0)]
     assert any(np.allclose(new, seen, atol=1e-3) for seen in focus)  # only depth of field over it
     assert not np.allclose(old, new)

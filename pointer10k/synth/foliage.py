@@ -86,12 +86,3 @@ def foliage(rng, w: int, h: int) -> np.ndarray:
     light = 1 + np.float32(rng.uniform(0.1, 0.35)) * (np.float32(np.cos(a)) * xs + np.float32(np.sin(a)) * ys)
     return img * per_pixel(light)
 
-
-class FoliagePainter:
-    """Generator 9's `foliage` as `background` asks for it, from the stream it is given."""
-
-    def __init__(self, rng):
-        self.rng = rng
-
-    def __call__(self, w: int, h: int) -> np.ndarray:
-        return foliage(self.rng, w, h)

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from functools import lru_cache
+from functools import lru_cache, partial
 
 import cv2
 import numpy as np
@@ -12,8 +12,8 @@ from . import photo, wall
 from . import pointers as ptr
 from .degrade import camera_pipeline, glass, illumination
 from .dial import fill_circle, fill_poly, layers_at, rounded_rect
+from .foliage import foliage
 from .mount import body_outline_points, draw_case_side, draw_mount
-from .foliage import FoliagePainter
 from .pixels import box_strips, nonzero_box, per_pixel, row_strips
 from .scene import (IMAGE_SIZE_WEIGHTS, IMAGE_SIZES, CameraPose, background, background_layer, camera_pose, composite,
                     finish_background, project)
@@ -227,8 +227,9 @@ def render_image(seed: int, index: int, types: list[MeterType], camera=None,
     `photo`, drawn from a stream of its own; version 8 is version 7 with `sky`'s skies (which cast shadows
     leave alone), the wall of `wall` behind the first meter and `weather`'s weathered cases, from a third
     stream; version 9 is version 8 with fixtures that stand out of the wall and cast shadows on it, dirt in
-    the bezels' grooves, cracked glass on a few meters and canopies of leaves for generator 6's foliage. `camera` replaces the camera pipeline by an equivalent callable (one that records
-    which effects an image got, say); it receives the same random seed.
+    the bezels' grooves, cracked glass on a few meters and canopies of leaves for generator 6's foliage.
+    `camera` replaces the camera pipeline by an equivalent callable (one that records which effects an image
+    got, say); it receives the same random seed.
     """
     check_version(version)
     rng = np.random.default_rng([seed, index])
@@ -246,7 +247,7 @@ def render_image(seed: int, index: int, types: list[MeterType], camera=None,
     else:  # the wall goes into the background before it is lit and brought to full size
         wall_rng = wall.wall_stream(seed, index)
         painter = SkyPainter(wall_rng)
-        leaves = FoliagePainter(wall_rng) if version >= 9 else None
+        leaves = partial(foliage, wall_rng) if version >= 9 else None
         layer, kind = background_layer(rng, w, h, surfaces, painter, leaves)
         poses = _poses(rng, m, w, h)
         wall_alpha = wall.draw_wall(wall_rng, layer, m, poses[0], (w, h), p=wall.WALL_SHARE[kind],
