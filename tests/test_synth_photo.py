@@ -6,6 +6,7 @@ import hashlib
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import albumentations
 import cv2
@@ -15,25 +16,10 @@ import pytest
 from pointer10k.synth import photo, synthesize
 from pointer10k.synth.types import GENERATOR_VERSION, GENERATOR_VERSIONS
 
-# What generator 6 wrote for `synthesize(…, 4, seed=5, workers=1)` before generator 7 existed (session 38),
-# with the libraries it was measured with: another OpenCV or albumentations may round differently.
-V6_LIBRARIES = ("5.1.0", "2.0.8")
-V6_SHA256 = {"images": "c4214d91a5dd4cdefb844a1d78e61864362a0693b3e42cdfcc63964eaf550d11",
-             "via_project.json": "8e8a6885051c9008a7782ea19c3c1c2496284ab8d165f03a96183c77e70bd19d",
-             "extras.json": "35f6faa85bb45446049da681911e4a98c4858cadd5b56e6aa0dd284833f9cf43"}
-# The same for generator 7, recorded before generator 8 existed (session 39, from commit 396d5d8).
-V7_SHA256 = {"images": "16e126e76be153a8847d7c8676d942580e58806df7a1821101d40e161413cdb4",
-             "via_project.json": "c59118540a5edc27e3678f89e0c1c2f75b8c284311fe129ad96eaeaa2265fdf3",
-             "extras.json": "8b4a9e8ebcbc39c3d25616409a5fe377b50f18b0b87b250eb853c8ff59d40d32"}
-# The same for generator 8, recorded before generator 9 existed (session 40, from commit 5fbbf88).
-V8_SHA256 = {"images": "4ee6fb4eee5829601fb4c07670aa554ec0e37a22b79c8cafbce49c7ccadbd7e7",
-             "via_project.json": "5be12c4e56afebe033e4b9908041b5f6bc5c0bc93c39ade044b2beb44fc308ca",
-             "extras.json": "c44410812c6e70198226c7bbb8fb53cc4d9cbeea92e48311b96074b2ad7bac49"}
-# The same for generator 9 as session 40 released it (from commit 45c129d): a change to its images starts a
-# generator 10.
-V9_SHA256 = {"images": "8a09d1cff8f908398bf87fa378f9a86a6a002dfa3b7b2200f2e282141f60ce00",
-             "via_project.json": "cb57dee5089df6571a8c8ea772b4bec7a7bdc377c0d3213a0b7d00f6120c4afd",
-             "extras.json": "b00dcb0a4d63407c134ed6a9499b2e1cab71bd973b722dde6d566a8856601350"}
+# What each generator version wrote for a small run when it was recorded (see the file), with the libraries it
+# was measured with: another OpenCV or albumentations may round differently.
+RECORDED = json.loads((Path(__file__).parent / "fixtures" / "generator_bytes.json").read_text())
+LIBRARIES = (RECORDED["libraries"]["opencv"], RECORDED["libraries"]["albumentations"])
 
 
 def _digests(out) -> dict[str, str]:
@@ -45,14 +31,14 @@ def _digests(out) -> dict[str, str]:
                for name in ("via_project.json", "extras.json")}}
 
 
-@pytest.mark.skipif((cv2.__version__, albumentations.__version__) != V6_LIBRARIES,
-                    reason=f"the generators' bytes were recorded with OpenCV {V6_LIBRARIES[0]}, "
-                           f"albumentations {V6_LIBRARIES[1]}")
-@pytest.mark.parametrize("version, recorded", [(6, V6_SHA256), (7, V7_SHA256), (8, V8_SHA256), (9, V9_SHA256)])
-def test_each_generator_renders_the_bytes_it_was_recorded_with(tmp_path, version, recorded):
+@pytest.mark.skipif((cv2.__version__, albumentations.__version__) != LIBRARIES,
+                    reason=f"the generators' bytes were recorded with OpenCV {LIBRARIES[0]}, "
+                           f"albumentations {LIBRARIES[1]}")
+@pytest.mark.parametrize("version", [int(v) for v in RECORDED["versions"]])
+def test_each_generator_renders_the_bytes_it_was_recorded_with(tmp_path, version):
     """Versions 6, 7 and 8 as they rendered before the next one existed; version 9 as session 40 released it."""
     out = synthesize(tmp_path / f"v{version}", 4, seed=5, workers=1, progress=False, version=version)
-    assert _digests(out) == recorded
+    assert _digests(out) == RECORDED["versions"][str(version)]["sha256"]
 
 
 @pytest.mark.parametrize("version", [7, 8, 9])
