@@ -1,4 +1,4 @@
-"""Generators 7, 8 and 9 change pixels only, never labels, and leave the versions before them as they were."""
+"""Generators 7 to 10 change pixels only, never labels, and leave the versions before them as they were."""
 
 from __future__ import annotations
 
@@ -36,16 +36,16 @@ def _digests(out) -> dict[str, str]:
                            f"albumentations {LIBRARIES[1]}")
 @pytest.mark.parametrize("version", [int(v) for v in RECORDED["versions"]])
 def test_each_generator_renders_the_bytes_it_was_recorded_with(tmp_path, version):
-    """Versions 6, 7 and 8 as they rendered before the next one existed; version 9 as session 40 released it."""
+    """Versions 6 to 9 as they rendered before the next one existed; version 10 as session 41 released it."""
     out = synthesize(tmp_path / f"v{version}", 4, seed=5, workers=1, progress=False, version=version)
     assert _digests(out) == RECORDED["versions"][str(version)]["sha256"]
 
 
-@pytest.mark.parametrize("version", [7, 8, 9])
+@pytest.mark.parametrize("version", [7, 8, 9, 10])
 def test_later_versions_are_version_6s_scenes_and_labels_in_other_pixels(tmp_path, version):
     v6 = synthesize(tmp_path / "v6", 12, seed=8, workers=1, progress=False, version=6)
     later = synthesize(tmp_path / f"v{version}", 12, seed=8, workers=1, progress=False, version=version)
-    assert GENERATOR_VERSION == 9 and GENERATOR_VERSIONS == (6, 7, 8, 9)
+    assert GENERATOR_VERSION == 10 and GENERATOR_VERSIONS == (6, 7, 8, 9, 10)
     e6, e_later = (json.loads((d / "extras.json").read_text()) for d in (v6, later))
     assert (e6.pop("generator_version"), e_later.pop("generator_version")) == (6, version)
     assert e6 == e_later  # pivots, scale points, readings, tails, homographies: all the same
@@ -60,7 +60,7 @@ def test_later_versions_are_version_6s_scenes_and_labels_in_other_pixels(tmp_pat
 
 
 def test_an_unknown_generator_version_is_refused_before_any_output(tmp_path):
-    with pytest.raises(ValueError, match="renders versions 6, 7, 8, 9"):
+    with pytest.raises(ValueError, match="renders versions 6, 7, 8, 9, 10"):
         synthesize(tmp_path / "v5", 2, seed=0, version=5)
     assert not (tmp_path / "v5").exists()
     run = subprocess.run([sys.executable, "-m", "pointer10k", "synth", "--out", str(tmp_path / "cli"), "--images", "2",

@@ -11,18 +11,16 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from .dial import SHIFT, cv_points, rounded_rect
+from . import finish as finishing
+from .dial import rounded_rect
 from .scene import CameraPose
+from .shading import fill_convex as _fill
+from .shading import shade as _shade
 from .types import MeterType, paint
 
 BODY_COLOURS = {"chrome": (150, 150, 156), "black": (34, 34, 37), "brass": (55, 135, 170)}  # BGR; painted: its paint
 PIPE_PAINTS = ((150, 150, 150), (60, 60, 62), (40, 40, 160), (95, 120, 80), (50, 130, 190), (120, 110, 100))
 BRASS = (60, 140, 175)  # BGR of fittings: stems, nuts, unions
-
-
-def _fill(image: np.ndarray, quad: np.ndarray, colour) -> None:
-    """A convex polygon in continuous image coordinates, anti-aliased, with sub-pixel vertices."""
-    cv2.fillConvexPoly(image, cv_points(quad), [float(c) for c in colour], cv2.LINE_AA, SHIFT)
 
 
 def _pipe_paint(rng, gain: float) -> np.ndarray:
@@ -34,16 +32,6 @@ def _light(rng) -> np.ndarray:
     """A unit vector towards the main light, on the camera's side of the scene (camera frame, z forward)."""
     v = np.array([rng.uniform(-1, 1), rng.uniform(-1, 0.6), -rng.uniform(0.4, 1.5)])
     return v / np.linalg.norm(v)
-
-
-def _shade(colour, normal_cam: np.ndarray, light: np.ndarray, gloss: float) -> np.ndarray:
-    """Lambert plus a soft specular term for a surface facing `normal_cam` (camera frame)."""
-    n = normal_cam / (np.linalg.norm(normal_cam) + 1e-12)
-    diffuse = max(0.0, float(n @ light))
-    half = light + np.array([0.0, 0.0, -1.0])
-    half /= np.linalg.norm(half)
-    spec = gloss * max(0.0, float(n @ half)) ** 24
-    return np.clip(np.asarray(colour, float) * (0.3 + 0.75 * diffuse) + 255 * spec, 0, 255)
 
 
 def body_depth(m: MeterType) -> float:
@@ -127,7 +115,8 @@ def _hex_nut(image: np.ndarray, pose: CameraPose, centre, axis, width: float, he
         _fill(image, pose.project(quad_t, depth), _shade(colour, pose.normal(normal), light, 0.4))
 
 
-def _stem(image: np.ndarray, m: MeterType, pose: CameraPose, rng, light: np.ndarray, gain: float) -> None:
+def _stem(image: np.ndarray, m: MeterType, pose: CameraPose, rng, light: np.ndarray, gain: float,
+          strips: int = 9) -> None:
     """A pressure gauge's bottom connection: stem, hex nut, then the pipe it sits on (sometimes a tee)."""
     r = _radius(m)
     cx, cy = m.plate_centre
@@ -135,20 +124,21 @@ def _stem(image: np.ndarray, m: MeterType, pose: CameraPose, rng, light: np.ndar
     brass = np.asarray(BRASS, float) * gain
     top = cy + r * 0.9
     nut_y = cy + r * rng.uniform(1.15, 1.35)
-    _cylinder(image, pose, (cx, top), (cx, nut_y), r * rng.uniform(0.07, 0.11), depth, brass, light, 0.5)
+    _cylinder(image, pose, (cx, top), (cx, nut_y), r * rng.uniform(0.07, 0.11), depth, brass, light, 0.5, strips)
     pipe_colour = _pipe_paint(rng, gain)
     end = nut_y + r * rng.uniform(0.6, 3.0)
     pipe_r = r * rng.uniform(0.14, 0.3)
-    _cylinder(image, pose, (cx, nut_y), (cx, end), pipe_r, depth, pipe_colour, light, 0.25)
+    _cylinder(image, pose, (cx, nut_y), (cx, end), pipe_r, depth, pipe_colour, light, 0.25, strips)
     if rng.random() < 0.4:  # a tee into a horizontal line
         x0, x1 = cx - r * rng.uniform(2, 8), cx + r * rng.uniform(2, 8)
         _cylinder(image, pose, (x0, end), (x1, end), pipe_r * rng.uniform(1.5, 3.0), depth, pipe_colour, light,
-                  0.25)
+                  0.25, strips)
     _hex_nut(image, pose, (cx, nut_y), (0.0, 1.0), r * rng.uniform(0.28, 0.4), r * rng.uniform(0.12, 0.2), depth,
              brass, light)
 
 
-def _line_pipe(image: np.ndarray, m: MeterType, pose: CameraPose, rng, light: np.ndarray, gain: float) -> None:
+def _line_pipe(image: np.ndarray, m: MeterType, pose: CameraPose, rng, light: np.ndarray, gain: float,
+               strips: int = 9) -> None:
     """A water meter's line pipe through its body, with union nuts at the joints."""
     r = _radius(m)
     cx, cy = m.plate_centre
@@ -157,13 +147,14 @@ def _line_pipe(image: np.ndarray, m: MeterType, pose: CameraPose, rng, light: np
     radius = r * rng.uniform(0.25, 0.4)
     y = cy + r * rng.uniform(-0.1, 0.3)
     reach = r * rng.uniform(1.5, 6.0)
-    _cylinder(image, pose, (cx - reach, y), (cx + reach, y), radius, depth, colour, light, 0.3)
+    _cylinder(image, pose, (cx - reach, y), (cx + reach, y), radius, depth, colour, light, 0.3, strips)
     brass = np.asarray(BRASS, float) * gain
     for sx in (-1, 1):
         _hex_nut(image, pose, (cx + sx * r * 1.1, y), (1.0, 0.0), radius * 2.6, r * 0.22, depth, brass, light)
 
 
-def _pole(image: np.ndarray, m: MeterType, pose: CameraPose, rng, light: np.ndarray, gain: float) -> None:
+def _pole(image: np.ndarray, m: MeterType, pose: CameraPose, rng, light: np.ndarray, gain: float,
+          strips: int = 9) -> None:
     """The pole or down-conductor an arrester monitor is clamped to, behind its case, with the clamp band."""
     r = _radius(m)
     cx, cy = m.plate_centre
@@ -172,62 +163,82 @@ def _pole(image: np.ndarray, m: MeterType, pose: CameraPose, rng, light: np.ndar
     colour = _pipe_paint(rng, gain)
     x = cx + r * rng.uniform(-0.3, 0.3)
     _cylinder(image, pose, (x, cy - r * rng.uniform(2, 8)), (x, cy + r * rng.uniform(2, 8)), radius, depth, colour,
-              light, 0.3)
+              light, 0.3, strips)
     steel = np.asarray((140, 140, 146), float) * gain
     for y in (cy - r * 0.6, cy + r * 0.6):
         _cylinder(image, pose, (x - radius * 1.6, y), (x + radius * 1.6, y), r * 0.05, depth - radius, steel,
-                  light, 0.5, strips=3)
+                  light, 0.5, strips=max(3, strips // 4))
 
 
 def _panel(image: np.ndarray, m: MeterType, pose: CameraPose, rng, light: np.ndarray, gain: float,
-           reach: float) -> None:
-    """The cabinet door or panel a meter is set into, with a legend plate, screws and neighbouring lamps."""
+           reach: float, finish=None) -> None:
+    """The cabinet door or panel a meter is set into, with a legend plate, screws and neighbouring lamps.
+
+    `finish` (generator 10, a `finishing.Finish`): the door as a lit slab of sheet steel and the legend
+    engraved (`finishing.panel`, `finishing.legend`); None: generator 4's flat quad and ruled card. The draws
+    from `rng` are the same either way.
+    """
     r = _radius(m)
     cx, cy = m.plate_centre
     depth = body_depth(m)
     x0, x1 = cx - r * rng.uniform(1.2, reach), cx + r * rng.uniform(1.2, reach)
     y0, y1 = cy - r * rng.uniform(1.2, reach), cy + r * rng.uniform(1.2, reach)
     colour = np.asarray(paint(rng), float)
-    flat = _shade(colour, pose.normal((0.0, 0.0, -1.0)), light, 0.05) * gain
-    _fill(image, pose.project(np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]]), depth), flat)
-    edge = np.clip(flat * 0.6, 0, 255)
-    for (ax, ay), (bx, by) in (((x0, y0), (x1, y0)), ((x1, y0), (x1, y1)), ((x1, y1), (x0, y1)), ((x0, y1), (x0, y0))):
-        p = pose.project(np.array([[ax, ay], [bx, by]]), depth)
-        cv2.line(image, tuple(int(v) for v in p[0]), tuple(int(v) for v in p[1]), edge.tolist(), 2, cv2.LINE_AA)
+    corners = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]])
+    if finish is None:
+        flat = _shade(colour, pose.normal((0.0, 0.0, -1.0)), light, 0.05) * gain
+        _fill(image, pose.project(corners, depth), flat)
+        edge = np.clip(flat * 0.6, 0, 255)
+        for a, b in zip(corners, np.roll(corners, -1, axis=0)):
+            p = pose.project(np.array([a, b]), depth)
+            cv2.line(image, tuple(int(v) for v in p[0]), tuple(int(v) for v in p[1]), edge.tolist(), 2, cv2.LINE_AA)
+    else:
+        finishing.panel(image, pose, corners, depth, colour, light, gain, r, finish)
     if rng.random() < 0.7:  # the legend plate above or below the meter
         ly = cy + (-1 if rng.random() < 0.5 else 1) * r * rng.uniform(1.15, 1.4)
         lw, lh = r * rng.uniform(0.5, 1.0), r * rng.uniform(0.12, 0.22)
         card = np.array((235, 235, 230) if rng.random() < 0.6 else (40, 40, 40), float) * gain
-        _fill(image, pose.project(np.array([[cx - lw, ly - lh], [cx + lw, ly - lh], [cx + lw, ly + lh],
-                                            [cx - lw, ly + lh]]), depth), card)
-        ink = (255 - card).tolist()
-        for k in range(int(rng.integers(1, 3))):
-            yy = ly - lh * 0.35 + k * lh * 0.7
-            p = pose.project(np.array([[cx - lw * rng.uniform(0.4, 0.8), yy], [cx + lw * rng.uniform(0.4, 0.8), yy]]),
-                             depth)
-            cv2.line(image, tuple(int(v) for v in p[0]), tuple(int(v) for v in p[1]), ink, 1, cv2.LINE_AA)
+        rules = [(ly - lh * 0.35 + k * lh * 0.7, rng.uniform(0.4, 0.8), rng.uniform(0.4, 0.8))
+                 for k in range(int(rng.integers(1, 3)))]
+        if finish is None:
+            _fill(image, pose.project(np.array([[cx - lw, ly - lh], [cx + lw, ly - lh], [cx + lw, ly + lh],
+                                                [cx - lw, ly + lh]]), depth), card)
+            for yy, left, right in rules:
+                p = pose.project(np.array([[cx - lw * left, yy], [cx + lw * right, yy]]), depth)
+                cv2.line(image, tuple(int(v) for v in p[0]), tuple(int(v) for v in p[1]), (255 - card).tolist(), 1,
+                         cv2.LINE_AA)
+        else:
+            finishing.legend(image, pose, (cx - lw, ly - lh, cx + lw, ly + lh), depth, card, len(rules) == 2, finish)
     for _ in range(int(rng.integers(0, 4))):  # indicator lamps and switches beside the meter
         side = 1 if rng.random() < 0.5 else -1
         lx, ly = cx + side * r * rng.uniform(1.3, max(1.35, reach - 0.2)), cy + r * rng.uniform(-0.8, 0.8)
         lamp = np.array([(40, 40, 200), (40, 170, 40), (40, 200, 230), (200, 200, 200)][int(rng.integers(4))], float)
-        pts = lx + r * 0.12 * np.cos(np.linspace(0, 2 * np.pi, 16)), ly + r * 0.12 * np.sin(np.linspace(0, 2 * np.pi, 16))
-        _fill(image, pose.project(np.stack(pts, axis=1), depth), lamp * gain)
+        if finish is None:
+            pts = (lx + r * 0.12 * np.cos(np.linspace(0, 2 * np.pi, 16)),
+                   ly + r * 0.12 * np.sin(np.linspace(0, 2 * np.pi, 16)))
+            _fill(image, pose.project(np.stack(pts, axis=1), depth), lamp * gain)
+        else:
+            finishing.lamp(image, pose, (lx, ly), r * 0.12, depth, lamp, light, gain)
 
 
-def draw_mount(image: np.ndarray, m: MeterType, pose: CameraPose, rng, gain: float, crowded: bool) -> np.ndarray:
+def draw_mount(image: np.ndarray, m: MeterType, pose: CameraPose, rng, gain: float, crowded: bool,
+               finish=None) -> np.ndarray:
     """Draw what holds meter `m` (its type's `mount`) into `image`; returns the light direction used for its case.
 
-    `crowded`: other meters share the image, so a panel stays close around this one.
+    `crowded`: other meters share the image, so a panel stays close around this one. `finish` (generator 10,
+    a `finishing.Finish`): cylinders in `finishing.SMOOTH_STRIPS` strips and finished panels; None:
+    generators 4–9's mounts.
     """
     light = _light(rng)
+    strips = 9 if finish is None else finishing.SMOOTH_STRIPS
     if m.mount == "stem":
-        _stem(image, m, pose, rng, light, gain)
+        _stem(image, m, pose, rng, light, gain, strips)
     elif m.mount == "pipe":
-        _line_pipe(image, m, pose, rng, light, gain)
+        _line_pipe(image, m, pose, rng, light, gain, strips)
     elif m.mount == "pole":
-        _pole(image, m, pose, rng, light, gain)
+        _pole(image, m, pose, rng, light, gain, strips)
     elif m.mount == "panel":
-        _panel(image, m, pose, rng, light, gain, reach=1.6 if crowded else 4.0)
+        _panel(image, m, pose, rng, light, gain, reach=1.6 if crowded else 4.0, finish=finish)
     return light
 
 

@@ -12,6 +12,7 @@ from . import photo, wall
 from . import pointers as ptr
 from .degrade import camera_pipeline, glass, illumination
 from .dial import fill_circle, fill_poly, layers_at, rounded_rect
+from .finish import Finish, finish_stream
 from .foliage import foliage
 from .mount import body_outline_points, draw_case_side, draw_mount
 from .pixels import box_strips, nonzero_box, per_pixel, row_strips
@@ -227,7 +228,9 @@ def render_image(seed: int, index: int, types: list[MeterType], camera=None,
     `photo`, drawn from a stream of its own; version 8 is version 7 with `sky`'s skies (which cast shadows
     leave alone), the wall of `wall` behind the first meter and `weather`'s weathered cases, from a third
     stream; version 9 is version 8 with fixtures that stand out of the wall and cast shadows on it, dirt in
-    the bezels' grooves, cracked glass on a few meters and canopies of leaves for generator 6's foliage.
+    the bezels' grooves, cracked glass on a few meters and canopies of leaves for generator 6's foliage; version
+    10 is version 9 with `finish`'s mounts (cylinders shaded in fine strips, panels as lit steel doors with
+    engraved legends), from a fourth stream.
     `camera` replaces the camera pipeline by an equivalent callable (one that records which effects an image
     got, say); it receives the same random seed.
     """
@@ -256,7 +259,9 @@ def render_image(seed: int, index: int, types: list[MeterType], camera=None,
         backdrop = image.copy() if painter.drawn else None
     # Everything behind the dials first (mounts, then cases), so that no dial is ever covered.
     gains = [_gain_at(gain, pose.centre) for pose in poses]
-    lights = [draw_mount(image, m, pose, rng, g, crowded=len(poses) > 1) for pose, g in zip(poses, gains)]
+    finish = Finish(finish_stream(seed, index), kind, wall_alpha, (w, h)) if version >= 10 else None
+    lights = [draw_mount(image, m, pose, rng, g, crowded=len(poses) > 1, finish=finish)
+              for pose, g in zip(poses, gains)]
     for pose, light, g in zip(poses, lights, gains):
         draw_case_side(image, m, pose, light, g)
     # Generator 8's sky is far behind the meters: a near shadow falls on what stands in front of it (mounts, cases,

@@ -7,8 +7,8 @@ from typing import Sequence
 
 import numpy as np
 
-GENERATOR_VERSION = 9  # the newest; bumped whenever the same seed renders different images
-GENERATOR_VERSIONS = (6, 7, 8, 9)  # the versions this code renders, each to the same bytes as when it was current
+GENERATOR_VERSION = 10  # the newest; bumped whenever the same seed renders different images
+GENERATOR_VERSIONS = (6, 7, 8, 9, 10)  # the versions this code renders, each to the same bytes as when it was current
 TEMPLATE_SIZE = 640  # side of the square template canvas (dial frame), px
 N_TYPES = 240
 FAMILIES = ("round", "square", "window", "dual", "water")
