@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from pointer10k.portable import portable_opencv
-from pointer10k.synth import finish, mount
+from pointer10k.synth import finishing, mount
 from pointer10k.synth.dial import fill_poly
 from pointer10k.synth.render import render_image
 from pointer10k.synth.scene import camera_pose
@@ -22,8 +22,8 @@ def _frontal(m, size: float = 300.0):
     return camera_pose(np.random.default_rng(0), m, (320, 240), size, tilt_max=0.0, roll_max=0.0, image_width=640)
 
 
-def _finish(kind: str = "concrete", seed: int = 1) -> finish.Finish:
-    return finish.Finish(finish.finish_stream(seed, 0), kind, None, (640, 480))
+def _finish(kind: str = "concrete", seed: int = 1) -> finishing.Finish:
+    return finishing.Finish(finishing.finish_stream(seed, 0), kind, None, (640, 480))
 
 
 @pytest.mark.parametrize("kind", ["panel", "stem", "pipe", "pole", "back"])
@@ -65,7 +65,7 @@ def _profile(strips: int) -> np.ndarray:
 
 
 def test_a_cylinder_in_fine_strips_is_shaded_without_steps():
-    coarse, fine = _profile(9), _profile(finish.SMOOTH_STRIPS)
+    coarse, fine = _profile(9), _profile(finishing.SMOOTH_STRIPS)
     assert abs(len(coarse) - len(fine)) <= 2  # the same cylinder
     assert np.abs(np.diff(fine)).max() < 0.4 * np.abs(np.diff(coarse)).max()
 
@@ -86,7 +86,7 @@ def _panel_image(kind: str, tilt: bool = False, grow: int = 7):
                                                       roll_max=0.0, image_width=640)
     corners = np.array([[100.0, 100.0], [540.0, 100.0], [540.0, 540.0], [100.0, 540.0]])
     image = np.full((480, 640, 3), 200, np.uint8)
-    finish.panel(image, pose, corners, 20.0, (60, 120, 60), np.array([0.5, -0.5, -0.7071]), 1.0, 80.0,
+    finishing.panel(image, pose, corners, 20.0, (60, 120, 60), np.array([0.5, -0.5, -0.7071]), 1.0, 80.0,
                  _finish(kind))
     face = np.zeros((480, 640), np.uint8)
     fill_poly(face, pose.project(corners, 20.0), 255)
@@ -124,11 +124,13 @@ def test_a_legend_plate_is_engraved_text_inside_its_plate():
     m = _meter("panel")
     pose = _frontal(m, 400.0)
     image = np.full((480, 640, 3), 90, np.uint8)
-    finish.legend(image, pose, (200.0, 300.0, 440.0, 340.0), 0.0, (235, 235, 230), True, _finish())
+    finishing.legend(image, pose, (200.0, 300.0, 440.0, 340.0), 0.0, (235, 235, 230), True, _finish())
     changed = np.argwhere((image != 90).any(axis=2))
     plate = pose.project(np.array([[200.0, 300.0], [440.0, 340.0]]))
     assert (changed.min(axis=0)[::-1] >= np.floor(plate[0]) - 1).all()
     assert (changed.max(axis=0)[::-1] <= np.ceil(plate[1]) + 1).all()
     inside = image[int(plate[0][1]) + 2:int(plate[1][1]) - 2, int(plate[0][0]) + 2:int(plate[1][0]) - 2]
     grey = inside.astype(int).mean(axis=2)
-    assert (grey > 200).mean() > 0.5 and (grey < 100).mean() > 0.03  # a light card with dark letters on it
+    assert (grey > 200).mean() > 0.5  # a light card
+    half = len(grey) // 2
+    assert (grey[:half] < 100).mean() > 0.01 and (grey[half:] < 100).mean() > 0.01  # two lines of dark letters

@@ -47,7 +47,8 @@ DISC_RING_WIDTH = 2  # the ring drawn on the edge of an inner disc over the poin
 
 
 @lru_cache(maxsize=16)
-def _font(name: str, size: int) -> ImageFont.FreeTypeFont:
+def load_font(name: str, size: int) -> ImageFont.FreeTypeFont:
+    """One of matplotlib's DejaVu fonts at `size` px, loaded once per name and size."""
     return ImageFont.truetype(str(_FONT_DIR / name), size)
 
 
@@ -86,7 +87,7 @@ def _draw_numerals(draw: ImageDraw.ImageDraw, dial: DialSpec, ink, font_name: st
     if not dial.numerals:
         return
     r = dial.radius
-    font = _font(font_name, int(max(10, r * 0.12)))
+    font = load_font(font_name, int(max(10, r * 0.12)))
     rn = r - (0.2 * r if dial.tick_outward else 0.27 * r)
     fracs = dial.major_fractions()
     for i, (v, f) in enumerate(zip(dial.values, fracs)):
@@ -156,12 +157,12 @@ def render_layers(type_id: int, meter: MeterType | None = None) -> tuple[np.ndar
         fs = int(m.plate_size[0] * 0.07)
     if m.window is not None:
         wx0, wy0, wx1, wy1 = m.window
-        draw.text(((wx0 + wx1) / 2, wy1 + 0.35 * fs), m.unit, fill=ink, font=_font(m.font, fs), anchor="mt")
+        draw.text(((wx0 + wx1) / 2, wy1 + 0.35 * fs), m.unit, fill=ink, font=load_font(m.font, fs), anchor="mt")
     else:
-        draw.text((d0.pivot[0], d0.pivot[1] + d0.radius * 0.45), m.unit, fill=ink, font=_font(m.font, fs),
+        draw.text((d0.pivot[0], d0.pivot[1] + d0.radius * 0.45), m.unit, fill=ink, font=load_font(m.font, fs),
                   anchor="mm")
         draw.text((d0.pivot[0], d0.pivot[1] - d0.radius * 0.4), m.brand, fill=ink,
-                  font=_font("DejaVuSans-Bold.ttf", int(fs * 0.8)), anchor="mm")
+                  font=load_font("DejaVuSans-Bold.ttf", int(fs * 0.8)), anchor="mm")
     if m.counter:
         _counter_digits(draw, m, rng)
     face = cv2.cvtColor(np.asarray(pil), cv2.COLOR_RGB2BGR)
@@ -253,8 +254,8 @@ def _housing(over: np.ndarray, m: MeterType, plate_mask: np.ndarray, rng, fs: in
     dr = ImageDraw.Draw(pil)
     tc = (235, 235, 235) if hc.mean() < 120 else (25, 25, 25)
     fs2 = int(fs * 0.9)
-    dr.text((c[0], wy1 + 2.2 * fs2), m.brand, fill=tc, font=_font("DejaVuSans-Bold.ttf", fs2), anchor="mt")
-    dr.text((c[0], wy1 + 3.6 * fs2), f"JCQ-{10 + m.type_id % 7}", fill=tc, font=_font(m.font, fs2), anchor="mt")
+    dr.text((c[0], wy1 + 2.2 * fs2), m.brand, fill=tc, font=load_font("DejaVuSans-Bold.ttf", fs2), anchor="mt")
+    dr.text((c[0], wy1 + 3.6 * fs2), f"JCQ-{10 + m.type_id % 7}", fill=tc, font=load_font(m.font, fs2), anchor="mt")
     colour = cv2.cvtColor(np.asarray(pil), cv2.COLOR_RGB2BGR)
     np.copyto(as_pixels(over), as_pixels(np.dstack([colour, over[..., 3]])), where=housing > 0)
     over[..., 3] = np.maximum(over[..., 3], housing)
@@ -284,7 +285,7 @@ def _counter_box(face: np.ndarray, m: MeterType) -> None:
 
 def _counter_digits(draw: ImageDraw.ImageDraw, m: MeterType, rng) -> None:
     cx, cy, w, h = _counter_geometry(m)
-    font = _font("DejaVuSansMono-Bold.ttf", int(h * 0.75))
+    font = load_font("DejaVuSansMono-Bold.ttf", int(h * 0.75))
     n = 5
     for i in range(n):
         x = cx - w / 2 + (i + 0.5) * w / n

@@ -11,7 +11,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from . import finish as finishing
+from . import finishing
 from .dial import rounded_rect
 from .scene import CameraPose
 from .shading import fill_convex as _fill
@@ -21,6 +21,7 @@ from .types import MeterType, paint
 BODY_COLOURS = {"chrome": (150, 150, 156), "black": (34, 34, 37), "brass": (55, 135, 170)}  # BGR; painted: its paint
 PIPE_PAINTS = ((150, 150, 150), (60, 60, 62), (40, 40, 160), (95, 120, 80), (50, 130, 190), (120, 110, 100))
 BRASS = (60, 140, 175)  # BGR of fittings: stems, nuts, unions
+COARSE_STRIPS = 9  # strips across a cylinder up to generator 9 (generator 10: finishing.SMOOTH_STRIPS)
 
 
 def _pipe_paint(rng, gain: float) -> np.ndarray:
@@ -87,7 +88,7 @@ def draw_case_side(image: np.ndarray, m: MeterType, pose: CameraPose, light: np.
 
 
 def _cylinder(image: np.ndarray, pose: CameraPose, a, b, radius: float, depth: float, colour, light: np.ndarray,
-              gloss: float, strips: int = 9) -> None:
+              gloss: float, strips: int = COARSE_STRIPS) -> None:
     """A cylinder of `radius` template px from template point `a` to `b` at `depth`, shaded across in strips."""
     a, b = np.asarray(a, float), np.asarray(b, float)
     axis = (b - a) / (np.linalg.norm(b - a) + 1e-12)
@@ -116,7 +117,7 @@ def _hex_nut(image: np.ndarray, pose: CameraPose, centre, axis, width: float, he
 
 
 def _stem(image: np.ndarray, m: MeterType, pose: CameraPose, rng, light: np.ndarray, gain: float,
-          strips: int = 9) -> None:
+          strips: int = COARSE_STRIPS) -> None:
     """A pressure gauge's bottom connection: stem, hex nut, then the pipe it sits on (sometimes a tee)."""
     r = _radius(m)
     cx, cy = m.plate_centre
@@ -138,7 +139,7 @@ def _stem(image: np.ndarray, m: MeterType, pose: CameraPose, rng, light: np.ndar
 
 
 def _line_pipe(image: np.ndarray, m: MeterType, pose: CameraPose, rng, light: np.ndarray, gain: float,
-               strips: int = 9) -> None:
+               strips: int = COARSE_STRIPS) -> None:
     """A water meter's line pipe through its body, with union nuts at the joints."""
     r = _radius(m)
     cx, cy = m.plate_centre
@@ -154,7 +155,7 @@ def _line_pipe(image: np.ndarray, m: MeterType, pose: CameraPose, rng, light: np
 
 
 def _pole(image: np.ndarray, m: MeterType, pose: CameraPose, rng, light: np.ndarray, gain: float,
-          strips: int = 9) -> None:
+          strips: int = COARSE_STRIPS) -> None:
     """The pole or down-conductor an arrester monitor is clamped to, behind its case, with the clamp band."""
     r = _radius(m)
     cx, cy = m.plate_centre
@@ -171,10 +172,10 @@ def _pole(image: np.ndarray, m: MeterType, pose: CameraPose, rng, light: np.ndar
 
 
 def _panel(image: np.ndarray, m: MeterType, pose: CameraPose, rng, light: np.ndarray, gain: float,
-           reach: float, finish=None) -> None:
+           reach: float, finish: finishing.Finish | None = None) -> None:
     """The cabinet door or panel a meter is set into, with a legend plate, screws and neighbouring lamps.
 
-    `finish` (generator 10, a `finishing.Finish`): the door as a lit slab of sheet steel and the legend
+    `finish` (generator 10, a `finishing.Finish`): the door as a slab of painted steel and the legend
     engraved (`finishing.panel`, `finishing.legend`); None: generator 4's flat quad and ruled card. The draws
     from `rng` are the same either way.
     """
@@ -222,7 +223,7 @@ def _panel(image: np.ndarray, m: MeterType, pose: CameraPose, rng, light: np.nda
 
 
 def draw_mount(image: np.ndarray, m: MeterType, pose: CameraPose, rng, gain: float, crowded: bool,
-               finish=None) -> np.ndarray:
+               finish: finishing.Finish | None = None) -> np.ndarray:
     """Draw what holds meter `m` (its type's `mount`) into `image`; returns the light direction used for its case.
 
     `crowded`: other meters share the image, so a panel stays close around this one. `finish` (generator 10,
@@ -230,7 +231,7 @@ def draw_mount(image: np.ndarray, m: MeterType, pose: CameraPose, rng, gain: flo
     generators 4–9's mounts.
     """
     light = _light(rng)
-    strips = 9 if finish is None else finishing.SMOOTH_STRIPS
+    strips = COARSE_STRIPS if finish is None else finishing.SMOOTH_STRIPS
     if m.mount == "stem":
         _stem(image, m, pose, rng, light, gain, strips)
     elif m.mount == "pipe":

@@ -12,7 +12,7 @@ from . import photo, wall
 from . import pointers as ptr
 from .degrade import camera_pipeline, glass, illumination
 from .dial import fill_circle, fill_poly, layers_at, rounded_rect
-from .finish import Finish, finish_stream
+from .finishing import Finish, finish_stream
 from .foliage import foliage
 from .mount import body_outline_points, draw_case_side, draw_mount
 from .pixels import box_strips, nonzero_box, per_pixel, row_strips
@@ -229,8 +229,8 @@ def render_image(seed: int, index: int, types: list[MeterType], camera=None,
     leave alone), the wall of `wall` behind the first meter and `weather`'s weathered cases, from a third
     stream; version 9 is version 8 with fixtures that stand out of the wall and cast shadows on it, dirt in
     the bezels' grooves, cracked glass on a few meters and canopies of leaves for generator 6's foliage; version
-    10 is version 9 with `finish`'s mounts (cylinders shaded in fine strips, panels as lit steel doors with
-    engraved legends), from a fourth stream.
+    10 is version 9 with `finishing`'s mounts (cylinders shaded in fine strips, panels as slabs of painted
+    steel with engraved legends), from a fourth stream.
     `camera` replaces the camera pipeline by an equivalent callable (one that records which effects an image
     got, say); it receives the same random seed.
     """

@@ -1,8 +1,8 @@
-"""Generator 10's finish of what holds a meter: smoothly shaded cylinders, and panels as painted steel doors.
+"""Generator 10's finish of what holds a meter: smoothly shaded cylinders, and panels as slabs of painted steel.
 
 Up to generator 9 a pipe was shaded in nine flat strips and a cabinet panel was one flat quad with a dark
 rim and a card of ruled lines, which read as paper cut-outs. Here a cylinder is shaded in 32 strips (its
-highlight resolves), and a panel is a slab of sheet steel: a soft shadow behind it, the edges a tilted
+highlight resolves), and a panel is a slab of painted sheet steel: a soft shadow behind it, the edges a tilted
 view shows, its face lit with a fall-off towards the light and bevelled rims lit by the way they face; its
 legend plate has engraved text and its indicator lamps sit in bezels. `mount` still makes all of its draws,
 so no scene moves; what is new draws from a stream of its own (`finish_stream`). Everything lies behind the
@@ -19,7 +19,7 @@ import numpy as np
 from PIL import Image, ImageDraw
 
 from ..pixel_centres import to_opencv_homography
-from .dial import SHIFT, _font, cv_points
+from .dial import SHIFT, cv_points, load_font
 from .scene import CameraPose
 from .shading import fill_convex as _fill
 from .shading import shade as _shade
@@ -30,8 +30,7 @@ LEGENDS = ("OIL TEMP", "WINDING TEMP", "SF6 DENSITY", "PRESSURE", "OIL LEVEL", "
            "A PHASE", "B PHASE", "C PHASE", "110 kV", "35 kV", "10 kV", "No.1 MAIN TRANSF.", "OLTC", "BUCHHOLZ",
            "GAS PRESS.", "N2 PRESS.", "HYDRAULIC", "LUBE OIL")
 TAGS = ("TI", "PI", "LI", "PT", "TT", "PDI", "FI")
-
-
+LEGEND_FONT = "DejaVuSans-Bold.ttf"
 FAR_BACKGROUNDS = ("sky", "substation", "foliage")  # scene kinds too far behind a meter to take its panel's shadow
 
 
@@ -44,8 +43,9 @@ def finish_stream(seed: int, index: int) -> np.random.Generator:
 class Finish:
     """Generator 10's finishing of one image's mounts: its stream, and what a panel's shadow may fall on.
 
-    A shadow falls on the wall where one is drawn (`wall_alpha`, half resolution, 0…1), on the near
-    backgrounds where none is, and never on a sky, a switchyard or a canopy far behind.
+    A shadow falls on the wall where one is drawn (`wall_alpha`, half resolution, 0…1) and on a near
+    background, never on a sky, a switchyard or a canopy far behind. A wall drawn behind a panel meter lies
+    just behind the panel (`wall.draw_wall`), so there the panel is a thin plate on it (`panel`).
     """
 
     rng: np.random.Generator
@@ -56,8 +56,9 @@ class Finish:
 
     def receives(self) -> np.ndarray | float:
         """Where a shadow may fall: 1.0 everywhere, 0.0 nowhere, or an H × W float32 map."""
-        if self.wall_alpha is None:
-            return 0.0 if self.kind in FAR_BACKGROUNDS else 1.0
+        beyond = 0.0 if self.kind in FAR_BACKGROUNDS else 1.0
+        if self.wall_alpha is None or beyond == 1.0:
+            return beyond
         if self._receives is None:
             self._receives = cv2.resize(self.wall_alpha.astype(np.float32), self.size, interpolation=cv2.INTER_LINEAR)
         return self._receives
@@ -108,14 +109,18 @@ def _shadow(image: np.ndarray, quad: np.ndarray, offset: np.ndarray, sigma: floa
 
 def panel(image: np.ndarray, pose: CameraPose, corners: np.ndarray, depth: float, paint, light: np.ndarray,
           gain: float, size: float, finish: Finish) -> None:
-    """A cabinet door of painted steel with its face `corners` (template px) at `depth`, `size` template px across
-    (the meter's radius): a shadow behind it, the edges that face the camera, a lit face and bevelled rims."""
+    """A cabinet door, a slab of painted steel with its face `corners` (template px) at `depth` (`size`: the meter's
+    radius, template px): a shadow behind it, the edges that face the camera, a lit face and bevelled rims.
+
+    The slab is 0.06–0.2 radii thick and stands that far off what lies behind it; on a wall, which lies just
+    behind a panel meter, it is a plate 0.01–0.02 radii thick. Its shadow falls away from the light, 0.5–1.5
+    times as far beside it as the slab stands off."""
     paint, rng = np.asarray(paint, float), finish.rng
-    thickness = size * rng.uniform(0.06, 0.2)
+    thickness = size * (rng.uniform(0.06, 0.2) if finish.wall_alpha is None else rng.uniform(0.01, 0.02))
     front = pose.project(corners, depth)
     px = float(np.linalg.norm(front[1] - front[0]) / max(np.linalg.norm(corners[1] - corners[0]), 1e-9))
     away = -np.asarray(light[:2], float) / (np.linalg.norm(light[:2]) + 1e-9)
-    _shadow(image, front, away * px * size * rng.uniform(0.04, 0.2), px * size * rng.uniform(0.05, 0.15) + 1,
+    _shadow(image, front, away * px * thickness * rng.uniform(0.5, 1.5), px * thickness * rng.uniform(0.4, 0.8) + 1,
             rng.uniform(0.25, 0.5), finish.receives())
     back = pose.project(corners, depth + thickness)
     cam_front, cam_back = pose.camera_points(corners, depth), pose.camera_points(corners, depth + thickness)
@@ -142,21 +147,23 @@ def panel(image: np.ndarray, pose: CameraPose, corners: np.ndarray, depth: float
         if len(band):
             _fill(image, pose.project(band, depth), np.clip(face * (1 - fall + 2 * fall * (k + 0.5) / FACE_BANDS),
                                                              0, 255))
-    for i in range(4):  # bevelled rims: bright where they face the light, dark where they face away
+    for i in range(4):  # rims bevelled at 37° off the face: bright where they face the light, dark where not
         j = (i + 1) % 4
         rim = _shade(paint, pose.normal((0.6 * normals[i][0], 0.6 * normals[i][1], -0.8)), light, 0.3) * gain
-        a, b = front[i], front[j]
-        cv2.line(image, tuple(int(v) for v in a), tuple(int(v) for v in b), rim.tolist(), 2, cv2.LINE_AA)
+        a, b = (tuple(int(v) for v in cv_points(q)) for q in (front[i], front[j]))
+        cv2.line(image, a, b, rim.tolist(), 2, cv2.LINE_AA, SHIFT)
 
 
 def _disc(centre, radius: float, n: int = 24) -> np.ndarray:
+    """A circle of `radius` about `centre` as an `n`-gon (template px)."""
     t = np.linspace(0, 2 * np.pi, n, endpoint=False)
     return np.stack([centre[0] + radius * np.cos(t), centre[1] + radius * np.sin(t)], axis=1)
 
 
 def lamp(image: np.ndarray, pose: CameraPose, centre, radius: float, depth: float, colour, light: np.ndarray,
          gain: float) -> None:
-    """An indicator lamp of `radius` template px in a dark bezel, its dome lit with a highlight towards the light."""
+    """An indicator lamp of `radius` template px in a dark bezel 0.4 radii wide, its dome lit: a highlight, half the
+    lamp's colour and half white, a quarter of its size, on its side towards the light."""
     _fill(image, pose.project(_disc(centre, radius * 1.4), depth), np.array((45.0, 45.0, 48.0)) * gain)
     _fill(image, pose.project(_disc(centre, radius), depth), np.asarray(colour, float) * gain)
     ex, ey = pose.normal((1.0, 0.0, 0.0)), pose.normal((0.0, 1.0, 0.0))
@@ -164,12 +171,6 @@ def lamp(image: np.ndarray, pose: CameraPose, centre, radius: float, depth: floa
     spot = np.asarray(centre, float) + 0.45 * radius * towards / (np.linalg.norm(towards) + 1e-9)
     _fill(image, pose.project(_disc(spot, radius * 0.28, 12), depth),
           np.clip(0.5 * np.asarray(colour, float) * gain + 0.5 * 255, 0, 255))
-
-
-@lru_cache(maxsize=32)
-def _bold(size: int):
-    """The legend's font at `size` px, loaded once per size."""
-    return _font("DejaVuSans-Bold.ttf", size)
 
 
 @lru_cache(maxsize=64)
@@ -181,9 +182,9 @@ def _legend_canvas(text: str, tag: str, width: int, height: int, card: tuple, in
                                                               zip(card[::-1], ink[::-1])), width=max(1, height // 14))
     lines = [text] if not tag else [text, tag]
     fs = max(6, int(height * (0.55 if len(lines) == 1 else 0.34)))
-    while fs > 6 and max(draw.textlength(t, font=_bold(fs)) for t in lines) > 0.9 * width:
+    while fs > 6 and max(draw.textlength(t, font=load_font(LEGEND_FONT, fs)) for t in lines) > 0.9 * width:
         fs -= 1
-    font = _bold(fs)
+    font = load_font(LEGEND_FONT, fs)
     for k, line in enumerate(lines):
         y = height * (0.5 if len(lines) == 1 else 0.3 + 0.42 * k)
         draw.text((width / 2, y), line, fill=ink[::-1], font=font, anchor="mm")
@@ -206,10 +207,11 @@ def legend(image: np.ndarray, pose: CameraPose, box: tuple[float, float, float, 
     if bx1 - bx0 < 3 or by1 - by0 < 3:
         return
     across = max(np.linalg.norm(quad[1] - quad[0]), np.linalg.norm(quad[2] - quad[3]))
+    # Rendered a little finer than it is seen (and at least legible), then warped down into the image.
     width = int(np.clip(1.5 * across, 24, 400))
     height = max(8, int(round(width * (y1 - y0) / (x1 - x0))))
     card = np.clip(np.asarray(card, float), 0, 255)
-    ink = tuple(int(v) for v in (255 - card) * 0.85)
+    ink = tuple(int(v) for v in (255 - card) * 0.85)  # the engraving's fill: the card's opposite, a little dulled
     canvas = _legend_canvas(text, tag, width, height, tuple(int(v) for v in card), ink).astype(np.float32)
     to_template = np.array([[(x1 - x0) / width, 0, x0], [0, (y1 - y0) / height, y0], [0, 0, 1]])
     shift = np.array([[1, 0, -bx0], [0, 1, -by0], [0, 0, 1]], float)
@@ -219,7 +221,7 @@ def legend(image: np.ndarray, pose: CameraPose, box: tuple[float, float, float, 
     cover = np.zeros(size[::-1], np.float32)
     cv2.fillConvexPoly(cover, cv_points(quad - (bx0, by0)), 1.0, cv2.LINE_AA, SHIFT)
     region = image[by0:by1, bx0:bx1]
-    region[:] = np.clip(region + (seen - region) * cover[..., None], 0, 255).astype(image.dtype)
+    region[:] = np.clip(region + (seen - region) * cover[..., None] + 0.5, 0, 255).astype(image.dtype)
 
 
 __all__ = ["SMOOTH_STRIPS", "Finish", "finish_stream", "panel", "legend", "lamp"]
