@@ -2,12 +2,17 @@
 
 from __future__ import annotations
 
+import hashlib
+import json
+from pathlib import Path
+
+import albumentations
 import cv2
 import numpy as np
 import pytest
 
 from pointer10k.portable import portable_opencv
-from pointer10k.synth import finishing, mount
+from pointer10k.synth import finishing, mount, synthesize
 from pointer10k.synth.dial import fill_poly
 from pointer10k.synth.render import render_image
 from pointer10k.synth.scene import camera_pose
@@ -134,3 +139,14 @@ def test_a_legend_plate_is_engraved_text_inside_its_plate():
     assert (grey > 200).mean() > 0.5  # a light card
     half = len(grey) // 2
     assert (grey[:half] < 100).mean() > 0.01 and (grey[half:] < 100).mean() > 0.01  # two lines of dark letters
+
+
+def test_generator_10_renders_the_panel_scene_it_was_recorded_with(tmp_path):
+    """The pinned 4-image run holds no panel meter, so image 6 of the same seed, a panel scene, is pinned too."""
+    recorded = json.loads((Path(__file__).parent / "fixtures" / "generator_bytes.json").read_text())
+    if (cv2.__version__, albumentations.__version__) != (recorded["libraries"]["opencv"],
+                                                         recorded["libraries"]["albumentations"]):
+        pytest.skip("the generators' bytes were recorded with other library versions")
+    pin = recorded["versions"]["10"]["panel_scene"]
+    out = synthesize(tmp_path / "v10", pin["images"], seed=pin["seed"], workers=1, progress=False, version=10)
+    assert hashlib.sha256((out / "images" / pin["file"]).read_bytes()).hexdigest() == pin["sha256"]
