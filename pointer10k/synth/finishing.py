@@ -23,6 +23,7 @@ from .dial import SHIFT, cv_points, load_font
 from .scene import CameraPose
 from .shading import fill_convex as _fill
 from .shading import shade as _shade
+from .types import circle_polygon
 
 SMOOTH_STRIPS = 32  # strips across a cylinder (generator 9: 9)
 FACE_BANDS = 12  # bands of a panel face's light fall-off
@@ -81,6 +82,11 @@ def _clip(polygon: np.ndarray, direction: np.ndarray, lo: float, hi: float) -> n
     return polygon
 
 
+def _light_along(pose: CameraPose, light: np.ndarray) -> np.ndarray:
+    """The light's direction (camera frame) along the template plane: its template x and y components."""
+    return np.array([light @ pose.normal((1.0, 0.0, 0.0)), light @ pose.normal((0.0, 1.0, 0.0))])
+
+
 def _shadow(image: np.ndarray, quad: np.ndarray, offset: np.ndarray, sigma: float, darkness: float,
             receives: np.ndarray | float) -> None:
     """Darken `image` under `quad` moved by `offset` (image px), blurred by `sigma`, where it `receives` a shadow
@@ -136,8 +142,7 @@ def panel(image: np.ndarray, pose: CameraPose, corners: np.ndarray, depth: float
         if n_cam @ ((cam_front[i] + cam_front[j] + cam_back[i] + cam_back[j]) / 4) < 0:  # faces the camera
             _fill(image, np.array([front[i], front[j], back[j], back[i]]), _shade(paint, n_cam, light, 0.1) * gain)
     face = _shade(paint, pose.normal((0.0, 0.0, -1.0)), light, 0.05) * gain
-    ex, ey = pose.normal((1.0, 0.0, 0.0)), pose.normal((0.0, 1.0, 0.0))
-    towards = np.array([light @ ex, light @ ey])
+    towards = _light_along(pose, light)
     towards = towards / np.linalg.norm(towards) if np.linalg.norm(towards) > 1e-6 else np.array([0.0, -1.0])
     fall = rng.uniform(0.04, 0.14)
     s = corners @ towards
@@ -154,22 +159,15 @@ def panel(image: np.ndarray, pose: CameraPose, corners: np.ndarray, depth: float
         cv2.line(image, a, b, rim.tolist(), 2, cv2.LINE_AA, SHIFT)
 
 
-def _disc(centre, radius: float, n: int = 24) -> np.ndarray:
-    """A circle of `radius` about `centre` as an `n`-gon (template px)."""
-    t = np.linspace(0, 2 * np.pi, n, endpoint=False)
-    return np.stack([centre[0] + radius * np.cos(t), centre[1] + radius * np.sin(t)], axis=1)
-
-
 def lamp(image: np.ndarray, pose: CameraPose, centre, radius: float, depth: float, colour, light: np.ndarray,
          gain: float) -> None:
     """An indicator lamp of `radius` template px in a dark bezel 0.4 radii wide, its dome lit: a highlight, half the
     lamp's colour and half white, a quarter of its size, on its side towards the light."""
-    _fill(image, pose.project(_disc(centre, radius * 1.4), depth), np.array((45.0, 45.0, 48.0)) * gain)
-    _fill(image, pose.project(_disc(centre, radius), depth), np.asarray(colour, float) * gain)
-    ex, ey = pose.normal((1.0, 0.0, 0.0)), pose.normal((0.0, 1.0, 0.0))
-    towards = np.array([light @ ex, light @ ey])
+    _fill(image, pose.project(circle_polygon(centre, radius * 1.4, 24), depth), np.array((45.0, 45.0, 48.0)) * gain)
+    _fill(image, pose.project(circle_polygon(centre, radius, 24), depth), np.asarray(colour, float) * gain)
+    towards = _light_along(pose, light)
     spot = np.asarray(centre, float) + 0.45 * radius * towards / (np.linalg.norm(towards) + 1e-9)
-    _fill(image, pose.project(_disc(spot, radius * 0.28, 12), depth),
+    _fill(image, pose.project(circle_polygon(spot, radius * 0.28, 12), depth),
           np.clip(0.5 * np.asarray(colour, float) * gain + 0.5 * 255, 0, 255))
 
 

@@ -85,4 +85,3 @@ def foliage(rng, w: int, h: int) -> np.ndarray:
     xs = np.linspace(-1, 1, w, dtype=np.float32)[None, :]
     light = 1 + np.float32(rng.uniform(0.1, 0.35)) * (np.float32(np.cos(a)) * xs + np.float32(np.sin(a)) * ys)
     return img * per_pixel(light)
-

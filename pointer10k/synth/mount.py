@@ -173,7 +173,7 @@ def _pole(image: np.ndarray, m: MeterType, pose: CameraPose, rng, light: np.ndar
 
 def _panel(image: np.ndarray, m: MeterType, pose: CameraPose, rng, light: np.ndarray, gain: float,
            reach: float, finish: finishing.Finish | None = None) -> None:
-    """The cabinet door or panel a meter is set into, with a legend plate, screws and neighbouring lamps.
+    """The cabinet door or panel a meter is set into, with a legend plate and neighbouring lamps.
 
     `finish` (generator 10, a `finishing.Finish`): the door as a slab of painted steel and the legend
     engraved (`finishing.panel`, `finishing.legend`); None: generator 4's flat quad and ruled card. The draws

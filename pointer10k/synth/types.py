@@ -116,6 +116,12 @@ class DialSpec:
         return np.array([self.fraction(v) for v in self.values]) if hi > lo else np.zeros(0)
 
 
+def circle_polygon(centre, radius: float, n: int) -> np.ndarray:
+    """A circle of `radius` about `centre` as an `n`-gon (n × 2)."""
+    t = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    return np.stack([centre[0] + radius * np.cos(t), centre[1] + radius * np.sin(t)], axis=1)
+
+
 def rounded_rect(centre, half, corner, n: int = 8) -> np.ndarray:
     """Polygon of a rounded rectangle: `n` points per quarter-circle corner (radius clipped to the half sides)."""
     cx, cy = centre
@@ -162,11 +168,8 @@ class MeterType:
 
     def plate_outline(self, n: int = 96) -> np.ndarray:
         """Points of the dial-plate outline (template px), the meter box is their bounding box."""
-        cx, cy = self.plate_centre
         if self.plate == "circle":
-            t = np.linspace(0, 2 * np.pi, n, endpoint=False)
-            r = self.plate_size[0]
-            return np.stack([cx + r * np.cos(t), cy + r * np.sin(t)], axis=1)
+            return circle_polygon(self.plate_centre, self.plate_size[0], n)
         return rounded_rect(self.plate_centre, self.plate_size, self.corner, n=max(2, n // 4))  # drawn rounded
 
     def outer_outline(self, n: int = 96) -> np.ndarray:
@@ -174,9 +177,7 @@ class MeterType:
         cx, cy = self.plate_centre
         b = self.bezel_width
         if self.plate == "circle":
-            t = np.linspace(0, 2 * np.pi, n, endpoint=False)
-            r = self.plate_size[0] + b
-            return np.stack([cx + r * np.cos(t), cy + r * np.sin(t)], axis=1)
+            return circle_polygon(self.plate_centre, self.plate_size[0] + b, n)
         hw, hh = self.plate_size[0] + b, self.plate_size[1] + b
         return np.array([[cx - hw, cy - hh], [cx + hw, cy - hh], [cx + hw, cy + hh], [cx - hw, cy + hh]], float)
 
